@@ -1,0 +1,50 @@
+//! Command-line interface: one file per subcommand. Each parses its flags,
+//! calls the library and formats the answer; none of them computes.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod bench;
+mod gen_models;
+mod info;
+mod render;
+mod scan;
+mod verify;
+
+/// viewdex: find an object's 3D pose and its best-matching 3D model in a
+/// large collection (Grabner, Roth, Lepetit, CVPR 2018).
+#[derive(Parser, Debug)]
+#[command(name = "viewdex", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Check a model collection before a long build: find, load and report every model.
+    Scan(scan::Args),
+    /// Write a procedural ShapeNet-v2-layout collection of the 12 Pascal3D+ categories.
+    GenModels(gen_models::Args),
+    /// Render one model (depth or RGB) under a viewpoint, or a contact sheet of the pose grid.
+    Render(render::Args),
+    /// Benchmark the index: latency, recall, build time, size and open time against index size.
+    Bench(bench::Args),
+    /// Print an index's manifest and sizes.
+    Info(info::Args),
+    /// Check every checksum of an index.
+    Verify(verify::Args),
+}
+
+/// Runs the parsed command; returns the process exit code.
+pub fn run() -> Result<i32> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Scan(a) => scan::run(a),
+        Command::GenModels(a) => gen_models::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Bench(a) => bench::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Verify(a) => verify::run(a),
+    }
+}

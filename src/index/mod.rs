@@ -1,0 +1,1 @@
+//! The on-disk index: format, writer, reader, verify (see `index-format.md`).

@@ -1,0 +1,16 @@
+//! viewdex: 3D pose estimation and 3D model retrieval for objects in the wild
+//! (Grabner, Roth, Lepetit, CVPR 2018), built as a search engine over a
+//! memory-mapped per-viewpoint index.
+//!
+//! Data moves one way (see `ARCHITECTURE.md`):
+//! `dataset` → `mesh` → `render` → (embed) → `index` → `search`,
+//! with `camera` supplying every convention about poses and projections.
+
+pub mod camera;
+pub mod dataset;
+pub mod index;
+pub mod mesh;
+pub mod procgen;
+pub mod render;
+pub mod rng;
+pub mod search;

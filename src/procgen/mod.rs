@@ -1,0 +1,1 @@
+//! Procedural models of the 12 Pascal3D+ categories, written as ShapeNet v2 layout.

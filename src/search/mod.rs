@@ -1,0 +1,1 @@
+//! Search over shards: exact top-k, HNSW, multi-viewpoint merge.
