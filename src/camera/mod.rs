@@ -10,6 +10,8 @@
 //! * **Viewpoints** follow Pascal3D+ (azimuth, elevation, in-plane theta,
 //!   distance); see `pascal` for the exact formulas and their tests.
 
+pub mod grid;
+
 use nalgebra::{Matrix3, Vector3};
 
 /// A rigid object-to-camera transform in the OpenCV camera convention.

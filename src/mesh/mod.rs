@@ -142,3 +142,9 @@ impl Mesh {
         self.materials.get(id)
     }
 }
+
+pub mod frame;
+pub mod load;
+
+pub use frame::{Axis, FrameSpec};
+pub use load::{load, LoadOptions, LoadedModel, MeshError};
