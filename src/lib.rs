@@ -6,6 +6,9 @@
 //! `dataset` → `mesh` → `render` → (embed) → `index` → `search`,
 //! with `camera` supplying every convention about poses and projections.
 
+// Index loops are clearer than iterator chains in the numeric kernels.
+#![allow(clippy::needless_range_loop)]
+
 pub mod camera;
 pub mod dataset;
 pub mod index;
