@@ -13,6 +13,7 @@ pub mod camera;
 pub mod dataset;
 pub mod index;
 pub mod mesh;
+pub mod pose;
 pub mod procgen;
 pub mod render;
 pub mod rng;
