@@ -11,6 +11,7 @@
 
 pub mod camera;
 pub mod dataset;
+pub mod embed;
 pub mod index;
 pub mod mesh;
 pub mod pose;
