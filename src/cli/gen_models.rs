@@ -1,11 +1,63 @@
-//! `viewdex gen-models` (not built yet).
+//! `viewdex gen-models`: writes a procedural ShapeNetCore v2 collection.
 
-use anyhow::{bail, Result};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use viewdex::procgen::{self, Category};
 
 /// Flags of `viewdex gen-models`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Output folder (the collection root; created if missing).
+    pub out: PathBuf,
+    /// Models per category.
+    #[arg(long, default_value_t = 6)]
+    pub per_category: u64,
+    /// Seed: the same seed writes byte-identical files.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Comma-separated Pascal3D+ names or synset ids (default: all 12).
+    #[arg(long, value_delimiter = ',')]
+    pub categories: Vec<String>,
+}
 
-pub fn run(_args: Args) -> Result<i32> {
-    bail!("`viewdex gen-models` is not built yet")
+pub fn run(args: Args) -> Result<i32> {
+    let mut cats = Vec::new();
+    for name in &args.categories {
+        match Category::parse(name) {
+            Some(c) if !cats.contains(&c) => cats.push(c),
+            Some(_) => {}
+            None => bail!(
+                "unknown category {name:?}; expected one of: {}",
+                Category::ALL.map(|c| c.name()).join(", ")
+            ),
+        }
+    }
+    if cats.is_empty() {
+        cats = Category::ALL.to_vec();
+    }
+    let written = procgen::write_collection(&args.out, &cats, args.per_category, args.seed)
+        .with_context(|| format!("writing models to {}", args.out.display()))?;
+    let tris: usize = written.iter().map(|w| w.triangles).sum();
+    let bytes: u64 = written.iter().map(|w| w.bytes).sum();
+    for c in &cats {
+        let mine: Vec<_> = written.iter().filter(|w| w.category == *c).collect();
+        let t: usize = mine.iter().map(|w| w.triangles).sum();
+        println!(
+            "{:<12} {} {:>3} models {:>8} triangles (mean {})",
+            c.name(),
+            c.synset(),
+            mine.len(),
+            t,
+            t / mine.len().max(1)
+        );
+    }
+    println!(
+        "wrote {} models, {} triangles, {:.2} MB to {}",
+        written.len(),
+        tris,
+        bytes as f64 / 1e6,
+        args.out.display()
+    );
+    Ok(0)
 }
