@@ -25,7 +25,11 @@ fn foil(le: V3, cd: V3, td: V3, chord: f64, thick: f64) -> Vec<V3> {
 /// A tapered, swept surface between a root and a tip section (wings, fins).
 fn wing(root_le: V3, root_c: f64, tip_le: V3, tip_c: f64, thick: f64, vertical: bool) -> Solid {
     let cd = [0.0, 1.0, 0.0];
-    let td = if vertical { [1.0, 0.0, 0.0] } else { [0.0, 0.0, 1.0] };
+    let td = if vertical {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 0.0, 1.0]
+    };
     loft(
         vec![
             foil(root_le, cd, td, root_c, thick * root_c),
@@ -38,7 +42,14 @@ fn wing(root_le: V3, root_c: f64, tip_le: V3, tip_c: f64, thick: f64, vertical: 
 
 /// A fuselage of revolution along y from `y0` (nose) to `y1` (tail) with radius
 /// `r(t)` and centre height `z(t)`, t in [0, 1].
-fn fuselage(b: &Builder, y0: f64, y1: f64, r: impl Fn(f64) -> f64, z: impl Fn(f64) -> f64, squash: f64) -> Solid {
+fn fuselage(
+    b: &Builder,
+    y0: f64,
+    y1: f64,
+    r: impl Fn(f64) -> f64,
+    z: impl Fn(f64) -> f64,
+    squash: f64,
+) -> Solid {
     let ns = b.seg(14);
     let n = b.seg(14);
     let mut rings = Vec::new();
@@ -46,22 +57,51 @@ fn fuselage(b: &Builder, y0: f64, y1: f64, r: impl Fn(f64) -> f64, z: impl Fn(f6
         let t = i as f64 / ns as f64;
         let t = t * t * (3.0 - 2.0 * t) * 0.5 + t * 0.5; // denser at the ends
         let y = y0 + (y1 - y0) * t;
-        rings.push(ellipse([0.0, y, z(t)], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], r(t), r(t) * squash, n));
+        rings.push(ellipse(
+            [0.0, y, z(t)],
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            r(t),
+            r(t) * squash,
+            n,
+        ));
     }
-    loft(rings, Cap::Apex([0.0, y0, z(0.0)]), Cap::Apex([0.0, y1, z(1.0)]))
+    loft(
+        rings,
+        Cap::Apex([0.0, y0, z(0.0)]),
+        Cap::Apex([0.0, y1, z(1.0)]),
+    )
 }
 
 pub fn aeroplane(b: &mut Builder) {
-    let kind = b.pick(&["airliner", "airliner", "fighter", "propeller", "twinprop", "bizjet"]);
+    let kind = b.pick(&[
+        "airliner",
+        "airliner",
+        "fighter",
+        "propeller",
+        "twinprop",
+        "bizjet",
+    ]);
     b.variant = kind.to_string();
-    let livery = b.pick(&[[0.92, 0.92, 0.94], [0.85, 0.86, 0.9], [0.95, 0.95, 0.95], [0.8, 0.15, 0.1], [0.9, 0.8, 0.1]]);
+    let livery = b.pick(&[
+        [0.92, 0.92, 0.94],
+        [0.85, 0.86, 0.9],
+        [0.95, 0.95, 0.95],
+        [0.8, 0.15, 0.1],
+        [0.9, 0.8, 0.1],
+    ]);
     let paint = if kind == "fighter" {
         b.jitter([0.45, 0.48, 0.5], 0.05)
     } else {
         b.jitter(livery, 0.03)
     };
     let body = b.mat("fuselage", paint);
-    let accent_c = b.pick(&[[0.1, 0.2, 0.6], [0.8, 0.1, 0.1], [0.1, 0.5, 0.3], [0.95, 0.6, 0.1]]);
+    let accent_c = b.pick(&[
+        [0.1, 0.2, 0.6],
+        [0.8, 0.1, 0.1],
+        [0.1, 0.5, 0.3],
+        [0.95, 0.6, 0.1],
+    ]);
     let accent = b.mat("tail", accent_c);
     let glass = b.mat("window", [0.06, 0.1, 0.2]);
     let metal = b.mat("engine", [0.6, 0.6, 0.63]);
@@ -139,16 +179,31 @@ pub fn aeroplane(b: &mut Builder) {
     let dihedral = if high_wing { 0.0 } else { b.r(0.02, 0.1) };
     let wy = y0 + l * b.r(0.38, 0.48) - root_c * 0.3;
     let semi = span / 2.0;
-    let tip_le = [semi, wy + (semi - rr * 0.5) * sweep.tan(), wz + semi * dihedral];
+    let tip_le = [
+        semi,
+        wy + (semi - rr * 0.5) * sweep.tan(),
+        wz + semi * dihedral,
+    ];
     b.add_pair(
         "wing",
         body,
-        wing([rr * 0.5, wy, wz], root_c, tip_le, root_c * taper, 0.1, false),
+        wing(
+            [rr * 0.5, wy, wz],
+            root_c,
+            tip_le,
+            root_c * taper,
+            0.1,
+            false,
+        ),
     );
 
     // Tail: horizontal stabilisers and fin(s); T-tail sometimes.
     let fin_c = l * b.r(0.12, 0.17);
-    let fin_h = if kind == "fighter" { rr * b.r(2.0, 2.8) } else { rr * b.r(2.2, 3.2) };
+    let fin_h = if kind == "fighter" {
+        rr * b.r(2.0, 2.8)
+    } else {
+        rr * b.r(2.2, 3.2)
+    };
     let fin_sweep = b.r(0.4, 0.9);
     let fz = z_of(0.92) + r_of(0.92) * 0.5;
     let fy = y1 - fin_c * 1.05;
@@ -179,7 +234,18 @@ pub fn aeroplane(b: &mut Builder) {
     b.add_pair(
         "stabiliser",
         body,
-        wing([0.0, sy, sz], stab_c, [stab_span / 2.0, sy + stab_span / 2.0 * sweep.tan() * 0.8 + stab_c * 0.2, sz + 0.02 * stab_span], stab_c * 0.45, 0.09, false),
+        wing(
+            [0.0, sy, sz],
+            stab_c,
+            [
+                stab_span / 2.0,
+                sy + stab_span / 2.0 * sweep.tan() * 0.8 + stab_c * 0.2,
+                sz + 0.02 * stab_span,
+            ],
+            stab_c * 0.45,
+            0.09,
+            false,
+        ),
     );
 
     match kind {
@@ -192,34 +258,144 @@ pub fn aeroplane(b: &mut Builder) {
                 let yle = wy + (x - rr * 0.5) * sweep.tan();
                 let zc = wz + x * dihedral - er * 1.25;
                 let n = b.seg(12);
-                b.add_pair(&format!("engine_{i}"), metal, frustum([x, yle - er * 2.2, zc], [x, yle + er * 1.6, zc], er, er * 0.8, n));
-                b.add_pair(&format!("intake_{i}"), dark, cylinder([x, yle - er * 2.25, zc], [x, yle - er * 2.1, zc], er * 0.85, n));
-                b.add_pair(&format!("pylon_{i}"), body, cuboid_between([x - 0.08 * er, yle - er * 0.5, zc], [x + 0.08 * er, yle + er * 1.2, zc + er * 1.2]));
+                b.add_pair(
+                    &format!("engine_{i}"),
+                    metal,
+                    frustum(
+                        [x, yle - er * 2.2, zc],
+                        [x, yle + er * 1.6, zc],
+                        er,
+                        er * 0.8,
+                        n,
+                    ),
+                );
+                b.add_pair(
+                    &format!("intake_{i}"),
+                    dark,
+                    cylinder(
+                        [x, yle - er * 2.25, zc],
+                        [x, yle - er * 2.1, zc],
+                        er * 0.85,
+                        n,
+                    ),
+                );
+                b.add_pair(
+                    &format!("pylon_{i}"),
+                    body,
+                    cuboid_between(
+                        [x - 0.08 * er, yle - er * 0.5, zc],
+                        [x + 0.08 * er, yle + er * 1.2, zc + er * 1.2],
+                    ),
+                );
             }
             // Cabin window strip and cockpit.
-            b.add_pair("window_strip", glass, cuboid_between([rr * 0.9, y0 + l * 0.16, rr * 0.2], [rr * 1.01, y0 + l * tail_start, rr * 0.32]));
-            b.add("cockpit", glass, cuboid_between([-rr * 0.55, y0 + l * nose * 0.55, rr * 0.3], [rr * 0.55, y0 + l * nose * 0.8, rr * 0.62]));
+            b.add_pair(
+                "window_strip",
+                glass,
+                cuboid_between(
+                    [rr * 0.9, y0 + l * 0.16, rr * 0.2],
+                    [rr * 1.01, y0 + l * tail_start, rr * 0.32],
+                ),
+            );
+            b.add(
+                "cockpit",
+                glass,
+                cuboid_between(
+                    [-rr * 0.55, y0 + l * nose * 0.55, rr * 0.3],
+                    [rr * 0.55, y0 + l * nose * 0.8, rr * 0.62],
+                ),
+            );
         }
         "bizjet" => {
             let er = rr * 0.45;
             let ey = y1 - l * 0.3;
-            b.add_pair("engine", metal, frustum([rr * 1.55, ey, rr * 0.5], [rr * 1.55, ey + er * 4.0, rr * 0.5], er, er * 0.75, b.seg(12)));
-            b.add_pair("pylon", body, cuboid_between([rr * 0.7, ey + er, rr * 0.4], [rr * 1.2, ey + er * 2.5, rr * 0.6]));
-            b.add_pair("window_strip", glass, cuboid_between([rr * 0.9, y0 + l * 0.2, rr * 0.15], [rr * 1.01, y0 + l * 0.55, rr * 0.35]));
-            b.add("cockpit", glass, cuboid_between([-rr * 0.55, y0 + l * nose * 0.5, rr * 0.3], [rr * 0.55, y0 + l * nose * 0.85, rr * 0.62]));
+            b.add_pair(
+                "engine",
+                metal,
+                frustum(
+                    [rr * 1.55, ey, rr * 0.5],
+                    [rr * 1.55, ey + er * 4.0, rr * 0.5],
+                    er,
+                    er * 0.75,
+                    b.seg(12),
+                ),
+            );
+            b.add_pair(
+                "pylon",
+                body,
+                cuboid_between(
+                    [rr * 0.7, ey + er, rr * 0.4],
+                    [rr * 1.2, ey + er * 2.5, rr * 0.6],
+                ),
+            );
+            b.add_pair(
+                "window_strip",
+                glass,
+                cuboid_between(
+                    [rr * 0.9, y0 + l * 0.2, rr * 0.15],
+                    [rr * 1.01, y0 + l * 0.55, rr * 0.35],
+                ),
+            );
+            b.add(
+                "cockpit",
+                glass,
+                cuboid_between(
+                    [-rr * 0.55, y0 + l * nose * 0.5, rr * 0.3],
+                    [rr * 0.55, y0 + l * nose * 0.85, rr * 0.62],
+                ),
+            );
         }
         "fighter" => {
-            b.add("canopy", glass, ellipsoid([0.0, y0 + l * (nose + 0.02), rr * 0.75], [rr * 0.45, l * 0.09, rr * 0.5], b.seg(12), b.seg(6)));
-            b.add_pair("intake", dark, cuboid_between([rr * 0.7, y0 + l * 0.35, -rr * 0.5], [rr * 1.3, y0 + l * 0.6, rr * 0.3]));
-            b.add("nozzle", dark, frustum([0.0, y1 - 0.3, z_of(0.98)], [0.0, y1 + 0.6, z_of(1.0)], rr * 0.5, rr * 0.45, b.seg(12)));
+            b.add(
+                "canopy",
+                glass,
+                ellipsoid(
+                    [0.0, y0 + l * (nose + 0.02), rr * 0.75],
+                    [rr * 0.45, l * 0.09, rr * 0.5],
+                    b.seg(12),
+                    b.seg(6),
+                ),
+            );
+            b.add_pair(
+                "intake",
+                dark,
+                cuboid_between(
+                    [rr * 0.7, y0 + l * 0.35, -rr * 0.5],
+                    [rr * 1.3, y0 + l * 0.6, rr * 0.3],
+                ),
+            );
+            b.add(
+                "nozzle",
+                dark,
+                frustum(
+                    [0.0, y1 - 0.3, z_of(0.98)],
+                    [0.0, y1 + 0.6, z_of(1.0)],
+                    rr * 0.5,
+                    rr * 0.45,
+                    b.seg(12),
+                ),
+            );
             if b.chance(0.5) {
-                b.add_pair("missile", metal, cylinder([semi * 0.95, tip_le[1] - 1.0, tip_le[2] - 0.15], [semi * 0.95, tip_le[1] + 2.0, tip_le[2] - 0.15], 0.09, b.seg(6)));
+                b.add_pair(
+                    "missile",
+                    metal,
+                    cylinder(
+                        [semi * 0.95, tip_le[1] - 1.0, tip_le[2] - 0.15],
+                        [semi * 0.95, tip_le[1] + 2.0, tip_le[2] - 0.15],
+                        0.09,
+                        b.seg(6),
+                    ),
+                );
             }
         }
         _ => {
             // Propellers: at the nose, or on two wing nacelles.
             let blades = b.int(2, 4);
-            let pr = if kind == "propeller" { rr * b.r(1.6, 2.0) } else { rr * b.r(1.1, 1.4) };
+            let pr = if kind == "propeller" {
+                rr * b.r(1.6, 2.0)
+            } else {
+                rr * b.r(1.1, 1.4)
+            };
             let mut hubs = Vec::new();
             if kind == "propeller" {
                 hubs.push([0.0, y0 - rr * 0.1, 0.0]);
@@ -228,13 +404,27 @@ pub fn aeroplane(b: &mut Builder) {
                 let yle = wy + (x - rr * 0.5) * sweep.tan();
                 let zc = wz + x * dihedral;
                 let nr = rr * 0.45;
-                b.add_pair("nacelle", metal, frustum([x, yle - nr * 1.5, zc], [x, yle + root_c * 1.1, zc], nr, nr * 0.5, b.seg(12)));
+                b.add_pair(
+                    "nacelle",
+                    metal,
+                    frustum(
+                        [x, yle - nr * 1.5, zc],
+                        [x, yle + root_c * 1.1, zc],
+                        nr,
+                        nr * 0.5,
+                        b.seg(12),
+                    ),
+                );
                 hubs.push([x, yle - nr * 1.5, zc]);
                 hubs.push([-x, yle - nr * 1.5, zc]);
             }
             for (hi, hpos) in hubs.iter().enumerate() {
                 let sp = add(*hpos, [0.0, -rr * 0.45, 0.0]);
-                b.add(&format!("spinner_{hi}"), dark, cone(*hpos, sp, rr * 0.28, b.seg(10)));
+                b.add(
+                    &format!("spinner_{hi}"),
+                    dark,
+                    cone(*hpos, sp, rr * 0.28, b.seg(10)),
+                );
                 for k in 0..blades {
                     let a = std::f64::consts::TAU * k as f64 / blades as f64 + 0.3;
                     let blade = cuboid([0.0, 0.0, pr * 0.5], [pr * 0.16, rr * 0.05, pr])
@@ -244,13 +434,32 @@ pub fn aeroplane(b: &mut Builder) {
                     b.add(&format!("blade_{hi}_{k}"), dark, blade);
                 }
             }
-            b.add("cockpit", glass, cuboid_between([-rr * 0.7, y0 + l * 0.14, rr * 0.35], [rr * 0.7, y0 + l * 0.3, rr * 0.85]));
+            b.add(
+                "cockpit",
+                glass,
+                cuboid_between(
+                    [-rr * 0.7, y0 + l * 0.14, rr * 0.35],
+                    [rr * 0.7, y0 + l * 0.3, rr * 0.85],
+                ),
+            );
             // Fixed landing gear.
             let gz = -rr * 1.0 - rr * 0.6;
-            for (gi, x, y) in [(0, rr * 1.6, wy + root_c * 0.6), (1, -rr * 1.6, wy + root_c * 0.6), (2, 0.0, y0 + l * 0.08)] {
+            for (gi, x, y) in [
+                (0, rr * 1.6, wy + root_c * 0.6),
+                (1, -rr * 1.6, wy + root_c * 0.6),
+                (2, 0.0, y0 + l * 0.08),
+            ] {
                 let wr = rr * 0.35;
-                b.add(&format!("gear_leg_{gi}"), dark, cylinder([x * 0.7, y, -rr * 0.5], [x, y, gz], rr * 0.06, b.seg(5)));
-                b.add(&format!("gear_wheel_{gi}"), dark, cylinder([x - wr * 0.4, y, gz], [x + wr * 0.4, y, gz], wr, b.seg(10)));
+                b.add(
+                    &format!("gear_leg_{gi}"),
+                    dark,
+                    cylinder([x * 0.7, y, -rr * 0.5], [x, y, gz], rr * 0.06, b.seg(5)),
+                );
+                b.add(
+                    &format!("gear_wheel_{gi}"),
+                    dark,
+                    cylinder([x - wr * 0.4, y, gz], [x + wr * 0.4, y, gz], wr, b.seg(10)),
+                );
             }
         }
     }
@@ -281,7 +490,13 @@ pub fn boat(b: &mut Builder) {
             (l, l * b.r(0.32, 0.38), l * 0.05, l * 0.06)
         }
     };
-    let hull_c = b.pick(&[[0.95, 0.95, 0.95], [0.1, 0.15, 0.4], [0.7, 0.1, 0.1], [0.12, 0.12, 0.12], [0.2, 0.5, 0.3]]);
+    let hull_c = b.pick(&[
+        [0.95, 0.95, 0.95],
+        [0.1, 0.15, 0.4],
+        [0.7, 0.1, 0.1],
+        [0.12, 0.12, 0.12],
+        [0.2, 0.5, 0.3],
+    ]);
     let hull_paint = b.jitter(hull_c, 0.04);
     let hull_m = b.mat("hull", hull_paint);
     let deck_c = b.jitter([0.65, 0.5, 0.32], 0.05);
@@ -343,7 +558,15 @@ pub fn boat(b: &mut Builder) {
     }
     let bow = [0.0, y0, sheer(1.0) + 0.02 * l];
     b.add("hull", hull_m, loft(rings, Cap::Flat, Cap::Apex(bow)));
-    b.add("deck", deck_m, loft(deck_rings, Cap::Flat, Cap::Apex([0.0, y0 + 0.02 * l, sheer(1.0) + 0.005 * l])));
+    b.add(
+        "deck",
+        deck_m,
+        loft(
+            deck_rings,
+            Cap::Flat,
+            Cap::Apex([0.0, y0 + 0.02 * l, sheer(1.0) + 0.005 * l]),
+        ),
+    );
     let zd = freeboard;
 
     match kind {
@@ -351,37 +574,115 @@ pub fn boat(b: &mut Builder) {
             let mh = l * b.r(1.1, 1.5);
             let my = y0 + l * b.r(0.35, 0.45);
             let n = b.seg(6);
-            b.add("mast", metal, cylinder([0.0, my, zd], [0.0, my, zd + mh], l * 0.008, n));
+            b.add(
+                "mast",
+                metal,
+                cylinder([0.0, my, zd], [0.0, my, zd + mh], l * 0.008, n),
+            );
             let boom_l = l * b.r(0.35, 0.45);
             let bz = zd + l * 0.12;
-            b.add("boom", metal, cylinder([0.0, my, bz], [0.0, my + boom_l, bz], l * 0.006, n));
+            b.add(
+                "boom",
+                metal,
+                cylinder([0.0, my, bz], [0.0, my + boom_l, bz], l * 0.006, n),
+            );
             let sail = b.mat("sail", [0.97, 0.97, 0.95]);
-            let main = [[my + 0.05, bz + 0.05], [my + boom_l, bz + 0.05], [my + 0.05, zd + mh * 0.95]];
+            let main = [
+                [my + 0.05, bz + 0.05],
+                [my + boom_l, bz + 0.05],
+                [my + 0.05, zd + mh * 0.95],
+            ];
             b.add("mainsail", sail, extrude_yz(&main, -0.015, 0.015));
             if b.chance(0.7) {
-                let jib = [[my - 0.05, zd + mh * 0.85], [my - 0.05, zd + 0.15], [y0 + l * 0.06, zd + 0.1]];
+                let jib = [
+                    [my - 0.05, zd + mh * 0.85],
+                    [my - 0.05, zd + 0.15],
+                    [y0 + l * 0.06, zd + 0.1],
+                ];
                 b.add("jib", sail, extrude_yz(&jib, -0.015, 0.015));
             }
-            b.add("keel_fin", hull_m, wing([0.0, my - l * 0.02, keel(0.4)], l * 0.18, [0.0, my + l * 0.04, keel(0.4) - l * 0.12], l * 0.12, 0.12, true));
+            b.add(
+                "keel_fin",
+                hull_m,
+                wing(
+                    [0.0, my - l * 0.02, keel(0.4)],
+                    l * 0.18,
+                    [0.0, my + l * 0.04, keel(0.4) - l * 0.12],
+                    l * 0.12,
+                    0.12,
+                    true,
+                ),
+            );
             let ch = l * 0.05;
-            b.add("cabin", house, cuboid_between([-beam * 0.25, my + 0.2, zd - 0.02], [beam * 0.25, my + l * 0.25, zd + ch]));
-            b.add_pair("porthole", glass, cuboid_between([beam * 0.25 - 0.01, my + 0.4, zd + ch * 0.4], [beam * 0.25 + 0.01, my + l * 0.2, zd + ch * 0.75]));
+            b.add(
+                "cabin",
+                house,
+                cuboid_between(
+                    [-beam * 0.25, my + 0.2, zd - 0.02],
+                    [beam * 0.25, my + l * 0.25, zd + ch],
+                ),
+            );
+            b.add_pair(
+                "porthole",
+                glass,
+                cuboid_between(
+                    [beam * 0.25 - 0.01, my + 0.4, zd + ch * 0.4],
+                    [beam * 0.25 + 0.01, my + l * 0.2, zd + ch * 0.75],
+                ),
+            );
         }
         "motorboat" => {
             let cy0 = y0 + l * b.r(0.3, 0.4);
             let cy1 = cy0 + l * b.r(0.2, 0.35);
             let ch = l * b.r(0.08, 0.12);
-            let prof = [[cy0, zd - 0.02], [cy1, zd - 0.02], [cy1, zd + ch], [cy0 + ch * 1.3, zd + ch]];
+            let prof = [
+                [cy0, zd - 0.02],
+                [cy1, zd - 0.02],
+                [cy1, zd + ch],
+                [cy0 + ch * 1.3, zd + ch],
+            ];
             b.add("cabin", house, extrude_yz(&prof, -beam * 0.38, beam * 0.38));
-            let ws = [[cy0 + 0.05, zd + ch * 0.2], [cy0 + 0.12, zd + ch * 0.2], [cy0 + ch * 1.3 + 0.05, zd + ch * 0.9], [cy0 + ch * 1.3 - 0.03, zd + ch * 0.9]];
-            b.add("windshield", glass, extrude_yz(&ws, -beam * 0.34, beam * 0.34));
-            b.add_pair("side_window", glass, cuboid_between([beam * 0.38 - 0.01, cy0 + ch * 1.4, zd + ch * 0.45], [beam * 0.38 + 0.015, cy1 - 0.15, zd + ch * 0.85]));
+            let ws = [
+                [cy0 + 0.05, zd + ch * 0.2],
+                [cy0 + 0.12, zd + ch * 0.2],
+                [cy0 + ch * 1.3 + 0.05, zd + ch * 0.9],
+                [cy0 + ch * 1.3 - 0.03, zd + ch * 0.9],
+            ];
+            b.add(
+                "windshield",
+                glass,
+                extrude_yz(&ws, -beam * 0.34, beam * 0.34),
+            );
+            b.add_pair(
+                "side_window",
+                glass,
+                cuboid_between(
+                    [beam * 0.38 - 0.01, cy0 + ch * 1.4, zd + ch * 0.45],
+                    [beam * 0.38 + 0.015, cy1 - 0.15, zd + ch * 0.85],
+                ),
+            );
             if b.chance(0.6) {
                 let motor = b.mat("motor", [0.1, 0.1, 0.1]);
-                b.add("outboard", motor, cuboid_between([-0.2, y1, zd - 0.6], [0.2, y1 + 0.45, zd + 0.4]));
+                b.add(
+                    "outboard",
+                    motor,
+                    cuboid_between([-0.2, y1, zd - 0.6], [0.2, y1 + 0.45, zd + 0.4]),
+                );
             }
             if b.chance(0.5) {
-                b.add_pair("rail", metal, tube(&[[beam * 0.42, cy1 + 0.2, zd + 0.4], [beam * 0.3, y0 + l * 0.2, zd + 0.4], [0.0, y0 + l * 0.04, zd + 0.4 + sheer_rise]], 0.025, b.seg(5)));
+                b.add_pair(
+                    "rail",
+                    metal,
+                    tube(
+                        &[
+                            [beam * 0.42, cy1 + 0.2, zd + 0.4],
+                            [beam * 0.3, y0 + l * 0.2, zd + 0.4],
+                            [0.0, y0 + l * 0.04, zd + 0.4 + sheer_rise],
+                        ],
+                        0.025,
+                        b.seg(5),
+                    ),
+                );
             }
         }
         "ship" => {
@@ -394,19 +695,71 @@ pub fn boat(b: &mut Builder) {
                 let shrink = k as f64 * l * 0.012;
                 let wdt = beam * (0.8 - 0.06 * k as f64);
                 let z0 = zd + k as f64 * lh;
-                b.add(&format!("deckhouse_{k}"), sh, cuboid_between([-wdt / 2.0, sy0 + shrink, z0 - 0.01], [wdt / 2.0, sy1 - shrink * 0.5, z0 + lh]));
-                b.add_pair(&format!("windows_{k}"), glass, cuboid_between([wdt / 2.0 - 0.02, sy0 + shrink + lh * 0.5, z0 + lh * 0.4], [wdt / 2.0 + 0.05, sy1 - shrink * 0.5 - lh * 0.5, z0 + lh * 0.7]));
+                b.add(
+                    &format!("deckhouse_{k}"),
+                    sh,
+                    cuboid_between(
+                        [-wdt / 2.0, sy0 + shrink, z0 - 0.01],
+                        [wdt / 2.0, sy1 - shrink * 0.5, z0 + lh],
+                    ),
+                );
+                b.add_pair(
+                    &format!("windows_{k}"),
+                    glass,
+                    cuboid_between(
+                        [wdt / 2.0 - 0.02, sy0 + shrink + lh * 0.5, z0 + lh * 0.4],
+                        [
+                            wdt / 2.0 + 0.05,
+                            sy1 - shrink * 0.5 - lh * 0.5,
+                            z0 + lh * 0.7,
+                        ],
+                    ),
+                );
             }
             let top = zd + levels as f64 * lh;
-            b.add("bridge_window", glass, cuboid_between([-beam * 0.35, sy0 + (levels - 1) as f64 * l * 0.012 - 0.05, top - lh * 0.6], [beam * 0.35, sy0 + (levels - 1) as f64 * l * 0.012 + 0.05, top - lh * 0.25]));
+            b.add(
+                "bridge_window",
+                glass,
+                cuboid_between(
+                    [
+                        -beam * 0.35,
+                        sy0 + (levels - 1) as f64 * l * 0.012 - 0.05,
+                        top - lh * 0.6,
+                    ],
+                    [
+                        beam * 0.35,
+                        sy0 + (levels - 1) as f64 * l * 0.012 + 0.05,
+                        top - lh * 0.25,
+                    ],
+                ),
+            );
             let funnels = b.int(1, 2);
             let fun_c = b.jitter([0.8, 0.2, 0.1], 0.1);
             let fun = b.mat("funnel", fun_c);
             for f in 0..funnels {
                 let fy = sy0 - l * 0.04 - f as f64 * l * 0.08;
-                b.add(&format!("funnel_{f}"), fun, frustum([0.0, fy, zd], [0.0, fy + l * 0.01, top + l * 0.05], beam * 0.12, beam * 0.1, b.seg(12)));
+                b.add(
+                    &format!("funnel_{f}"),
+                    fun,
+                    frustum(
+                        [0.0, fy, zd],
+                        [0.0, fy + l * 0.01, top + l * 0.05],
+                        beam * 0.12,
+                        beam * 0.1,
+                        b.seg(12),
+                    ),
+                );
             }
-            b.add("mast", metal, cylinder([0.0, sy0 + l * 0.05, top], [0.0, sy0 + l * 0.05, top + l * 0.1], l * 0.003, b.seg(6)));
+            b.add(
+                "mast",
+                metal,
+                cylinder(
+                    [0.0, sy0 + l * 0.05, top],
+                    [0.0, sy0 + l * 0.05, top + l * 0.1],
+                    l * 0.003,
+                    b.seg(6),
+                ),
+            );
             if b.chance(0.6) {
                 // Cargo: rows of containers on the foredeck.
                 let cc = b.pick(&[[0.7, 0.2, 0.1], [0.1, 0.3, 0.6], [0.2, 0.5, 0.2]]);
@@ -416,7 +769,14 @@ pub fn boat(b: &mut Builder) {
                 for rix in 0..rows {
                     let ya = y0 + l * 0.15 + rix as f64 * cl;
                     let hh = l * 0.02 * b.int(1, 3) as f64;
-                    b.add(&format!("containers_{rix}"), cont, cuboid_between([-beam * 0.38, ya + 0.3, zd - 0.01], [beam * 0.38, ya + cl - 0.3, zd + hh]));
+                    b.add(
+                        &format!("containers_{rix}"),
+                        cont,
+                        cuboid_between(
+                            [-beam * 0.38, ya + 0.3, zd - 0.01],
+                            [beam * 0.38, ya + cl - 0.3, zd + hh],
+                        ),
+                    );
                 }
             }
         }
@@ -424,14 +784,55 @@ pub fn boat(b: &mut Builder) {
             let wy0 = y0 + l * b.r(0.3, 0.45);
             let wh = l * b.r(0.1, 0.14);
             let wl = l * b.r(0.15, 0.22);
-            b.add("wheelhouse", house, cuboid_between([-beam * 0.3, wy0, zd - 0.02], [beam * 0.3, wy0 + wl, zd + wh]));
-            b.add("wheelhouse_roof", hull_m, cuboid_between([-beam * 0.33, wy0 - 0.1, zd + wh], [beam * 0.33, wy0 + wl + 0.1, zd + wh + 0.1]));
-            b.add("front_window", glass, cuboid_between([-beam * 0.25, wy0 - 0.03, zd + wh * 0.6], [beam * 0.25, wy0 + 0.02, zd + wh * 0.9]));
-            b.add_pair("side_window", glass, cuboid_between([beam * 0.3 - 0.01, wy0 + 0.2, zd + wh * 0.6], [beam * 0.3 + 0.02, wy0 + wl - 0.2, zd + wh * 0.9]));
+            b.add(
+                "wheelhouse",
+                house,
+                cuboid_between(
+                    [-beam * 0.3, wy0, zd - 0.02],
+                    [beam * 0.3, wy0 + wl, zd + wh],
+                ),
+            );
+            b.add(
+                "wheelhouse_roof",
+                hull_m,
+                cuboid_between(
+                    [-beam * 0.33, wy0 - 0.1, zd + wh],
+                    [beam * 0.33, wy0 + wl + 0.1, zd + wh + 0.1],
+                ),
+            );
+            b.add(
+                "front_window",
+                glass,
+                cuboid_between(
+                    [-beam * 0.25, wy0 - 0.03, zd + wh * 0.6],
+                    [beam * 0.25, wy0 + 0.02, zd + wh * 0.9],
+                ),
+            );
+            b.add_pair(
+                "side_window",
+                glass,
+                cuboid_between(
+                    [beam * 0.3 - 0.01, wy0 + 0.2, zd + wh * 0.6],
+                    [beam * 0.3 + 0.02, wy0 + wl - 0.2, zd + wh * 0.9],
+                ),
+            );
             let my = wy0 - l * 0.12;
             let mh = l * b.r(0.4, 0.6);
-            b.add("mast", metal, cylinder([0.0, my, zd], [0.0, my, zd + mh], l * 0.008, b.seg(6)));
-            b.add("boom", metal, cylinder([0.0, my, zd + mh * 0.6], [0.0, y1 - l * 0.1, zd + mh * 0.2], l * 0.006, b.seg(6)));
+            b.add(
+                "mast",
+                metal,
+                cylinder([0.0, my, zd], [0.0, my, zd + mh], l * 0.008, b.seg(6)),
+            );
+            b.add(
+                "boom",
+                metal,
+                cylinder(
+                    [0.0, my, zd + mh * 0.6],
+                    [0.0, y1 - l * 0.1, zd + mh * 0.2],
+                    l * 0.006,
+                    b.seg(6),
+                ),
+            );
         }
         _ => {
             // Rowboat: benches and a pair of oars.
@@ -439,11 +840,29 @@ pub fn boat(b: &mut Builder) {
             let nb = b.int(1, 3);
             for k in 0..nb {
                 let y = y0 + l * (0.3 + 0.45 * k as f64 / nb.max(1) as f64);
-                b.add(&format!("bench_{k}"), wood, cuboid_between([-beam * 0.42, y, zd + 0.01], [beam * 0.42, y + 0.25, zd + 0.06]));
+                b.add(
+                    &format!("bench_{k}"),
+                    wood,
+                    cuboid_between(
+                        [-beam * 0.42, y, zd + 0.01],
+                        [beam * 0.42, y + 0.25, zd + 0.06],
+                    ),
+                );
             }
             if b.chance(0.7) {
                 let oy = y0 + l * 0.5;
-                b.add_pair("oar", wood, tube(&[[beam * 0.45, oy, zd + 0.1], [beam * 1.3, oy + 0.3, zd - 0.1]], 0.03, b.seg(5)));
+                b.add_pair(
+                    "oar",
+                    wood,
+                    tube(
+                        &[
+                            [beam * 0.45, oy, zd + 0.1],
+                            [beam * 1.3, oy + 0.3, zd - 0.1],
+                        ],
+                        0.03,
+                        b.seg(5),
+                    ),
+                );
             }
         }
     }

@@ -152,6 +152,20 @@ pub fn cuboid_between(a: V3, b: V3) -> Solid {
     cuboid(c, s)
 }
 
+/// Box spanning two corners with its edges along x rounded by `r`
+/// (`k` points per rounded corner): cushions, soft arms.
+pub fn soft_box(a: V3, b: V3, r: f64, k: usize) -> Solid {
+    let (lo, hi) = (
+        [a[0].min(b[0]), a[1].min(b[1]), a[2].min(b[2])],
+        [a[0].max(b[0]), a[1].max(b[1]), a[2].max(b[2])],
+    );
+    let prof: Vec<[f64; 2]> = rounded_rect(hi[1] - lo[1], hi[2] - lo[2], r, k)
+        .into_iter()
+        .map(|p| [p[0] + 0.5 * (lo[1] + hi[1]), p[1] + 0.5 * (lo[2] + hi[2])])
+        .collect();
+    extrude_yz(&prof, lo[0], hi[0])
+}
+
 /// How a loft is closed at one end.
 #[derive(Clone, Copy, Debug)]
 pub enum Cap {
@@ -235,10 +249,7 @@ fn ear_clip(ring: &[V3]) -> Vec<[usize; 3]> {
 pub fn loft(mut rings: Vec<Vec<V3>>, start: Cap, end: Cap) -> Solid {
     assert!(rings.len() >= 2 && rings[0].len() >= 3);
     let m = rings[0].len();
-    let d = sub(
-        centroid(&rings[rings.len() - 1]),
-        centroid(&rings[0]),
-    );
+    let d = sub(centroid(&rings[rings.len() - 1]), centroid(&rings[0]));
     let mut wind = [0.0; 3];
     for r in &rings {
         wind = add(wind, newell(r));
@@ -511,7 +522,11 @@ mod tests {
             ellipsoid([0.5, 0.0, 0.0], [1.0, 0.5, 0.3], 10, 6),
             torus([0.0; 3], [1.0, 0.0, 0.0], 1.0, 0.2, 12, 6),
             tube(&[[0.0; 3], [0.0, 1.0, 0.0], [0.5, 1.5, 0.5]], 0.05, 6),
-            extrude_yz(&[[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 0.4], [0.0, 1.0]], -0.5, 0.5),
+            extrude_yz(
+                &[[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 0.4], [0.0, 1.0]],
+                -0.5,
+                0.5,
+            ),
             extrude_xz(&rounded_rect(1.0, 0.5, 0.1, 3), 0.0, 2.0),
         ];
         for (i, s) in solids.iter().enumerate() {
@@ -523,7 +538,22 @@ mod tests {
         let b = cuboid([0.0; 3], [1.0, 2.0, 3.0]);
         assert!((b.signed_volume() - 6.0).abs() < 1e-9);
         // A non-convex extrusion keeps its exact area × depth volume.
-        let l = extrude_yz(&[[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]], 0.0, 1.0);
-        assert!((l.signed_volume() - 3.0).abs() < 1e-9, "{}", l.signed_volume());
+        let l = extrude_yz(
+            &[
+                [0.0, 0.0],
+                [2.0, 0.0],
+                [2.0, 1.0],
+                [1.0, 1.0],
+                [1.0, 2.0],
+                [0.0, 2.0],
+            ],
+            0.0,
+            1.0,
+        );
+        assert!(
+            (l.signed_volume() - 3.0).abs() < 1e-9,
+            "{}",
+            l.signed_volume()
+        );
     }
 }

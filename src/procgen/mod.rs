@@ -23,7 +23,10 @@ mod vehicles;
 mod writer;
 
 pub use refine::{mesh_with_triangles, refine_to};
-pub use writer::{write_collection, write_model, GenError, WrittenModel};
+pub use writer::{
+    json_text, mtl_text, obj_text, taxonomy_text, write_collection, write_model, GenError,
+    WrittenModel,
+};
 
 use geom::Solid;
 
@@ -173,12 +176,21 @@ pub fn generate(category: Category, seed: u64, index: u64) -> GeneratedModel {
 
 /// As `generate`, with round parts' segment counts scaled by `detail`
 /// (shape choices do not depend on it, only tessellation).
-pub fn generate_with_detail(category: Category, seed: u64, index: u64, detail: f64) -> GeneratedModel {
+pub fn generate_with_detail(
+    category: Category,
+    seed: u64,
+    index: u64,
+    detail: f64,
+) -> GeneratedModel {
     let model_id = model_id(category, seed, index);
     let id_bits = u64::from_str_radix(&model_id, 16).unwrap_or(0);
     let mut b = Builder {
-        rng: Rng::new(id_bits ^ 0x5EED_0F_6E0_u64),
-        detail: if detail.is_finite() { detail.clamp(0.05, 1000.0) } else { 1.0 },
+        rng: Rng::new(id_bits ^ 0x0005_EED0_F6E0_u64),
+        detail: if detail.is_finite() {
+            detail.clamp(0.05, 1000.0)
+        } else {
+            1.0
+        },
         materials: Vec::new(),
         parts: Vec::new(),
         variant: String::new(),

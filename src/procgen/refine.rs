@@ -55,7 +55,8 @@ pub fn refine_to(mesh: &mut Mesh, target: usize) {
         ]);
         if has_uv {
             let (ua, ub) = (mesh.uvs[a as usize], mesh.uvs[b as usize]);
-            mesh.uvs.push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
+            mesh.uvs
+                .push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
         }
         for t in ts {
             let tri = mesh.triangles[t];
@@ -94,7 +95,12 @@ pub fn refine_to(mesh: &mut Mesh, target: usize) {
 /// Models whose coarsest tessellation already exceeds `target` come back as
 /// that coarsest tessellation.
 pub fn mesh_with_triangles(category: Category, seed: u64, index: u64, target: usize) -> Mesh {
-    let count = |d: f64| generate_with_detail(category, seed, index, d).mesh.triangles.len();
+    let count = |d: f64| {
+        generate_with_detail(category, seed, index, d)
+            .mesh
+            .triangles
+            .len()
+    };
     let (mut lo, mut hi) = (0.05f64, 1.0f64);
     while count(hi) <= target && hi < 1000.0 {
         lo = hi;

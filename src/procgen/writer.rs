@@ -68,7 +68,11 @@ pub fn obj_text(m: &GeneratedModel) -> String {
                 round(p[2] as f64, 1e5)
             );
         }
-        let _ = writeln!(s, "usemtl {}", m.mesh.materials[part.material as usize].name);
+        let _ = writeln!(
+            s,
+            "usemtl {}",
+            m.mesh.materials[part.material as usize].name
+        );
         for t in &m.mesh.triangles[part.first_triangle..part.first_triangle + part.triangle_count] {
             let _ = writeln!(s, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
         }
@@ -117,7 +121,10 @@ pub fn json_text(m: &GeneratedModel) -> String {
 
 /// Writes one model below `out` (the collection root).
 pub fn write_model(out: &Path, m: &GeneratedModel) -> Result<WrittenModel, GenError> {
-    let dir = out.join(m.category.synset()).join(&m.model_id).join("models");
+    let dir = out
+        .join(m.category.synset())
+        .join(&m.model_id)
+        .join("models");
     std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
     let obj = dir.join("model_normalized.obj");
     let mtl = dir.join("model_normalized.mtl");
