@@ -30,11 +30,13 @@ fn signed_volume(pos: &[[f32; 3]], tris: &[[u32; 3]]) -> f64 {
         .sum()
 }
 
-/// The model moved into the canonical frame and normalised, as the loader does.
+/// The model moved into the canonical frame and normalised, as the loader
+/// does, computed here independently of `GeneratedModel::canonical_mesh`.
 fn canonical(m: &GeneratedModel) -> Mesh {
     let mut mesh = m.mesh.clone();
     FrameSpec::SHAPENET.to_canonical(&mut mesh);
     frame::normalise(&mut mesh);
+    assert_eq!(mesh, m.canonical_mesh());
     mesh
 }
 

@@ -518,7 +518,7 @@ pub fn boat(b: &mut Builder) {
     };
     let sheer_rise = b.r(0.1, 0.4) * freeboard;
     // Stations from the stern (t = 0) to just behind the bow (t ≈ 1).
-    let ns = b.seg(10);
+    let ns = b.seg(16);
     let half_beam = |t: f64| {
         let f = (1.0 - t.powf(2.2)).max(0.0).sqrt();
         let s = transom + (1.0 - transom) * (t * 3.0).min(1.0).sqrt();

@@ -162,6 +162,17 @@ pub struct GeneratedModel {
     pub mesh: Mesh,
 }
 
+impl GeneratedModel {
+    /// The mesh as `viewdex::mesh::load` would return it from the written
+    /// OBJ: canonical frame (+Z up, front −Y), centred, longest side 1.
+    pub fn canonical_mesh(&self) -> Mesh {
+        let mut mesh = self.mesh.clone();
+        crate::mesh::FrameSpec::SHAPENET.to_canonical(&mut mesh);
+        crate::mesh::frame::normalise(&mut mesh);
+        mesh
+    }
+}
+
 /// Model id: 16 hex digits from (seed, category, index).
 pub fn model_id(category: Category, seed: u64, index: u64) -> String {
     let cat: u64 = category.synset().parse().unwrap_or(0);

@@ -236,10 +236,10 @@ pub fn tvmonitor(b: &mut Builder) {
         _ => b.r(0.015, 0.05),
     };
     let round = if kind == "crt" { 0.02 } else { b.r(0.0, 0.015) };
-    let panel_prof = rounded_rect(w, h, round.max(0.002), 2);
+    let panel_prof = rounded_rect(w, h, round.max(0.004), b.seg(4));
     let pp: Vec<[f64; 2]> = panel_prof.iter().map(|p| [p[0], p[1] + zc]).collect();
     b.add("panel", shell, extrude_xz(&pp, 0.0, depth));
-    let scr: Vec<[f64; 2]> = rounded_rect(sw, sh, 0.004, 2)
+    let scr: Vec<[f64; 2]> = rounded_rect(sw, sh, 0.004, b.seg(3))
         .iter()
         .map(|p| [p[0], p[1] + zc + (h - sh) / 2.0 - bezel])
         .collect();
@@ -257,6 +257,20 @@ pub fn tvmonitor(b: &mut Builder) {
         ),
     );
 
+    if kind == "monitor" {
+        let nbtn = b.int(0, 5);
+        for i in 0..nbtn {
+            let x = w / 2.0 - bezel - 0.02 - i as f64 * 0.025;
+            b.add(
+                &format!("button_{i}"),
+                led,
+                cuboid(
+                    [x, -0.001, zc - h / 2.0 + bezel * 0.5],
+                    [0.012, 0.004, 0.005],
+                ),
+            );
+        }
+    }
     let back_y;
     if kind == "crt" {
         // The tube: tapering from the front frame to a narrow neck.
