@@ -7,7 +7,7 @@ use super::Builder;
 /// A leg from the floor point `foot` up to `top`, square or round.
 fn leg(b: &Builder, foot: V3, top: V3, t: f64, round: bool, taper: f64) -> Solid {
     if round {
-        frustum(foot, top, t * 0.5 * taper, t * 0.5, b.seg(8))
+        frustum(foot, top, t * 0.5 * taper, t * 0.5, b.seg(10))
     } else {
         let (u, v) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
         let sq = |c: V3, s: f64| {
@@ -58,12 +58,18 @@ fn slab(b: &Builder, c: V3, w: f64, d: f64, t: f64, shape: &str) -> Solid {
             [0.0, 1.0, 0.0],
             t,
         ),
-        _ => cuboid(c, [w, d, t]),
+        // Square slabs get softened front and back edges (x-aligned bevels).
+        _ => soft_box(
+            [c[0] - w / 2.0, c[1] - d / 2.0, c[2] - t / 2.0],
+            [c[0] + w / 2.0, c[1] + d / 2.0, c[2] + t / 2.0],
+            0.3 * t,
+            b.seg(3),
+        ),
     }
 }
 
 pub fn chair(b: &mut Builder) {
-    let base = b.pick(&["legs", "legs", "pedestal", "sled"]);
+    let base = b.pick(&["legs", "legs", "legs", "pedestal", "pedestal", "sled"]);
     let back = b.pick(&["solid", "vertical_slats", "horizontal_slats", "padded"]);
     let seat_shape = b.pick(&["square", "square", "rounded", "round"]);
     let arms = b.chance(0.4) || base == "pedestal" && b.chance(0.5);
