@@ -74,7 +74,7 @@ fn fuselage(
 }
 
 pub fn aeroplane(b: &mut Builder) {
-    let kind = b.pick(&[
+    let kind = b.kind(&[
         "airliner",
         "airliner",
         "fighter",
@@ -466,7 +466,7 @@ pub fn aeroplane(b: &mut Builder) {
 }
 
 pub fn boat(b: &mut Builder) {
-    let kind = b.pick(&["sailboat", "motorboat", "ship", "fishing", "rowboat"]);
+    let kind = b.kind(&["sailboat", "motorboat", "ship", "fishing", "rowboat"]);
     b.variant = kind.to_string();
     let (l, beam, depth, freeboard) = match kind {
         "ship" => {

@@ -54,7 +54,7 @@ fn spoked_wheel(
 }
 
 pub fn bicycle(b: &mut Builder) {
-    let kind = b.pick(&["road", "mountain", "city", "bmx", "touring"]);
+    let kind = b.kind(&["road", "mountain", "city", "bmx", "touring"]);
     b.variant = kind.to_string();
     let frame_c = b.pick(&[
         [0.8, 0.1, 0.1],
@@ -382,7 +382,7 @@ fn arc(c: V3, r: f64, a0: f64, a1: f64, n: usize) -> Vec<V3> {
 }
 
 pub fn motorbike(b: &mut Builder) {
-    let kind = b.pick(&["sport", "cruiser", "naked", "dirt", "scooter"]);
+    let kind = b.kind(&["sport", "cruiser", "naked", "dirt", "scooter"]);
     b.variant = kind.to_string();
     let pc = b.pick(&[
         [0.8, 0.05, 0.05],

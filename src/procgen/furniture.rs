@@ -69,7 +69,7 @@ fn slab(b: &Builder, c: V3, w: f64, d: f64, t: f64, shape: &str) -> Solid {
 }
 
 pub fn chair(b: &mut Builder) {
-    let base = b.pick(&["legs", "legs", "legs", "pedestal", "pedestal", "sled"]);
+    let base = b.kind(&["legs", "pedestal", "legs", "sled", "legs", "pedestal"]);
     let back = b.pick(&["solid", "vertical_slats", "horizontal_slats", "padded"]);
     let seat_shape = b.pick(&["square", "square", "rounded", "round"]);
     let arms = b.chance(0.4) || base == "pedestal" && b.chance(0.5);
@@ -317,7 +317,7 @@ pub fn chair(b: &mut Builder) {
 }
 
 pub fn sofa(b: &mut Builder) {
-    let seats = b.int(1, 4).max(2);
+    let seats = b.kind(&[2usize, 3, 2, 4, 3]);
     let arms = b.pick(&["box", "box", "rolled", "none"]);
     let l_shape = b.chance(0.25);
     b.variant = format!("{seats}seat-{arms}{}", if l_shape { "-L" } else { "" });
@@ -490,7 +490,7 @@ pub fn sofa(b: &mut Builder) {
 }
 
 pub fn table(b: &mut Builder) {
-    let top_shape = b.pick(&["rect", "rect", "round", "oval"]);
+    let top_shape = b.kind(&["rect", "round", "rect", "oval"]);
     let base = match top_shape {
         "round" => b.pick(&["legs", "pedestal", "pedestal"]),
         _ => b.pick(&["legs", "legs", "trestle", "pedestal"]),

@@ -195,7 +195,12 @@ pub fn generate_with_detail(
 ) -> GeneratedModel {
     let model_id = model_id(category, seed, index);
     let id_bits = u64::from_str_radix(&model_id, 16).unwrap_or(0);
+    // Sub-types cycle with the index from a (seed, category) offset, so any
+    // run of consecutive indices covers them all; the rest is random.
+    let cat: u64 = category.synset().parse().unwrap_or(0);
+    let offset = Rng::derive(seed, cat).next_u64() % 720_720;
     let mut b = Builder {
+        cycle: offset.wrapping_add(index),
         rng: Rng::new(id_bits ^ 0x0005_EED0_F6E0_u64),
         detail: if detail.is_finite() {
             detail.clamp(0.05, 1000.0)
@@ -226,6 +231,7 @@ pub fn generate_with_detail(
 /// Collects parts and materials while a category generator runs.
 pub(crate) struct Builder {
     pub rng: Rng,
+    cycle: u64,
     detail: f64,
     materials: Vec<(String, [f64; 3])>,
     parts: Vec<(String, u32, Solid)>,
@@ -250,6 +256,11 @@ impl Builder {
     /// Uniform integer in [lo, hi].
     pub fn int(&mut self, lo: usize, hi: usize) -> usize {
         lo + self.rng.below((hi - lo + 1) as u64) as usize
+    }
+
+    /// The model's sub-type: cycles through `xs` with the model index.
+    pub fn kind<T: Copy>(&self, xs: &[T]) -> T {
+        xs[(self.cycle % xs.len() as u64) as usize]
     }
 
     pub fn pick<T: Copy>(&mut self, xs: &[T]) -> T {

@@ -20,7 +20,7 @@ fn profile(keys: &[[f64; 2]], per_span: usize) -> Vec<[f64; 2]> {
 }
 
 pub fn bottle(b: &mut Builder) {
-    let kind = b.pick(&["wine", "beer", "water", "soda", "flask", "jug"]);
+    let kind = b.kind(&["wine", "beer", "water", "soda", "flask", "jug"]);
     b.variant = kind.to_string();
     let glass_c = match kind {
         "wine" => b.pick(&[[0.1, 0.3, 0.12], [0.25, 0.15, 0.05], [0.05, 0.15, 0.08]]),
@@ -184,7 +184,7 @@ pub fn bottle(b: &mut Builder) {
 }
 
 pub fn tvmonitor(b: &mut Builder) {
-    let kind = b.pick(&["monitor", "monitor", "tv", "crt"]);
+    let kind = b.kind(&["monitor", "tv", "monitor", "crt"]);
     let stand = match kind {
         "crt" => "plinth",
         "tv" => b.pick(&["feet", "pedestal", "pedestal"]),

@@ -53,7 +53,7 @@ pub(crate) fn wheel(
 }
 
 pub fn car(b: &mut Builder) {
-    let kind = b.pick(&["sedan", "hatchback", "suv", "pickup", "coupe", "wagon"]);
+    let kind = b.kind(&["sedan", "hatchback", "suv", "pickup", "coupe", "wagon"]);
     b.variant = kind.to_string();
     let (l, w, h, r, c) = match kind {
         "sedan" => (
@@ -367,7 +367,7 @@ pub fn car(b: &mut Builder) {
 }
 
 pub fn bus(b: &mut Builder) {
-    let kind = b.pick(&["single", "single", "double", "coach", "minibus"]);
+    let kind = b.kind(&["single", "double", "coach", "single", "minibus"]);
     b.variant = kind.to_string();
     let (l, h, wr) = match kind {
         "double" => (b.r(9.5, 11.5), b.r(4.2, 4.45), 0.5),
@@ -570,7 +570,7 @@ fn front_face(y0: f64, rake: f64, z0: f64, z1: f64, h: f64) -> Vec<[f64; 2]> {
 }
 
 pub fn train(b: &mut Builder) {
-    let kind = b.pick(&["diesel", "electric", "highspeed", "commuter", "steam"]);
+    let kind = b.kind(&["diesel", "electric", "highspeed", "commuter", "steam"]);
     b.variant = kind.to_string();
     let w = b.r(2.9, 3.2);
     let h = b.r(3.7, 4.2);
