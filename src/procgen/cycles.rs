@@ -788,6 +788,12 @@ pub fn motorbike(b: &mut Builder) {
         tail_light,
         cuboid(add(ra, [0.0, 0.3, r + 0.25]), [0.1, 0.04, 0.05]),
     );
-    wheel(b, "wheel_front", fa, r, tw * 0.85, 0.68, tyre, chrome);
-    wheel(b, "wheel_rear", ra, r, tw, 0.68, tyre, chrome);
+    let hub = if kind == "cruiser" {
+        chrome
+    } else {
+        let hc = b.pick(&[[0.25, 0.25, 0.27], [0.55, 0.55, 0.58], [0.1, 0.1, 0.1]]);
+        b.mat("wheel", hc)
+    };
+    wheel(b, "wheel_front", fa, r, tw * 0.85, 0.68, tyre, hub);
+    wheel(b, "wheel_rear", ra, r, tw, 0.68, tyre, hub);
 }

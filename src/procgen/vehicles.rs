@@ -605,7 +605,7 @@ pub fn train(b: &mut Builder) {
     let n_cars = match kind {
         "diesel" => b.int(1, 1),
         "electric" => b.int(1, 2),
-        _ => b.int(1, 3),
+        _ => b.pick(&[1, 1, 2, 3]),
     };
     let car_l = match kind {
         "diesel" => b.r(15.0, 20.0),
