@@ -30,6 +30,18 @@ fn signed_volume(pos: &[[f32; 3]], tris: &[[u32; 3]]) -> f64 {
         .sum()
 }
 
+fn area(pos: &[[f32; 3]], t: &[u32; 3]) -> f64 {
+    let [a, b, c] = t.map(|i| pos[i as usize].map(|x| x as f64));
+    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+    let n = [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ];
+    0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+}
+
 /// The model moved into the canonical frame and normalised, as the loader
 /// does, computed here independently of `GeneratedModel::canonical_mesh`.
 fn canonical(m: &GeneratedModel) -> Mesh {
@@ -128,6 +140,15 @@ fn parts_are_closed_outward_and_models_are_well_formed() {
                 assert!(
                     closed_and_consistent(&tris),
                     "{c:?} #{i} part {} not closed/consistent",
+                    p.name
+                );
+                let degenerate = tris
+                    .iter()
+                    .filter(|t| area(&mesh.positions, t) < 1e-10)
+                    .count();
+                assert_eq!(
+                    degenerate, 0,
+                    "{c:?} #{i} part {} has degenerate triangles",
                     p.name
                 );
                 let vol = signed_volume(&mesh.positions, &tris);

@@ -321,12 +321,16 @@ pub fn cylinder(p0: V3, p1: V3, r: f64, n: usize) -> Solid {
 /// Cone with its base disc at `base` and tip at `tip`.
 pub fn cone(base: V3, tip: V3, r: f64, n: usize) -> Solid {
     let (u, v) = basis(sub(tip, base));
-    let ring = ellipse(base, u, v, r, r, n);
-    let d = sub(tip, base);
-    // A two-ring loft needs a second ring: a tiny one just below the tip.
-    let near = add(base, scale(d, 0.999));
-    let ring2 = ellipse(near, u, v, r * 0.001, r * 0.001, n);
-    loft(vec![ring, ring2], Cap::Flat, Cap::Apex(tip))
+    // A loft needs two rings: the second one halfway up, on the cone's surface.
+    let mid = scale(add(base, tip), 0.5);
+    loft(
+        vec![
+            ellipse(base, u, v, r, r, n),
+            ellipse(mid, u, v, 0.5 * r, 0.5 * r, n),
+        ],
+        Cap::Flat,
+        Cap::Apex(tip),
+    )
 }
 
 /// Ellipsoid with semi-axes `r` along x, y, z.
