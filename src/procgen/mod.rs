@@ -186,7 +186,8 @@ pub fn generate(category: Category, seed: u64, index: u64) -> GeneratedModel {
 }
 
 /// As `generate`, with round parts' segment counts scaled by `detail`
-/// (shape choices do not depend on it, only tessellation).
+/// (shape choices do not depend on it, only tessellation); clamped to
+/// [0.05, 64].
 pub fn generate_with_detail(
     category: Category,
     seed: u64,
@@ -203,7 +204,7 @@ pub fn generate_with_detail(
         cycle: offset.wrapping_add(index),
         rng: Rng::new(id_bits ^ 0x0005_EED0_F6E0_u64),
         detail: if detail.is_finite() {
-            detail.clamp(0.05, 1000.0)
+            detail.clamp(0.05, 64.0)
         } else {
             1.0
         },

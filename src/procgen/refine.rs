@@ -93,7 +93,8 @@ pub fn refine_to(mesh: &mut Mesh, target: usize) {
 /// Model `index` of `category` with (about) `target` triangles: the finest
 /// tessellation that stays at or under `target`, then edge splits up to it.
 /// Models whose coarsest tessellation already exceeds `target` come back as
-/// that coarsest tessellation.
+/// that coarsest tessellation. Tessellation stops at detail 64 (memory);
+/// edge splits do the rest.
 pub fn mesh_with_triangles(category: Category, seed: u64, index: u64, target: usize) -> Mesh {
     let count = |d: f64| {
         generate_with_detail(category, seed, index, d)
@@ -102,7 +103,7 @@ pub fn mesh_with_triangles(category: Category, seed: u64, index: u64, target: us
             .len()
     };
     let (mut lo, mut hi) = (0.05f64, 1.0f64);
-    while count(hi) <= target && hi < 1000.0 {
+    while count(hi) <= target && hi < 64.0 {
         lo = hi;
         hi *= 2.0;
     }
