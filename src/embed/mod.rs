@@ -330,7 +330,7 @@ impl OnnxModel {
                 .map_err(|e| fail(format!("{e:#}")))?;
                 let mut result = Vec::with_capacity(outs.len());
                 for (name, t) in self.output_names.iter().zip(outs.iter()) {
-                    let view = t.to_array_view::<f32>().map_err(|e| fail(format!("output {name}: {e:#}")))?;
+                    let view = t.to_plain_array_view::<f32>().map_err(|e| fail(format!("output {name}: {e:#}")))?;
                     result.push(Output {
                         name: name.clone(),
                         shape: view.shape().to_vec(),
