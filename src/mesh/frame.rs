@@ -82,6 +82,52 @@ impl FrameSpec {
     }
 }
 
+/// An axis string that is not one of `+x -x +y -y +z -z`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    #[error("unknown axis {0:?} (expected one of +x, -x, +y, -y, +z, -z)")]
+    UnknownAxis(String),
+    #[error("up {up} and front {front} are parallel; they must be perpendicular")]
+    Parallel { up: Axis, front: Axis },
+}
+
+impl std::str::FromStr for Axis {
+    type Err = FrameError;
+    /// Parses `+x`, `-y`, `z` (no sign = positive), case-insensitive.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "+x" | "x" => Ok(Axis::PosX),
+            "-x" => Ok(Axis::NegX),
+            "+y" | "y" => Ok(Axis::PosY),
+            "-y" => Ok(Axis::NegY),
+            "+z" | "z" => Ok(Axis::PosZ),
+            "-z" => Ok(Axis::NegZ),
+            _ => Err(FrameError::UnknownAxis(s.to_string())),
+        }
+    }
+}
+
+impl std::fmt::Display for Axis {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Axis::PosX => "+x",
+            Axis::NegX => "-x",
+            Axis::PosY => "+y",
+            Axis::NegY => "-y",
+            Axis::PosZ => "+z",
+            Axis::NegZ => "-z",
+        })
+    }
+}
+
+impl FrameSpec {
+    /// A source convention, refusing parallel up and front axes.
+    pub fn new(up: Axis, front: Axis) -> Result<Self, FrameError> {
+        let f = FrameSpec { up, front };
+        f.rows().map(|_| f).ok_or(FrameError::Parallel { up, front })
+    }
+}
+
 /// Centres the mesh on its bounding box and scales its longest side to 1.
 pub fn normalise(mesh: &mut Mesh) {
     let Some(b) = mesh.bounds() else { return };
@@ -113,5 +159,21 @@ mod tests {
         // right-handed: the viewer's right when facing the front is source
         // −X (look along +Z with +Y up) and canonical +X.
         assert_eq!(m.positions[2], [-1.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn axes_parse_and_parallel_frames_are_refused() {
+        assert_eq!("+y".parse::<Axis>().unwrap(), Axis::PosY);
+        assert_eq!("-Z".parse::<Axis>().unwrap(), Axis::NegZ);
+        assert_eq!("x".parse::<Axis>().unwrap(), Axis::PosX);
+        assert!("up".parse::<Axis>().is_err());
+        assert_eq!(
+            FrameSpec::new(Axis::PosY, Axis::NegZ).unwrap(),
+            FrameSpec::SHAPENET
+        );
+        assert!(FrameSpec::new(Axis::PosY, Axis::NegY).is_err());
+        for a in ["+x", "-x", "+y", "-y", "+z", "-z"] {
+            assert_eq!(a.parse::<Axis>().unwrap().to_string(), a);
+        }
     }
 }

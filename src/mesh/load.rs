@@ -1,12 +1,12 @@
-//! Loading a model file into a normalised canonical `Mesh`.
-//!
-//! PROVISIONAL minimal OBJ-only loader so that other stages can be built in
-//! parallel; the full loader (MTL, glTF/GLB, validation, problems) replaces
-//! this file while keeping `load`, `LoadOptions`, `LoadedModel`, `MeshError`.
+//! Loading a model file into a normalised canonical `Mesh`: the entry point
+//! that checks the file, picks the parser by extension, validates, changes
+//! the frame and normalises. Parsers live in `obj` and `gltf`.
 
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
-use super::{frame::FrameSpec, Aabb, Mesh};
+use super::problem::{Problem, ProblemKind};
+use super::{frame::FrameSpec, validate, Aabb, Mesh};
 
 /// How to load a model.
 #[derive(Clone, Debug)]
@@ -15,7 +15,8 @@ pub struct LoadOptions {
     pub frame: FrameSpec,
     /// Files larger than this are refused.
     pub max_file_bytes: u64,
-    /// Decode diffuse textures (needed for RGB renders, not for depth).
+    /// Decode diffuse textures (needed for RGB renders, not for depth);
+    /// when off, texture files are only checked for existence.
     pub load_textures: bool,
 }
 
@@ -29,6 +30,28 @@ impl Default for LoadOptions {
     }
 }
 
+/// File formats the loader understands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Format {
+    Obj,
+    Gltf,
+    Glb,
+}
+
+impl Format {
+    /// By extension (case-insensitive); `None` for anything else.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "obj" => Some(Format::Obj),
+            "gltf" => Some(Format::Gltf),
+            "glb" => Some(Format::Glb),
+            _ => None,
+        }
+    }
+}
+
 /// A model in the canonical frame, with what was learnt loading it.
 #[derive(Clone, Debug)]
 pub struct LoadedModel {
@@ -38,49 +61,181 @@ pub struct LoadedModel {
     pub raw_bounds: Aabb,
     /// Box dimensions after normalisation (x, y, z in the canonical frame).
     pub dims: [f32; 3],
+    pub path: PathBuf,
+    pub format: Format,
+    pub file_bytes: u64,
+    /// Texture files referenced by materials and found (decoded when asked).
+    pub textures_found: Vec<PathBuf>,
+    /// Texture files referenced by materials but absent.
+    pub textures_missing: Vec<PathBuf>,
+    /// Problems that did not stop the load (all of warning severity).
+    pub warnings: Vec<Problem>,
 }
 
-/// Why a model could not be loaded.
+/// Why a model could not be loaded; `kind()` names it for summaries.
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read: {source}", path = .path.display())]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: {message}")]
+    #[error("{path}: {message}", path = .path.display())]
     Parse { path: PathBuf, message: String },
-    #[error("{path}: no triangles")]
+    #[error("{path}: no triangles", path = .path.display())]
     NoTriangles { path: PathBuf },
+    #[error("{path}: empty file (0 bytes)", path = .path.display())]
+    ZeroByte { path: PathBuf },
+    #[error("{path}: truncated: {message}", path = .path.display())]
+    Truncated { path: PathBuf, message: String },
+    #[error("{path}: file is {bytes} bytes, over the limit of {limit}", path = .path.display())]
+    TooLarge { path: PathBuf, bytes: u64, limit: u64 },
+    #[error("{path}: unsupported: {message}", path = .path.display())]
+    Unsupported { path: PathBuf, message: String },
+    #[error("{path}: {count} vertices with NaN or infinite coordinates", path = .path.display())]
+    NonFinite { path: PathBuf, count: usize },
+    #[error("{path}: index out of range: {message}", path = .path.display())]
+    IndexOutOfRange { path: PathBuf, message: String },
+    #[error("{path}: degenerate geometry: {message}", path = .path.display())]
+    Degenerate { path: PathBuf, message: String },
+    #[error("{path}: buffer {uri} not available: {message}", path = .path.display())]
+    MissingBuffer {
+        path: PathBuf,
+        uri: String,
+        message: String,
+    },
+    #[error("{path}: the parser panicked: {message}", path = .path.display())]
+    Panic { path: PathBuf, message: String },
 }
 
-/// Loads `path` into the canonical frame.
-pub fn load(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
-    let (models, _) = tobj::load_obj(
-        path,
-        &tobj::LoadOptions {
-            triangulate: true,
-            single_index: true,
-            ..Default::default()
-        },
-    )
-    .map_err(|e| MeshError::Parse {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    let mut mesh = Mesh::default();
-    for m in models {
-        let base = mesh.positions.len() as u32;
-        for p in m.mesh.positions.chunks_exact(3) {
-            mesh.positions.push([p[0], p[1], p[2]]);
-        }
-        for t in m.mesh.indices.chunks_exact(3) {
-            mesh.triangles.push([base + t[0], base + t[1], base + t[2]]);
+impl MeshError {
+    pub fn kind(&self) -> ProblemKind {
+        match self {
+            MeshError::Io { .. } => ProblemKind::UnreadableFile,
+            MeshError::Parse { .. } => ProblemKind::ParseError,
+            MeshError::NoTriangles { .. } => ProblemKind::NoTriangles,
+            MeshError::ZeroByte { .. } => ProblemKind::ZeroByteFile,
+            MeshError::Truncated { .. } => ProblemKind::TruncatedFile,
+            MeshError::TooLarge { .. } => ProblemKind::FileTooLarge,
+            MeshError::Unsupported { .. } => ProblemKind::UnsupportedFormat,
+            MeshError::NonFinite { .. } => ProblemKind::NonFiniteVertices,
+            MeshError::IndexOutOfRange { .. } => ProblemKind::IndexOutOfRange,
+            MeshError::Degenerate { .. } => ProblemKind::DegenerateGeometry,
+            MeshError::MissingBuffer { .. } => ProblemKind::MissingBuffer,
+            MeshError::Panic { .. } => ProblemKind::LoaderPanic,
         }
     }
-    let raw_bounds = mesh.bounds().ok_or_else(|| MeshError::NoTriangles {
+
+    /// The model file the error is about.
+    pub fn path(&self) -> &Path {
+        match self {
+            MeshError::Io { path, .. }
+            | MeshError::Parse { path, .. }
+            | MeshError::NoTriangles { path }
+            | MeshError::ZeroByte { path }
+            | MeshError::Truncated { path, .. }
+            | MeshError::TooLarge { path, .. }
+            | MeshError::Unsupported { path, .. }
+            | MeshError::NonFinite { path, .. }
+            | MeshError::IndexOutOfRange { path, .. }
+            | MeshError::Degenerate { path, .. }
+            | MeshError::MissingBuffer { path, .. }
+            | MeshError::Panic { path, .. } => path,
+        }
+    }
+
+    /// As a `Problem` (message without the leading path).
+    pub fn to_problem(&self) -> Problem {
+        let full = self.to_string();
+        let prefix = format!("{}: ", self.path().display());
+        let message = full.strip_prefix(&prefix).unwrap_or(&full).to_string();
+        Problem::new(self.kind(), self.path(), message)
+    }
+}
+
+/// What a format parser hands back before validation and normalisation.
+pub(crate) struct Parsed {
+    pub mesh: Mesh,
+    pub textures_found: Vec<PathBuf>,
+    pub textures_missing: Vec<PathBuf>,
+    pub warnings: Vec<Problem>,
+}
+
+/// Loads `path` into the canonical frame. Never panics: a panic inside a
+/// third-party parser comes back as `MeshError::Panic`.
+pub fn load(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
+    match catch_unwind(AssertUnwindSafe(|| load_inner(path, opts))) {
+        Ok(r) => r,
+        Err(payload) => {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(MeshError::Panic {
+                path: path.to_path_buf(),
+                message,
+            })
+        }
+    }
+}
+
+/// Reads a whole file after the size checks every format shares.
+pub(crate) fn read_checked(path: &Path, max_bytes: u64) -> Result<Vec<u8>, MeshError> {
+    let io = |source| MeshError::Io {
         path: path.to_path_buf(),
-    })?;
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if meta.is_dir() {
+        return Err(io(std::io::Error::other("is a directory")));
+    }
+    let bytes = meta.len();
+    if bytes > max_bytes {
+        return Err(MeshError::TooLarge {
+            path: path.to_path_buf(),
+            bytes,
+            limit: max_bytes,
+        });
+    }
+    if bytes == 0 {
+        return Err(MeshError::ZeroByte {
+            path: path.to_path_buf(),
+        });
+    }
+    std::fs::read(path).map_err(io)
+}
+
+fn load_inner(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
+    let Some(format) = Format::from_path(path) else {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        return Err(MeshError::Unsupported {
+            path: path.to_path_buf(),
+            message: if ext.is_empty() {
+                "unsupported format (no file extension)".into()
+            } else {
+                format!("unsupported format .{ext} (obj, gltf, glb are supported)")
+            },
+        });
+    };
+    let data = read_checked(path, opts.max_file_bytes)?;
+    let file_bytes = data.len() as u64;
+    let mut parsed = match format {
+        Format::Obj => super::obj::parse(path, &data, opts)?,
+        Format::Gltf | Format::Glb => super::gltf::parse(path, &data, opts)?,
+    };
+    drop(data);
+    validate::validate(path, &mut parsed.mesh, &mut parsed.warnings)?;
+    let raw_bounds = parsed
+        .mesh
+        .bounds()
+        .ok_or_else(|| MeshError::NoTriangles {
+            path: path.to_path_buf(),
+        })?;
+    let mut mesh = parsed.mesh;
     opts.frame.to_canonical(&mut mesh);
     super::frame::normalise(&mut mesh);
     let dims = mesh.dims();
@@ -88,5 +243,11 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
         mesh,
         raw_bounds,
         dims,
+        path: path.to_path_buf(),
+        format,
+        file_bytes,
+        textures_found: parsed.textures_found,
+        textures_missing: parsed.textures_missing,
+        warnings: parsed.warnings,
     })
 }

@@ -144,7 +144,13 @@ impl Mesh {
 }
 
 pub mod frame;
+mod gltf;
 pub mod load;
+mod obj;
+pub mod problem;
+pub mod texture;
+pub mod validate;
 
 pub use frame::{Axis, FrameSpec};
-pub use load::{load, LoadOptions, LoadedModel, MeshError};
+pub use load::{load, Format, LoadOptions, LoadedModel, MeshError};
+pub use problem::{Problem, ProblemKind, Severity};

@@ -1,0 +1,596 @@
+//! glTF 2.0 (`.gltf` JSON and `.glb` binary) via the `gltf` crate without its
+//! `import` feature: buffers and images are resolved here (GLB binary chunk,
+//! `data:` base64 URIs, files beside the model), the default scene's node
+//! tree is walked with its transforms applied, and triangle, strip and fan
+//! primitives are gathered into one mesh.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use base64::Engine as _;
+use gltf::mesh::Mode;
+
+use super::load::{LoadOptions, MeshError, Parsed};
+use super::problem::{Problem, ProblemKind};
+use super::{texture, Material, Mesh, Texture};
+
+type Mat4 = [[f32; 4]; 4];
+const IDENTITY: Mat4 = [
+    [1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0],
+];
+/// Deeper node trees than this are refused (cycles are invalid glTF).
+const MAX_DEPTH: usize = 256;
+
+const CHUNK_JSON: u32 = 0x4E4F_534A;
+const CHUNK_BIN: u32 = 0x004E_4942;
+
+/// Parses glTF/GLB bytes already read from `path`.
+pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Parsed, MeshError> {
+    let p = || path.to_path_buf();
+    let (json, blob) = if data.starts_with(b"glTF") {
+        split_glb(path, data)?
+    } else {
+        (data, None)
+    };
+    let value: serde_json::Value = serde_json::from_slice(json).map_err(|e| {
+        if e.is_eof() {
+            MeshError::Truncated {
+                path: p(),
+                message: format!("JSON ends early: {e}"),
+            }
+        } else {
+            MeshError::Parse {
+                path: p(),
+                message: format!("glTF JSON: {e}"),
+            }
+        }
+    })?;
+    let version = value
+        .get("asset")
+        .and_then(|a| a.get("version"))
+        .map(|v| match v {
+            serde_json::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        });
+    match version.as_deref() {
+        Some(v) if v.starts_with('2') => {}
+        Some(v) if v.starts_with('1') || v.starts_with("0.") => {
+            return Err(MeshError::Unsupported {
+                path: p(),
+                message: format!("glTF 1.0 (asset.version {v}); only glTF 2.0 is read"),
+            })
+        }
+        Some(v) => {
+            return Err(MeshError::Unsupported {
+                path: p(),
+                message: format!("glTF asset.version {v}; only glTF 2.0 is read"),
+            })
+        }
+        // glTF 1.0 files often have no asset block at all, and 1.0's
+        // top-level collections are objects rather than arrays.
+        None if value.get("meshes").is_some_and(|m| m.is_object()) => {
+            return Err(MeshError::Unsupported {
+                path: p(),
+                message: "glTF 1.0 (no asset.version, object-style collections)".into(),
+            })
+        }
+        None => {
+            return Err(MeshError::Parse {
+                path: p(),
+                message: "glTF JSON has no asset.version".into(),
+            })
+        }
+    }
+    let root: gltf::json::Root = serde_json::from_value(value).map_err(|e| MeshError::Parse {
+        path: p(),
+        message: format!("glTF schema: {e}"),
+    })?;
+    let doc = gltf::Document::from_json(root).map_err(|e| MeshError::Parse {
+        path: p(),
+        message: format!("glTF validation: {e}"),
+    })?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let buffers = load_buffers(path, dir, &doc, blob)?;
+    let mut b = Builder {
+        path,
+        dir,
+        opts,
+        buffers: &buffers,
+        mesh: Mesh::default(),
+        uvs: Vec::new(),
+        any_uv: false,
+        mat_map: HashMap::new(),
+        tex_cache: HashMap::new(),
+        textures_found: Vec::new(),
+        textures_missing: Vec::new(),
+        warnings: Vec::new(),
+        skipped: Vec::new(),
+    };
+    let scene = doc.default_scene().or_else(|| doc.scenes().next());
+    match scene {
+        Some(scene) => {
+            for node in scene.nodes() {
+                b.walk(&node, IDENTITY, 0)?;
+            }
+        }
+        None => {
+            // No scene: every node that is nobody's child is a root.
+            let mut is_child = vec![false; doc.nodes().len()];
+            for n in doc.nodes() {
+                for c in n.children() {
+                    is_child[c.index()] = true;
+                }
+            }
+            for n in doc.nodes().filter(|n| !is_child[n.index()]) {
+                b.walk(&n, IDENTITY, 0)?;
+            }
+        }
+    }
+    if !b.skipped.is_empty() {
+        let list = b.skipped.join(", ");
+        b.warnings.push(Problem::new(
+            ProblemKind::SkippedPrimitives,
+            path,
+            format!("skipped {} primitives: {list}", b.skipped.len()),
+        ));
+    }
+    let mut mesh = b.mesh;
+    if b.any_uv {
+        mesh.uvs = b.uvs;
+    }
+    if mesh.materials.len() <= 1 && mesh.materials.iter().all(|m| *m == Material::default()) {
+        mesh.materials.clear();
+        mesh.material_ids.clear();
+    }
+    Ok(Parsed {
+        mesh,
+        textures_found: b.textures_found,
+        textures_missing: b.textures_missing,
+        warnings: b.warnings,
+    })
+}
+
+/// Splits a GLB container into its JSON and BIN chunks, checking lengths
+/// (a GLB whose header promises more bytes than the file has is truncated).
+fn split_glb<'a>(path: &Path, data: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u8]>), MeshError> {
+    let trunc = |message: String| MeshError::Truncated {
+        path: path.to_path_buf(),
+        message,
+    };
+    let u32_at = |o: usize| {
+        data.get(o..o + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    let version = u32_at(4).ok_or_else(|| trunc("GLB header cut short".into()))?;
+    if version == 1 {
+        return Err(MeshError::Unsupported {
+            path: path.to_path_buf(),
+            message: "glTF 1.0 (binary glTF version 1); only glTF 2.0 is read".into(),
+        });
+    }
+    if version != 2 {
+        return Err(MeshError::Unsupported {
+            path: path.to_path_buf(),
+            message: format!("GLB version {version}; only version 2 is read"),
+        });
+    }
+    let length = u32_at(8).ok_or_else(|| trunc("GLB header cut short".into()))? as usize;
+    if length > data.len() {
+        return Err(trunc(format!(
+            "GLB header says {length} bytes, file has {}",
+            data.len()
+        )));
+    }
+    let mut off = 12;
+    let mut json = None;
+    let mut bin = None;
+    while off + 8 <= length {
+        let clen = u32_at(off).unwrap_or(0) as usize;
+        let ctype = u32_at(off + 4).unwrap_or(0);
+        let start = off + 8;
+        let end = start
+            .checked_add(clen)
+            .filter(|&e| e <= length)
+            .ok_or_else(|| trunc(format!("GLB chunk at byte {off} runs past the end")))?;
+        match ctype {
+            CHUNK_JSON if json.is_none() => json = Some(&data[start..end]),
+            CHUNK_BIN if bin.is_none() => bin = Some(&data[start..end]),
+            _ => {}
+        }
+        off = end;
+    }
+    let json = json.ok_or_else(|| MeshError::Parse {
+        path: path.to_path_buf(),
+        message: "GLB has no JSON chunk".into(),
+    })?;
+    Ok((json, bin))
+}
+
+/// Decodes a `data:` URI (base64 only) or `None` when `uri` is not one.
+fn data_uri(uri: &str) -> Option<Result<Vec<u8>, String>> {
+    let rest = uri.strip_prefix("data:")?;
+    let Some((meta, payload)) = rest.split_once(',') else {
+        return Some(Err("data URI without a comma".into()));
+    };
+    if !meta.ends_with(";base64") {
+        return Some(Err("data URI is not base64".into()));
+    }
+    Some(
+        base64::engine::general_purpose::STANDARD
+            .decode(payload.trim())
+            .map_err(|e| format!("base64: {e}")),
+    )
+}
+
+/// Undoes %XX escapes in a relative URI.
+fn percent_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let Ok(v) = u8::from_str_radix(&uri[i + 1..i + 3], 16) {
+                out.push(v);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+fn load_buffers(
+    path: &Path,
+    dir: &Path,
+    doc: &gltf::Document,
+    blob: Option<&[u8]>,
+) -> Result<Vec<Vec<u8>>, MeshError> {
+    let mut out = Vec::new();
+    for buf in doc.buffers() {
+        let missing = |uri: &str, message: String| MeshError::MissingBuffer {
+            path: path.to_path_buf(),
+            uri: uri.to_string(),
+            message,
+        };
+        let bytes = match buf.source() {
+            gltf::buffer::Source::Bin => blob
+                .ok_or_else(|| missing("GLB BIN chunk", "the file has no BIN chunk".into()))?
+                .to_vec(),
+            gltf::buffer::Source::Uri(uri) => match data_uri(uri) {
+                Some(r) => r.map_err(|e| MeshError::Parse {
+                    path: path.to_path_buf(),
+                    message: format!("buffer {}: {e}", buf.index()),
+                })?,
+                None => {
+                    let file = dir.join(percent_decode(uri));
+                    std::fs::read(&file)
+                        .map_err(|e| missing(uri, format!("{}: {e}", file.display())))?
+                }
+            },
+        };
+        if bytes.len() < buf.length() {
+            return Err(MeshError::Truncated {
+                path: path.to_path_buf(),
+                message: format!(
+                    "buffer {} has {} bytes, {} declared",
+                    buf.index(),
+                    bytes.len(),
+                    buf.length()
+                ),
+            });
+        }
+        out.push(bytes);
+    }
+    Ok(out)
+}
+
+fn mul(a: &Mat4, b: &Mat4) -> Mat4 {
+    // Column-major: (a·b)[c][r] = Σ_k a[k][r]·b[c][k].
+    let mut m = [[0.0f32; 4]; 4];
+    for c in 0..4 {
+        for r in 0..4 {
+            m[c][r] = (0..4).map(|k| a[k][r] * b[c][k]).sum();
+        }
+    }
+    m
+}
+
+fn det3(m: &Mat4) -> f32 {
+    m[0][0] * (m[1][1] * m[2][2] - m[2][1] * m[1][2]) - m[1][0] * (m[0][1] * m[2][2] - m[2][1] * m[0][2])
+        + m[2][0] * (m[0][1] * m[1][2] - m[1][1] * m[0][2])
+}
+
+struct Builder<'a> {
+    path: &'a Path,
+    dir: &'a Path,
+    opts: &'a LoadOptions,
+    buffers: &'a [Vec<u8>],
+    mesh: Mesh,
+    uvs: Vec<[f32; 2]>,
+    any_uv: bool,
+    /// glTF material index (None = default) → our material index.
+    mat_map: HashMap<Option<usize>, u32>,
+    tex_cache: HashMap<usize, Option<Arc<Texture>>>,
+    textures_found: Vec<PathBuf>,
+    textures_missing: Vec<PathBuf>,
+    warnings: Vec<Problem>,
+    skipped: Vec<String>,
+}
+
+impl Builder<'_> {
+    fn parse_err(&self, message: String) -> MeshError {
+        MeshError::Parse {
+            path: self.path.to_path_buf(),
+            message,
+        }
+    }
+
+    fn walk(&mut self, node: &gltf::Node, parent: Mat4, depth: usize) -> Result<(), MeshError> {
+        if depth > MAX_DEPTH {
+            return Err(self.parse_err(format!("node tree deeper than {MAX_DEPTH} (a cycle?)")));
+        }
+        let world = mul(&parent, &node.transform().matrix());
+        if let Some(m) = node.mesh() {
+            for prim in m.primitives() {
+                self.primitive(&m, &prim, &world)?;
+            }
+        }
+        for c in node.children() {
+            self.walk(&c, world, depth + 1)?;
+        }
+        Ok(())
+    }
+
+    fn primitive(
+        &mut self,
+        mesh: &gltf::Mesh,
+        prim: &gltf::Primitive,
+        world: &Mat4,
+    ) -> Result<(), MeshError> {
+        let label = || format!("mesh {} primitive {}", mesh.index(), prim.index());
+        let mode = prim.mode();
+        if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+            self.skipped.push(format!("{} ({mode:?})", label()));
+            return Ok(());
+        }
+        let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
+            self.skipped.push(format!("{} (no POSITION)", label()));
+            return Ok(());
+        };
+        if pos_acc.count() == 0 {
+            return Ok(());
+        }
+        let buffers = self.buffers;
+        let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+        let positions: Vec<[f32; 3]> = reader
+            .read_positions()
+            .ok_or_else(|| self.parse_err(format!("{}: POSITION data outside its buffer", label())))?
+            .collect();
+        if positions.len() != pos_acc.count() {
+            return Err(self.parse_err(format!(
+                "{}: POSITION has {} of {} items",
+                label(),
+                positions.len(),
+                pos_acc.count()
+            )));
+        }
+        let n = positions.len();
+        let indices: Vec<u32> = match prim.indices() {
+            None => (0..n as u32).collect(),
+            Some(acc) if acc.count() == 0 => Vec::new(),
+            Some(acc) => {
+                let idx: Vec<u32> = reader
+                    .read_indices()
+                    .ok_or_else(|| {
+                        self.parse_err(format!("{}: index data outside its buffer", label()))
+                    })?
+                    .into_u32()
+                    .collect();
+                if idx.len() != acc.count() {
+                    return Err(self.parse_err(format!(
+                        "{}: indices have {} of {} items",
+                        label(),
+                        idx.len(),
+                        acc.count()
+                    )));
+                }
+                idx
+            }
+        };
+        if let Some(&bad) = indices.iter().find(|&&i| i as usize >= n) {
+            return Err(MeshError::IndexOutOfRange {
+                path: self.path.to_path_buf(),
+                message: format!("{}: index {bad} with {n} vertices", label()),
+            });
+        }
+        let mut tris: Vec<[u32; 3]> = match mode {
+            Mode::Triangles => indices
+                .chunks_exact(3)
+                .map(|t| [t[0], t[1], t[2]])
+                .collect(),
+            Mode::TriangleStrip => (0..indices.len().saturating_sub(2))
+                .map(|i| {
+                    let (a, b, c) = (indices[i], indices[i + 1], indices[i + 2]);
+                    if i % 2 == 0 {
+                        [a, b, c]
+                    } else {
+                        [b, a, c]
+                    }
+                })
+                .collect(),
+            _ => (1..indices.len().saturating_sub(1))
+                .map(|i| [indices[0], indices[i], indices[i + 1]])
+                .collect(),
+        };
+        if det3(world) < 0.0 {
+            // A mirroring transform turns faces inside out: keep the winding.
+            for t in &mut tris {
+                t.swap(1, 2);
+            }
+        }
+        let uvs: Option<Vec<[f32; 2]>> = match reader.read_tex_coords(0) {
+            Some(r) if prim.get(&gltf::Semantic::TexCoords(0)).is_some_and(|a| a.count() > 0) => {
+                Some(r.into_f32().collect())
+            }
+            _ => None,
+        };
+        let mat_id = self.material(prim.material());
+        let base = self.mesh.positions.len() as u32;
+        let w = world;
+        self.mesh.positions.extend(positions.iter().map(|p| {
+            let mut q = [0.0f32; 3];
+            for r in 0..3 {
+                q[r] = w[0][r] * p[0] + w[1][r] * p[1] + w[2][r] * p[2] + w[3][r];
+            }
+            q
+        }));
+        match uvs {
+            Some(uv) if uv.len() == n => {
+                self.any_uv = true;
+                self.uvs.extend(uv);
+            }
+            _ => self.uvs.extend(std::iter::repeat_n([0.0, 0.0], n)),
+        }
+        self.mesh
+            .material_ids
+            .extend(std::iter::repeat_n(mat_id, tris.len()));
+        self.mesh
+            .triangles
+            .extend(tris.iter().map(|t| [base + t[0], base + t[1], base + t[2]]));
+        Ok(())
+    }
+
+    fn material(&mut self, m: gltf::Material) -> u32 {
+        if let Some(&id) = self.mat_map.get(&m.index()) {
+            return id;
+        }
+        let pbr = m.pbr_metallic_roughness();
+        let f = pbr.base_color_factor();
+        let mut mat = Material {
+            name: m
+                .name()
+                .map(str::to_string)
+                .unwrap_or_else(|| match m.index() {
+                    Some(i) => format!("material{i}"),
+                    None => "default".into(),
+                }),
+            diffuse: if m.index().is_some() {
+                [f[0], f[1], f[2]].map(|c| if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.7 })
+            } else {
+                Material::default().diffuse
+            },
+            texture: None,
+        };
+        if let Some(info) = pbr.base_color_texture() {
+            mat.texture = self.image(info.texture().source());
+        }
+        let id = self.mesh.materials.len() as u32;
+        self.mesh.materials.push(mat);
+        self.mat_map.insert(m.index(), id);
+        id
+    }
+
+    /// Finds (and, when asked, decodes) an image; warnings for missing or
+    /// undecodable ones.
+    fn image(&mut self, img: gltf::Image) -> Option<Arc<Texture>> {
+        if let Some(t) = self.tex_cache.get(&img.index()) {
+            return t.clone();
+        }
+        let label = format!("image {}", img.index());
+        let bytes: Result<Option<Vec<u8>>, String> = match img.source() {
+            gltf::image::Source::View { view, .. } => {
+                let buf = self.buffers.get(view.buffer().index());
+                let s = buf.and_then(|b| b.get(view.offset()..view.offset() + view.length()));
+                match s {
+                    Some(s) => Ok(Some(s.to_vec())),
+                    None => Err("buffer view outside its buffer".into()),
+                }
+            }
+            gltf::image::Source::Uri { uri, .. } => match data_uri(uri) {
+                Some(r) => r.map(Some),
+                None => {
+                    let file = self.dir.join(percent_decode(uri));
+                    if !file.is_file() {
+                        self.warnings.push(Problem::new(
+                            ProblemKind::MissingTexture,
+                            self.path,
+                            format!("{label}: texture {} not found", file.display()),
+                        ));
+                        if !self.textures_missing.contains(&file) {
+                            self.textures_missing.push(file);
+                        }
+                        self.tex_cache.insert(img.index(), None);
+                        return None;
+                    }
+                    if !self.textures_found.contains(&file) {
+                        self.textures_found.push(file.clone());
+                    }
+                    if self.opts.load_textures {
+                        std::fs::read(&file)
+                            .map(Some)
+                            .map_err(|e| format!("{}: {e}", file.display()))
+                    } else {
+                        Ok(None)
+                    }
+                }
+            },
+        };
+        let tex = match bytes {
+            Ok(Some(b)) if self.opts.load_textures => match texture::decode(&b) {
+                Ok(t) => Some(Arc::new(t)),
+                Err(e) => {
+                    self.warnings.push(Problem::new(
+                        ProblemKind::UndecodableTexture,
+                        self.path,
+                        format!("{label}: {e}"),
+                    ));
+                    None
+                }
+            },
+            Ok(_) => None,
+            Err(e) => {
+                self.warnings.push(Problem::new(
+                    ProblemKind::UndecodableTexture,
+                    self.path,
+                    format!("{label}: {e}"),
+                ));
+                None
+            }
+        };
+        self.tex_cache.insert(img.index(), tex.clone());
+        tex
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matrix_product_is_column_major() {
+        let mut t = IDENTITY;
+        t[3] = [1.0, 2.0, 3.0, 1.0]; // translation
+        let mut s = IDENTITY;
+        s[0][0] = 2.0;
+        let m = mul(&t, &s); // scale, then translate
+        assert_eq!(m[0][0], 2.0);
+        assert_eq!(m[3], [1.0, 2.0, 3.0, 1.0]);
+        let m2 = mul(&s, &t); // translate, then scale x
+        assert_eq!(m2[3], [2.0, 2.0, 3.0, 1.0]);
+    }
+
+    #[test]
+    fn percent_and_data_uris() {
+        assert_eq!(percent_decode("a%20b.bin"), "a b.bin");
+        assert_eq!(percent_decode("100%"), "100%");
+        assert_eq!(data_uri("data:application/octet-stream;base64,AAEC").unwrap().unwrap(), vec![0, 1, 2]);
+        assert!(data_uri("x.bin").is_none());
+        assert!(data_uri("data:text/plain,hi").unwrap().is_err());
+    }
+}

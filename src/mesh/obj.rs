@@ -1,0 +1,200 @@
+//! Wavefront OBJ + MTL via `tobj` (triangulated, single index so uvs are per
+//! vertex). Material-library and texture trouble are warnings: the geometry
+//! still loads.
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::load::{LoadOptions, MeshError, Parsed};
+use super::problem::{Problem, ProblemKind};
+use super::{texture, Material, Mesh};
+
+const TOBJ_OPTS: tobj::LoadOptions = tobj::LoadOptions {
+    single_index: true,
+    triangulate: true,
+    ignore_points: true,
+    ignore_lines: true,
+};
+
+/// Parses OBJ text already read from `path`.
+pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Parsed, MeshError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mtl_warnings: RefCell<Vec<Problem>> = RefCell::new(Vec::new());
+    let mtl_dirs: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
+    let loader = |mtl: &Path| {
+        let full = dir.join(mtl);
+        match std::fs::read(&full) {
+            Err(e) => {
+                mtl_warnings.borrow_mut().push(Problem::new(
+                    ProblemKind::MissingMtl,
+                    path,
+                    format!("material library {}: {e}", full.display()),
+                ));
+                Err(tobj::LoadError::OpenFileFailed)
+            }
+            Ok(bytes) => {
+                let r = tobj::load_mtl_buf(&mut Cursor::new(bytes));
+                match &r {
+                    Err(e) => mtl_warnings.borrow_mut().push(Problem::new(
+                        ProblemKind::BrokenMtl,
+                        path,
+                        format!("material library {}: {e}", full.display()),
+                    )),
+                    Ok((mats, _)) => {
+                        let d = full.parent().unwrap_or(dir).to_path_buf();
+                        mtl_dirs.borrow_mut().extend(mats.iter().map(|_| d.clone()));
+                    }
+                }
+                r
+            }
+        }
+    };
+    let result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, loader);
+    let (models, materials) = match result {
+        Ok(r) => r,
+        Err(e) => return Err(classify(path, data, e)),
+    };
+    let mut warnings = mtl_warnings.into_inner();
+    let mtl_dirs = mtl_dirs.into_inner();
+    let tmats = materials.unwrap_or_default();
+
+    let mut mesh = Mesh::default();
+    let mut textures_found = Vec::new();
+    let mut textures_missing = Vec::new();
+    let mut cache: HashMap<PathBuf, Option<Arc<super::Texture>>> = HashMap::new();
+    for (i, m) in tmats.iter().enumerate() {
+        let mut mat = Material {
+            name: m.name.clone(),
+            ..Default::default()
+        };
+        if let Some(kd) = m.diffuse {
+            mat.diffuse = kd.map(|c| if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.7 });
+        }
+        if let Some(name) = m.diffuse_texture.as_deref().filter(|n| !n.trim().is_empty()) {
+            let tdir = mtl_dirs.get(i).map(PathBuf::as_path).unwrap_or(dir);
+            match texture::resolve(tdir, name) {
+                Err(missing) => {
+                    if !textures_missing.contains(&missing) {
+                        warnings.push(Problem::new(
+                            ProblemKind::MissingTexture,
+                            path,
+                            format!("material {}: texture {} not found", m.name, missing.display()),
+                        ));
+                        textures_missing.push(missing);
+                    }
+                }
+                Ok(found) => {
+                    if !textures_found.contains(&found) {
+                        textures_found.push(found.clone());
+                    }
+                    if opts.load_textures {
+                        let tex = cache
+                            .entry(found.clone())
+                            .or_insert_with(|| {
+                                match std::fs::read(&found)
+                                    .map_err(|e| e.to_string())
+                                    .and_then(|b| texture::decode(&b))
+                                {
+                                    Ok(t) => Some(Arc::new(t)),
+                                    Err(e) => {
+                                        warnings.push(Problem::new(
+                                            ProblemKind::UndecodableTexture,
+                                            path,
+                                            format!("texture {}: {e}", found.display()),
+                                        ));
+                                        None
+                                    }
+                                }
+                            })
+                            .clone();
+                        mat.texture = tex;
+                    }
+                }
+            }
+        }
+        mesh.materials.push(mat);
+    }
+
+    let n_mats = mesh.materials.len();
+    let mut default_id: Option<u32> = None;
+    let any_uvs = models.iter().any(|m| !m.mesh.texcoords.is_empty());
+    for m in &models {
+        let tm = &m.mesh;
+        let base = mesh.positions.len() as u32;
+        let nv = tm.positions.len() / 3;
+        mesh.positions
+            .extend(tm.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
+        if any_uvs {
+            if tm.texcoords.len() == nv * 2 {
+                mesh.uvs
+                    .extend(tm.texcoords.chunks_exact(2).map(|t| [t[0], t[1]]));
+            } else {
+                mesh.uvs.extend(std::iter::repeat_n([0.0, 0.0], nv));
+            }
+        }
+        let ntri = tm.indices.len() / 3;
+        mesh.triangles.extend(
+            tm.indices
+                .chunks_exact(3)
+                .map(|t| [base + t[0], base + t[1], base + t[2]]),
+        );
+        if n_mats > 0 {
+            let id = match tm.material_id.filter(|&i| i < n_mats) {
+                Some(i) => i as u32,
+                None => *default_id.get_or_insert_with(|| {
+                    mesh.materials.push(Material::default());
+                    (mesh.materials.len() - 1) as u32
+                }),
+            };
+            mesh.material_ids.extend(std::iter::repeat_n(id, ntri));
+        }
+    }
+    Ok(Parsed {
+        mesh,
+        textures_found,
+        textures_missing,
+        warnings,
+    })
+}
+
+/// Names a `tobj` failure; a parse error on a last line without its newline
+/// after which the rest parses is a truncated file.
+fn classify(path: &Path, data: &[u8], e: tobj::LoadError) -> MeshError {
+    use tobj::LoadError as E;
+    let p = path.to_path_buf();
+    match e {
+        E::FaceVertexOutOfBounds | E::FaceTexCoordOutOfBounds | E::FaceNormalOutOfBounds
+        | E::FaceColorOutOfBounds => {
+            return MeshError::IndexOutOfRange {
+                path: p,
+                message: e.to_string(),
+            }
+        }
+        E::ReadError => {
+            return MeshError::Parse {
+                path: p,
+                message: "not UTF-8 text (read error)".into(),
+            }
+        }
+        _ => {}
+    }
+    if !data.ends_with(b"\n") {
+        if let Some(cut) = data.iter().rposition(|&b| b == b'\n') {
+            let head = &data[..=cut];
+            let noop = |_: &Path| Err(tobj::LoadError::OpenFileFailed);
+            if tobj::load_obj_buf(&mut Cursor::new(head), &TOBJ_OPTS, noop).is_ok() {
+                return MeshError::Truncated {
+                    path: p,
+                    message: format!("last line is incomplete ({e})"),
+                };
+            }
+        }
+    }
+    MeshError::Parse {
+        path: p,
+        message: format!("OBJ: {e}"),
+    }
+}
