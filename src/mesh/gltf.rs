@@ -89,10 +89,8 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         path: p(),
         message: format!("glTF schema: {e}"),
     })?;
-    let doc = gltf::Document::from_json(root).map_err(|e| MeshError::Parse {
-        path: p(),
-        message: format!("glTF validation: {e}"),
-    })?;
+    validate_json(path, &root)?;
+    let doc = gltf::Document::from_json_without_validation(root);
     let dir = path.parent().unwrap_or(Path::new("."));
     let buffers = load_buffers(path, dir, &doc, blob)?;
     let mut b = Builder {
@@ -151,6 +149,32 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         textures_found: b.textures_found,
         textures_missing: b.textures_missing,
         warnings: b.warnings,
+    })
+}
+
+/// The `gltf` crate's validation, except that a POSITION accessor without
+/// `min`/`max` (required by the spec, often absent in exporters' output) is
+/// accepted: we compute boxes from the vertices anyway.
+fn validate_json(path: &Path, root: &gltf::json::Root) -> Result<(), MeshError> {
+    use gltf::json::validation::{Error, Validate};
+    let mut errors = Vec::new();
+    root.validate(root, gltf::json::Path::new, &mut |path, error| {
+        let path = path();
+        let lenient = matches!(error, Error::Missing)
+            && (path.as_str().ends_with(".min") || path.as_str().ends_with(".max"));
+        if !lenient {
+            errors.push(format!("{}: {error}", path.as_str()));
+        }
+    });
+    if errors.is_empty() {
+        return Ok(());
+    }
+    let n = errors.len();
+    errors.truncate(3);
+    let more = if n > 3 { format!(" (and {} more)", n - 3) } else { String::new() };
+    Err(MeshError::Parse {
+        path: path.to_path_buf(),
+        message: format!("invalid glTF: {}{more}", errors.join("; ")),
     })
 }
 

@@ -36,7 +36,9 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                 Err(tobj::LoadError::OpenFileFailed)
             }
             Ok(bytes) => {
-                let r = tobj::load_mtl_buf(&mut Cursor::new(bytes));
+                // tobj panics on some malformed lines (e.g. `Ks 0`).
+                let r = std::panic::catch_unwind(|| tobj::load_mtl_buf(&mut Cursor::new(bytes)))
+                    .unwrap_or(Err(tobj::LoadError::MaterialParseError));
                 match &r {
                     Err(e) => mtl_warnings.borrow_mut().push(Problem::new(
                         ProblemKind::BrokenMtl,
@@ -52,7 +54,16 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
             }
         }
     };
-    let result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, loader);
+    let mut result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, &loader);
+    if matches!(result, Err(tobj::LoadError::MaterialParseError)) {
+        // tobj refuses `usemtl` without a name (Blender writes it for an
+        // unnamed material): read it as "no material" instead.
+        if let Some(fixed) = drop_empty_usemtl(data) {
+            mtl_warnings.borrow_mut().clear();
+            mtl_dirs.borrow_mut().clear();
+            result = tobj::load_obj_buf(&mut Cursor::new(fixed), &TOBJ_OPTS, &loader);
+        }
+    }
     let (models, materials) = match result {
         Ok(r) => r,
         Err(e) => return Err(classify(path, data, e)),
@@ -158,6 +169,21 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         textures_missing,
         warnings,
     })
+}
+
+/// The OBJ text without its nameless `usemtl` lines; `None` if it has none.
+fn drop_empty_usemtl(data: &[u8]) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(data.len());
+    let mut changed = false;
+    for line in data.split_inclusive(|&b| b == b'\n') {
+        let t = line.trim_ascii();
+        if t == b"usemtl" {
+            changed = true;
+            continue;
+        }
+        out.extend_from_slice(line);
+    }
+    changed.then_some(out)
 }
 
 /// Names a `tobj` failure; a parse error on a last line without its newline

@@ -2,7 +2,7 @@
 //! batch can count, print and serialise them instead of stopping.
 
 use std::fmt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Whether a problem stops a model from being used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
@@ -126,9 +126,15 @@ pub struct Problem {
     pub kind: ProblemKind,
     pub severity: Severity,
     /// The file (or model folder) the problem is about.
+    #[serde(serialize_with = "serialize_path_lossy")]
     pub path: PathBuf,
     /// Human-readable detail, without the path.
     pub message: String,
+}
+
+/// Paths in JSON reports: lossy UTF-8 rather than an error on odd names.
+pub fn serialize_path_lossy<S: serde::Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&p.to_string_lossy())
 }
 
 impl Problem {
