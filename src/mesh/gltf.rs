@@ -458,11 +458,14 @@ impl Builder<'_> {
                 t.swap(1, 2);
             }
         }
-        let uvs: Option<Vec<[f32; 2]>> = match reader.read_tex_coords(0) {
-            Some(r) if prim.get(&gltf::Semantic::TexCoords(0)).is_some_and(|a| a.count() > 0) => {
-                Some(r.into_f32().collect())
-            }
-            _ => None,
+        // Check the count first: the crate's reader underflows on count 0.
+        let has_uv = prim
+            .get(&gltf::Semantic::TexCoords(0))
+            .is_some_and(|a| a.count() > 0);
+        let uvs: Option<Vec<[f32; 2]>> = if has_uv {
+            reader.read_tex_coords(0).map(|r| r.into_f32().collect())
+        } else {
+            None
         };
         let mat_id = self.material(prim.material());
         let base = self.mesh.positions.len() as u32;

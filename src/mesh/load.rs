@@ -164,7 +164,12 @@ pub(crate) struct Parsed {
 /// Loads `path` into the canonical frame. Never panics: a panic inside a
 /// third-party parser comes back as `MeshError::Panic`.
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
-    match catch_unwind(AssertUnwindSafe(|| load_inner(path, opts))) {
+    guarded(path, || load_inner(path, opts))
+}
+
+/// Runs `f`, turning a panic into `MeshError::Panic` about `path`.
+fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T, MeshError>) -> Result<T, MeshError> {
+    match catch_unwind(AssertUnwindSafe(f)) {
         Ok(r) => r,
         Err(payload) => {
             let message = payload
@@ -250,4 +255,37 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError>
         textures_missing: parsed.textures_missing,
         warnings: parsed.warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panicking_parser_becomes_a_loader_panic_problem() {
+        let r: Result<(), MeshError> = guarded(Path::new("m.obj"), || {
+            let v: Vec<u32> = Vec::new();
+            let i = v.len() + 3;
+            Err(MeshError::NoTriangles {
+                path: PathBuf::from(format!("{}", v[i])),
+            })
+        });
+        let e = r.unwrap_err();
+        assert_eq!(e.kind(), ProblemKind::LoaderPanic);
+        assert_eq!(e.path(), Path::new("m.obj"));
+        let p = e.to_problem();
+        assert!(p.message.contains("panicked"), "{}", p.message);
+        assert!(p.message.contains("index out of bounds"), "{}", p.message);
+    }
+
+    #[test]
+    fn problem_message_drops_the_path_prefix() {
+        let e = MeshError::ZeroByte {
+            path: PathBuf::from("/d/a.obj"),
+        };
+        assert_eq!(e.to_string(), "/d/a.obj: empty file (0 bytes)");
+        let p = e.to_problem();
+        assert_eq!(p.message, "empty file (0 bytes)");
+        assert_eq!(p.kind.kind(), "zero_byte_file");
+    }
 }
