@@ -14,8 +14,10 @@ const MAX_DEPTH: usize = 32;
 #[serde(rename_all = "snake_case")]
 pub enum Layout {
     /// `<synset>/<model_id>/models/model_normalized.obj`
+    #[serde(rename = "shapenet_v2")]
     ShapeNetV2,
     /// `<synset>/<model_id>/model.obj`
+    #[serde(rename = "shapenet_v1")]
     ShapeNetV1,
     /// Any tree of `.obj`, `.gltf`, `.glb` files.
     Tree,
