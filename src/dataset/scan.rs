@@ -50,6 +50,8 @@ pub struct ModelReport {
     pub file_bytes: u64,
     pub vertices: usize,
     pub triangles: usize,
+    /// Zero-area triangles dropped while loading (not in `triangles`).
+    pub triangles_dropped: usize,
     /// Box of the raw source-frame vertices.
     pub raw_bounds: Option<Aabb>,
     /// Canonical-frame box dimensions after normalisation (longest = 1).
@@ -129,6 +131,7 @@ pub fn report(entry: &ModelEntry, result: &Result<LoadedModel, Problem>, load_ms
         file_bytes: 0,
         vertices: 0,
         triangles: 0,
+        triangles_dropped: 0,
         raw_bounds: None,
         dims: None,
         materials: Vec::new(),
@@ -147,6 +150,7 @@ pub fn report(entry: &ModelEntry, result: &Result<LoadedModel, Problem>, load_ms
             r.file_bytes = m.file_bytes;
             r.vertices = m.mesh.positions.len();
             r.triangles = m.mesh.triangles.len();
+            r.triangles_dropped = m.triangles_dropped;
             r.raw_bounds = Some(m.raw_bounds);
             r.dims = Some(m.dims);
             r.materials = m.mesh.materials.iter().map(|x| x.name.clone()).collect();

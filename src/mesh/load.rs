@@ -70,6 +70,8 @@ pub struct LoadedModel {
     pub textures_missing: Vec<PathBuf>,
     /// Problems that did not stop the load (all of warning severity).
     pub warnings: Vec<Problem>,
+    /// Zero-area triangles removed (`mesh.triangles` no longer holds them).
+    pub triangles_dropped: usize,
 }
 
 /// Why a model could not be loaded; `kind()` names it for summaries.
@@ -233,7 +235,7 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError>
         Format::Gltf | Format::Glb => super::gltf::parse(path, &data, opts)?,
     };
     drop(data);
-    validate::validate(path, &mut parsed.mesh, &mut parsed.warnings)?;
+    let triangles_dropped = validate::validate(path, &mut parsed.mesh, &mut parsed.warnings)?;
     let raw_bounds = parsed
         .mesh
         .bounds()
@@ -254,6 +256,7 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError>
         textures_found: parsed.textures_found,
         textures_missing: parsed.textures_missing,
         warnings: parsed.warnings,
+        triangles_dropped,
     })
 }
 

@@ -12,8 +12,13 @@ use super::Mesh;
 /// the squared box diagonal: far below anything a renderer can show).
 const DEGENERATE_REL_AREA: f64 = 1e-14;
 
-/// Validates and repairs `mesh` in place, appending warnings.
-pub fn validate(path: &Path, mesh: &mut Mesh, warnings: &mut Vec<Problem>) -> Result<(), MeshError> {
+/// Validates and repairs `mesh` in place, appending warnings; returns how
+/// many degenerate triangles were dropped.
+pub fn validate(
+    path: &Path,
+    mesh: &mut Mesh,
+    warnings: &mut Vec<Problem>,
+) -> Result<usize, MeshError> {
     let p = || path.to_path_buf();
     if mesh.triangles.is_empty() {
         return Err(MeshError::NoTriangles { path: p() });
@@ -115,7 +120,7 @@ pub fn validate(path: &Path, mesh: &mut Mesh, warnings: &mut Vec<Problem>) -> Re
             format!("{outside} of {nv} uvs outside [0,1] (kept; sampling wraps)"),
         ));
     }
-    Ok(())
+    Ok(before - kept)
 }
 
 fn twice_area(p: &[[f32; 3]], t: &[u32; 3]) -> f64 {
@@ -151,7 +156,8 @@ mod tests {
             vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]],
             vec![[0, 1, 2], [0, 1, 3], [0, 0, 2]],
         );
-        let w = check(&mut m).unwrap();
+        let mut w = Vec::new();
+        assert_eq!(validate(Path::new("t.obj"), &mut m, &mut w).unwrap(), 2);
         assert_eq!(m.triangles, vec![[0, 1, 2]]);
         assert_eq!(w.len(), 1);
         assert_eq!(w[0].kind, ProblemKind::DegenerateTrianglesDropped);
