@@ -32,7 +32,10 @@ fn obj_materials_textures_and_canonical_frame() {
     assert_eq!(m.mesh.material_of(11).unwrap().diffuse, [0.1, 0.8, 0.2]);
     assert_eq!(m.textures_found, vec![good("checker.png")]);
     assert!(m.textures_missing.is_empty());
-    assert!(m.mesh.materials[0].texture.is_none(), "not decoded unless asked");
+    assert!(
+        m.mesh.materials[0].texture.is_none(),
+        "not decoded unless asked"
+    );
     assert!(m.warnings.is_empty(), "{:?}", m.warnings);
     assert_eq!(m.mesh.uvs.len(), m.mesh.positions.len());
     // Raw box 2 × 4 × 1 (ShapeNet: y up, -z front).
@@ -92,13 +95,21 @@ fn obj_warnings_keep_the_geometry() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     // Missing MTL.
-    let p = write(d, "a.obj", &format!("mtllib nowhere.mtl\n{TRI}f 1 2 3\nf 1 2 4\n"));
+    let p = write(
+        d,
+        "a.obj",
+        &format!("mtllib nowhere.mtl\n{TRI}f 1 2 3\nf 1 2 4\n"),
+    );
     let m = load(&p, &LoadOptions::default()).unwrap();
     assert_eq!(m.mesh.triangles.len(), 2);
     assert_eq!(kinds(&m.warnings), [ProblemKind::MissingMtl]);
     // Broken MTL (tobj would panic on `Ks 0`).
     write(d, "broken.mtl", "newmtl x\nKs 0\n");
-    let p = write(d, "b.obj", &format!("mtllib broken.mtl\nusemtl x\n{TRI}f 1 2 3\n"));
+    let p = write(
+        d,
+        "b.obj",
+        &format!("mtllib broken.mtl\nusemtl x\n{TRI}f 1 2 3\n"),
+    );
     let m = load(&p, &LoadOptions::default()).unwrap();
     assert_eq!(kinds(&m.warnings), [ProblemKind::BrokenMtl]);
     // Missing texture; undecodable texture (only noticed when decoding).
@@ -137,7 +148,10 @@ fn obj_warnings_keep_the_geometry() {
     assert_eq!(m.mesh.triangles.len(), 1);
     assert_eq!(
         kinds(&m.warnings),
-        [ProblemKind::DegenerateTrianglesDropped, ProblemKind::UvOutOfRange]
+        [
+            ProblemKind::DegenerateTrianglesDropped,
+            ProblemKind::UvOutOfRange
+        ]
     );
     assert!(m.mesh.uvs.contains(&[3.0, 0.0]), "kept as written");
 }
@@ -252,7 +266,11 @@ fn gltf_external_bin_and_image() {
     let dir = tempfile::tempdir().unwrap();
     let buf = scene_buffer();
     std::fs::write(dir.path().join("my data.bin"), &buf).unwrap();
-    std::fs::write(dir.path().join("tex.png"), png_rgb(2, 1, &[1, 2, 3, 4, 5, 6])).unwrap();
+    std::fs::write(
+        dir.path().join("tex.png"),
+        png_rgb(2, 1, &[1, 2, 3, 4, 5, 6]),
+    )
+    .unwrap();
     let p = write(
         dir.path(),
         "scene.gltf",
@@ -326,5 +344,5 @@ fn glb_with_image_in_a_buffer_view() {
     assert_eq!(t.rgb, vec![200, 100, 50]);
     // A flat triangle: normalised longest side 1, thickness 0.
     let d = m.dims;
-    assert!((d[0] - 1.0).abs() < 1e-6 && d.iter().any(|&x| x == 0.0), "{d:?}");
+    assert!((d[0] - 1.0).abs() < 1e-6 && d.contains(&0.0), "{d:?}");
 }

@@ -13,7 +13,11 @@ fn bad(name: &str) -> PathBuf {
 
 fn kind_of(path: &Path, opts: &LoadOptions) -> ProblemKind {
     match load(path, opts) {
-        Ok(m) => panic!("{} loaded ({} triangles)", path.display(), m.mesh.triangles.len()),
+        Ok(m) => panic!(
+            "{} loaded ({} triangles)",
+            path.display(),
+            m.mesh.triangles.len()
+        ),
         Err(e) => {
             // Every message names its file.
             assert!(
@@ -62,7 +66,10 @@ fn file_over_the_size_limit() {
         max_file_bytes: 10,
         ..Default::default()
     };
-    assert_eq!(kind_of(&bad("parse_error.obj"), &opts), ProblemKind::FileTooLarge);
+    assert_eq!(
+        kind_of(&bad("parse_error.obj"), &opts),
+        ProblemKind::FileTooLarge
+    );
 }
 
 #[test]
@@ -81,7 +88,10 @@ fn unreadable_file() {
         std::fs::remove_file(&p).unwrap();
         std::fs::create_dir(&p).unwrap();
     }
-    assert_eq!(kind_of(&p, &LoadOptions::default()), ProblemKind::UnreadableFile);
+    assert_eq!(
+        kind_of(&p, &LoadOptions::default()),
+        ProblemKind::UnreadableFile
+    );
     let missing = dir.path().join("nope.obj");
     assert_eq!(
         kind_of(&missing, &LoadOptions::default()),
@@ -137,7 +147,10 @@ fn truncated_and_binary_gltf1_glb() {
 
     let cut = dir.path().join("cut.glb");
     std::fs::write(&cut, &whole[..whole.len() - 20]).unwrap();
-    assert_eq!(kind_of(&cut, &LoadOptions::default()), ProblemKind::TruncatedFile);
+    assert_eq!(
+        kind_of(&cut, &LoadOptions::default()),
+        ProblemKind::TruncatedFile
+    );
 
     let header_only = dir.path().join("header.glb");
     std::fs::write(&header_only, &whole[..6]).unwrap();
@@ -150,7 +163,10 @@ fn truncated_and_binary_gltf1_glb() {
     v1[4] = 1;
     let v1p = dir.path().join("v1.glb");
     std::fs::write(&v1p, &v1).unwrap();
-    assert_eq!(kind_of(&v1p, &LoadOptions::default()), ProblemKind::UnsupportedFormat);
+    assert_eq!(
+        kind_of(&v1p, &LoadOptions::default()),
+        ProblemKind::UnsupportedFormat
+    );
 }
 
 #[test]

@@ -4,7 +4,9 @@
 use std::path::Path;
 use std::process::Command;
 
-use viewdex::dataset::{discover, scan, DatasetError, DiscoverOptions, Layout, ModelStatus, ScanOptions};
+use viewdex::dataset::{
+    discover, scan, DatasetError, DiscoverOptions, Layout, ModelStatus, ScanOptions,
+};
 use viewdex::mesh::ProblemKind;
 
 const TRI: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n";
@@ -19,7 +21,11 @@ fn put(root: &Path, rel: &str, text: &str) {
 /// synset and a model folder missing `models/`.
 fn shapenet_v2(root: &Path) {
     put(root, "03001627/bbb/models/model_normalized.obj", TRI);
-    put(root, "03001627/aaa/models/model_normalized.obj", "v 0 0 0\n");
+    put(
+        root,
+        "03001627/aaa/models/model_normalized.obj",
+        "v 0 0 0\n",
+    );
     put(root, "02958343/c1/models/model_normalized.obj", TRI);
     put(root, "04530566/w1/models/model_normalized.obj", TRI);
     put(root, "02747177/x1/models/model_normalized.obj", TRI);
@@ -50,9 +56,14 @@ fn shapenet_v2_layout_categories_and_order() {
         ]
     );
     let nm = &d.models[3];
-    assert_eq!(nm.problem.as_ref().unwrap().kind, ProblemKind::MissingModelsFolder);
+    assert_eq!(
+        nm.problem.as_ref().unwrap().kind,
+        ProblemKind::MissingModelsFolder
+    );
     assert_eq!(d.models[1].synset.as_deref(), Some("04530566"));
-    assert!(d.models[5].path.ends_with("03001627/bbb/models/model_normalized.obj"));
+    assert!(d.models[5]
+        .path
+        .ends_with("03001627/bbb/models/model_normalized.obj"));
 
     // Filter by name and by synset id.
     let f = DiscoverOptions {
@@ -61,7 +72,10 @@ fn shapenet_v2_layout_categories_and_order() {
     };
     let d = discover(dir.path(), &f).unwrap();
     assert_eq!(d.models.len(), 4);
-    assert!(d.models.iter().all(|m| m.category == "car" || m.category == "chair"));
+    assert!(d
+        .models
+        .iter()
+        .all(|m| m.category == "car" || m.category == "chair"));
 
     // A taxonomy.json at the root names the unknown synset.
     put(
@@ -154,7 +168,10 @@ fn scan_reports_every_model_and_sums_up() {
     let broken = by_id("aaa");
     assert_eq!(broken.status, ModelStatus::Failed);
     assert_eq!(broken.problems[0].kind, ProblemKind::NoTriangles);
-    assert_eq!(by_id("nomodels").problems[0].kind, ProblemKind::MissingModelsFolder);
+    assert_eq!(
+        by_id("nomodels").problems[0].kind,
+        ProblemKind::MissingModelsFolder
+    );
     let s = &r.summary;
     assert_eq!((s.totals.ok, s.totals.warnings, s.totals.failed), (4, 0, 2));
     assert_eq!(s.per_category["chair"].failed, 1);
@@ -180,7 +197,12 @@ fn cli_json_table_and_exit_codes() {
     shapenet_v2(dir.path());
     let root = dir.path().to_str().unwrap();
     let out = viewdex(&["scan", root, "--json", "--threads", "1"]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["layout"], "shapenet_v2");
     assert_eq!(v["models"].as_array().unwrap().len(), 6);
@@ -200,7 +222,10 @@ fn cli_json_table_and_exit_codes() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("2 models"), "{text}");
     assert!(text.contains("no_triangles"), "{text}");
-    assert!(!text.contains("bbb"), "ok models only with --verbose: {text}");
+    assert!(
+        !text.contains("bbb"),
+        "ok models only with --verbose: {text}"
+    );
     let out = viewdex(&["scan", root, "--categories", "chair", "--verbose"]);
     assert!(String::from_utf8(out.stdout).unwrap().contains("bbb"));
 

@@ -21,9 +21,15 @@ fn data_dir(var: &str, default: &str, what: &str) -> Option<PathBuf> {
         return Some(p);
     }
     if require() {
-        panic!("VIEWDEX_REQUIRE_REAL_DATA=1 but {what} is missing at {} (set {var})", p.display());
+        panic!(
+            "VIEWDEX_REQUIRE_REAL_DATA=1 but {what} is missing at {} (set {var})",
+            p.display()
+        );
     }
-    eprintln!("\n*** SKIP: {what} not found at {} (set {var}) ***\n", p.display());
+    eprintln!(
+        "\n*** SKIP: {what} not found at {} (set {var}) ***\n",
+        p.display()
+    );
     None
 }
 
@@ -101,13 +107,21 @@ fn assimp_test_models() {
 
     // Known-good OBJs: every fanned `f` triangle is either kept or counted
     // as a dropped zero-area one.
-    for id in ["OBJ/spider", "OBJ/WusonOBJ", "OBJ/box", "OBJ/concave_polygon"] {
+    for id in [
+        "OBJ/spider",
+        "OBJ/WusonOBJ",
+        "OBJ/box",
+        "OBJ/concave_polygon",
+    ] {
         let m = model(&r, id);
         assert_ne!(m.status, ModelStatus::Failed, "{id}");
         let want = obj_face_triangles(&m.path);
         assert_eq!(m.triangles + m.triangles_dropped, want, "{id}");
     }
-    assert_eq!(model(&r, "OBJ/spider").triangles + model(&r, "OBJ/spider").triangles_dropped, 1368);
+    assert_eq!(
+        model(&r, "OBJ/spider").triangles + model(&r, "OBJ/spider").triangles_dropped,
+        1368
+    );
     assert_eq!(model(&r, "OBJ/WusonOBJ").triangles, 3732);
     // spider.obj references SpiderTex.jpg (present) and more.
     assert!(model(&r, "OBJ/spider").textures_found >= 1);
@@ -155,14 +169,26 @@ fn assimp_test_models() {
     }
     failed_with(&r, "invalid/empty", ProblemKind::ZeroByteFile);
     failed_with(&r, "OBJ/point_cloud", ProblemKind::NoTriangles);
-    failed_with(&r, "glTF2/IndexOutOfRange/IndexOutOfRange", ProblemKind::IndexOutOfRange);
-    failed_with(&r, "glTF2/MissingBin/BoxTextured", ProblemKind::MissingBuffer);
+    failed_with(
+        &r,
+        "glTF2/IndexOutOfRange/IndexOutOfRange",
+        ProblemKind::IndexOutOfRange,
+    );
+    failed_with(
+        &r,
+        "glTF2/MissingBin/BoxTextured",
+        ProblemKind::MissingBuffer,
+    );
     failed_with(
         &r,
         "glTF2/BoxWithInfinites-glTF-Binary/BoxWithInfinites",
         ProblemKind::NonFiniteVertices,
     );
-    failed_with(&r, "glTF2/RecursiveNodes/RecursiveNodes", ProblemKind::ParseError);
+    failed_with(
+        &r,
+        "glTF2/RecursiveNodes/RecursiveNodes",
+        ProblemKind::ParseError,
+    );
 }
 
 #[test]
@@ -199,7 +225,11 @@ fn pybullet_random_urdfs() {
 }
 
 fn assimp_info(path: &Path) -> (usize, [f32; 3], [f32; 3]) {
-    let out = Command::new("assimp").arg("info").arg(path).output().unwrap();
+    let out = Command::new("assimp")
+        .arg("info")
+        .arg(path)
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     let field = |name: &str| -> &str {
         text.lines()
@@ -255,7 +285,10 @@ fn ac3d_converted_to_glb_by_assimp() {
             .arg(&glb)
             .output()
             .unwrap();
-        assert!(st.status.success() && glb.is_file(), "assimp export {name} failed");
+        assert!(
+            st.status.success() && glb.is_file(),
+            "assimp export {name} failed"
+        );
         let (faces, min, max) = assimp_info(&glb);
         let opts = LoadOptions {
             load_textures: true,
@@ -268,17 +301,30 @@ fn ac3d_converted_to_glb_by_assimp() {
             m.triangles_dropped,
             m.raw_bounds
         );
-        assert_eq!(m.mesh.triangles.len() + m.triangles_dropped, faces, "{name}");
+        assert_eq!(
+            m.mesh.triangles.len() + m.triangles_dropped,
+            faces,
+            "{name}"
+        );
         for k in 0..3 {
-            assert!((m.raw_bounds.min[k] - min[k]).abs() < 1e-4, "{name} min {k}");
-            assert!((m.raw_bounds.max[k] - max[k]).abs() < 1e-4, "{name} max {k}");
+            assert!(
+                (m.raw_bounds.min[k] - min[k]).abs() < 1e-4,
+                "{name} min {k}"
+            );
+            assert!(
+                (m.raw_bounds.max[k] - max[k]).abs() < 1e-4,
+                "{name} max {k}"
+            );
         }
         if textured {
             assert_eq!(m.textures_missing, Vec::<PathBuf>::new());
             assert_eq!(m.textures_found.len(), 1);
             let t = m.mesh.materials[0].texture.as_ref().expect("decoded JPEG");
             assert!(t.width > 0 && t.rgb.len() == (t.width * t.height * 3) as usize);
-            assert!(m.warnings.iter().all(|w| w.kind != ProblemKind::UndecodableTexture));
+            assert!(m
+                .warnings
+                .iter()
+                .all(|w| w.kind != ProblemKind::UndecodableTexture));
         }
     }
     // Wuson: 3732 triangles in the AC file itself (3732 SURFs of 3 refs).

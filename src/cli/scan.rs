@@ -29,10 +29,20 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub taxonomy: Option<PathBuf>,
     /// The source files' up axis: +x -x +y -y +z -z.
-    #[arg(long, value_name = "AXIS", default_value = "+y", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "AXIS",
+        default_value = "+y",
+        allow_hyphen_values = true
+    )]
     pub up: String,
     /// The source files' front axis (the direction the object faces).
-    #[arg(long, value_name = "AXIS", default_value = "-z", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "AXIS",
+        default_value = "-z",
+        allow_hyphen_values = true
+    )]
     pub front: String,
     /// Refuse model files larger than this many MiB.
     #[arg(long, value_name = "N", default_value_t = 512)]
@@ -70,8 +80,10 @@ pub fn run(a: Args) -> Result<i32> {
     let bar = if !a.json && std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(found.models.len() as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} models {per_sec} eta {eta}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} models {per_sec} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         Some(b)
     } else {
@@ -128,7 +140,11 @@ fn human(r: &ScanReport, verbose: bool) -> String {
             .map(|m| {
                 [
                     m.status.as_str().to_string(),
-                    if m.category.is_empty() { "-".into() } else { m.category.clone() },
+                    if m.category.is_empty() {
+                        "-".into()
+                    } else {
+                        m.category.clone()
+                    },
                     m.id.clone(),
                     m.vertices.to_string(),
                     m.triangles.to_string(),
@@ -140,7 +156,15 @@ fn human(r: &ScanReport, verbose: bool) -> String {
             })
             .collect();
         let head = [
-            "STATUS", "CATEGORY", "ID", "VERTS", "TRIS", "DIMS", "MATS", "TEX ok/miss", "PROBLEMS",
+            "STATUS",
+            "CATEGORY",
+            "ID",
+            "VERTS",
+            "TRIS",
+            "DIMS",
+            "MATS",
+            "TEX ok/miss",
+            "PROBLEMS",
         ];
         let mut w = head.map(str::len);
         for c in &cells {
@@ -182,20 +206,31 @@ fn human(r: &ScanReport, verbose: bool) -> String {
         .chain([8])
         .max()
         .unwrap_or(8);
-    let _ = writeln!(out, "{:<cw$}  {:>7}  {:>8}  {:>7}  {:>7}", "CATEGORY", "OK", "WARNINGS", "FAILED", "TOTAL");
+    let _ = writeln!(
+        out,
+        "{:<cw$}  {:>7}  {:>8}  {:>7}  {:>7}",
+        "CATEGORY", "OK", "WARNINGS", "FAILED", "TOTAL"
+    );
     for (cat, c) in &s.per_category {
         let name = if cat.is_empty() { "-" } else { cat };
         let _ = writeln!(
             out,
             "{name:<cw$}  {:>7}  {:>8}  {:>7}  {:>7}",
-            c.ok, c.warnings, c.failed, c.total()
+            c.ok,
+            c.warnings,
+            c.failed,
+            c.total()
         );
     }
     let t = &s.totals;
     let _ = writeln!(
         out,
         "{:<cw$}  {:>7}  {:>8}  {:>7}  {:>7}",
-        "all", t.ok, t.warnings, t.failed, t.total()
+        "all",
+        t.ok,
+        t.warnings,
+        t.failed,
+        t.total()
     );
     if !s.problems_by_kind.is_empty() {
         let _ = writeln!(out, "\nmodels with each problem kind:");

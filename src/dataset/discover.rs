@@ -191,8 +191,7 @@ pub fn discover(root: &Path, opts: &DiscoverOptions) -> Result<Discovered, Datas
             .collect();
         models.retain(|m| {
             want.iter().any(|w| {
-                *w == m.category.to_ascii_lowercase()
-                    || m.synset.as_deref().is_some_and(|s| s == w)
+                *w == m.category.to_ascii_lowercase() || m.synset.as_deref().is_some_and(|s| s == w)
             })
         });
     }
@@ -206,7 +205,10 @@ pub fn discover(root: &Path, opts: &DiscoverOptions) -> Result<Discovered, Datas
 
 fn walk_tree(root: &Path, dir: &Path, depth: usize, out: &mut Vec<ModelEntry>) {
     if depth > MAX_DEPTH {
-        log::warn!("{}: deeper than {MAX_DEPTH} folders, not followed", dir.display());
+        log::warn!(
+            "{}: deeper than {MAX_DEPTH} folders, not followed",
+            dir.display()
+        );
         return;
     }
     let entries = match list(dir) {

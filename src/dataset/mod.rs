@@ -8,8 +8,11 @@ pub mod taxonomy;
 
 use std::path::PathBuf;
 
-pub use discover::{discover, Discovered, DiscoverOptions, Layout, ModelEntry};
-pub use scan::{scan, scan_discovered, CategoryCounts, ModelReport, ModelStatus, ScanOptions, ScanReport, ScanSummary};
+pub use discover::{discover, DiscoverOptions, Discovered, Layout, ModelEntry};
+pub use scan::{
+    scan, scan_discovered, CategoryCounts, ModelReport, ModelStatus, ScanOptions, ScanReport,
+    ScanSummary,
+};
 pub use taxonomy::Taxonomy;
 
 /// The dataset itself cannot be read (bad models are never an error).

@@ -120,8 +120,16 @@ pub fn load_entry(entry: &ModelEntry, opts: &LoadOptions) -> Result<LoadedModel,
 }
 
 /// The report for one model from its load result.
-pub fn report(entry: &ModelEntry, result: &Result<LoadedModel, Problem>, load_ms: f64) -> ModelReport {
-    let file_bytes = |p: &Path| std::fs::metadata(p).map(|m| if m.is_file() { m.len() } else { 0 }).unwrap_or(0);
+pub fn report(
+    entry: &ModelEntry,
+    result: &Result<LoadedModel, Problem>,
+    load_ms: f64,
+) -> ModelReport {
+    let file_bytes = |p: &Path| {
+        std::fs::metadata(p)
+            .map(|m| if m.is_file() { m.len() } else { 0 })
+            .unwrap_or(0)
+    };
     let mut r = ModelReport {
         id: entry.id.clone(),
         category: entry.category.clone(),
@@ -202,10 +210,16 @@ pub fn scan_discovered(
             .collect()
     };
     let (models, threads) = if opts.threads > 0 {
-        match rayon::ThreadPoolBuilder::new().num_threads(opts.threads).build() {
+        match rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads)
+            .build()
+        {
             Ok(pool) => (pool.install(run), opts.threads),
             Err(e) => {
-                log::warn!("cannot start {} threads ({e}); using the default pool", opts.threads);
+                log::warn!(
+                    "cannot start {} threads ({e}); using the default pool",
+                    opts.threads
+                );
                 (run(), rayon::current_num_threads())
             }
         }
@@ -230,7 +244,10 @@ pub fn summarise(models: &[ModelReport], seconds: f64, threads: usize) -> ScanSu
     let mut total_bytes = 0;
     let mut total_triangles = 0;
     for m in models {
-        per_category.entry(m.category.clone()).or_default().add(m.status);
+        per_category
+            .entry(m.category.clone())
+            .or_default()
+            .add(m.status);
         totals.add(m.status);
         let mut kinds: Vec<ProblemKind> = m.problems.iter().map(|p| p.kind).collect();
         kinds.sort();

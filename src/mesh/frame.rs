@@ -124,7 +124,9 @@ impl FrameSpec {
     /// A source convention, refusing parallel up and front axes.
     pub fn new(up: Axis, front: Axis) -> Result<Self, FrameError> {
         let f = FrameSpec { up, front };
-        f.rows().map(|_| f).ok_or(FrameError::Parallel { up, front })
+        f.rows()
+            .map(|_| f)
+            .ok_or(FrameError::Parallel { up, front })
     }
 }
 

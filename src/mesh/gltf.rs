@@ -171,7 +171,11 @@ fn validate_json(path: &Path, root: &gltf::json::Root) -> Result<(), MeshError> 
     }
     let n = errors.len();
     errors.truncate(3);
-    let more = if n > 3 { format!(" (and {} more)", n - 3) } else { String::new() };
+    let more = if n > 3 {
+        format!(" (and {} more)", n - 3)
+    } else {
+        String::new()
+    };
     Err(MeshError::Parse {
         path: path.to_path_buf(),
         message: format!("invalid glTF: {}{more}", errors.join("; ")),
@@ -326,7 +330,8 @@ fn mul(a: &Mat4, b: &Mat4) -> Mat4 {
 }
 
 fn det3(m: &Mat4) -> f32 {
-    m[0][0] * (m[1][1] * m[2][2] - m[2][1] * m[1][2]) - m[1][0] * (m[0][1] * m[2][2] - m[2][1] * m[0][2])
+    m[0][0] * (m[1][1] * m[2][2] - m[2][1] * m[1][2])
+        - m[1][0] * (m[0][1] * m[2][2] - m[2][1] * m[0][2])
         + m[2][0] * (m[0][1] * m[1][2] - m[1][1] * m[0][2])
 }
 
@@ -379,7 +384,10 @@ impl Builder<'_> {
     ) -> Result<(), MeshError> {
         let label = || format!("mesh {} primitive {}", mesh.index(), prim.index());
         let mode = prim.mode();
-        if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        if !matches!(
+            mode,
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+        ) {
             self.skipped.push(format!("{} ({mode:?})", label()));
             return Ok(());
         }
@@ -394,7 +402,9 @@ impl Builder<'_> {
         let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
         let positions: Vec<[f32; 3]> = reader
             .read_positions()
-            .ok_or_else(|| self.parse_err(format!("{}: POSITION data outside its buffer", label())))?
+            .ok_or_else(|| {
+                self.parse_err(format!("{}: POSITION data outside its buffer", label()))
+            })?
             .collect();
         if positions.len() != pos_acc.count() {
             return Err(self.parse_err(format!(
@@ -482,11 +492,11 @@ impl Builder<'_> {
                 self.any_uv = true;
                 self.uvs.extend(uv);
             }
-            _ => self.uvs.extend(std::iter::repeat_n([0.0, 0.0], n)),
+            _ => self.uvs.extend(std::iter::repeat([0.0, 0.0]).take(n)),
         }
         self.mesh
             .material_ids
-            .extend(std::iter::repeat_n(mat_id, tris.len()));
+            .extend(std::iter::repeat(mat_id).take(tris.len()));
         self.mesh
             .triangles
             .extend(tris.iter().map(|t| [base + t[0], base + t[1], base + t[2]]));
@@ -508,7 +518,13 @@ impl Builder<'_> {
                     None => "default".into(),
                 }),
             diffuse: if m.index().is_some() {
-                [f[0], f[1], f[2]].map(|c| if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.7 })
+                [f[0], f[1], f[2]].map(|c| {
+                    if c.is_finite() {
+                        c.clamp(0.0, 1.0)
+                    } else {
+                        0.7
+                    }
+                })
             } else {
                 Material::default().diffuse
             },
@@ -616,7 +632,12 @@ mod tests {
     fn percent_and_data_uris() {
         assert_eq!(percent_decode("a%20b.bin"), "a b.bin");
         assert_eq!(percent_decode("100%"), "100%");
-        assert_eq!(data_uri("data:application/octet-stream;base64,AAEC").unwrap().unwrap(), vec![0, 1, 2]);
+        assert_eq!(
+            data_uri("data:application/octet-stream;base64,AAEC")
+                .unwrap()
+                .unwrap(),
+            vec![0, 1, 2]
+        );
         assert!(data_uri("x.bin").is_none());
         assert!(data_uri("data:text/plain,hi").unwrap().is_err());
     }

@@ -91,7 +91,11 @@ pub enum MeshError {
     #[error("{path}: truncated: {message}", path = .path.display())]
     Truncated { path: PathBuf, message: String },
     #[error("{path}: file is {bytes} bytes, over the limit of {limit}", path = .path.display())]
-    TooLarge { path: PathBuf, bytes: u64, limit: u64 },
+    TooLarge {
+        path: PathBuf,
+        bytes: u64,
+        limit: u64,
+    },
     #[error("{path}: unsupported: {message}", path = .path.display())]
     Unsupported { path: PathBuf, message: String },
     #[error("{path}: {count} vertices with NaN or infinite coordinates", path = .path.display())]
@@ -236,12 +240,9 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError>
     };
     drop(data);
     let triangles_dropped = validate::validate(path, &mut parsed.mesh, &mut parsed.warnings)?;
-    let raw_bounds = parsed
-        .mesh
-        .bounds()
-        .ok_or_else(|| MeshError::NoTriangles {
-            path: path.to_path_buf(),
-        })?;
+    let raw_bounds = parsed.mesh.bounds().ok_or_else(|| MeshError::NoTriangles {
+        path: path.to_path_buf(),
+    })?;
     let mut mesh = parsed.mesh;
     opts.frame.to_canonical(&mut mesh);
     super::frame::normalise(&mut mesh);

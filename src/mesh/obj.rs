@@ -54,14 +54,14 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
             }
         }
     };
-    let mut result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, &loader);
+    let mut result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, loader);
     if matches!(result, Err(tobj::LoadError::MaterialParseError)) {
         // tobj refuses `usemtl` without a name (Blender writes it for an
         // unnamed material): read it as "no material" instead.
         if let Some(fixed) = drop_empty_usemtl(data) {
             mtl_warnings.borrow_mut().clear();
             mtl_dirs.borrow_mut().clear();
-            result = tobj::load_obj_buf(&mut Cursor::new(fixed), &TOBJ_OPTS, &loader);
+            result = tobj::load_obj_buf(&mut Cursor::new(fixed), &TOBJ_OPTS, loader);
         }
     }
     let (models, materials) = match result {
@@ -82,9 +82,19 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
             ..Default::default()
         };
         if let Some(kd) = m.diffuse {
-            mat.diffuse = kd.map(|c| if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.7 });
+            mat.diffuse = kd.map(|c| {
+                if c.is_finite() {
+                    c.clamp(0.0, 1.0)
+                } else {
+                    0.7
+                }
+            });
         }
-        if let Some(name) = m.diffuse_texture.as_deref().filter(|n| !n.trim().is_empty()) {
+        if let Some(name) = m
+            .diffuse_texture
+            .as_deref()
+            .filter(|n| !n.trim().is_empty())
+        {
             let tdir = mtl_dirs.get(i).map(PathBuf::as_path).unwrap_or(dir);
             match texture::resolve(tdir, name) {
                 Err(missing) => {
@@ -92,7 +102,11 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                         warnings.push(Problem::new(
                             ProblemKind::MissingTexture,
                             path,
-                            format!("material {}: texture {} not found", m.name, missing.display()),
+                            format!(
+                                "material {}: texture {} not found",
+                                m.name,
+                                missing.display()
+                            ),
                         ));
                         textures_missing.push(missing);
                     }
@@ -143,7 +157,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                 mesh.uvs
                     .extend(tm.texcoords.chunks_exact(2).map(|t| [t[0], t[1]]));
             } else {
-                mesh.uvs.extend(std::iter::repeat_n([0.0, 0.0], nv));
+                mesh.uvs.extend(std::iter::repeat([0.0, 0.0]).take(nv));
             }
         }
         let ntri = tm.indices.len() / 3;
@@ -160,7 +174,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                     (mesh.materials.len() - 1) as u32
                 }),
             };
-            mesh.material_ids.extend(std::iter::repeat_n(id, ntri));
+            mesh.material_ids.extend(std::iter::repeat(id).take(ntri));
         }
     }
     Ok(Parsed {
@@ -192,7 +206,9 @@ fn classify(path: &Path, data: &[u8], e: tobj::LoadError) -> MeshError {
     use tobj::LoadError as E;
     let p = path.to_path_buf();
     match e {
-        E::FaceVertexOutOfBounds | E::FaceTexCoordOutOfBounds | E::FaceNormalOutOfBounds
+        E::FaceVertexOutOfBounds
+        | E::FaceTexCoordOutOfBounds
+        | E::FaceNormalOutOfBounds
         | E::FaceColorOutOfBounds => {
             return MeshError::IndexOutOfRange {
                 path: p,

@@ -123,10 +123,7 @@ pub fn resolve(dir: &Path, name: &str) -> Result<PathBuf, PathBuf> {
             }
         }
     }
-    candidates
-        .into_iter()
-        .find(|p| p.is_file())
-        .ok_or(direct)
+    candidates.into_iter().find(|p| p.is_file()).ok_or(direct)
 }
 
 #[cfg(test)]

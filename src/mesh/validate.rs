@@ -153,7 +153,12 @@ mod tests {
     #[test]
     fn drops_some_degenerate_triangles_with_a_warning() {
         let mut m = Mesh::from_triangles(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]],
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [2.0, 0.0, 0.0],
+            ],
             vec![[0, 1, 2], [0, 1, 3], [0, 0, 2]],
         );
         let mut w = Vec::new();
@@ -177,10 +182,7 @@ mod tests {
         assert_eq!(check(&mut m).unwrap_err(), ProblemKind::NonFiniteVertices);
         let mut m = Mesh::from_triangles(vec![[1.0; 3]; 3], tri.clone());
         assert_eq!(check(&mut m).unwrap_err(), ProblemKind::DegenerateGeometry);
-        let mut m = Mesh::from_triangles(
-            vec![[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]],
-            tri,
-        );
+        let mut m = Mesh::from_triangles(vec![[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], tri);
         assert_eq!(check(&mut m).unwrap_err(), ProblemKind::DegenerateGeometry);
     }
 
