@@ -255,3 +255,47 @@ fn cli_json_table_and_exit_codes() {
         assert!(help.contains(flag), "{flag} not in --help");
     }
 }
+
+/// ShapeNet v2 texture paths: `../images/x` relative to the MTL, and
+/// absolute paths from the authoring machine, found by their file name.
+#[test]
+fn shapenet_texture_paths_and_check_textures() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = "02958343/t1/models";
+    put(
+        dir.path(),
+        &format!("{m}/model_normalized.obj"),
+        "mtllib model_normalized.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n\
+         usemtl a\nf 1/1 2/2 3/3\nusemtl b\nf 1/1 3/3 2/2\n",
+    );
+    put(
+        dir.path(),
+        &format!("{m}/model_normalized.mtl"),
+        "newmtl a\nKd 1 1 1\nmap_Kd ../images/texture0.jpg\n\
+         newmtl b\nmap_Kd C:\\Users\\someone\\textures\\texture1.jpg\n",
+    );
+    put(
+        dir.path(),
+        "02958343/t1/images/texture0.jpg",
+        "not really a jpeg",
+    );
+    put(
+        dir.path(),
+        "02958343/t1/images/texture1.jpg",
+        "not really a jpeg",
+    );
+    let root = dir.path().to_str().unwrap();
+    let out = viewdex(&["scan", root, "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m0 = &v["models"][0];
+    assert_eq!(m0["status"], "ok", "{m0}");
+    assert_eq!(m0["textures_found"], 2);
+    assert_eq!(m0["textures_missing"], 0);
+    // Decoding them shows they are junk: a warning, the model still loads.
+    let out = viewdex(&["scan", root, "--json", "--check-textures"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m0 = &v["models"][0];
+    assert_eq!(m0["status"], "warning");
+    assert_eq!(m0["triangles"], 2);
+    assert_eq!(v["summary"]["problems_by_kind"]["undecodable_texture"], 1);
+}

@@ -158,8 +158,12 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
 fn validate_json(path: &Path, root: &gltf::json::Root) -> Result<(), MeshError> {
     use gltf::json::validation::{Error, Validate};
     let mut errors = Vec::new();
+    let mut unsupported = Vec::new();
     root.validate(root, gltf::json::Path::new, &mut |path, error| {
         let path = path();
+        if matches!(error, Error::Unsupported) && path.as_str().starts_with("extensionsRequired") {
+            unsupported.push(path.as_str().to_string());
+        }
         let lenient = matches!(error, Error::Missing)
             && (path.as_str().ends_with(".min") || path.as_str().ends_with(".max"));
         if !lenient {
@@ -168,6 +172,24 @@ fn validate_json(path: &Path, root: &gltf::json::Root) -> Result<(), MeshError> 
     });
     if errors.is_empty() {
         return Ok(());
+    }
+    if !unsupported.is_empty() {
+        // e.g. Draco compression: a format we cannot read, not a broken file.
+        let names: Vec<&str> = root
+            .extensions_required
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| {
+                unsupported
+                    .iter()
+                    .any(|u| u.starts_with(&format!("extensionsRequired[{i}]")))
+            })
+            .map(|(_, e)| e.as_str())
+            .collect();
+        return Err(MeshError::Unsupported {
+            path: path.to_path_buf(),
+            message: format!("required glTF extension {} not supported", names.join(", ")),
+        });
     }
     let n = errors.len();
     errors.truncate(3);
