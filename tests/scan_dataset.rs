@@ -114,6 +114,12 @@ fn shapenet_v1_and_folder_trees() {
     put(t.path(), "mugs/b.obj", TRI);
     put(t.path(), "mugs/notes.txt", "x");
     put(t.path(), ".hidden/h.obj", TRI);
+    // Two symlinks back to the root: followed once, no endless walk.
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(t.path(), t.path().join("mugs/loop1")).unwrap();
+        std::os::unix::fs::symlink(t.path(), t.path().join("mugs/loop2")).unwrap();
+    }
     let d = discover(t.path(), &DiscoverOptions::default()).unwrap();
     assert_eq!(d.layout, Layout::Tree);
     let ids: Vec<(&str, &str)> = d
@@ -221,6 +227,7 @@ fn cli_json_table_and_exit_codes() {
     assert_eq!(out.status.code(), Some(0));
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("2 models"), "{text}");
+    assert!(text.contains("(shapenet_v2 layout)"), "{text}");
     assert!(text.contains("no_triangles"), "{text}");
     assert!(
         !text.contains("bbb"),

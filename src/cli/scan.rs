@@ -129,10 +129,10 @@ fn human(r: &ScanReport, verbose: bool) -> String {
         .collect();
     let _ = writeln!(
         out,
-        "{} models in {} ({:?} layout)",
+        "{} models in {} ({} layout)",
         r.models.len(),
         r.root.display(),
-        r.layout
+        r.layout.as_str()
     );
     if !rows.is_empty() {
         let cells: Vec<[String; 9]> = rows

@@ -23,6 +23,16 @@ pub enum Layout {
     Tree,
 }
 
+impl Layout {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Layout::ShapeNetV2 => "shapenet_v2",
+            Layout::ShapeNetV1 => "shapenet_v1",
+            Layout::Tree => "tree",
+        }
+    }
+}
+
 /// What to look for.
 #[derive(Clone, Debug, Default)]
 pub struct DiscoverOptions {
@@ -177,7 +187,8 @@ pub fn discover(root: &Path, opts: &DiscoverOptions) -> Result<Discovered, Datas
         }
         layout
     } else {
-        walk_tree(root, root, 0, &mut models);
+        let mut seen = std::collections::HashSet::new();
+        walk_tree(root, root, 0, &mut seen, &mut models);
         disambiguate(root, &mut models);
         Layout::Tree
     };
@@ -203,7 +214,19 @@ pub fn discover(root: &Path, opts: &DiscoverOptions) -> Result<Discovered, Datas
     })
 }
 
-fn walk_tree(root: &Path, dir: &Path, depth: usize, out: &mut Vec<ModelEntry>) {
+fn walk_tree(
+    root: &Path,
+    dir: &Path,
+    depth: usize,
+    seen: &mut std::collections::HashSet<PathBuf>,
+    out: &mut Vec<ModelEntry>,
+) {
+    // Symlinked folders are followed once each (loops would never end).
+    if let Ok(real) = std::fs::canonicalize(dir) {
+        if !seen.insert(real) {
+            return;
+        }
+    }
     if depth > MAX_DEPTH {
         log::warn!(
             "{}: deeper than {MAX_DEPTH} folders, not followed",
@@ -224,7 +247,7 @@ fn walk_tree(root: &Path, dir: &Path, depth: usize, out: &mut Vec<ModelEntry>) {
             continue;
         }
         if path.is_dir() {
-            walk_tree(root, &path, depth + 1, out);
+            walk_tree(root, &path, depth + 1, seen, out);
         } else if Format::from_path(&path).is_some() {
             let rel = path.strip_prefix(root).unwrap_or(&path);
             let parts: Vec<String> = rel
