@@ -346,3 +346,35 @@ fn glb_with_image_in_a_buffer_view() {
     let d = m.dims;
     assert!((d[0] - 1.0).abs() < 1e-6 && d.contains(&0.0), "{d:?}");
 }
+
+#[test]
+fn mirroring_node_keeps_the_facing() {
+    let pos = f32s(&[0., 0., 0., 1., 0., 0., 0., 1., 0.]);
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&pos)
+    );
+    let normal_z = |scale: &str| {
+        let json = format!(
+            r#"{{"asset":{{"version":"2.0"}},"buffers":[{{"uri":"{uri}","byteLength":36}}],
+          "bufferViews":[{{"buffer":0,"byteLength":36}}],
+          "accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}}],
+          "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}}}}]}}],
+          "nodes":[{{"mesh":0,"scale":{scale}}}],"scenes":[{{"nodes":[0]}}],"scene":0}}"#
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(dir.path(), "m.gltf", &json);
+        let opts = LoadOptions {
+            frame: FrameSpec::CANONICAL,
+            ..Default::default()
+        };
+        let m = load(&p, &opts).unwrap();
+        let t = m.mesh.triangles[0].map(|i| m.mesh.positions[i as usize]);
+        let u = [t[1][0] - t[0][0], t[1][1] - t[0][1]];
+        let v = [t[2][0] - t[0][0], t[2][1] - t[0][1]];
+        u[0] * v[1] - u[1] * v[0]
+    };
+    assert!(normal_z("[1, 1, 1]") > 0.0);
+    // Mirrored in x: the triangle is flipped back so it still faces +z.
+    assert!(normal_z("[-1, 1, 1]") > 0.0);
+}

@@ -24,6 +24,9 @@ const IDENTITY: Mat4 = [
 ];
 /// Deeper node trees than this are refused (cycles are invalid glTF).
 const MAX_DEPTH: usize = 256;
+/// More node visits than this are refused (shared children can make a
+/// small file expand exponentially).
+const MAX_VISITS: usize = 1 << 20;
 
 const CHUNK_JSON: u32 = 0x4E4F_534A;
 const CHUNK_BIN: u32 = 0x004E_4942;
@@ -107,6 +110,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         textures_missing: Vec::new(),
         warnings: Vec::new(),
         skipped: Vec::new(),
+        visits: 0,
     };
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     match scene {
@@ -278,13 +282,14 @@ fn data_uri(uri: &str) -> Option<Result<Vec<u8>, String>> {
 
 /// Undoes %XX escapes in a relative URI.
 fn percent_decode(uri: &str) -> String {
+    let hex = |c: u8| (c as char).to_digit(16).map(|d| d as u8);
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
     while i < b.len() {
         if b[i] == b'%' && i + 2 < b.len() {
-            if let Ok(v) = u8::from_str_radix(&uri[i + 1..i + 3], 16) {
-                out.push(v);
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push(h * 16 + l);
                 i += 3;
                 continue;
             }
@@ -372,6 +377,7 @@ struct Builder<'a> {
     textures_missing: Vec<PathBuf>,
     warnings: Vec<Problem>,
     skipped: Vec<String>,
+    visits: usize,
 }
 
 impl Builder<'_> {
@@ -386,6 +392,11 @@ impl Builder<'_> {
         if depth > MAX_DEPTH {
             return Err(self.parse_err(format!("node tree deeper than {MAX_DEPTH} (a cycle?)")));
         }
+        self.visits += 1;
+        if self.visits > MAX_VISITS {
+            return Err(self.parse_err(format!("more than {MAX_VISITS} node visits")));
+        }
+
         let world = mul(&parent, &node.transform().matrix());
         if let Some(m) = node.mesh() {
             for prim in m.primitives() {
@@ -571,7 +582,8 @@ impl Builder<'_> {
         let bytes: Result<Option<Vec<u8>>, String> = match img.source() {
             gltf::image::Source::View { view, .. } => {
                 let buf = self.buffers.get(view.buffer().index());
-                let s = buf.and_then(|b| b.get(view.offset()..view.offset() + view.length()));
+                let end = view.offset().saturating_add(view.length());
+                let s = buf.and_then(|b| b.get(view.offset()..end));
                 match s {
                     Some(s) => Ok(Some(s.to_vec())),
                     None => Err("buffer view outside its buffer".into()),
@@ -654,6 +666,8 @@ mod tests {
     fn percent_and_data_uris() {
         assert_eq!(percent_decode("a%20b.bin"), "a b.bin");
         assert_eq!(percent_decode("100%"), "100%");
+        assert_eq!(percent_decode("%aé%4"), "%aé%4");
+        assert_eq!(percent_decode("%C3%A9"), "é");
         assert_eq!(
             data_uri("data:application/octet-stream;base64,AAEC")
                 .unwrap()
