@@ -11,6 +11,12 @@
 //!   distance); see `pascal` for the exact formulas and their tests.
 
 pub mod grid;
+pub mod pascal;
+pub mod rotation;
+
+pub use grid::{GridError, GridLookup, GridSpec};
+pub use pascal::PascalIntrinsics;
+pub use rotation::geodesic;
 
 use nalgebra::{Matrix3, Vector3};
 
