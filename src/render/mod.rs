@@ -7,6 +7,12 @@
 //!   in object units), `f32`; **0.0 means background** (no surface).
 //! * **RGB** is 8-bit sRGB-encoded, three bytes per pixel, row 0 on top.
 
+pub mod cpu;
+pub mod framing;
+pub mod image_io;
+
+pub use cpu::CpuRenderer;
+
 use crate::camera::PinholeCamera;
 use crate::mesh::Mesh;
 

@@ -1,0 +1,266 @@
+//! PNG files for renders: 16-bit depth, 8-bit RGB and gray, contact sheets.
+//!
+//! **Depth PNG scale**: 16-bit grayscale, value = round(z · scale) with the
+//! default scale 10000 (1 object unit = 10000, i.e. 0.1 mm for a 1 m
+//! object); 0 = background. The largest representable depth is
+//! 65535 / scale = 6.5535 units at the default; deeper pixels are refused,
+//! not clipped. The scale is stored in a `tEXt` chunk `viewdex-depth-scale`
+//! and read back from it.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use super::{DepthImage, RgbImage};
+
+/// Default depth PNG scale: stored value per object unit.
+pub const DEPTH_PNG_SCALE: f64 = 10000.0;
+/// `tEXt` keyword holding the depth scale.
+pub const DEPTH_SCALE_KEY: &str = "viewdex-depth-scale";
+
+/// Why an image could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageIoError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: PNG error: {message}")]
+    Png { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+fn png_err(path: &Path, e: impl std::fmt::Display) -> ImageIoError {
+    ImageIoError::Png {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn invalid(path: &Path, message: String) -> ImageIoError {
+    ImageIoError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
+fn write_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    data: &[u8],
+    text: Option<(&str, String)>,
+) -> Result<(), ImageIoError> {
+    let file = File::create(path).map_err(|source| ImageIoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut enc = png::Encoder::new(BufWriter::new(file), width, height);
+    enc.set_color(color);
+    enc.set_depth(depth);
+    if let Some((k, v)) = text {
+        enc.add_text_chunk(k.to_string(), v).map_err(|e| png_err(path, e))?;
+    }
+    let mut w = enc.write_header().map_err(|e| png_err(path, e))?;
+    w.write_image_data(data).map_err(|e| png_err(path, e))?;
+    w.finish().map_err(|e| png_err(path, e))
+}
+
+/// Depth in stored 16-bit units (see the module docs); `Err` names the
+/// deepest pixel when it does not fit.
+pub fn depth_to_u16(img: &DepthImage, scale: f64) -> Result<Vec<u16>, String> {
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(format!("depth scale {scale} must be positive"));
+    }
+    let max = img.data.iter().cloned().fold(0.0f32, f32::max) as f64;
+    if max * scale > 65535.0 + 0.5 || img.data.iter().any(|d| !d.is_finite() || *d < 0.0) {
+        return Err(format!(
+            "depth {max:.4} exceeds the 16-bit PNG range {:.4} at scale {scale} (use a smaller scale)",
+            65535.0 / scale
+        ));
+    }
+    Ok(img
+        .data
+        .iter()
+        .map(|&d| {
+            if d > 0.0 {
+                ((d as f64 * scale).round() as u16).max(1)
+            } else {
+                0
+            }
+        })
+        .collect())
+}
+
+/// Writes a 16-bit grayscale depth PNG at `scale` units per object unit.
+pub fn write_depth_png(path: &Path, img: &DepthImage, scale: f64) -> Result<(), ImageIoError> {
+    let v = depth_to_u16(img, scale).map_err(|m| invalid(path, m))?;
+    write_u16_png(path, img.width, img.height, &v, Some(scale))
+}
+
+/// Writes raw 16-bit grayscale values (e.g. a depth contact sheet).
+pub fn write_u16_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    values: &[u16],
+    scale: Option<f64>,
+) -> Result<(), ImageIoError> {
+    if values.len() != (width as usize) * (height as usize) {
+        return Err(invalid(path, format!("{} values for {width}x{height}", values.len())));
+    }
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+    write_png(
+        path,
+        width,
+        height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &bytes,
+        scale.map(|s| (DEPTH_SCALE_KEY, format!("{s}"))),
+    )
+}
+
+/// Reads a depth PNG written by `write_depth_png`: (image, scale used).
+pub fn read_depth_png(path: &Path) -> Result<(DepthImage, f64), ImageIoError> {
+    let file = File::open(path).map_err(|source| ImageIoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut reader = png::Decoder::new(BufReader::new(file))
+        .read_info()
+        .map_err(|e| png_err(path, e))?;
+    let info = reader.info();
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
+        return Err(invalid(path, "not a 16-bit grayscale PNG".into()));
+    }
+    let scale = info
+        .uncompressed_latin1_text
+        .iter()
+        .find(|t| t.keyword == DEPTH_SCALE_KEY)
+        .and_then(|t| t.text.parse::<f64>().ok())
+        .filter(|s| *s > 0.0)
+        .unwrap_or(DEPTH_PNG_SCALE);
+    let mut buf = vec![0u8; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut buf).map_err(|e| png_err(path, e))?;
+    let data = buf[..frame.buffer_size()]
+        .chunks_exact(2)
+        .map(|b| (u16::from_be_bytes([b[0], b[1]]) as f64 / scale) as f32)
+        .collect();
+    Ok((
+        DepthImage {
+            width: frame.width,
+            height: frame.height,
+            data,
+        },
+        scale,
+    ))
+}
+
+/// Writes an RGB8 PNG.
+pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<(), ImageIoError> {
+    if img.data.len() != 3 * img.width as usize * img.height as usize {
+        return Err(invalid(path, format!("{} bytes for {}x{} RGB", img.data.len(), img.width, img.height)));
+    }
+    write_png(path, img.width, img.height, png::ColorType::Rgb, png::BitDepth::Eight, &img.data, None)
+}
+
+/// Writes an 8-bit grayscale PNG.
+pub fn write_gray_png(path: &Path, width: u32, height: u32, data: &[u8]) -> Result<(), ImageIoError> {
+    if data.len() != width as usize * height as usize {
+        return Err(invalid(path, format!("{} bytes for {width}x{height} gray", data.len())));
+    }
+    write_png(path, width, height, png::ColorType::Grayscale, png::BitDepth::Eight, data, None)
+}
+
+/// Reads any 8/16-bit gray, gray+alpha, RGB, RGBA or palette PNG as RGB8
+/// (alpha dropped, 16 bits truncated): backgrounds and textures.
+pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
+    let file = File::open(path).map_err(|source| ImageIoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut dec = png::Decoder::new(BufReader::new(file));
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = dec.read_info().map_err(|e| png_err(path, e))?;
+    let mut buf = vec![0u8; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut buf).map_err(|e| png_err(path, e))?;
+    let px = (frame.width * frame.height) as usize;
+    let src = &buf[..frame.buffer_size()];
+    let ch = match frame.color_type {
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Indexed => {
+            return Err(invalid(path, "palette PNG was not expanded".into()))
+        }
+    };
+    let mut data = Vec::with_capacity(px * 3);
+    for p in src.chunks_exact(ch).take(px) {
+        if ch < 3 {
+            data.extend_from_slice(&[p[0], p[0], p[0]]);
+        } else {
+            data.extend_from_slice(&p[..3]);
+        }
+    }
+    Ok(RgbImage {
+        width: frame.width,
+        height: frame.height,
+        data,
+    })
+}
+
+/// Depth for human eyes: near = white (255), far = dark (48), background
+/// black (0), normalised over this image's depth range.
+pub fn depth_vis(img: &DepthImage) -> Vec<u8> {
+    let (mut lo, mut hi) = (f32::INFINITY, 0.0f32);
+    for &d in img.data.iter().filter(|d| **d > 0.0) {
+        lo = lo.min(d);
+        hi = hi.max(d);
+    }
+    let span = (hi - lo).max(1e-12);
+    img.data
+        .iter()
+        .map(|&d| {
+            if d > 0.0 {
+                (255.0 - 207.0 * (d - lo) / span).round().clamp(48.0, 255.0) as u8
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
+/// A grid of equally sized tiles (`channels` values per pixel), `cols`
+/// per row, separated by `sep`-pixel lines of `sep_value`. Returns
+/// (width, height, pixels).
+pub fn contact_sheet<T: Copy>(
+    tiles: &[&[T]],
+    tile_w: usize,
+    tile_h: usize,
+    channels: usize,
+    cols: usize,
+    sep: usize,
+    sep_value: T,
+) -> (usize, usize, Vec<T>) {
+    let cols = cols.clamp(1, tiles.len().max(1));
+    let rows = tiles.len().div_ceil(cols).max(1);
+    let w = cols * tile_w + (cols - 1) * sep;
+    let h = rows * tile_h + (rows - 1) * sep;
+    let mut out = vec![sep_value; w * h * channels];
+    for (k, tile) in tiles.iter().enumerate() {
+        let (r, c) = (k / cols, k % cols);
+        let (x0, y0) = (c * (tile_w + sep), r * (tile_h + sep));
+        for y in 0..tile_h {
+            let src = &tile[y * tile_w * channels..(y + 1) * tile_w * channels];
+            let d = ((y0 + y) * w + x0) * channels;
+            out[d..d + tile_w * channels].copy_from_slice(src);
+        }
+    }
+    (w, h, out)
+}
