@@ -1,11 +1,266 @@
-//! `viewdex render` (not built yet).
+//! `viewdex render`: one model, one viewpoint (or the whole pose grid as a
+//! contact sheet), depth or RGB, to PNG.
 
-use anyhow::{bail, Result};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use viewdex::camera::{GridSpec, Viewpoint};
+use viewdex::mesh::{self, Axis, FrameSpec, LoadOptions};
+use viewdex::render::{framing, image_io, Background, CpuRenderer, Renderer, RgbImage, Shading};
+
+/// What to render.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Linear camera depth (16-bit PNG, or 8-bit with --depth-vis).
+    Depth,
+    /// Lambert-shaded colour (RGB8 PNG).
+    Rgb,
+}
+
+/// Which renderer to use.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RendererChoice {
+    /// The GPU when one is available, else the CPU (CPU in this build).
+    Auto,
+    /// The wgpu renderer.
+    Gpu,
+    /// The CPU rasterizer.
+    Cpu,
+}
 
 /// Flags of `viewdex render`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(after_help = "Examples:\n  \
+    viewdex render chair.obj --azimuth 30 --elevation 15 -o chair.png\n  \
+    viewdex render chair.obj --azimuth 30 --elevation 15 --depth-vis -o chair-vis.png\n  \
+    viewdex render chair.obj --azimuth 200 --elevation 10 --mode rgb --background 40,40,40 -o c.png\n  \
+    viewdex render chair.obj --grid --grid-spec az=30,el=0:60:30 --depth-vis -o sheet.png")]
+pub struct Args {
+    /// Model file (OBJ; glTF/GLB once the full loader lands).
+    pub model: PathBuf,
+    /// Azimuth in degrees (0 = the object's front).
+    #[arg(long, allow_hyphen_values = true, required_unless_present = "grid")]
+    pub azimuth: Option<f64>,
+    /// Elevation in degrees (positive = from above).
+    #[arg(long, allow_hyphen_values = true, required_unless_present = "grid")]
+    pub elevation: Option<f64>,
+    /// In-plane rotation in degrees (Pascal3D+ theta).
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
+    pub theta: f64,
+    /// Camera distance in object units (the model is normalised to a longest side of 1);
+    /// default: the grid spec's distance.
+    #[arg(long)]
+    pub distance: Option<f64>,
+    /// Output side in pixels (square, framed like a detector crop).
+    #[arg(long, default_value_t = 128)]
+    pub size: u32,
+    /// Margin on each side as a fraction of the size.
+    #[arg(long, default_value_t = framing::DEFAULT_MARGIN)]
+    pub margin: f64,
+    #[arg(long, value_enum, default_value_t = Mode::Depth)]
+    pub mode: Mode,
+    #[arg(long, value_enum, default_value_t = RendererChoice::Auto)]
+    pub renderer: RendererChoice,
+    /// Render every viewpoint of the grid into one contact sheet (rows = elevations).
+    #[arg(long)]
+    pub grid: bool,
+    /// Pose grid, e.g. `az=10,el=-20:60:10,theta=0,dist=3`.
+    #[arg(long, default_value = "az=10,el=-20:60:10,theta=0,dist=3")]
+    pub grid_spec: String,
+    /// Direction towards the light in the camera frame (x right, y down, z forward).
+    #[arg(long, allow_hyphen_values = true, default_value = "-0.3,-0.5,-1")]
+    pub light_dir: String,
+    /// Ambient light strength.
+    #[arg(long, default_value_t = 0.3)]
+    pub ambient: f32,
+    /// Diffuse (Lambert) strength.
+    #[arg(long, default_value_t = 0.75)]
+    pub diffuse: f32,
+    /// RGB background: `r,g,b` (0-255) or a PNG file stretched to the output.
+    #[arg(long, default_value = "255,255,255")]
+    pub background: String,
+    /// Source up axis (+x, -x, +y, -y, +z, -z); default ShapeNet's +y.
+    #[arg(long, allow_hyphen_values = true, default_value = "+y")]
+    pub up: String,
+    /// Source front axis; default ShapeNet's -z.
+    #[arg(long, allow_hyphen_values = true, default_value = "-z")]
+    pub front: String,
+    /// Depth mode: write an 8-bit picture for humans (near white, far dark, background black).
+    #[arg(long)]
+    pub depth_vis: bool,
+    /// Depth mode: 16-bit PNG units per object unit (max depth = 65535 / scale).
+    #[arg(long, default_value_t = image_io::DEPTH_PNG_SCALE)]
+    pub depth_scale: f64,
+    /// Keep triangles facing away from the camera (for open or badly wound meshes).
+    #[arg(long)]
+    pub no_cull: bool,
+    /// Output PNG.
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+}
 
-pub fn run(_args: Args) -> Result<i32> {
-    bail!("`viewdex render` is not built yet")
+/// The renderer for a `--renderer` choice: the one place the GPU renderer
+/// is wired in. In this build only the CPU renderer exists.
+pub fn make_renderer(choice: RendererChoice, cull_backfaces: bool) -> Result<Box<dyn Renderer>> {
+    match choice {
+        RendererChoice::Auto | RendererChoice::Cpu => Ok(Box::new(CpuRenderer {
+            cull_backfaces,
+            ..Default::default()
+        })),
+        RendererChoice::Gpu => {
+            bail!("the GPU renderer is not available in this build (use --renderer cpu or auto)")
+        }
+    }
+}
+
+fn parse_axis(s: &str) -> Result<Axis> {
+    Ok(match s.trim().to_ascii_lowercase().as_str() {
+        "+x" | "x" => Axis::PosX,
+        "-x" => Axis::NegX,
+        "+y" | "y" => Axis::PosY,
+        "-y" => Axis::NegY,
+        "+z" | "z" => Axis::PosZ,
+        "-z" => Axis::NegZ,
+        other => bail!("`{other}` is not an axis (+x, -x, +y, -y, +z, -z)"),
+    })
+}
+
+fn parse_floats<const N: usize>(s: &str, what: &str) -> Result<[f64; N]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{what} `{s}` must be {N} comma-separated numbers"))?;
+    if v.len() != N || v.iter().any(|x| !x.is_finite()) {
+        bail!("{what} `{s}` must be {N} comma-separated finite numbers");
+    }
+    Ok(std::array::from_fn(|i| v[i]))
+}
+
+fn parse_background(s: &str) -> Result<Background> {
+    if let Ok(c) = parse_floats::<3>(s, "background") {
+        if c.iter().any(|v| !(0.0..=255.0).contains(v)) {
+            bail!("background colour `{s}` must have channels in 0..=255");
+        }
+        return Ok(Background::Color(c.map(|v| v.round() as u8)));
+    }
+    let img = image_io::read_rgb_png(Path::new(s))
+        .with_context(|| format!("background `{s}` is neither r,g,b nor a readable PNG"))?;
+    Ok(Background::Image(img))
+}
+
+pub fn run(args: Args) -> Result<i32> {
+    let grid = GridSpec::parse(&args.grid_spec).context("--grid-spec")?;
+    let frame = FrameSpec {
+        up: parse_axis(&args.up).context("--up")?,
+        front: parse_axis(&args.front).context("--front")?,
+    };
+    if frame.rows().is_none() {
+        bail!("--up {} and --front {} must be perpendicular", args.up, args.front);
+    }
+    if args.size == 0 || args.size > 16384 {
+        bail!("--size {} must be in 1..=16384", args.size);
+    }
+    let distance = args.distance.unwrap_or(grid.distance);
+    if !(distance.is_finite() && distance > 0.0) {
+        bail!("--distance {distance} must be positive");
+    }
+    let viewpoints: Vec<Viewpoint> = if args.grid {
+        (0..grid.len())
+            .map(|i| Viewpoint {
+                distance,
+                ..grid.viewpoint(i)
+            })
+            .collect()
+    } else {
+        let (Some(a), Some(e)) = (args.azimuth, args.elevation) else {
+            bail!("--azimuth and --elevation are needed without --grid");
+        };
+        if !(a.is_finite() && e.is_finite() && args.theta.is_finite()) || e.abs() > 90.0 {
+            bail!("angles must be finite and the elevation within -90..90 (got {e})");
+        }
+        vec![Viewpoint {
+            azimuth: a.to_radians(),
+            elevation: e.to_radians(),
+            theta: args.theta.to_radians(),
+            distance,
+        }]
+    };
+    let rgb = args.mode == Mode::Rgb;
+    let shading = if rgb {
+        let l = parse_floats::<3>(&args.light_dir, "--light-dir")?;
+        Some(Shading {
+            light_dir: l.map(|v| v as f32),
+            diffuse: args.diffuse,
+            ambient: args.ambient,
+            background: parse_background(&args.background)?,
+        })
+    } else {
+        None
+    };
+
+    let model = mesh::load(
+        &args.model,
+        &LoadOptions {
+            frame,
+            load_textures: rgb,
+            ..Default::default()
+        },
+    )
+    .with_context(|| format!("loading {}", args.model.display()))?;
+    let cameras = viewpoints
+        .iter()
+        .map(|v| framing::frame_viewpoint(&model.mesh, v, args.size, args.margin))
+        .collect::<Result<Vec<_>, _>>()
+        .with_context(|| format!("framing {}", args.model.display()))?;
+    let renderer = make_renderer(args.renderer, !args.no_cull)?;
+    let started = Instant::now();
+    let out = &args.output;
+    let s = args.size as usize;
+    let cols = if args.grid { grid.n_azimuth() * grid.n_theta() } else { 1 };
+    let sep = if args.grid { 2 } else { 0 };
+    let ctx = || format!("rendering {}", args.model.display());
+    let what = if let Some(shading) = &shading {
+        let imgs = renderer.rgb(&model.mesh, &cameras, shading).with_context(ctx)?;
+        let tiles: Vec<&[u8]> = imgs.iter().map(|i| i.data.as_slice()).collect();
+        let (w, h, data) = image_io::contact_sheet(&tiles, s, s, 3, cols, sep, 128u8);
+        let sheet = RgbImage {
+            width: w as u32,
+            height: h as u32,
+            data,
+        };
+        image_io::write_rgb_png(out, &sheet)?;
+        format!("rgb {w}x{h}")
+    } else {
+        let imgs = renderer.depth(&model.mesh, &cameras).with_context(ctx)?;
+        if args.depth_vis {
+            let vis: Vec<Vec<u8>> = imgs.iter().map(image_io::depth_vis).collect();
+            let tiles: Vec<&[u8]> = vis.iter().map(|v| v.as_slice()).collect();
+            let (w, h, data) = image_io::contact_sheet(&tiles, s, s, 1, cols, sep, 128u8);
+            image_io::write_gray_png(out, w as u32, h as u32, &data)?;
+            format!("depth-vis {w}x{h}")
+        } else {
+            let vals = imgs
+                .iter()
+                .map(|d| image_io::depth_to_u16(d, args.depth_scale))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("writing {}", out.display()))?;
+            let tiles: Vec<&[u16]> = vals.iter().map(|v| v.as_slice()).collect();
+            // Separators hold 0 (background) so the sheet stays a valid depth map.
+            let (w, h, data) = image_io::contact_sheet(&tiles, s, s, 1, cols, sep, 0u16);
+            image_io::write_u16_png(out, w as u32, h as u32, &data, Some(args.depth_scale))?;
+            format!("depth16 {w}x{h} (1 unit = {})", args.depth_scale)
+        }
+    };
+    println!(
+        "wrote {} ({what}, {} view{}, {}, {:.1} ms)",
+        out.display(),
+        cameras.len(),
+        if cameras.len() == 1 { "" } else { "s" },
+        renderer.name(),
+        started.elapsed().as_secs_f64() * 1e3
+    );
+    Ok(0)
 }

@@ -103,14 +103,14 @@ impl Cam {
     }
 }
 
-/// A vertex projected for the fast path.
+/// A vertex projected for the fast path; `iz == 0` marks a vertex behind
+/// the near plane or outside the guard band (the triangle takes the
+/// clipping path).
 #[derive(Clone, Copy, Default)]
 struct PVert {
     x: i32,
     y: i32,
     iz: f32,
-    /// In front of the near plane and inside the guard band.
-    ok: bool,
 }
 
 /// A screen vertex of one triangle: fixed-point position, 1/z, uv/z.
@@ -137,12 +137,13 @@ fn project(cam: &Cam, near: f32, c: [f32; 3]) -> PVert {
     let iz = 1.0 / c[2];
     let sx = cam.fx * c[0] * iz + cam.cx;
     let sy = cam.fy * c[1] * iz + cam.cy;
-    let ok = sx.abs() < GUARD && sy.abs() < GUARD;
+    if !(sx.abs() < GUARD && sy.abs() < GUARD) {
+        return PVert::default();
+    }
     PVert {
         x: (sx * SUB as f32).round() as i32,
         y: (sy * SUB as f32).round() as i32,
         iz,
-        ok,
     }
 }
 
@@ -168,6 +169,10 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
     y1: usize,
     mut frag: F,
 ) {
+    let area = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
+    if area == 0 || (cull && area > 0) {
+        return;
+    }
     let xmin = v[0].x.min(v[1].x).min(v[2].x);
     let xmax = v[0].x.max(v[1].x).max(v[2].x);
     let ymin = v[0].y.min(v[1].y).min(v[2].y);
@@ -180,15 +185,9 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
     if px0 > px1 || py0 > py1 {
         return;
     }
-    let area = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
-    if area == 0 {
-        return;
-    }
     if area < 0 {
         // Front face: reorder so the edge functions are positive inside.
         v.swap(1, 2);
-    } else if cull {
-        return;
     }
     let area = area.abs();
     // Edge k is opposite vertex k: (a, b) = (v[k+1], v[k+2]).
@@ -206,6 +205,54 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
     let k = [v[0].iz * inv_area, v[1].iz * inv_area, v[2].iz * inv_area];
     let ku = [v[0].uz * inv_area, v[1].uz * inv_area, v[2].uz * inv_area];
     let kv = [v[0].vz * inv_area, v[1].vz * inv_area, v[2].vz * inv_area];
+    if !TEX {
+        // Depth only: 1/z is affine in the pixel position, stepped in f32;
+        // wide boxes get each row's covered span solved from the edges.
+        let izdx = dx0 as f32 * k[0] + dx1 as f32 * k[1] + dx2 as f32 * k[2];
+        let wide = px1 - px0 >= 8;
+        for y in py0..=py1 {
+            let row = (y as usize - y0) * w;
+            let mut iz = r0 as f32 * k[0] + r1 as f32 * k[1] + r2 as f32 * k[2];
+            if wide {
+                let (mut lo, mut hi) = (0i64, px1 - px0);
+                for (r, d) in [(r0, dx0), (r1, dx1), (r2, dx2)] {
+                    if d > 0 {
+                        if r < 0 {
+                            lo = lo.max((-r + d - 1) / d);
+                        }
+                    } else if d < 0 {
+                        if r < 0 {
+                            hi = -1;
+                        } else {
+                            hi = hi.min(r / -d);
+                        }
+                    } else if r < 0 {
+                        hi = -1;
+                    }
+                }
+                iz += lo as f32 * izdx;
+                for x in lo..=hi {
+                    frag(row + (px0 + x) as usize, iz, 0.0, 0.0);
+                    iz += izdx;
+                }
+            } else {
+                let (mut w0, mut w1, mut w2) = (r0, r1, r2);
+                for x in px0..=px1 {
+                    if (w0 | w1 | w2) >= 0 {
+                        frag(row + x as usize, iz, 0.0, 0.0);
+                    }
+                    iz += izdx;
+                    w0 += dx0;
+                    w1 += dx1;
+                    w2 += dx2;
+                }
+            }
+            r0 += dy0;
+            r1 += dy1;
+            r2 += dy2;
+        }
+        return;
+    }
     for y in py0..=py1 {
         let (mut w0, mut w1, mut w2) = (r0, r1, r2);
         let row = (y as usize - y0) * w;
@@ -213,14 +260,10 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
             if (w0 | w1 | w2) >= 0 {
                 let (f0, f1, f2) = (w0 as f32, w1 as f32, w2 as f32);
                 let iz = f0 * k[0] + f1 * k[1] + f2 * k[2];
-                if TEX {
-                    let z = 1.0 / iz;
-                    let u = (f0 * ku[0] + f1 * ku[1] + f2 * ku[2]) * z;
-                    let vv = (f0 * kv[0] + f1 * kv[1] + f2 * kv[2]) * z;
-                    frag(row + x as usize, iz, u, vv);
-                } else {
-                    frag(row + x as usize, iz, 0.0, 0.0);
-                }
+                let z = 1.0 / iz;
+                let u = (f0 * ku[0] + f1 * ku[1] + f2 * ku[2]) * z;
+                let vv = (f0 * kv[0] + f1 * kv[1] + f2 * kv[2]) * z;
+                frag(row + x as usize, iz, u, vv);
             }
             w0 += dx0;
             w1 += dx1;
@@ -393,7 +436,7 @@ impl CpuRenderer {
                     *d = iz;
                 }
             };
-            if a.ok & b.ok & c.ok {
+            if a.iz > 0.0 && b.iz > 0.0 && c.iz > 0.0 {
                 let s = |p: PVert| SVert {
                     x: p.x as i64,
                     y: p.y as i64,
@@ -490,7 +533,7 @@ impl CpuRenderer {
                     }
                 }
             };
-            if a.ok & b.ok & c.ok && tex.is_none() {
+            if a.iz > 0.0 && b.iz > 0.0 && c.iz > 0.0 && tex.is_none() {
                 let s = |p: PVert| SVert {
                     x: p.x as i64,
                     y: p.y as i64,
