@@ -71,7 +71,10 @@ fn bench_renderer(
         });
         // The extra wall/CPU report only for the benchmarks a filter selects.
         let id = format!("render-depth/{label}/{name}/{size}px");
-        let filters: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+        let filters: Vec<String> = std::env::args()
+            .skip(1)
+            .filter(|a| !a.starts_with('-'))
+            .collect();
         if filters.is_empty() || filters.iter().any(|f| id.contains(f.as_str())) {
             report(renderer, label, name, mesh, &cams);
         }
@@ -100,7 +103,12 @@ fn benches(c: &mut Criterion) {
         cull_backfaces: false,
         ..Default::default()
     };
-    bench_renderer(c, &nocull, "cpu-no-cull", &[(names[1].0.as_str(), &m10k, 128)]);
+    bench_renderer(
+        c,
+        &nocull,
+        "cpu-no-cull",
+        &[(names[1].0.as_str(), &m10k, 128)],
+    );
 }
 
 criterion_group!(render, benches);

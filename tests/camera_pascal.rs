@@ -9,7 +9,10 @@ use viewdex::camera::{Pose, Viewpoint};
 use viewdex::rng::Rng;
 
 fn vectors() -> Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pascal3d-camera-vectors.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/pascal3d-camera-vectors.json"
+    );
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
@@ -143,7 +146,12 @@ fn opencv_rotation_is_flip_times_pascal() {
         assert!((r.determinant() - 1.0).abs() < 1e-12);
         assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-12);
         let flip = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
-        assert!(max_abs(&r, &(flip * rot_z(v.theta) * pascal::world_to_camera(v.azimuth, v.elevation))) < 1e-12);
+        assert!(
+            max_abs(
+                &r,
+                &(flip * rot_z(v.theta) * pascal::world_to_camera(v.azimuth, v.elevation))
+            ) < 1e-12
+        );
         // The camera looks at the object origin from distance d.
         let p = pascal::pose(&v);
         let c = -p.rotation.transpose() * p.translation;
@@ -175,7 +183,15 @@ fn geodesic_pairs_match_vectors() {
 #[test]
 fn geodesic_is_the_rotation_angle_near_0_and_pi() {
     let mut rng = Rng::new(3);
-    for &angle in &[0.0, 1e-9, 1e-6, 0.3, 2.0, std::f64::consts::PI - 1e-7, std::f64::consts::PI] {
+    for &angle in &[
+        0.0,
+        1e-9,
+        1e-6,
+        0.3,
+        2.0,
+        std::f64::consts::PI - 1e-7,
+        std::f64::consts::PI,
+    ] {
         for _ in 0..20 {
             let base = random_rotation(&mut rng);
             let axis = nalgebra::Unit::new_normalize(Vector3::new(
@@ -237,14 +253,26 @@ fn azimuth_wraps_around() {
     let w = pascal::viewpoint_from_rotation(&pascal::rotation(&a), 1.0);
     assert!((w.azimuth.to_degrees() - 350.0).abs() < 1e-9);
     // 359.5° and 0.5° are 1° apart.
-    let p = |deg: f64| pascal::rotation(&Viewpoint { azimuth: deg.to_radians(), elevation: 0.0, theta: 0.0, distance: 1.0 });
+    let p = |deg: f64| {
+        pascal::rotation(&Viewpoint {
+            azimuth: deg.to_radians(),
+            elevation: 0.0,
+            theta: 0.0,
+            distance: 1.0,
+        })
+    };
     assert!((geodesic(&p(359.5), &p(0.5)).to_degrees() - 1.0).abs() < 1e-9);
 }
 
 #[test]
 fn degenerate_elevations_pick_theta_zero_and_keep_the_rotation() {
     for &e in &[90.0f64, -90.0] {
-        for &(a, th) in &[(30.0f64, 0.0f64), (30.0, 25.0), (200.0, -70.0), (0.0, 180.0)] {
+        for &(a, th) in &[
+            (30.0f64, 0.0f64),
+            (30.0, 25.0),
+            (200.0, -70.0),
+            (0.0, 180.0),
+        ] {
             let v = Viewpoint {
                 azimuth: a.to_radians(),
                 elevation: e.to_radians(),
@@ -259,13 +287,27 @@ fn degenerate_elevations_pick_theta_zero_and_keep_the_rotation() {
             // Only θ ∓ a is defined at the poles.
             let expect = if e > 0.0 { a - th } else { a + th };
             let diff = (w.azimuth.to_degrees() - expect).rem_euclid(360.0);
-            assert!(diff < 1e-6 || diff > 360.0 - 1e-6, "e={e} a={a} th={th}: {}", w.azimuth.to_degrees());
+            assert!(
+                !(1e-6..=360.0 - 1e-6).contains(&diff),
+                "e={e} a={a} th={th}: {}",
+                w.azimuth.to_degrees()
+            );
         }
     }
     // Just off the pole the general branch is used and still round-trips.
-    let v = Viewpoint { azimuth: 1.0, elevation: std::f64::consts::FRAC_PI_2 - 1e-10, theta: 0.5, distance: 1.0 };
+    let v = Viewpoint {
+        azimuth: 1.0,
+        elevation: std::f64::consts::FRAC_PI_2 - 1e-10,
+        theta: 0.5,
+        distance: 1.0,
+    };
     let r = pascal::opencv_rotation(&v);
-    assert!(geodesic(&r, &pascal::opencv_rotation(&pascal::viewpoint_from_opencv_rotation(&r, 1.0))) < 1e-8);
+    assert!(
+        geodesic(
+            &r,
+            &pascal::opencv_rotation(&pascal::viewpoint_from_opencv_rotation(&r, 1.0))
+        ) < 1e-8
+    );
 }
 
 #[test]
@@ -274,12 +316,24 @@ fn pose_bridge_round_trips_with_offsets() {
     let (fx, fy) = (500.0, 480.0);
     for _ in 0..3000 {
         let r = random_rotation(&mut rng);
-        let t = Vector3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(2.0, 9.0));
+        let t = Vector3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(2.0, 9.0),
+        );
         let pose = Pose::new(r, t);
         let (v, off) = pascal::viewpoint_from_pose(&pose, fx, fy).unwrap();
         assert!((v.distance - t.norm()).abs() < 1e-12);
         // The offset is where the object origin lands relative to (cx, cy).
-        let cam = viewdex::camera::PinholeCamera { pose, fx, fy, cx: 0.0, cy: 0.0, width: 10, height: 10 };
+        let cam = viewdex::camera::PinholeCamera {
+            pose,
+            fx,
+            fy,
+            cx: 0.0,
+            cy: 0.0,
+            width: 10,
+            height: 10,
+        };
         let o = cam.project(&Vector3::zeros()).unwrap();
         assert!((o[0] - off[0]).abs() < 1e-9 && (o[1] - off[1]).abs() < 1e-9);
         let back = pascal::pose_from_viewpoint(&v, off, fx, fy);
@@ -287,8 +341,18 @@ fn pose_bridge_round_trips_with_offsets() {
         assert!((back.translation - t).norm() < 1e-9);
     }
     // Zero offset is Pascal3D+'s own pose exactly.
-    let v = Viewpoint { azimuth: 0.7, elevation: 0.3, theta: -0.2, distance: 4.0 };
+    let v = Viewpoint {
+        azimuth: 0.7,
+        elevation: 0.3,
+        theta: -0.2,
+        distance: 4.0,
+    };
     let p = pascal::pose_from_viewpoint(&v, [0.0, 0.0], fx, fy);
     assert!((p.translation - Vector3::new(0.0, 0.0, 4.0)).norm() < 1e-12);
-    assert!(pascal::viewpoint_from_pose(&Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, -1.0)), fx, fy).is_none());
+    assert!(pascal::viewpoint_from_pose(
+        &Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, -1.0)),
+        fx,
+        fy
+    )
+    .is_none());
 }

@@ -73,11 +73,18 @@ fn top_left_rule_covers_shared_edges_once() {
     let a = square(-0.5 + s, -0.5 + s, 0.0 + s, 0.5 + s, 2.0);
     let b = square(0.0 + s, -0.5 + s, 0.5 + s, 0.5 + s, 2.0);
     let u = square(-0.5 + s, -0.5 + s, 0.5 + s, 0.5 + s, 2.0);
-    let (ca, cb, cu) = (covered(&depth1(&r, &a, &cam)), covered(&depth1(&r, &b, &cam)), covered(&depth1(&r, &u, &cam)));
+    let (ca, cb, cu) = (
+        covered(&depth1(&r, &a, &cam)),
+        covered(&depth1(&r, &b, &cam)),
+        covered(&depth1(&r, &u, &cam)),
+    );
     assert_eq!(ca + cb, cu);
     let t = square(-0.5 + s, -0.5 + s, 0.5 + s, 0.0 + s, 2.0);
     let bt = square(-0.5 + s, 0.0 + s, 0.5 + s, 0.5 + s, 2.0);
-    assert_eq!(covered(&depth1(&r, &t, &cam)) + covered(&depth1(&r, &bt, &cam)), cu);
+    assert_eq!(
+        covered(&depth1(&r, &t, &cam)) + covered(&depth1(&r, &bt, &cam)),
+        cu
+    );
     // The diagonal of each square (shared by its two triangles) is not
     // double counted either: a fan of thin triangles around a centre.
     let mut fan = Mesh::default();
@@ -85,7 +92,8 @@ fn top_left_rule_covers_shared_edges_once() {
     fan.positions.push([0.013, -0.007, 2.0]);
     for k in 0..=n {
         let a = std::f32::consts::TAU * k as f32 / n as f32;
-        fan.positions.push([0.45 * a.cos() + 0.013, 0.45 * a.sin() - 0.007, 2.0]);
+        fan.positions
+            .push([0.45 * a.cos() + 0.013, 0.45 * a.sin() - 0.007, 2.0]);
     }
     // Fan triangles CCW about −z seen from the camera: angle decreasing.
     let tris: Vec<[u32; 3]> = (0..n as u32).map(|k| [0, k + 2, k + 1]).collect();
@@ -102,12 +110,20 @@ fn top_left_rule_covers_shared_edges_once() {
 
 #[test]
 fn tilted_plane_depth_is_perspective_correct() {
-    let r = CpuRenderer { cull_backfaces: false, ..Default::default() };
+    let r = CpuRenderer {
+        cull_backfaces: false,
+        ..Default::default()
+    };
     let cam = cam_identity(100.0, 128);
     // Plane z = 2 + 0.8·x over x, y in [-0.6, 0.6].
     let z = |x: f32| 2.0 + 0.8 * x;
     let m = Mesh::from_triangles(
-        vec![[-0.6, -0.6, z(-0.6)], [-0.6, 0.6, z(-0.6)], [0.6, 0.6, z(0.6)], [0.6, -0.6, z(0.6)]],
+        vec![
+            [-0.6, -0.6, z(-0.6)],
+            [-0.6, 0.6, z(-0.6)],
+            [0.6, 0.6, z(0.6)],
+            [0.6, -0.6, z(0.6)],
+        ],
         vec![[0, 1, 2], [0, 2, 3]],
     );
     let d = depth1(&r, &m, &cam);
@@ -139,7 +155,12 @@ fn cube_from_a_corner_shows_three_faces() {
     };
     let cam = pascal::to_pinhole(
         &v,
-        &pascal::PascalIntrinsics { focal: 1.0, viewport: 150.0, px: 64.0, py: 64.0 },
+        &pascal::PascalIntrinsics {
+            focal: 1.0,
+            viewport: 150.0,
+            px: 64.0,
+            py: 64.0,
+        },
         128,
         128,
     );
@@ -147,8 +168,16 @@ fn cube_from_a_corner_shows_three_faces() {
     // The nearest point is the corner (+0.5, −0.5, +0.5) at distance 4 − √3/2,
     // seen at the image centre.
     let centre = d.data[64 * 128 + 64];
-    assert!((centre as f64 - (4.0 - 3f64.sqrt() / 2.0)).abs() < 0.05, "{centre}");
-    let min = d.data.iter().cloned().filter(|v| *v > 0.0).fold(f32::INFINITY, f32::min);
+    assert!(
+        (centre as f64 - (4.0 - 3f64.sqrt() / 2.0)).abs() < 0.05,
+        "{centre}"
+    );
+    let min = d
+        .data
+        .iter()
+        .cloned()
+        .filter(|v| *v > 0.0)
+        .fold(f32::INFINITY, f32::min);
     assert!((min as f64 - (4.0 - 3f64.sqrt() / 2.0)).abs() < 0.02);
     // Three faces visible: with one face rendered at a time, exactly the
     // +X, −Y and +Z faces (those facing the camera) cover any pixel.
@@ -166,14 +195,17 @@ fn cube_from_a_corner_shows_three_faces() {
 #[test]
 fn culling_on_and_off_agree_on_closed_meshes() {
     let on = CpuRenderer::default();
-    let off = CpuRenderer { cull_backfaces: false, ..Default::default() };
+    let off = CpuRenderer {
+        cull_backfaces: false,
+        ..Default::default()
+    };
     let meshes = [cube(0.5), sphere(0.5, [0.0; 3], 12, 24), marked_box()];
     let mut rng = viewdex::rng::Rng::new(9);
     for m in &meshes {
         let cams: Vec<PinholeCamera> = (0..8)
             .map(|_| {
                 let v = Viewpoint {
-                    azimuth: rng.range(0.0, 6.28),
+                    azimuth: rng.range(0.0, std::f64::consts::TAU),
                     elevation: rng.range(-1.5, 1.5),
                     theta: rng.range(-1.0, 1.0),
                     distance: rng.range(2.0, 4.0),
@@ -193,10 +225,20 @@ fn front_is_seen_at_azimuth_zero() {
     let r = CpuRenderer::default();
     let m = marked_box();
     let view = |az: f64| {
-        let v = Viewpoint { azimuth: az.to_radians(), elevation: 0.0, theta: 0.0, distance: 3.0 };
+        let v = Viewpoint {
+            azimuth: az.to_radians(),
+            elevation: 0.0,
+            theta: 0.0,
+            distance: 3.0,
+        };
         let cam = pascal::to_pinhole(
             &v,
-            &pascal::PascalIntrinsics { focal: 1.0, viewport: 200.0, px: 64.0, py: 64.0 },
+            &pascal::PascalIntrinsics {
+                focal: 1.0,
+                viewport: 200.0,
+                px: 64.0,
+                py: 64.0,
+            },
             128,
             128,
         );
@@ -207,7 +249,12 @@ fn front_is_seen_at_azimuth_zero() {
     let c = 64 * 128 + 64;
     // The front bump (y = −0.5) is nearest the camera at azimuth 0 …
     assert!((front.data[c] - 2.5).abs() < 1e-4, "{}", front.data[c]);
-    let fmin = front.data.iter().cloned().filter(|v| *v > 0.0).fold(f32::INFINITY, f32::min);
+    let fmin = front
+        .data
+        .iter()
+        .cloned()
+        .filter(|v| *v > 0.0)
+        .fold(f32::INFINITY, f32::min);
     assert!((fmin - 2.5).abs() < 1e-4);
     // … and hidden behind the box at azimuth 180 (back face y = +0.3).
     assert!((back.data[c] - 2.7).abs() < 1e-4, "{}", back.data[c]);
@@ -224,7 +271,12 @@ fn front_is_seen_at_azimuth_zero() {
                 }
             }
         }
-        (x0 as i32 - 64, x1 as i32 - 63, y0 as i32 - 64, y1 as i32 - 63)
+        (
+            x0 as i32 - 64,
+            x1 as i32 - 63,
+            y0 as i32 - 64,
+            y1 as i32 - 63,
+        )
     };
     let (l, rr, t, b) = extent(&front);
     assert!(rr > -l + 2, "right {rr} left {l}");
@@ -236,11 +288,19 @@ fn front_is_seen_at_azimuth_zero() {
 
 #[test]
 fn near_plane_clips_a_floor_through_the_camera() {
-    let r = CpuRenderer { cull_backfaces: false, ..Default::default() };
+    let r = CpuRenderer {
+        cull_backfaces: false,
+        ..Default::default()
+    };
     let cam = cam_identity(64.0, 128);
     // Floor y = 0.5 (below the camera, y down) from z = −1 (behind) to 10.
     let m = Mesh::from_triangles(
-        vec![[-5.0, 0.5, -1.0], [5.0, 0.5, -1.0], [5.0, 0.5, 10.0], [-5.0, 0.5, 10.0]],
+        vec![
+            [-5.0, 0.5, -1.0],
+            [5.0, 0.5, -1.0],
+            [5.0, 0.5, 10.0],
+            [-5.0, 0.5, 10.0],
+        ],
         vec![[0, 1, 2], [0, 2, 3]],
     );
     let d = depth1(&r, &m, &cam);
@@ -300,5 +360,8 @@ fn bad_input_is_an_error_not_a_panic() {
     cn.fx = f64::NAN;
     assert!(r.depth(&cube(0.5), &[cn]).is_err());
     assert!(r.depth(&cube(0.5), &[]).unwrap().is_empty());
-    assert!(r.depth(&Mesh::default(), &[cam]).unwrap()[0].data.iter().all(|v| *v == 0.0));
+    assert!(r.depth(&Mesh::default(), &[cam]).unwrap()[0]
+        .data
+        .iter()
+        .all(|v| *v == 0.0));
 }

@@ -9,9 +9,16 @@ fn write_obj(path: &Path) {
     // A unit box in the canonical frame with a bump on its front (−Y).
     let mut s = String::new();
     let mut n = 0;
-    for (mn, mx) in [([-0.5f32, -0.3, -0.4], [0.5f32, 0.3, 0.4]), ([-0.1, -0.5, -0.1], [0.1, -0.3, 0.1])] {
+    for (mn, mx) in [
+        ([-0.5f32, -0.3, -0.4], [0.5f32, 0.3, 0.4]),
+        ([-0.1, -0.5, -0.1], [0.1, -0.3, 0.1]),
+    ] {
         let c = |x: usize, y: usize, z: usize| {
-            [if x == 1 { mx[0] } else { mn[0] }, if y == 1 { mx[1] } else { mn[1] }, if z == 1 { mx[2] } else { mn[2] }]
+            [
+                if x == 1 { mx[0] } else { mn[0] },
+                if y == 1 { mx[1] } else { mn[1] },
+                if z == 1 { mx[2] } else { mn[2] },
+            ]
         };
         let faces = [
             [c(1, 0, 0), c(1, 1, 0), c(1, 1, 1), c(1, 0, 1)],
@@ -25,7 +32,15 @@ fn write_obj(path: &Path) {
             for p in q {
                 s += &format!("v {} {} {}\n", p[0], p[1], p[2]);
             }
-            s += &format!("f {} {} {}\nf {} {} {}\n", n + 1, n + 2, n + 3, n + 1, n + 3, n + 4);
+            s += &format!(
+                "f {} {} {}\nf {} {} {}\n",
+                n + 1,
+                n + 2,
+                n + 3,
+                n + 1,
+                n + 3,
+                n + 4
+            );
             n += 4;
         }
     }
@@ -33,7 +48,10 @@ fn write_obj(path: &Path) {
 }
 
 fn viewdex(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_viewdex")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -45,7 +63,17 @@ fn renders_depth_rgb_and_grid() {
     let objs = obj.to_str().unwrap();
     let canon = ["--up", "+z", "--front", "-y"];
 
-    let mut a = vec!["render", objs, "--azimuth", "0", "--elevation", "0", "--size", "64", "-o"];
+    let mut a = vec![
+        "render",
+        objs,
+        "--azimuth",
+        "0",
+        "--elevation",
+        "0",
+        "--size",
+        "64",
+        "-o",
+    ];
     let out = o("d.png");
     a.push(&out);
     a.extend_from_slice(&canon);
@@ -59,14 +87,42 @@ fn renders_depth_rgb_and_grid() {
     assert!((centre - 2.6).abs() < 1e-3, "{centre}");
 
     let out = o("rgb.png");
-    let r = viewdex(&["render", objs, "--azimuth", "-30", "--elevation", "20", "--mode", "rgb", "--background", "10,20,30", "--up", "z", "--front", "-y", "-o", &out]);
+    let r = viewdex(&[
+        "render",
+        objs,
+        "--azimuth",
+        "-30",
+        "--elevation",
+        "20",
+        "--mode",
+        "rgb",
+        "--background",
+        "10,20,30",
+        "--up",
+        "z",
+        "--front",
+        "-y",
+        "-o",
+        &out,
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let img = image_io::read_rgb_png(Path::new(&out)).unwrap();
     assert_eq!((img.width, img.height), (128, 128));
     assert_eq!(&img.data[..3], &[10, 20, 30]);
 
     let out = o("sheet.png");
-    let r = viewdex(&["render", objs, "--grid", "--grid-spec", "az=90,el=0:30:30", "--size", "32", "--depth-vis", "-o", &out]);
+    let r = viewdex(&[
+        "render",
+        objs,
+        "--grid",
+        "--grid-spec",
+        "az=90,el=0:30:30",
+        "--size",
+        "32",
+        "--depth-vis",
+        "-o",
+        &out,
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let sheet = image_io::read_rgb_png(Path::new(&out)).unwrap();
     assert_eq!((sheet.width, sheet.height), (4 * 32 + 3 * 2, 2 * 32 + 2));
@@ -80,11 +136,68 @@ fn errors_exit_2_with_a_message() {
     let out = dir.path().join("x.png");
     let (objs, outs) = (obj.to_str().unwrap(), out.to_str().unwrap());
     let cases: [(&[&str], &str); 5] = [
-        (&["render", objs, "--azimuth", "0", "--elevation", "0", "--renderer", "gpu", "-o", outs], "not available in this build"),
-        (&["render", objs, "--grid", "--grid-spec", "az=0", "-o", outs], "az=0"),
-        (&["render", "/nonexistent/m.obj", "--azimuth", "0", "--elevation", "0", "-o", outs], "/nonexistent/m.obj"),
-        (&["render", objs, "--azimuth", "0", "--elevation", "0", "--distance", "0.2", "-o", outs], "box.obj"),
-        (&["render", objs, "--azimuth", "0", "--elevation", "0", "--distance", "9", "-o", outs], "6.5535"),
+        (
+            &[
+                "render",
+                objs,
+                "--azimuth",
+                "0",
+                "--elevation",
+                "0",
+                "--renderer",
+                "gpu",
+                "-o",
+                outs,
+            ],
+            "not available in this build",
+        ),
+        (
+            &["render", objs, "--grid", "--grid-spec", "az=0", "-o", outs],
+            "az=0",
+        ),
+        (
+            &[
+                "render",
+                "/nonexistent/m.obj",
+                "--azimuth",
+                "0",
+                "--elevation",
+                "0",
+                "-o",
+                outs,
+            ],
+            "/nonexistent/m.obj",
+        ),
+        (
+            &[
+                "render",
+                objs,
+                "--azimuth",
+                "0",
+                "--elevation",
+                "0",
+                "--distance",
+                "0.2",
+                "-o",
+                outs,
+            ],
+            "box.obj",
+        ),
+        (
+            &[
+                "render",
+                objs,
+                "--azimuth",
+                "0",
+                "--elevation",
+                "0",
+                "--distance",
+                "9",
+                "-o",
+                outs,
+            ],
+            "6.5535",
+        ),
     ];
     for (args, want) in cases {
         let r = viewdex(args);

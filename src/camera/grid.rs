@@ -247,7 +247,12 @@ impl fmt::Display for GridSpec {
     /// The spec syntax, e.g. `az=10,el=-20:60:10,theta=0,dist=3`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "az={},el=", self.azimuth_step)?;
-        fmt_range(f, self.elevation_min, self.elevation_max, self.elevation_step)?;
+        fmt_range(
+            f,
+            self.elevation_min,
+            self.elevation_max,
+            self.elevation_step,
+        )?;
         write!(f, ",theta=")?;
         fmt_range(f, self.theta_min, self.theta_max, self.theta_step)?;
         write!(f, ",dist={}", self.distance)
@@ -389,10 +394,7 @@ impl GridLookup {
         };
         let idx = |x: f64, n: usize| ((x / self.cell).floor().max(0.0) as usize).min(n - 1);
         let ia = idx(a0, self.n_cells[0]);
-        let ie = idx(
-            v.elevation + std::f64::consts::FRAC_PI_2,
-            self.n_cells[1],
-        );
+        let ie = idx(v.elevation + std::f64::consts::FRAC_PI_2, self.n_cells[1]);
         let it = idx(v.theta + std::f64::consts::PI, self.n_cells[2]);
         let c = (ia * self.n_cells[1] + ie) * self.n_cells[2] + it;
         let list = &self.candidates[self.offsets[c] as usize..self.offsets[c + 1] as usize];

@@ -29,14 +29,21 @@ pub enum RendererChoice {
     Cpu,
 }
 
-/// Flags of `viewdex render`.
+/// Flags of `viewdex render` (boxed: they are many, the other subcommands' few).
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub flags: Box<Flags>,
+}
+
+/// The flags themselves.
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:\n  \
     viewdex render chair.obj --azimuth 30 --elevation 15 -o chair.png\n  \
     viewdex render chair.obj --azimuth 30 --elevation 15 --depth-vis -o chair-vis.png\n  \
     viewdex render chair.obj --azimuth 200 --elevation 10 --mode rgb --background 40,40,40 -o c.png\n  \
     viewdex render chair.obj --grid --grid-spec az=30,el=0:60:30 --depth-vis -o sheet.png")]
-pub struct Args {
+pub struct Flags {
     /// Model file (OBJ; glTF/GLB once the full loader lands).
     pub model: PathBuf,
     /// Azimuth in degrees (0 = the object's front).
@@ -151,13 +158,18 @@ fn parse_background(s: &str) -> Result<Background> {
 }
 
 pub fn run(args: Args) -> Result<i32> {
+    let args = *args.flags;
     let grid = GridSpec::parse(&args.grid_spec).context("--grid-spec")?;
     let frame = FrameSpec {
         up: parse_axis(&args.up).context("--up")?,
         front: parse_axis(&args.front).context("--front")?,
     };
     if frame.rows().is_none() {
-        bail!("--up {} and --front {} must be perpendicular", args.up, args.front);
+        bail!(
+            "--up {} and --front {} must be perpendicular",
+            args.up,
+            args.front
+        );
     }
     if args.size == 0 || args.size > 16384 {
         bail!("--size {} must be in 1..=16384", args.size);
@@ -218,11 +230,17 @@ pub fn run(args: Args) -> Result<i32> {
     let started = Instant::now();
     let out = &args.output;
     let s = args.size as usize;
-    let cols = if args.grid { grid.n_azimuth() * grid.n_theta() } else { 1 };
+    let cols = if args.grid {
+        grid.n_azimuth() * grid.n_theta()
+    } else {
+        1
+    };
     let sep = if args.grid { 2 } else { 0 };
     let ctx = || format!("rendering {}", args.model.display());
     let what = if let Some(shading) = &shading {
-        let imgs = renderer.rgb(&model.mesh, &cameras, shading).with_context(ctx)?;
+        let imgs = renderer
+            .rgb(&model.mesh, &cameras, shading)
+            .with_context(ctx)?;
         let tiles: Vec<&[u8]> = imgs.iter().map(|i| i.data.as_slice()).collect();
         let (w, h, data) = image_io::contact_sheet(&tiles, s, s, 3, cols, sep, 128u8);
         let sheet = RgbImage {

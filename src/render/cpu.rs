@@ -93,7 +93,7 @@ impl Cam {
     }
 
     #[inline(always)]
-    fn to_cam(&self, p: &[f32; 3]) -> [f32; 3] {
+    fn transform(&self, p: &[f32; 3]) -> [f32; 3] {
         let r = &self.r;
         [
             r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0],
@@ -351,7 +351,7 @@ fn clipped_triangles(
     for k in 0..3 {
         let i = tri[k] as usize;
         cv[k] = CVert {
-            p: cam.to_cam(&mesh.positions[i]),
+            p: cam.transform(&mesh.positions[i]),
             uv: mesh.uvs.get(i).copied().unwrap_or([0.0, 0.0]),
         };
     }
@@ -403,7 +403,10 @@ fn bands_per_view(n_views: usize, height: usize) -> usize {
     if n_views >= 2 * threads {
         1
     } else {
-        (2 * threads).div_ceil(n_views.max(1)).min(height.div_ceil(16)).max(1)
+        (2 * threads)
+            .div_ceil(n_views.max(1))
+            .min(height.div_ceil(16))
+            .max(1)
     }
 }
 
@@ -414,7 +417,7 @@ impl CpuRenderer {
         out.extend(
             mesh.positions
                 .iter()
-                .map(|p| project(cam, self.near, cam.to_cam(p))),
+                .map(|p| project(cam, self.near, cam.transform(p))),
         );
     }
 
@@ -504,7 +507,7 @@ impl CpuRenderer {
                 pv[tri[2] as usize],
             );
             // Flat light from the camera-space face normal.
-            let p = tri.map(|i| cam.to_cam(&mesh.positions[i as usize]));
+            let p = tri.map(|i| cam.transform(&mesh.positions[i as usize]));
             let light = shade.light(p[0], p[1], p[2]);
             let mat = mesh.material_of(t).unwrap_or(&default_mat);
             let tex = if mesh.uvs.is_empty() {
@@ -551,7 +554,13 @@ impl CpuRenderer {
         }
     }
 
-    fn rgb_view(&self, mesh: &Mesh, c: &PinholeCamera, shade: &ShadeSetup, bands: usize) -> RgbImage {
+    fn rgb_view(
+        &self,
+        mesh: &Mesh,
+        c: &PinholeCamera,
+        shade: &ShadeSetup,
+        bands: usize,
+    ) -> RgbImage {
         let cam = Cam::new(c);
         let (w, h) = (cam.w, cam.h);
         let mut data = vec![0u8; w * h * 3];
@@ -616,7 +625,10 @@ impl ShadeSetup {
             )));
         }
         if let Background::Image(img) = &s.background {
-            if img.width == 0 || img.height == 0 || img.data.len() != (img.width * img.height * 3) as usize {
+            if img.width == 0
+                || img.height == 0
+                || img.data.len() != (img.width * img.height * 3) as usize
+            {
                 return Err(RenderError::Invalid(format!(
                     "background image {}x{} has {} bytes",
                     img.width,
@@ -680,7 +692,11 @@ impl Renderer for CpuRenderer {
         format!(
             "cpu ({} threads{})",
             rayon::current_num_threads(),
-            if self.cull_backfaces { "" } else { ", no culling" }
+            if self.cull_backfaces {
+                ""
+            } else {
+                ", no culling"
+            }
         )
     }
 
@@ -706,7 +722,14 @@ impl Renderer for CpuRenderer {
         let shade = ShadeSetup::new(shading)?;
         Ok(cameras
             .par_iter()
-            .map(|c| self.rgb_view(mesh, c, &shade, bands_per_view(cameras.len(), c.height as usize)))
+            .map(|c| {
+                self.rgb_view(
+                    mesh,
+                    c,
+                    &shade,
+                    bands_per_view(cameras.len(), c.height as usize),
+                )
+            })
             .collect())
     }
 }

@@ -100,7 +100,7 @@ pub fn fit_box(b: &Box2, size: u32, margin: f64) -> Result<CropFrame, FramingErr
         )));
     }
     let long = b.width().max(b.height());
-    if !(long.is_finite() && long > 0.0) || !(b.x0.is_finite() && b.y0.is_finite()) {
+    if !(long.is_finite() && long > 0.0 && b.x0.is_finite() && b.y0.is_finite()) {
         return Err(FramingError::Invalid(format!(
             "box {b:?} must be finite with a positive side"
         )));

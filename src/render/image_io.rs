@@ -63,7 +63,8 @@ fn write_png(
     enc.set_color(color);
     enc.set_depth(depth);
     if let Some((k, v)) = text {
-        enc.add_text_chunk(k.to_string(), v).map_err(|e| png_err(path, e))?;
+        enc.add_text_chunk(k.to_string(), v)
+            .map_err(|e| png_err(path, e))?;
     }
     let mut w = enc.write_header().map_err(|e| png_err(path, e))?;
     w.write_image_data(data).map_err(|e| png_err(path, e))?;
@@ -111,7 +112,10 @@ pub fn write_u16_png(
     scale: Option<f64>,
 ) -> Result<(), ImageIoError> {
     if values.len() != (width as usize) * (height as usize) {
-        return Err(invalid(path, format!("{} values for {width}x{height}", values.len())));
+        return Err(invalid(
+            path,
+            format!("{} values for {width}x{height}", values.len()),
+        ));
     }
     let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
     write_png(
@@ -164,17 +168,49 @@ pub fn read_depth_png(path: &Path) -> Result<(DepthImage, f64), ImageIoError> {
 /// Writes an RGB8 PNG.
 pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<(), ImageIoError> {
     if img.data.len() != 3 * img.width as usize * img.height as usize {
-        return Err(invalid(path, format!("{} bytes for {}x{} RGB", img.data.len(), img.width, img.height)));
+        return Err(invalid(
+            path,
+            format!(
+                "{} bytes for {}x{} RGB",
+                img.data.len(),
+                img.width,
+                img.height
+            ),
+        ));
     }
-    write_png(path, img.width, img.height, png::ColorType::Rgb, png::BitDepth::Eight, &img.data, None)
+    write_png(
+        path,
+        img.width,
+        img.height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &img.data,
+        None,
+    )
 }
 
 /// Writes an 8-bit grayscale PNG.
-pub fn write_gray_png(path: &Path, width: u32, height: u32, data: &[u8]) -> Result<(), ImageIoError> {
+pub fn write_gray_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    data: &[u8],
+) -> Result<(), ImageIoError> {
     if data.len() != width as usize * height as usize {
-        return Err(invalid(path, format!("{} bytes for {width}x{height} gray", data.len())));
+        return Err(invalid(
+            path,
+            format!("{} bytes for {width}x{height} gray", data.len()),
+        ));
     }
-    write_png(path, width, height, png::ColorType::Grayscale, png::BitDepth::Eight, data, None)
+    write_png(
+        path,
+        width,
+        height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Eight,
+        data,
+        None,
+    )
 }
 
 /// Reads any 8/16-bit gray, gray+alpha, RGB, RGBA or palette PNG as RGB8
