@@ -111,5 +111,30 @@ fn benches(c: &mut Criterion) {
     );
 }
 
-criterion_group!(render, benches);
+/// Nearest grid viewpoints: the lookup table against a scan of all 324.
+fn grid_lookup(c: &mut Criterion) {
+    use viewdex::camera::{rotation::random_rotation, GridLookup};
+    let g = GridSpec::default();
+    let t0 = std::time::Instant::now();
+    let lookup = GridLookup::new(&g, 5).unwrap();
+    println!(
+        "RESULT grid-lookup build {:.0} ms, {:.1} candidates per cell",
+        t0.elapsed().as_secs_f64() * 1e3,
+        lookup.mean_candidates()
+    );
+    let mut rng = viewdex::rng::Rng::new(1);
+    let qs: Vec<_> = (0..1000).map(|_| random_rotation(&mut rng)).collect();
+    let mut group = c.benchmark_group("grid-nearest-k5");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(qs.len() as u64));
+    group.bench_function("table", |b| {
+        b.iter(|| qs.iter().map(|q| lookup.nearest(q, 5)[0].0).sum::<usize>())
+    });
+    group.bench_function("brute", |b| {
+        b.iter(|| qs.iter().map(|q| g.nearest_brute(q, 5)[0].0).sum::<usize>())
+    });
+    group.finish();
+}
+
+criterion_group!(render, benches, grid_lookup);
 criterion_main!(render);

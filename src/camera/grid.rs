@@ -297,8 +297,8 @@ impl GridLookup {
     const CELL_DEG: f64 = 2.5;
 
     /// Builds the table for queries of up to `k_max` neighbours (larger `k`
-    /// falls back to a scan). Cost: cells × viewpoints distance evaluations
-    /// (≈ 41k × 324 for the default grid, well under a second).
+    /// falls back to a scan). Cost: cells × viewpoints traces (≈ 41k × 324
+    /// for the default grid).
     pub fn new(spec: &GridSpec, k_max: usize) -> Result<GridLookup, GridError> {
         use rayon::prelude::*;
         spec.validate()?;
@@ -332,12 +332,22 @@ impl GridLookup {
                     distance: 1.0,
                 };
                 let centre = pascal::opencv_rotation(&v);
-                let d: Vec<f64> = rotations.iter().map(|g| geodesic(&centre, g)).collect();
-                let mut sorted = d.clone();
-                sorted.sort_by(f64::total_cmp);
-                let limit = sorted[k_max - 1] + 2.0 * r;
-                (0..d.len())
-                    .filter(|&i| d[i] <= limit)
+                // trace(CᵀG) = 1 + 2·cos Δ(C, G): monotone in Δ, 9 products.
+                let tr: Vec<f64> = rotations
+                    .iter()
+                    .map(|g| centre.component_mul(g).sum())
+                    .collect();
+                let mut sel = tr.clone();
+                let (_, kth, _) = sel.select_nth_unstable_by(k_max - 1, |a, b| b.total_cmp(a));
+                let d_k = (0.5 * (*kth - 1.0)).clamp(-1.0, 1.0).acos();
+                // 1e-6 covers acos's loss of digits near Δ = 0.
+                let limit = d_k + 2.0 * r + 1e-6;
+                if limit >= std::f64::consts::PI {
+                    return (0..tr.len() as u32).collect();
+                }
+                let t_min = 1.0 + 2.0 * limit.cos();
+                (0..tr.len())
+                    .filter(|&i| tr[i] >= t_min)
                     .map(|i| i as u32)
                     .collect()
             })
