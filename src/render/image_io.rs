@@ -274,7 +274,7 @@ pub fn depth_vis(img: &DepthImage) -> Vec<u8> {
 
 /// A grid of equally sized tiles (`channels` values per pixel), `cols`
 /// per row, separated by `sep`-pixel lines of `sep_value`. Returns
-/// (width, height, pixels).
+/// (width, height, pixels); an empty list gives one blank tile.
 pub fn contact_sheet<T: Copy>(
     tiles: &[&[T]],
     tile_w: usize,
@@ -293,7 +293,10 @@ pub fn contact_sheet<T: Copy>(
         let (r, c) = (k / cols, k % cols);
         let (x0, y0) = (c * (tile_w + sep), r * (tile_h + sep));
         for y in 0..tile_h {
-            let src = &tile[y * tile_w * channels..(y + 1) * tile_w * channels];
+            // A tile of the wrong size leaves its missing rows as separator.
+            let Some(src) = tile.get(y * tile_w * channels..(y + 1) * tile_w * channels) else {
+                break;
+            };
             let d = ((y0 + y) * w + x0) * channels;
             out[d..d + tile_w * channels].copy_from_slice(src);
         }
