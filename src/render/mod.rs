@@ -85,3 +85,9 @@ pub trait Renderer: Send + Sync {
         shading: &Shading,
     ) -> Result<Vec<RgbImage>, RenderError>;
 }
+
+pub mod gpu;
+pub mod select;
+
+pub use gpu::{GpuAdapterInfo, GpuKind, GpuOptions, GpuRenderer};
+pub use select::{select_renderer, RendererChoice};
