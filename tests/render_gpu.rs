@@ -133,20 +133,13 @@ fn boxed(min: [f32; 3], max: [f32; 3]) -> Mesh {
     }
     let m = Mesh::from_triangles(positions, triangles);
     // The winding the tests rely on: every face normal points away from the centre.
-    let centre = Vector3::from(
-        [0, 1, 2].map(|k| 0.5 * (min[k] + max[k]) as f64),
-    );
+    let centre = Vector3::from([0, 1, 2].map(|k| 0.5 * (min[k] + max[k]) as f64));
     for t in &m.triangles {
         let [a, b, c] = t.map(|i| Vector3::from(m.positions[i as usize]).cast::<f64>());
         let n = (b - a).cross(&(c - a));
         assert!(n.dot(&((a + b + c) / 3.0 - centre)) > 0.0, "box winding");
     }
     m
-}
-
-/// Ray-cast depth of a box at pixel centre (i, j): camera z of the first hit.
-fn box_depth(c: &PinholeCamera, min: [f32; 3], max: [f32; 3], i: u32, j: u32) -> Option<f64> {
-    box_depth_at(c, min, max, i as f64 + 0.5, j as f64 + 0.5)
 }
 
 /// Ray-cast depth of a box at pixel position (u, v).
@@ -179,7 +172,16 @@ fn box_depth_at(c: &PinholeCamera, min: [f32; 3], max: [f32; 3], u: f64, v: f64)
 /// (large on grazing faces).
 fn check_box(c: &PinholeCamera, min: [f32; 3], max: [f32; 3], data: &[f32], tol: f64, what: &str) {
     let e = 1.0 / 64.0;
-    let offsets = [(e, 0.0), (-e, 0.0), (0.0, e), (0.0, -e), (e, e), (-e, -e), (e, -e), (-e, e)];
+    let offsets = [
+        (e, 0.0),
+        (-e, 0.0),
+        (0.0, e),
+        (0.0, -e),
+        (e, e),
+        (-e, -e),
+        (e, -e),
+        (-e, e),
+    ];
     let mut hits = 0;
     for j in 0..c.height {
         for i in 0..c.width {
@@ -244,7 +246,9 @@ fn tilted_plane_depth_is_perspective_correct() {
     let Some(r) = gpu() else { return };
     let c = camera(48, 32, 30.0, 30.0, 24.0, 16.0);
     let (a, b, z0) = (0.35f64, -0.25f64, 2.0f64);
-    let m = quad(-3.0, 3.0, -3.0, 3.0, |x, y| (z0 + a * x as f64 + b * y as f64) as f32);
+    let m = quad(-3.0, 3.0, -3.0, 3.0, |x, y| {
+        (z0 + a * x as f64 + b * y as f64) as f32
+    });
     let img = &r.depth(&m, &[c]).unwrap()[0];
     for j in 0..32u32 {
         for i in 0..48u32 {
@@ -253,7 +257,10 @@ fn tilted_plane_depth_is_perspective_correct() {
             // z = z0 + a·z·dx + b·z·dy on the ray (dx z, dy z, z).
             let want = z0 / (1.0 - a * dx - b * dy);
             let got = img.data[(j * 48 + i) as usize] as f64;
-            assert!((got - want).abs() < 1e-4, "({i},{j}) depth {got} want {want}");
+            assert!(
+                (got - want).abs() < 1e-4,
+                "({i},{j}) depth {got} want {want}"
+            );
         }
     }
 }
@@ -279,7 +286,9 @@ fn box_seen_from_corners_matches_ray_casting() {
 
 #[test]
 fn culling_changes_nothing_for_closed_meshes_but_drops_back_faces() {
-    let (Some(plain), Some(cull)) = (gpu(), gpu_culling()) else { return };
+    let (Some(plain), Some(cull)) = (gpu(), gpu_culling()) else {
+        return;
+    };
     let cams: Vec<_> = (0..6)
         .map(|k| {
             let a = k as f64;
@@ -402,10 +411,16 @@ fn bad_input_is_an_error_not_a_panic() {
     let ok = quad(-1.0, 1.0, -1.0, 1.0, |_, _| 2.0);
     let mut zero = c;
     zero.width = 0;
-    assert!(matches!(r.depth(&ok, &[c, zero]), Err(RenderError::Invalid(_))));
+    assert!(matches!(
+        r.depth(&ok, &[c, zero]),
+        Err(RenderError::Invalid(_))
+    ));
     let mut huge = c;
     huge.width = 1 << 20;
-    assert!(matches!(r.depth(&ok, &[huge]), Err(RenderError::Invalid(_))));
+    assert!(matches!(
+        r.depth(&ok, &[huge]),
+        Err(RenderError::Invalid(_))
+    ));
     let bad_bg = Shading {
         background: Background::Image(RgbImage {
             width: 4,
@@ -414,7 +429,10 @@ fn bad_input_is_an_error_not_a_panic() {
         }),
         ..Default::default()
     };
-    assert!(matches!(r.rgb(&ok, &[c], &bad_bg), Err(RenderError::Invalid(_))));
+    assert!(matches!(
+        r.rgb(&ok, &[c], &bad_bg),
+        Err(RenderError::Invalid(_))
+    ));
 }
 
 fn px(img: &RgbImage, i: u32, j: u32) -> [u8; 3] {
@@ -423,7 +441,9 @@ fn px(img: &RgbImage, i: u32, j: u32) -> [u8; 3] {
 }
 
 fn close(a: [u8; 3], b: [f64; 3]) -> bool {
-    a.iter().zip(b).all(|(&x, y)| (x as f64 - y * 255.0).abs() <= 1.0)
+    a.iter()
+        .zip(b)
+        .all(|(&x, y)| (x as f64 - y * 255.0).abs() <= 1.0)
 }
 
 #[test]
@@ -535,7 +555,13 @@ fn rgb_and_depth_agree_on_coverage() {
     let cams: Vec<_> = (0..5)
         .map(|k| {
             let a = 0.4 + k as f64;
-            look_at(Vector3::new(2.0 * a.sin(), -2.0 * a.cos(), 0.7), Vector3::zeros(), 40, 40, 35.0)
+            look_at(
+                Vector3::new(2.0 * a.sin(), -2.0 * a.cos(), 0.7),
+                Vector3::zeros(),
+                40,
+                40,
+                35.0,
+            )
         })
         .collect();
     let s = Shading {
@@ -568,7 +594,9 @@ fn selection_without_adapter() {
     let mut called = false;
     let res = select_renderer_explained(RendererChoice::Auto, none(), || {
         called = true;
-        Err(RenderError::Invalid("cpu renderer not linked in this test".into()))
+        Err(RenderError::Invalid(
+            "cpu renderer not linked in this test".into(),
+        ))
     });
     assert!(called);
     assert!(matches!(res, Err(RenderError::Invalid(_))));

@@ -136,7 +136,9 @@ impl GpuRenderer {
                 wgpu::DeviceType::Cpu => GpuKind::Cpu,
                 wgpu::DeviceType::Other => GpuKind::Other,
             },
-            driver: format!("{} {}", ai.driver, ai.driver_info).trim().to_string(),
+            driver: format!("{} {}", ai.driver, ai.driver_info)
+                .trim()
+                .to_string(),
         };
         let limits = adapter.limits();
         let (device, queue) = adapter
@@ -341,9 +343,7 @@ impl GpuRenderer {
         let Some(first) = plan.first() else {
             return Ok(());
         };
-        let scope = self
-            .device
-            .push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let vscope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let result = self.render_atlases(mesh, cameras, rgb, &plan, first, sink);
         let verr = pollster::block_on(vscope.pop());
@@ -470,7 +470,11 @@ impl GpuRenderer {
                 });
                 if let Some(g) = &geometry {
                     match g {
-                        Geometry::Depth { vertices, indices, count } => {
+                        Geometry::Depth {
+                            vertices,
+                            indices,
+                            count,
+                        } => {
                             pass.set_pipeline(&self.depth_pipeline);
                             pass.set_vertex_buffer(0, vertices.slice(..));
                             pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -479,7 +483,11 @@ impl GpuRenderer {
                                     continue;
                                 }
                                 set_tile(&mut pass, tile, &cameras[tile.camera]);
-                                pass.set_bind_group(0, &cam_group, &[(k as u64 * CAM_STRIDE) as u32]);
+                                pass.set_bind_group(
+                                    0,
+                                    &cam_group,
+                                    &[(k as u64 * CAM_STRIDE) as u32],
+                                );
                                 pass.draw_indexed(0..*count, 0, 0..1);
                             }
                         }
@@ -491,7 +499,11 @@ impl GpuRenderer {
                                     continue;
                                 }
                                 set_tile(&mut pass, tile, &cameras[tile.camera]);
-                                pass.set_bind_group(0, &cam_group, &[(k as u64 * CAM_STRIDE) as u32]);
+                                pass.set_bind_group(
+                                    0,
+                                    &cam_group,
+                                    &[(k as u64 * CAM_STRIDE) as u32],
+                                );
                                 for (range, group) in groups {
                                     pass.set_bind_group(1, group, &[]);
                                     pass.draw(range.clone(), 0..1);
@@ -526,11 +538,23 @@ impl GpuRenderer {
             let index = self.queue.submit([enc.finish()]);
             // Read the previous atlas while this one renders.
             if let Some((prev, prev_index)) = pending.replace((ai, index)) {
-                self.read_atlas(&readback[prev % 2], &plan[prev], row_bytes, prev_index, sink)?;
+                self.read_atlas(
+                    &readback[prev % 2],
+                    &plan[prev],
+                    row_bytes,
+                    prev_index,
+                    sink,
+                )?;
             }
         }
         if let Some((prev, prev_index)) = pending {
-            self.read_atlas(&readback[prev % 2], &plan[prev], row_bytes, prev_index, sink)?;
+            self.read_atlas(
+                &readback[prev % 2],
+                &plan[prev],
+                row_bytes,
+                prev_index,
+                sink,
+            )?;
         }
         Ok(())
     }
@@ -1141,10 +1165,7 @@ mod tests {
         // A camera-frame point projecting to pixel (u, v) must land on
         // NDC x = 2u/W - 1, y = 1 - 2v/H.
         let p = [0.13f64, -0.07, 2.1];
-        let (pu, pv) = (
-            c.fx * p[0] / p[2] + c.cx,
-            c.fy * p[1] / p[2] + c.cy,
-        );
+        let (pu, pv) = (c.fx * p[0] / p[2] + c.cx, c.fy * p[1] / p[2] + c.cy);
         let clip_x = u[12] as f64 * p[0] + u[13] as f64 * p[2];
         let clip_y = u[14] as f64 * p[1] + u[15] as f64 * p[2];
         assert!((clip_x / p[2] - (2.0 * pu / 64.0 - 1.0)).abs() < 1e-6);
@@ -1190,7 +1211,10 @@ mod tests {
         m.material_ids = vec![1, 0, 1];
         let (v, r) = expand_rgb(&m);
         assert_eq!(v.len(), 9);
-        assert_eq!(r.iter().map(|x| x.0.clone()).collect::<Vec<_>>(), [0..3, 3..9]);
+        assert_eq!(
+            r.iter().map(|x| x.0.clone()).collect::<Vec<_>>(),
+            [0..3, 3..9]
+        );
         assert_eq!(v[0].color, [1.0, 0.0, 0.0]);
         assert_eq!(v[3].color, [0.0, 1.0, 0.0]);
         assert_eq!(v[0].normal, [1.0, 0.0, 0.0]);

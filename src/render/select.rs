@@ -146,7 +146,10 @@ where
         cams.len(),
         mesh.triangles.len()
     );
-    let gpu_wins = pick_gpu(gpu_vps.as_ref().ok().copied(), cpu_vps.as_ref().ok().copied());
+    let gpu_wins = pick_gpu(
+        gpu_vps.as_ref().ok().copied(),
+        cpu_vps.as_ref().ok().copied(),
+    );
     Ok(if gpu_wins {
         Selection {
             renderer: Box::new(gpu),
@@ -211,7 +214,12 @@ pub fn probe_mesh(target_triangles: usize) -> Mesh {
     }
     for i in 1..rings - 1 {
         for j in 0..segs {
-            let (a, b, c, d) = (ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1));
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
             triangles.push([a, c, d]);
             triangles.push([a, d, b]);
         }
@@ -256,7 +264,11 @@ mod tests {
 
     #[test]
     fn choice_parses_and_prints() {
-        for c in [RendererChoice::Auto, RendererChoice::Gpu, RendererChoice::Cpu] {
+        for c in [
+            RendererChoice::Auto,
+            RendererChoice::Gpu,
+            RendererChoice::Cpu,
+        ] {
             assert_eq!(c.to_string().parse::<RendererChoice>(), Ok(c));
         }
         assert_eq!(" GPU ".parse::<RendererChoice>(), Ok(RendererChoice::Gpu));
