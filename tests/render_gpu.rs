@@ -622,3 +622,38 @@ fn auto_selection_benchmarks_a_software_adapter() {
     let m = quad(-1.0, 1.0, -1.0, 1.0, |_, _| 2.0);
     assert_eq!(sel.renderer.depth(&m, &[c]).unwrap()[0].data, vec![2.0; 64]);
 }
+
+#[test]
+fn repeated_and_concurrent_calls_do_not_mix_results() {
+    let Some(r) = gpu() else { return };
+    let c = camera(24, 20, 30.0, 30.0, 12.0, 10.0);
+    let cams = vec![c; 9];
+    // Same sizes each call, so render targets are reused between calls.
+    let left = pixel_quad(&c, 0.0, 12.0, 0.0, 20.0, 1.5);
+    let right = pixel_quad(&c, 12.0, 24.0, 0.0, 20.0, 3.0);
+    let check = |imgs: &[viewdex::render::DepthImage], lo: u32, z: f32| {
+        for img in imgs {
+            for (k, &d) in img.data.iter().enumerate() {
+                let i = k as u32 % 24;
+                let want = if (lo..lo + 12).contains(&i) { z } else { 0.0 };
+                assert!((d - want).abs() < 1e-5, "pixel {k}: {d} want {want}");
+            }
+        }
+    };
+    check(&r.depth(&left, &cams).unwrap(), 0, 1.5);
+    check(&r.depth(&right, &cams).unwrap(), 12, 3.0);
+    std::thread::scope(|s| {
+        for t in 0..4 {
+            let (left, right, cams) = (&left, &right, &cams);
+            s.spawn(move || {
+                for k in 0..5 {
+                    if (t + k) % 2 == 0 {
+                        check(&r.depth(left, cams).unwrap(), 0, 1.5);
+                    } else {
+                        check(&r.depth(right, cams).unwrap(), 12, 3.0);
+                    }
+                }
+            });
+        }
+    });
+}

@@ -101,6 +101,7 @@ pub struct GpuRenderer {
     sampler: wgpu::Sampler,
     depth_pipeline: wgpu::RenderPipeline,
     rgb_pipeline: wgpu::RenderPipeline,
+    pool: std::sync::Mutex<Vec<Targets>>,
 }
 
 impl GpuRenderer {
@@ -317,6 +318,7 @@ impl GpuRenderer {
             sampler,
             depth_pipeline,
             rgb_pipeline,
+            pool: Default::default(),
         })
     }
 
@@ -372,63 +374,17 @@ impl GpuRenderer {
         } else {
             wgpu::TextureFormat::R32Uint
         };
-        let size = wgpu::Extent3d {
-            width: first.width,
-            height: first.height,
-            depth_or_array_layers: 1,
-        };
-        let color = dev.create_texture(&wgpu::TextureDescriptor {
-            label: Some("atlas"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let depth = dev.create_texture(&wgpu::TextureDescriptor {
-            label: Some("atlas-depth"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Depth32Float,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        });
-        let color_view = color.create_view(&Default::default());
-        let depth_view = depth.create_view(&Default::default());
+        let targets = self.take_targets(format, first, plan.len().min(2));
         let row_bytes = padded_row_bytes(first.width);
-        let readback: Vec<wgpu::Buffer> = (0..plan.len().min(2))
-            .map(|i| {
-                dev.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(if i == 0 { "readback-0" } else { "readback-1" }),
-                    size: row_bytes * first.height as u64,
-                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-                    mapped_at_creation: false,
-                })
-            })
-            .collect();
-        let max_tiles = first.tiles.len() as u64;
-        let uniforms = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("cameras"),
-            size: max_tiles * CAM_STRIDE,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let cam_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cameras"),
-            layout: &self.cam_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: &uniforms,
-                    offset: 0,
-                    size: wgpu::BufferSize::new(CAM_SIZE),
-                }),
-            }],
-        });
+        let Targets {
+            color,
+            color_view,
+            depth_view,
+            readback,
+            uniforms,
+            cam_group,
+            ..
+        } = &targets;
         let mut pending: Option<(usize, wgpu::SubmissionIndex)> = None;
         for (ai, atlas) in plan.iter().enumerate() {
             // Per-camera uniforms of this atlas; `None` = nothing in front of the camera.
@@ -442,13 +398,13 @@ impl GpuRenderer {
                 }
                 visible.push(u.is_some());
             }
-            self.queue.write_buffer(&uniforms, 0, &bytes);
+            self.queue.write_buffer(uniforms, 0, &bytes);
             let mut enc = dev.create_command_encoder(&Default::default());
             {
                 let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("views"),
                     color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &color_view,
+                        view: color_view,
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -457,7 +413,7 @@ impl GpuRenderer {
                         },
                     })],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &depth_view,
+                        view: depth_view,
                         depth_ops: Some(wgpu::Operations {
                             load: wgpu::LoadOp::Clear(1.0),
                             store: wgpu::StoreOp::Discard,
@@ -485,7 +441,7 @@ impl GpuRenderer {
                                 set_tile(&mut pass, tile, &cameras[tile.camera]);
                                 pass.set_bind_group(
                                     0,
-                                    &cam_group,
+                                    cam_group,
                                     &[(k as u64 * CAM_STRIDE) as u32],
                                 );
                                 pass.draw_indexed(0..*count, 0, 0..1);
@@ -501,7 +457,7 @@ impl GpuRenderer {
                                 set_tile(&mut pass, tile, &cameras[tile.camera]);
                                 pass.set_bind_group(
                                     0,
-                                    &cam_group,
+                                    cam_group,
                                     &[(k as u64 * CAM_STRIDE) as u32],
                                 );
                                 for (range, group) in groups {
@@ -516,7 +472,7 @@ impl GpuRenderer {
             let buf = &readback[ai % 2];
             enc.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo {
-                    texture: &color,
+                    texture: color,
                     mip_level: 0,
                     origin: wgpu::Origin3d::ZERO,
                     aspect: wgpu::TextureAspect::All,
@@ -556,7 +512,116 @@ impl GpuRenderer {
                 sink,
             )?;
         }
+        self.return_targets(targets);
         Ok(())
+    }
+    /// Render targets for atlases of `first`'s size: reused from earlier
+    /// calls of the same size (allocating and first-touching hundreds of MB
+    /// per call is a large share of a software adapter's time), else new.
+    fn take_targets(&self, format: wgpu::TextureFormat, first: &Atlas, buffers: usize) -> Targets {
+        let tiles = first.tiles.len() as u64;
+        let found = {
+            let mut pool = self.pool.lock().unwrap_or_else(|e| e.into_inner());
+            pool.iter()
+                .position(|t| {
+                    t.format == format
+                        && (t.width, t.height) == (first.width, first.height)
+                        && t.tiles >= tiles
+                })
+                .map(|i| pool.swap_remove(i))
+        };
+        let mut t =
+            found.unwrap_or_else(|| self.make_targets(format, first.width, first.height, tiles));
+        while t.readback.len() < buffers {
+            t.readback
+                .push(self.make_readback(first.width, first.height));
+        }
+        t
+    }
+
+    /// Keeps `t` for the next call (the most recent few sizes only).
+    fn return_targets(&self, t: Targets) {
+        let mut pool = self.pool.lock().unwrap_or_else(|e| e.into_inner());
+        pool.push(t);
+        while pool.len() > POOL_SIZE {
+            pool.remove(0);
+        }
+    }
+
+    fn make_readback(&self, width: u32, height: u32) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: padded_row_bytes(width) * height as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        })
+    }
+
+    fn make_targets(
+        &self,
+        format: wgpu::TextureFormat,
+        width: u32,
+        height: u32,
+        tiles: u64,
+    ) -> Targets {
+        let dev = &self.device;
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let color = dev.create_texture(&wgpu::TextureDescriptor {
+            label: Some("atlas"),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let depth = dev.create_texture(&wgpu::TextureDescriptor {
+            label: Some("atlas-depth"),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Depth32Float,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        });
+        let color_view = color.create_view(&Default::default());
+        let depth_view = depth.create_view(&Default::default());
+        let uniforms = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cameras"),
+            size: tiles * CAM_STRIDE,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let cam_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cameras"),
+            layout: &self.cam_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &uniforms,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(CAM_SIZE),
+                }),
+            }],
+        });
+        Targets {
+            format,
+            width,
+            height,
+            tiles,
+            color,
+            color_view,
+            depth_view,
+            readback: Vec::new(),
+            uniforms,
+            cam_group,
+        }
     }
 
     /// Maps one atlas's readback buffer and cuts it into tiles.
@@ -778,6 +843,24 @@ impl Renderer for GpuRenderer {
         }
         Ok(out)
     }
+}
+
+/// How many sets of render targets stay allocated between calls.
+const POOL_SIZE: usize = 2;
+
+/// An atlas-sized colour and depth target with its readback buffers and
+/// camera uniforms, kept between calls of the same size.
+struct Targets {
+    format: wgpu::TextureFormat,
+    width: u32,
+    height: u32,
+    tiles: u64,
+    color: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    readback: Vec<wgpu::Buffer>,
+    uniforms: wgpu::Buffer,
+    cam_group: wgpu::BindGroup,
 }
 
 /// Uploaded geometry of one call.
