@@ -141,6 +141,7 @@ impl GpuRenderer {
                 .trim()
                 .to_string(),
         };
+        log::info!("wgpu adapter: {info}, driver {}", info.driver);
         let limits = adapter.limits();
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
@@ -1154,15 +1155,18 @@ fn plan_atlases(
         )));
     }
     let per_atlas = (cols_max * rows_max) as usize;
+    // Columns fixed by the first (fullest) atlas, so that every later atlas
+    // fits inside the first one's render targets.
+    let n0 = cameras.len().min(per_atlas) as u32;
+    let cols = ((n0 as f64).sqrt().ceil() as u32).clamp(1, cols_max);
+    let cols = if n0.div_ceil(cols) > rows_max {
+        cols_max
+    } else {
+        cols
+    };
     let mut atlases = Vec::new();
     for (chunk_i, chunk) in cameras.chunks(per_atlas).enumerate() {
         let n = chunk.len() as u32;
-        let cols = ((n as f64).sqrt().ceil() as u32).clamp(1, cols_max);
-        let cols = if n.div_ceil(cols) > rows_max {
-            cols_max
-        } else {
-            cols
-        };
         let rows = n.div_ceil(cols);
         let tiles = chunk
             .iter()
@@ -1225,6 +1229,12 @@ mod tests {
             }
         }
         assert!(seen.iter().all(|&s| s));
+        for cams in [100usize, 82, 5] {
+            let cs: Vec<_> = (0..cams).map(|_| cam(224, 224)).collect();
+            let plan = plan_atlases(&cs, 2048, 1 << 28).unwrap();
+            let (w0, h0) = (plan[0].width, plan[0].height);
+            assert!(plan.iter().all(|a| a.width <= w0 && a.height <= h0));
+        }
     }
 
     #[test]
