@@ -4,10 +4,12 @@
 mod cli;
 
 fn main() {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info"))
-        .format_target(false)
-        .format_timestamp(None)
-        .init();
+    env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("info,wgpu_hal=off,wgpu_core=warn,naga=warn"),
+    )
+    .format_target(false)
+    .format_timestamp(None)
+    .init();
     match cli::run() {
         Ok(code) => std::process::exit(code),
         Err(err) => {

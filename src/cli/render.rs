@@ -7,7 +7,10 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use viewdex::camera::{GridSpec, Viewpoint};
 use viewdex::mesh::{self, Axis, FrameSpec, LoadOptions};
-use viewdex::render::{framing, image_io, Background, CpuRenderer, Renderer, RgbImage, Shading};
+use viewdex::render::{
+    framing, image_io, select_renderer, Background, CpuRenderer, GpuOptions, Renderer,
+    RendererChoice, RgbImage, Shading,
+};
 
 /// What to render.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -16,17 +19,6 @@ pub enum Mode {
     Depth,
     /// Lambert-shaded colour (RGB8 PNG).
     Rgb,
-}
-
-/// Which renderer to use.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum RendererChoice {
-    /// The GPU when one is available, else the CPU (CPU in this build).
-    Auto,
-    /// The wgpu renderer.
-    Gpu,
-    /// The CPU rasterizer.
-    Cpu,
 }
 
 /// Flags of `viewdex render` (boxed: they are many, the other subcommands' few).
@@ -110,15 +102,17 @@ pub struct Flags {
 /// The renderer for a `--renderer` choice: the one place the GPU renderer
 /// is wired in. In this build only the CPU renderer exists.
 pub fn make_renderer(choice: RendererChoice, cull_backfaces: bool) -> Result<Box<dyn Renderer>> {
-    match choice {
-        RendererChoice::Auto | RendererChoice::Cpu => Ok(Box::new(CpuRenderer {
+    let gpu = GpuOptions {
+        cull_back_faces: cull_backfaces,
+        ..Default::default()
+    };
+    select_renderer(choice, gpu, || {
+        Ok(Box::new(CpuRenderer {
             cull_backfaces,
             ..Default::default()
-        })),
-        RendererChoice::Gpu => {
-            bail!("the GPU renderer is not available in this build (use --renderer cpu or auto)")
-        }
-    }
+        }))
+    })
+    .with_context(|| format!("cannot set up the {choice} renderer"))
 }
 
 fn parse_axis(s: &str) -> Result<Axis> {

@@ -70,7 +70,9 @@ pub enum EmbedError {
         got: usize,
         need: usize,
     },
-    #[error("ONNX Runtime was requested but not found ({0}); set ORT_DYLIB_PATH to libonnxruntime.so")]
+    #[error(
+        "ONNX Runtime was requested but not found ({0}); set ORT_DYLIB_PATH to libonnxruntime.so"
+    )]
     NoOnnxRuntime(String),
     #[error("{path}: {message}")]
     Card { path: PathBuf, message: String },
@@ -112,9 +114,12 @@ pub fn find_onnxruntime() -> Option<PathBuf> {
     }
     let mut dirs: Vec<PathBuf> = Vec::new();
     // The `onnxruntime` wheel of whichever Python the user points us at.
-    for py in [std::env::var("VIEWDEX_PYTHON").ok(), Some("python3".to_string())]
-        .into_iter()
-        .flatten()
+    for py in [
+        std::env::var("VIEWDEX_PYTHON").ok(),
+        Some("python3".to_string()),
+    ]
+    .into_iter()
+    .flatten()
     {
         let out = std::process::Command::new(&py)
             .args([
@@ -135,7 +140,9 @@ pub fn find_onnxruntime() -> Option<PathBuf> {
             .map(PathBuf::from),
     );
     for d in dirs {
-        let Ok(rd) = std::fs::read_dir(&d) else { continue };
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
         let mut found: Vec<PathBuf> = rd
             .flatten()
             .map(|e| e.path())
@@ -156,7 +163,8 @@ pub fn find_onnxruntime() -> Option<PathBuf> {
 fn ort_env() -> Result<&'static ort::environment::Environment, String> {
     ORT_ENV
         .get_or_init(|| {
-            let lib = find_onnxruntime().ok_or_else(|| "libonnxruntime.so not found".to_string())?;
+            let lib =
+                find_onnxruntime().ok_or_else(|| "libonnxruntime.so not found".to_string())?;
             let builder = ort::init_from(&lib).map_err(|e| format!("{}: {e}", lib.display()))?;
             let env = builder
                 .with_name("viewdex")
@@ -185,7 +193,11 @@ impl OnnxModel {
         Self::load_tract(path, threads)
     }
 
-    fn load_ort(path: &Path, env: &ort::environment::Environment, threads: usize) -> Result<Self, EmbedError> {
+    fn load_ort(
+        path: &Path,
+        env: &ort::environment::Environment,
+        threads: usize,
+    ) -> Result<Self, EmbedError> {
         let err = |e: ort::Error| EmbedError::Load {
             path: path.to_path_buf(),
             backend: BackendKind::OnnxRuntime,
@@ -202,8 +214,15 @@ impl OnnxModel {
             .map_err(|e| err(e.into()))?
             .commit_from_file(path)
             .map_err(err)?;
-        let output_names = session.outputs().iter().map(|o| o.name().to_string()).collect();
-        log::info!("{}: inference with ONNX Runtime ({threads} threads)", path.display());
+        let output_names = session
+            .outputs()
+            .iter()
+            .map(|o| o.name().to_string())
+            .collect();
+        log::info!(
+            "{}: inference with ONNX Runtime ({threads} threads)",
+            path.display()
+        );
         Ok(OnnxModel {
             path: path.to_path_buf(),
             engine: Engine::Ort(Mutex::new(session)),
@@ -234,7 +253,10 @@ impl OnnxModel {
         } else {
             tract_linalg::multithread::Executor::SingleThread
         };
-        log::info!("{}: inference with tract (pure Rust, {threads} threads)", path.display());
+        log::info!(
+            "{}: inference with tract (pure Rust, {threads} threads)",
+            path.display()
+        );
         Ok(OnnxModel {
             path: path.to_path_buf(),
             engine: Engine::Tract {
@@ -283,8 +305,11 @@ impl OnnxModel {
         };
         match &self.engine {
             Engine::Ort(session) => {
-                let mut session = session.lock().map_err(|_| fail("session lock poisoned".into()))?;
-                let tensor = ort::value::TensorRef::from_array_view((shape, input)).map_err(|e| fail(e.to_string()))?;
+                let mut session = session
+                    .lock()
+                    .map_err(|_| fail("session lock poisoned".into()))?;
+                let tensor = ort::value::TensorRef::from_array_view((shape, input))
+                    .map_err(|e| fail(e.to_string()))?;
                 let outputs = session
                     .run(ort::inputs![tensor])
                     .map_err(|e| fail(e.to_string()))?;
@@ -307,7 +332,9 @@ impl OnnxModel {
                 executor,
             } => {
                 let plan = {
-                    let mut plans = plans.lock().map_err(|_| fail("plan cache lock poisoned".into()))?;
+                    let mut plans = plans
+                        .lock()
+                        .map_err(|_| fail("plan cache lock poisoned".into()))?;
                     match plans.get(&shape) {
                         Some(p) => p.clone(),
                         None => {
@@ -324,13 +351,16 @@ impl OnnxModel {
                 };
                 let tensor = tract_ndarray::Array4::from_shape_vec(shape, input.to_vec())
                     .map_err(|e| fail(e.to_string()))?;
-                let outs = tract_linalg::multithread::multithread_tract_scope(executor.clone(), || {
-                    plan.run(tvec!(Tensor::from(tensor).into()))
-                })
-                .map_err(|e| fail(format!("{e:#}")))?;
+                let outs =
+                    tract_linalg::multithread::multithread_tract_scope(executor.clone(), || {
+                        plan.run(tvec!(Tensor::from(tensor).into()))
+                    })
+                    .map_err(|e| fail(format!("{e:#}")))?;
                 let mut result = Vec::with_capacity(outs.len());
                 for (name, t) in self.output_names.iter().zip(outs.iter()) {
-                    let view = t.to_plain_array_view::<f32>().map_err(|e| fail(format!("output {name}: {e:#}")))?;
+                    let view = t
+                        .to_plain_array_view::<f32>()
+                        .map_err(|e| fail(format!("output {name}: {e:#}")))?;
                     result.push(Output {
                         name: name.clone(),
                         shape: view.shape().to_vec(),
@@ -343,12 +373,19 @@ impl OnnxModel {
     }
 
     /// The named output of a batch run.
-    pub fn run_named(&self, input: &[f32], shape: [usize; 4], name: &str) -> Result<Output, EmbedError> {
+    pub fn run_named(
+        &self,
+        input: &[f32],
+        shape: [usize; 4],
+        name: &str,
+    ) -> Result<Output, EmbedError> {
         let outs = self.run(input, shape)?;
-        outs.into_iter().find(|o| o.name == name).ok_or_else(|| EmbedError::Run {
-            path: self.path.clone(),
-            backend: self.backend(),
-            message: format!("model has no output named {name:?}"),
-        })
+        outs.into_iter()
+            .find(|o| o.name == name)
+            .ok_or_else(|| EmbedError::Run {
+                path: self.path.clone(),
+                backend: self.backend(),
+                message: format!("model has no output named {name:?}"),
+            })
     }
 }
