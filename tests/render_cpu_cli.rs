@@ -135,22 +135,7 @@ fn errors_exit_2_with_a_message() {
     write_obj(&obj);
     let out = dir.path().join("x.png");
     let (objs, outs) = (obj.to_str().unwrap(), out.to_str().unwrap());
-    let cases: [(&[&str], &str); 5] = [
-        (
-            &[
-                "render",
-                objs,
-                "--azimuth",
-                "0",
-                "--elevation",
-                "0",
-                "--renderer",
-                "gpu",
-                "-o",
-                outs,
-            ],
-            "not available in this build",
-        ),
+    let cases: [(&[&str], &str); 4] = [
         (
             &["render", objs, "--grid", "--grid-spec", "az=0", "-o", outs],
             "az=0",
@@ -204,5 +189,42 @@ fn errors_exit_2_with_a_message() {
         let err = String::from_utf8_lossy(&r.stderr);
         assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn renderer_gpu_renders_or_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("box.obj");
+    write_obj(&obj);
+    let out = dir.path().join("x.png");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args([
+            "render",
+            obj.to_str().unwrap(),
+            "--azimuth",
+            "0",
+            "--elevation",
+            "0",
+            "--renderer",
+            "gpu",
+            "-o",
+        ])
+        .arg(&out)
+        .env("NODEVICE_SELECT", "1")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    match o.status.code() {
+        Some(0) => assert!(out.is_file()),
+        // No adapter on this machine: a clear message and exit 2, never a panic.
+        Some(2) => {
+            assert!(
+                std::env::var("VIEWDEX_REQUIRE_GPU").map_or(true, |v| v != "1"),
+                "{stderr}"
+            );
+            assert!(stderr.contains("gpu"), "{stderr}");
+        }
+        c => panic!("unexpected exit {c:?}: {stderr}"),
     }
 }
