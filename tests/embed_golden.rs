@@ -64,8 +64,8 @@ fn check(model: &OnnxModel, tol: f32) {
         .run(&input[..input.len() / 3], [1, 3, 16, 16])
         .unwrap();
     let o = one.iter().find(|o| o.name == "output").unwrap();
-    for j in 0..5 {
-        assert!((o.data[j] - output[j]).abs() <= tol);
+    for (got, want) in o.data.iter().zip(&output[..5]) {
+        assert!((got - want).abs() <= tol);
     }
 }
 

@@ -525,11 +525,11 @@ impl Builder<'_> {
                 self.any_uv = true;
                 self.uvs.extend(uv);
             }
-            _ => self.uvs.extend(std::iter::repeat([0.0, 0.0]).take(n)),
+            _ => self.uvs.extend(std::iter::repeat_n([0.0, 0.0], n)),
         }
         self.mesh
             .material_ids
-            .extend(std::iter::repeat(mat_id).take(tris.len()));
+            .extend(std::iter::repeat_n(mat_id, tris.len()));
         self.mesh
             .triangles
             .extend(tris.iter().map(|t| [base + t[0], base + t[1], base + t[2]]));

@@ -157,7 +157,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                 mesh.uvs
                     .extend(tm.texcoords.chunks_exact(2).map(|t| [t[0], t[1]]));
             } else {
-                mesh.uvs.extend(std::iter::repeat([0.0, 0.0]).take(nv));
+                mesh.uvs.extend(std::iter::repeat_n([0.0, 0.0], nv));
             }
         }
         let ntri = tm.indices.len() / 3;
@@ -174,7 +174,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                     (mesh.materials.len() - 1) as u32
                 }),
             };
-            mesh.material_ids.extend(std::iter::repeat(id).take(ntri));
+            mesh.material_ids.extend(std::iter::repeat_n(id, ntri));
         }
     }
     Ok(Parsed {
