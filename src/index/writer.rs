@@ -1,0 +1,483 @@
+//! Streaming, crash-safe, resumable index writer (`index-format.md` §6).
+//!
+//! ```text
+//! INDEX/.build/            while building (renamed from .build.tmp at create)
+//!   build.vdx              params + model list (JSON container)
+//!   raw-00000.f32 …        one per viewpoint, preallocated n_rows × dim × f32;
+//!                          row r written in place with pwrite
+//!   journal.log            append-only records "row r done | skipped(reason)"
+//! INDEX/models.vdx, shard-*.vdx   written by finish (temp + fsync + rename)
+//! INDEX/MANIFEST.vdx       written last: its presence = the index is complete
+//! ```
+//!
+//! A row is journaled only after its data in every raw shard is fsynced
+//! (batches of `sync_every` rows), so after a kill at any moment the journal
+//! lists durable rows only; resume redoes exactly the others. Rows have
+//! fixed slots, so nothing can be duplicated. Skipped rows are dropped at
+//! finish (later rows move up; category ranges are recomputed).
+
+use super::error::{IndexError, Result};
+use super::manifest::{
+    read_json_file, shard_file_name, write_json_file, CategoryRange, FileRef, IndexParams, Manifest, ModelEntry,
+    SkippedModel, MANIFEST_FILE, MODELS_FILE,
+};
+use super::models::write_models;
+use super::shard::{write_shard, ShardSpec};
+use crate::search::hnsw::HnswParams;
+use memmap2::Mmap;
+use rayon::prelude::*;
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Write};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+
+pub const BUILD_DIR: &str = ".build";
+const BUILD_FILE: &str = "build.vdx";
+const JOURNAL_FILE: &str = "journal.log";
+const MAGIC_BUILD: [u8; 8] = *b"VDXBUILD";
+const JOURNAL_MAGIC: &[u8; 8] = b"VDXJRNL1";
+
+const ST_PENDING: u8 = 0;
+const ST_INFLIGHT: u8 = 1;
+const ST_DONE: u8 = 2;
+const ST_SKIPPED: u8 = 3;
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct BuildSpec {
+    params: IndexParams,
+    models: Vec<ModelEntry>,
+}
+
+/// What `finish` produced.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct IndexSummary {
+    pub dir: PathBuf,
+    pub n_models: u64,
+    pub n_skipped: u64,
+    pub n_viewpoints: u32,
+    pub bytes: u64,
+}
+
+/// Builds one index directory; see the module doc for the protocol.
+pub struct IndexWriter {
+    dir: PathBuf,
+    build: PathBuf,
+    spec: BuildSpec,
+    raw: Vec<File>,
+    journal: File,
+    state: Vec<u8>,
+    batch: Vec<(u32, u8, String)>,
+    sync_every: usize,
+}
+
+fn io(p: &Path) -> impl FnOnce(std::io::Error) -> IndexError + '_ {
+    move |e| IndexError::io(p, e)
+}
+
+fn fsync_dir(p: &Path) -> Result<()> {
+    File::open(p).and_then(|f| f.sync_all()).map_err(io(p))
+}
+
+impl IndexWriter {
+    /// Starts a build in `dir` (created if missing; must not hold an index or
+    /// a build). Models are grouped by category (stable sort by name); row i
+    /// is `models()[i]`.
+    pub fn create(dir: &Path, params: IndexParams, mut models: Vec<ModelEntry>) -> Result<Self> {
+        if dir.join(MANIFEST_FILE).exists() {
+            return Err(IndexError::Usage {
+                path: dir.into(),
+                what: "already holds an index".into(),
+            });
+        }
+        if dir.join(BUILD_DIR).exists() {
+            return Err(IndexError::Usage {
+                path: dir.into(),
+                what: "a build is in progress here: resume it".into(),
+            });
+        }
+        if params.dim == 0 || params.grid.is_empty() {
+            return Err(IndexError::Usage {
+                path: dir.into(),
+                what: "dimension and grid must be non-empty".into(),
+            });
+        }
+        if models.len() >= u32::MAX as usize {
+            return Err(IndexError::Usage {
+                path: dir.into(),
+                what: "too many models for one index".into(),
+            });
+        }
+        models.sort_by(|a, b| a.category.cmp(&b.category));
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let tmp = dir.join(".build.tmp");
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        std::fs::create_dir(&tmp).map_err(io(&tmp))?;
+        let spec = BuildSpec { params, models };
+        let json = serde_json::to_vec(&spec).map_err(|e| IndexError::Usage {
+            path: tmp.join(BUILD_FILE),
+            what: e.to_string(),
+        })?;
+        write_json_file(&tmp.join(BUILD_FILE), MAGIC_BUILD, &json)?;
+        let row_bytes = spec.params.dim as u64 * 4;
+        for v in 0..spec.params.grid.len() {
+            let p = tmp.join(raw_name(v));
+            let f = File::create(&p).map_err(io(&p))?;
+            f.set_len(row_bytes * spec.models.len() as u64).map_err(io(&p))?;
+            f.sync_all().map_err(io(&p))?;
+        }
+        let jp = tmp.join(JOURNAL_FILE);
+        let mut j = File::create(&jp).map_err(io(&jp))?;
+        j.write_all(JOURNAL_MAGIC).and_then(|_| j.sync_all()).map_err(io(&jp))?;
+        fsync_dir(&tmp)?;
+        let build = dir.join(BUILD_DIR);
+        std::fs::rename(&tmp, &build).map_err(io(&build))?;
+        fsync_dir(dir)?;
+        Self::resume(dir)
+    }
+
+    /// Reopens an interrupted build; rows not journaled are pending again.
+    pub fn resume(dir: &Path) -> Result<Self> {
+        let build = dir.join(BUILD_DIR);
+        if !build.is_dir() {
+            return Err(if dir.join(MANIFEST_FILE).exists() {
+                IndexError::Usage {
+                    path: dir.into(),
+                    what: "index is already complete; nothing to resume".into(),
+                }
+            } else {
+                IndexError::Missing { path: build }
+            });
+        }
+        let bp = build.join(BUILD_FILE);
+        let json = read_json_file(&bp, MAGIC_BUILD, "build spec")?;
+        let spec: BuildSpec =
+            serde_json::from_slice(&json).map_err(|e| IndexError::inconsistent(&bp, format!("build spec: {e}")))?;
+        let n = spec.models.len();
+        let row_bytes = spec.params.dim as u64 * 4;
+        let mut raw = Vec::new();
+        for v in 0..spec.params.grid.len() {
+            let p = build.join(raw_name(v));
+            let f = OpenOptions::new().read(true).write(true).open(&p).map_err(io(&p))?;
+            let len = f.metadata().map_err(io(&p))?.len();
+            if len != row_bytes * n as u64 {
+                return Err(IndexError::Truncated {
+                    path: p,
+                    expected: row_bytes * n as u64,
+                    actual: len,
+                });
+            }
+            raw.push(f);
+        }
+        let jp = build.join(JOURNAL_FILE);
+        let mut state = vec![ST_PENDING; n];
+        let good_len = read_journal(&jp, &mut state)?;
+        let journal = OpenOptions::new().read(true).write(true).open(&jp).map_err(io(&jp))?;
+        // Cut a torn tail so new records follow the last good one.
+        journal.set_len(good_len).and_then(|_| journal.sync_all()).map_err(io(&jp))?;
+        let mut journal = journal;
+        std::io::Seek::seek(&mut journal, std::io::SeekFrom::End(0)).map_err(io(&jp))?;
+        Ok(IndexWriter {
+            dir: dir.into(),
+            build,
+            spec,
+            raw,
+            journal,
+            state,
+            batch: Vec::new(),
+            sync_every: 256,
+        })
+    }
+
+    /// Rows per fsync batch (default 256): fewer = less redone after a kill.
+    pub fn set_sync_every(&mut self, n: usize) {
+        self.sync_every = n.max(1);
+    }
+
+    /// Models in row order.
+    pub fn models(&self) -> &[ModelEntry] {
+        &self.spec.models
+    }
+
+    pub fn params(&self) -> &IndexParams {
+        &self.spec.params
+    }
+
+    /// Rows still to be put or skipped.
+    pub fn pending_rows(&self) -> Vec<u32> {
+        (0..self.state.len() as u32)
+            .filter(|&r| self.state[r as usize] == ST_PENDING)
+            .collect()
+    }
+
+    fn check_row(&self, row: u32) -> Result<()> {
+        match self.state.get(row as usize) {
+            None => Err(IndexError::Usage {
+                path: self.build.clone(),
+                what: format!("row {row} out of range ({} models)", self.state.len()),
+            }),
+            Some(&ST_PENDING) => Ok(()),
+            Some(_) => Err(IndexError::Usage {
+                path: self.build.clone(),
+                what: format!("row {row} (model {}) was already written", self.spec.models[row as usize].id),
+            }),
+        }
+    }
+
+    /// Writes model `row`'s descriptors: `n_viewpoints × dim`, viewpoint-major.
+    pub fn put(&mut self, row: u32, descriptors: &[f32]) -> Result<()> {
+        self.check_row(row)?;
+        let dim = self.spec.params.dim as usize;
+        let nv = self.raw.len();
+        let id = &self.spec.models[row as usize].id;
+        if descriptors.len() != nv * dim {
+            return Err(IndexError::Usage {
+                path: self.build.clone(),
+                what: format!(
+                    "model {id}: {} values, expected {nv} viewpoints × {dim}",
+                    descriptors.len()
+                ),
+            });
+        }
+        if let Some(i) = descriptors.iter().position(|v| !v.is_finite()) {
+            return Err(IndexError::Usage {
+                path: self.build.clone(),
+                what: format!("model {id}: descriptor value {i} is not finite"),
+            });
+        }
+        let off = row as u64 * dim as u64 * 4;
+        for (v, f) in self.raw.iter().enumerate() {
+            let bytes: &[u8] = bytemuck::cast_slice(&descriptors[v * dim..(v + 1) * dim]);
+            f.write_all_at(bytes, off)
+                .map_err(|e| IndexError::io(self.build.join(raw_name(v)), e))?;
+        }
+        self.state[row as usize] = ST_INFLIGHT;
+        self.batch.push((row, ST_DONE, String::new()));
+        self.maybe_commit()
+    }
+
+    /// Marks model `row` as failed; it is left out of the index.
+    pub fn skip(&mut self, row: u32, reason: &str) -> Result<()> {
+        self.check_row(row)?;
+        self.state[row as usize] = ST_INFLIGHT;
+        self.batch.push((row, ST_SKIPPED, reason.to_string()));
+        self.maybe_commit()
+    }
+
+    fn maybe_commit(&mut self) -> Result<()> {
+        if self.batch.len() >= self.sync_every {
+            self.commit()?;
+        }
+        Ok(())
+    }
+
+    /// Makes every row put so far durable and journals it.
+    pub fn commit(&mut self) -> Result<()> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        for (v, f) in self.raw.iter().enumerate() {
+            f.sync_data().map_err(|e| IndexError::io(self.build.join(raw_name(v)), e))?;
+        }
+        let mut rec = Vec::new();
+        for (row, st, reason) in &self.batch {
+            let mut payload = row.to_le_bytes().to_vec();
+            payload.push(*st);
+            payload.extend_from_slice(reason.as_bytes());
+            rec.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+            rec.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+            rec.extend_from_slice(&payload);
+        }
+        let jp = self.build.join(JOURNAL_FILE);
+        self.journal
+            .write_all(&rec)
+            .and_then(|_| self.journal.sync_data())
+            .map_err(io(&jp))?;
+        for (row, st, _) in self.batch.drain(..) {
+            self.state[row as usize] = st;
+        }
+        Ok(())
+    }
+
+    /// Writes the final files (quantised, with HNSW graphs if asked), the
+    /// manifest last, and removes the build directory.
+    pub fn finish(mut self, hnsw: Option<HnswParams>) -> Result<IndexSummary> {
+        self.commit()?;
+        let pending = self.pending_rows();
+        if let Some(&r) = pending.first() {
+            return Err(IndexError::Usage {
+                path: self.build.clone(),
+                what: format!(
+                    "{} rows not written yet (first: row {r}, model {})",
+                    pending.len(),
+                    self.spec.models[r as usize].id
+                ),
+            });
+        }
+        let skipped_reasons = read_skip_reasons(&self.build.join(JOURNAL_FILE))?;
+        let live: Vec<u32> = (0..self.state.len() as u32)
+            .filter(|&r| self.state[r as usize] == ST_DONE)
+            .collect();
+        let mut categories: Vec<CategoryRange> = Vec::new();
+        let mut cat_of = Vec::with_capacity(live.len());
+        for (i, &r) in live.iter().enumerate() {
+            let c = &self.spec.models[r as usize].category;
+            if categories.last().is_none_or(|l| &l.name != c) {
+                categories.push(CategoryRange {
+                    name: c.clone(),
+                    start: i as u64,
+                    end: i as u64,
+                });
+            }
+            let last = categories.last_mut().expect("pushed above");
+            last.end = i as u64 + 1;
+            cat_of.push(categories.len() as u32 - 1);
+        }
+        let entries: Vec<&ModelEntry> = live.iter().map(|&r| &self.spec.models[r as usize]).collect();
+        let mp = self.dir.join(MODELS_FILE);
+        let mh = write_models(&mp, &entries, &cat_of, categories.len() as u32)?;
+        let p = &self.spec.params;
+        let dim = p.dim as usize;
+        let headers: Vec<_> = (0..self.raw.len())
+            .into_par_iter()
+            .map(|v| -> Result<_> {
+                let rp = self.build.join(raw_name(v));
+                // SAFETY: raw files are private to this build and no longer
+                // written (all rows are committed).
+                let map = unsafe { Mmap::map(&self.raw[v]) }.map_err(io(&rp))?;
+                let raw: &[f32] = if map.is_empty() {
+                    &[]
+                } else {
+                    bytemuck::try_cast_slice(&map[..])
+                        .map_err(|_| IndexError::inconsistent(&rp, "raw shard misaligned"))?
+                };
+                let name = shard_file_name(v);
+                let h = write_shard(
+                    &self.dir.join(&name),
+                    &ShardSpec {
+                        viewpoint: v as u32,
+                        dim,
+                        dtype: p.dtype,
+                        metric: p.metric,
+                        raw,
+                        live: &live,
+                        hnsw,
+                    },
+                )?;
+                Ok(FileRef {
+                    name,
+                    file_len: h.file_len,
+                    header_crc: h.header_crc,
+                })
+            })
+            .collect::<Result<_>>()?;
+        let skipped: Vec<SkippedModel> = self
+            .state
+            .iter()
+            .enumerate()
+            .filter(|(_, &s)| s == ST_SKIPPED)
+            .map(|(r, _)| SkippedModel {
+                id: self.spec.models[r].id.clone(),
+                reason: skipped_reasons.get(&(r as u32)).cloned().unwrap_or_default(),
+            })
+            .collect();
+        let bytes = mh.file_len + headers.iter().map(|h| h.file_len).sum::<u64>();
+        let manifest = Manifest {
+            format_version: super::format::FORMAT_VERSION,
+            params: self.spec.params.clone(),
+            n_models: live.len() as u64,
+            n_viewpoints: self.raw.len() as u32,
+            categories,
+            skipped,
+            hnsw,
+            models_file: FileRef {
+                name: MODELS_FILE.into(),
+                file_len: mh.file_len,
+                header_crc: mh.header_crc,
+            },
+            shards: headers,
+        };
+        fsync_dir(&self.dir)?;
+        manifest.write(&self.dir.join(MANIFEST_FILE))?;
+        fsync_dir(&self.dir)?;
+        let summary = IndexSummary {
+            dir: self.dir.clone(),
+            n_models: manifest.n_models,
+            n_skipped: manifest.skipped.len() as u64,
+            n_viewpoints: manifest.n_viewpoints,
+            bytes,
+        };
+        let build = self.build.clone();
+        drop(self);
+        std::fs::remove_dir_all(&build).map_err(io(&build))?;
+        Ok(summary)
+    }
+}
+
+fn raw_name(v: usize) -> String {
+    format!("raw-{v:05}.f32")
+}
+
+/// Parses journal records into `state`; returns the length of the good
+/// prefix (a torn last record is ignored; a bad record before the end is
+/// corruption).
+fn read_journal(p: &Path, state: &mut [u8]) -> Result<u64> {
+    let mut buf = Vec::new();
+    File::open(p).and_then(|mut f| f.read_to_end(&mut buf)).map_err(io(p))?;
+    if buf.len() < 8 || &buf[..8] != JOURNAL_MAGIC {
+        return Err(IndexError::WrongMagic {
+            path: p.into(),
+            expected: "journal",
+            found: String::from_utf8_lossy(&buf[..buf.len().min(8)]).into(),
+        });
+    }
+    let mut pos = 8usize;
+    while pos + 8 <= buf.len() {
+        let len = u32::from_le_bytes(buf[pos..pos + 4].try_into().unwrap()) as usize;
+        let crc = u32::from_le_bytes(buf[pos + 4..pos + 8].try_into().unwrap());
+        let end = pos + 8 + len;
+        if len < 5 || end > buf.len() {
+            break;
+        }
+        let payload = &buf[pos + 8..end];
+        if crc32fast::hash(payload) != crc {
+            if end == buf.len() {
+                break;
+            }
+            return Err(IndexError::Checksum {
+                path: p.into(),
+                region: format!("journal record at byte {pos}"),
+            });
+        }
+        let row = u32::from_le_bytes(payload[..4].try_into().unwrap()) as usize;
+        let st = payload[4];
+        if row >= state.len() || !(st == ST_DONE || st == ST_SKIPPED) {
+            return Err(IndexError::inconsistent(p, format!("journal record at byte {pos}: row {row}")));
+        }
+        state[row] = st;
+        pos = end;
+    }
+    Ok(pos as u64)
+}
+
+fn read_skip_reasons(p: &Path) -> Result<std::collections::HashMap<u32, String>> {
+    let mut buf = Vec::new();
+    File::open(p).and_then(|mut f| f.read_to_end(&mut buf)).map_err(io(p))?;
+    let mut out = std::collections::HashMap::new();
+    let mut pos = 8usize;
+    while pos + 8 <= buf.len() {
+        let len = u32::from_le_bytes(buf[pos..pos + 4].try_into().unwrap()) as usize;
+        let end = pos + 8 + len;
+        if end > buf.len() || len < 5 {
+            break;
+        }
+        let payload = &buf[pos + 8..end];
+        if payload[4] == ST_SKIPPED {
+            let row = u32::from_le_bytes(payload[..4].try_into().unwrap());
+            out.insert(row, String::from_utf8_lossy(&payload[5..]).into_owned());
+        }
+        pos = end;
+    }
+    Ok(out)
+}

@@ -1,0 +1,137 @@
+//! Searching one shard by a chosen method, and several viewpoints at once
+//! with a per-model merge (best distance per model wins).
+//!
+//! Merging per-shard top-k is exact for the merged top-k: a model missing
+//! from a shard's top-k has k better models there, each at least as good
+//! overall.
+
+use super::hnsw::Searcher;
+use super::topk::Hit;
+use super::{exact, kernels::normalize};
+use crate::index::format::Metric;
+use crate::index::shard::Shard;
+use crate::index::{Index, IndexError};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+/// How to search a shard.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    Exact,
+    /// HNSW with beam width `ef` (at least k is used).
+    Hnsw { ef: usize },
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SearchError {
+    #[error("{file}: query has {got} values, index descriptors have {expected}")]
+    Dim { file: PathBuf, expected: usize, got: usize },
+    #[error("{file}: no HNSW graph in this shard (index built without --hnsw); use exact search")]
+    NoGraph { file: PathBuf },
+    #[error("{file}: {msg}")]
+    Graph { file: PathBuf, msg: String },
+    #[error("{file}: viewpoint {viewpoint} out of range ({n} shards)")]
+    Viewpoint { file: PathBuf, viewpoint: u32, n: usize },
+    #[error("{file}: query value {index} is not finite")]
+    NotFinite { file: PathBuf, index: usize },
+    #[error(transparent)]
+    Index(#[from] IndexError),
+}
+
+/// Top-`k` of one query in one shard, optionally within rows `range`.
+pub fn search_shard(
+    shard: &Shard,
+    q: &[f32],
+    k: usize,
+    method: Method,
+    range: Option<(u64, u64)>,
+    searcher: &mut Searcher,
+) -> Result<Vec<Hit>, SearchError> {
+    let file = || shard.file.path.clone();
+    if q.len() != shard.dim() {
+        return Err(SearchError::Dim {
+            file: file(),
+            expected: shard.dim(),
+            got: q.len(),
+        });
+    }
+    if let Some(index) = q.iter().position(|v| !v.is_finite()) {
+        return Err(SearchError::NotFinite { file: file(), index });
+    }
+    let mut qn;
+    let q = if shard.metric == Metric::Cosine {
+        qn = q.to_vec();
+        normalize(&mut qn);
+        &qn[..]
+    } else {
+        q
+    };
+    let rows = shard.rows()?;
+    let range = range.map(|(a, b)| (a as usize, b as usize));
+    match method {
+        Method::Exact => Ok(exact::search(&rows, shard.metric, q, k, range)),
+        Method::Hnsw { ef } => {
+            let g = shard.graph()?.ok_or_else(|| SearchError::NoGraph { file: file() })?;
+            crate::with_rows!(rows, r => searcher.search(&g, &r, shard.metric, q, k, ef, range))
+                .map_err(|e| SearchError::Graph { file: file(), msg: e.to_string() })
+        }
+    }
+}
+
+/// One model found by [`search_viewpoints`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ModelHit {
+    pub row: u64,
+    pub distance: f32,
+    /// The viewpoint (shard) where the model matched best.
+    pub viewpoint: u32,
+}
+
+/// Searches the shards of `viewpoints` (e.g. the k grid viewpoints nearest a
+/// predicted pose) and returns the top-`k` models by their best distance.
+pub fn search_viewpoints(
+    index: &Index,
+    q: &[f32],
+    viewpoints: &[u32],
+    k: usize,
+    method: Method,
+    range: Option<(u64, u64)>,
+) -> Result<Vec<ModelHit>, SearchError> {
+    for &v in viewpoints {
+        if v as usize >= index.shards.len() {
+            return Err(SearchError::Viewpoint {
+                file: index.dir.clone(),
+                viewpoint: v,
+                n: index.shards.len(),
+            });
+        }
+    }
+    let per: Vec<Result<(u32, Vec<Hit>), SearchError>> = viewpoints
+        .par_iter()
+        .map_init(Searcher::new, |s, &v| {
+            search_shard(&index.shards[v as usize], q, k, method, range, s).map(|h| (v, h))
+        })
+        .collect();
+    let mut best: HashMap<u64, (f32, u32)> = HashMap::new();
+    for r in per {
+        let (v, hits) = r?;
+        for h in hits {
+            let e = best.entry(h.row).or_insert((h.distance, v));
+            if h.distance.total_cmp(&e.0).then(v.cmp(&e.1)).is_lt() {
+                *e = (h.distance, v);
+            }
+        }
+    }
+    let mut out: Vec<ModelHit> = best
+        .into_iter()
+        .map(|(row, (distance, viewpoint))| ModelHit {
+            row,
+            distance,
+            viewpoint,
+        })
+        .collect();
+    out.sort_by(|a, b| a.distance.total_cmp(&b.distance).then(a.row.cmp(&b.row)));
+    out.truncate(k);
+    Ok(out)
+}
