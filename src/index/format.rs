@@ -176,7 +176,13 @@ pub struct FileWriter {
 impl FileWriter {
     pub fn create(path: &Path) -> Result<Self> {
         let tmp = path.with_extension("vdx.tmp");
-        let f = File::create(&tmp).map_err(|e| IndexError::io(&tmp, e))?;
+        let f = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)
+            .map_err(|e| IndexError::io(&tmp, e))?;
         let mut out = BufWriter::with_capacity(1 << 20, f);
         out.write_all(&[0u8; HEADER_LEN])
             .map_err(|e| IndexError::io(&tmp, e))?;
