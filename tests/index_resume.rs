@@ -1,0 +1,166 @@
+//! Kill-and-resume: a writer in a child process (this test binary, started
+//! again with VIEWDEX_RESUME_CHILD set) is SIGKILLed mid-build, twice; the
+//! resumed build must equal one built in one go, byte for byte.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use viewdex::index::bench::{synthetic_descriptors, synthetic_index_of, synthetic_models, synthetic_params, Mixture};
+use viewdex::index::{Dtype, Index, IndexWriter, Metric};
+use viewdex::search::HnswParams;
+
+const N: usize = 300;
+const NV: usize = 4;
+const DIM: usize = 16;
+const ENV: &str = "VIEWDEX_RESUME_CHILD";
+
+fn mix() -> Mixture {
+    Mixture::new(DIM, 5, 0.3, 5)
+}
+
+fn hnsw() -> Option<HnswParams> {
+    Some(HnswParams {
+        m: 6,
+        ef_construction: 30,
+        seed: 3,
+    })
+}
+
+/// Puts every pending row (row 7 is skipped), `delay` after each.
+fn fill(w: &mut IndexWriter, delay: Duration) {
+    let mix = mix();
+    let mut buf = vec![0.0; NV * DIM];
+    for row in w.pending_rows() {
+        let i = synthetic_index_of(&w.models()[row as usize].id);
+        if i == 7 {
+            w.skip(row, "failed to render").unwrap();
+        } else {
+            synthetic_descriptors(&mix, i, NV, &mut buf);
+            w.put(row, &buf).unwrap();
+        }
+        std::thread::sleep(delay);
+    }
+}
+
+fn params() -> viewdex::index::IndexParams {
+    synthetic_params(DIM, NV, Dtype::F16, Metric::L2)
+}
+
+/// The child: creates (or resumes) the build and fills it slowly.
+#[test]
+fn resume_child_writer() {
+    let Ok(dir) = std::env::var(ENV) else { return };
+    let dir = Path::new(&dir);
+    let mut w = if dir.join(".build").exists() {
+        IndexWriter::resume(dir).unwrap()
+    } else {
+        IndexWriter::create(dir, params(), synthetic_models(N, 3)).unwrap()
+    };
+    w.set_sync_every(5);
+    fill(&mut w, Duration::from_millis(3));
+    w.finish(hnsw()).unwrap();
+}
+
+fn journal_records(dir: &Path) -> usize {
+    // Each record here is 8 + 5 bytes (puts) or longer (skips): a lower bound
+    // on progress is enough.
+    std::fs::metadata(dir.join(".build/journal.log"))
+        .map(|m| (m.len() as usize).saturating_sub(8) / 13)
+        .unwrap_or(0)
+}
+
+fn run_child_and_kill(dir: &Path, after_records: usize) {
+    let exe = std::env::current_exe().unwrap();
+    let mut child = Command::new(exe)
+        .args(["--exact", "resume_child_writer", "--nocapture", "--test-threads", "1"])
+        .env(ENV, dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while journal_records(dir) < after_records {
+        assert!(t0.elapsed() < Duration::from_secs(60), "child made no progress");
+        if let Some(st) = child.try_wait().unwrap() {
+            panic!("child exited early: {st}");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+}
+
+fn read_dir_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (e.file_name().into_string().unwrap(), std::fs::read(e.path()).unwrap())
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn killed_build_resumes_to_the_same_index() {
+    let killed = tempfile::tempdir().unwrap();
+    run_child_and_kill(killed.path(), 60);
+    assert!(!killed.path().join("MANIFEST.vdx").exists());
+    assert!(Index::open(killed.path()).is_err(), "a killed build opened as an index");
+    let pending1 = IndexWriter::resume(killed.path()).unwrap().pending_rows().len();
+    assert!(pending1 > 0 && pending1 < N - 50, "pending after first kill: {pending1}");
+
+    run_child_and_kill(killed.path(), 150);
+    let mut w = IndexWriter::resume(killed.path()).unwrap();
+    let pending2 = w.pending_rows();
+    assert!(pending2.len() < pending1 && !pending2.is_empty(), "{} vs {pending1}", pending2.len());
+    fill(&mut w, Duration::ZERO);
+    w.finish(hnsw()).unwrap();
+
+    let whole = tempfile::tempdir().unwrap();
+    let mut w = IndexWriter::create(whole.path(), params(), synthetic_models(N, 3)).unwrap();
+    fill(&mut w, Duration::ZERO);
+    w.finish(hnsw()).unwrap();
+
+    let a = read_dir_bytes(killed.path());
+    let b = read_dir_bytes(whole.path());
+    assert_eq!(
+        a.iter().map(|x| &x.0).collect::<Vec<_>>(),
+        b.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs between resumed and one-go builds");
+    }
+    let idx = Index::open(killed.path()).unwrap();
+    assert_eq!(idx.manifest.n_models as usize, N - 1);
+    let mut ids: Vec<u64> = (0..idx.models.len())
+        .map(|r| synthetic_index_of(idx.models.get(r).unwrap().id))
+        .collect();
+    ids.sort();
+    let want: Vec<u64> = (0..N as u64).filter(|&i| i != 7).collect();
+    assert_eq!(ids, want, "models lost or duplicated");
+    assert!(viewdex::index::verify(killed.path()).unwrap().is_clean());
+}
+
+#[test]
+fn resume_after_a_kill_during_finish() {
+    // Simulate a finish killed after some final files were renamed into
+    // place but before the manifest: resume must complete it.
+    let d = tempfile::tempdir().unwrap();
+    let mut w = IndexWriter::create(d.path(), params(), synthetic_models(40, 2)).unwrap();
+    fill(&mut w, Duration::ZERO);
+    w.commit().unwrap();
+    drop(w);
+    std::fs::write(d.path().join("shard-00000.vdx"), b"half-written garbage").unwrap();
+    std::fs::write(d.path().join("shard-00001.vdx.tmp"), b"temp").unwrap();
+    assert!(Index::open(d.path()).is_err());
+    let w = IndexWriter::resume(d.path()).unwrap();
+    assert!(w.pending_rows().is_empty());
+    w.finish(None).unwrap();
+    let idx = Index::open(d.path()).unwrap();
+    assert_eq!(idx.manifest.n_models, 39);
+    assert!(viewdex::index::verify(d.path()).unwrap().is_clean());
+    assert!(IndexWriter::resume(d.path()).is_err(), "resume of a complete index");
+    assert!(IndexWriter::create(d.path(), params(), synthetic_models(3, 1)).is_err());
+}
