@@ -1,11 +1,124 @@
-//! `viewdex bench` (not built yet).
+//! `viewdex bench`: benchmark the index on synthetic clustered descriptors
+//! (see `viewdex::index::bench`), or re-plot merged CSVs with `--plot-only`.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use viewdex::index::bench::{self, BenchConfig};
+use viewdex::index::Dtype;
 
 /// Flags of `viewdex bench`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Models per shard to benchmark.
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000")]
+    pub sizes: Vec<usize>,
+    /// Descriptor dimension.
+    #[arg(long, default_value_t = 128)]
+    pub dim: usize,
+    /// Held-out queries per measurement.
+    #[arg(long, default_value_t = 200)]
+    pub queries: usize,
+    /// Largest size that gets an HNSW graph (graphs of 1e6 take long on 2 cores).
+    #[arg(long, default_value_t = 100_000)]
+    pub hnsw_max_size: usize,
+    /// HNSW beam widths to measure.
+    #[arg(long, value_delimiter = ',', default_value = "16,32,64,128,256")]
+    pub ef: Vec<usize>,
+    #[arg(long, default_value_t = 16)]
+    pub m: u32,
+    #[arg(long, default_value_t = 200)]
+    pub ef_construction: u32,
+    /// Element types: f32, f16, i8 (per-row scale), i8-shard.
+    #[arg(long, value_delimiter = ',', default_value = "f32,f16,i8")]
+    pub dtype: Vec<String>,
+    /// Batch sizes for exact search (queries per call, one thread).
+    #[arg(long, value_delimiter = ',', default_value = "8,64")]
+    pub batch: Vec<usize>,
+    /// Gaussian mixture components and their spread.
+    #[arg(long, default_value_t = 100)]
+    pub clusters: usize,
+    #[arg(long, default_value_t = 0.6)]
+    pub sigma: f32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory (indexes, CSV, JSON, SVG, exported queries).
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Keep the f16/i8 index directories too (f32 ones are always kept for
+    /// tools/bench_reference.py).
+    #[arg(long)]
+    pub keep: bool,
+    /// Only merge these CSVs (comma-separated) and re-plot into --out.
+    #[arg(long, value_delimiter = ',')]
+    pub plot_only: Vec<PathBuf>,
+}
 
-pub fn run(_args: Args) -> Result<i32> {
-    bail!("`viewdex bench` is not built yet")
+pub fn run(a: Args) -> Result<i32> {
+    if !a.plot_only.is_empty() {
+        let rows = bench::read_csvs(&a.plot_only).context("reading bench CSVs")?;
+        std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+        let files = bench::write_outputs(&a.out, &rows, None).context("writing plot")?;
+        for f in files {
+            println!("wrote {}", f.display());
+        }
+        return Ok(0);
+    }
+    let mut dtypes = Vec::new();
+    for d in &a.dtype {
+        match Dtype::parse(d) {
+            Some(t) => dtypes.push(t),
+            None => bail!("--dtype {d}: expected f32, f16, i8, i8-row or i8-shard"),
+        }
+    }
+    if a.dim == 0 || a.queries == 0 || a.sizes.contains(&0) || a.batch.contains(&0) {
+        bail!("--dim, --queries, --sizes and --batch must be positive");
+    }
+    let cfg = BenchConfig {
+        sizes: a.sizes,
+        dim: a.dim,
+        queries: a.queries,
+        hnsw_max_size: a.hnsw_max_size,
+        efs: a.ef,
+        m: a.m,
+        ef_construction: a.ef_construction,
+        dtypes,
+        batches: a.batch,
+        k: 10,
+        clusters: a.clusters,
+        sigma: a.sigma,
+        seed: a.seed,
+        out: a.out,
+        keep: a.keep,
+    };
+    let rep = bench::run_bench(&cfg, |l| eprintln!("{l}")).context("running the benchmark")?;
+    println!(
+        "{:<8} {:<7} {:<6} {:>8} {:>5} {:>10} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9} {:>8}",
+        "method", "dtype", "n", "param", "batch", "p50 µs", "p99 µs", "bound µs", "R@1", "R@10", "build s", "MiB", "open ms"
+    );
+    for r in &rep.rows {
+        println!(
+            "{:<8} {:<7} {:<6} {:>8} {:>5} {:>10.1} {:>10.1} {:>10.1} {:>8.4} {:>8.4} {:>9.2} {:>9.1} {:>8.3}",
+            r.method,
+            r.dtype,
+            r.n,
+            r.param,
+            r.batch,
+            r.p50_us,
+            r.p99_us,
+            r.bw_bound_us,
+            r.recall1,
+            r.recall10,
+            r.build_s,
+            r.bytes as f64 / 1048576.0,
+            r.open_ms
+        );
+    }
+    println!(
+        "read bandwidth {:.2} GB/s (one core), kernels {}",
+        rep.bandwidth_gb_s, rep.kernels
+    );
+    for f in &rep.files {
+        println!("wrote {}", f.display());
+    }
+    Ok(0)
 }

@@ -1,11 +1,66 @@
-//! `viewdex info` (not built yet).
+//! `viewdex info INDEX [--json]`: the manifest and sizes of an index.
 
-use anyhow::{bail, Result};
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use viewdex::index::Index;
 
 /// Flags of `viewdex info`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Index directory.
+    pub index: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: Args) -> Result<i32> {
-    bail!("`viewdex info` is not built yet")
+fn mib(b: u64) -> String {
+    format!("{:.2} MiB", b as f64 / (1024.0 * 1024.0))
+}
+
+pub fn run(a: Args) -> Result<i32> {
+    let idx = Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
+    let i = idx.info();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&i)?);
+        return Ok(0);
+    }
+    let m = &i.manifest;
+    let p = &m.params;
+    let g = &p.grid;
+    println!("index          {}", i.dir);
+    println!("format         version {}", m.format_version);
+    println!("models         {} ({} skipped)", m.n_models, m.skipped.len());
+    println!(
+        "viewpoints     {} (azimuth step {}°, elevation {}..{}° step {}°, theta {}..{}° step {}°, distance {})",
+        m.n_viewpoints,
+        g.azimuth_step,
+        g.elevation_min,
+        g.elevation_max,
+        g.elevation_step,
+        g.theta_min,
+        g.theta_max,
+        g.theta_step,
+        g.distance
+    );
+    println!("descriptors    dim {}, {}, {:?}", p.dim, p.dtype.name(), p.metric);
+    println!("render         {} px, framing margin {}", p.render_size, p.framing_margin);
+    println!("embedding      {} (checksum {})", p.embedding.name, p.embedding.checksum);
+    match &m.hnsw {
+        Some(h) => println!("hnsw           m {}, ef_construction {}, seed {}", h.m, h.ef_construction, h.seed),
+        None => println!("hnsw           none (exact search only)"),
+    }
+    println!("categories     {}", m.categories.len());
+    for c in &m.categories {
+        println!("  {:<20} rows {}..{} ({})", c.name, c.start, c.end, c.end - c.start);
+    }
+    println!(
+        "size           {} total: matrices {}, graphs {}, model table {} ({:.1} B per model-viewpoint)",
+        mib(i.bytes_total),
+        mib(i.bytes_matrices),
+        mib(i.bytes_graphs),
+        mib(i.bytes_models),
+        i.bytes_per_model_per_viewpoint
+    );
+    Ok(0)
 }

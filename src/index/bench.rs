@@ -135,3 +135,452 @@ pub fn build_synthetic(
     }
     w.finish(hnsw)
 }
+
+// ---------------------------------------------------------------------------
+// The benchmark run.
+
+use super::reader::Index;
+use crate::search::exact;
+use crate::search::{search_shard, Method, Searcher};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Settings of one `viewdex bench` run.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BenchConfig {
+    pub sizes: Vec<usize>,
+    pub dim: usize,
+    pub queries: usize,
+    pub hnsw_max_size: usize,
+    pub efs: Vec<usize>,
+    pub m: u32,
+    pub ef_construction: u32,
+    pub dtypes: Vec<Dtype>,
+    pub batches: Vec<usize>,
+    pub k: usize,
+    pub clusters: usize,
+    pub sigma: f32,
+    pub seed: u64,
+    pub out: PathBuf,
+    /// Keep the index directories (the reference script reads their shards).
+    pub keep: bool,
+}
+
+/// One CSV row (the schema `tools/bench_reference.py` writes too).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct BenchRow {
+    pub implementation: String,
+    pub method: String,
+    pub dtype: String,
+    pub n: u64,
+    pub dim: u64,
+    /// ef for HNSW, else 0.
+    pub param: u64,
+    /// Queries per call (1 = one at a time).
+    pub batch: u64,
+    pub queries: u64,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub mean_us: f64,
+    pub recall1: f64,
+    pub recall10: f64,
+    pub build_s: f64,
+    pub bytes: u64,
+    pub open_ms: f64,
+    pub rss_mb: f64,
+    /// Bytes scanned / single-core read bandwidth (exact rows only).
+    pub bw_bound_us: f64,
+}
+
+pub const CSV_HEADER: &str = "implementation,method,dtype,n,dim,param,batch,queries,p50_us,p99_us,mean_us,recall1,recall10,build_s,bytes,open_ms,rss_mb,bw_bound_us";
+
+impl BenchRow {
+    pub fn to_csv(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.4},{:.4},{:.3},{},{:.4},{:.1},{:.3}",
+            self.implementation,
+            self.method,
+            self.dtype,
+            self.n,
+            self.dim,
+            self.param,
+            self.batch,
+            self.queries,
+            self.p50_us,
+            self.p99_us,
+            self.mean_us,
+            self.recall1,
+            self.recall10,
+            self.build_s,
+            self.bytes,
+            self.open_ms,
+            self.rss_mb,
+            self.bw_bound_us
+        )
+    }
+
+    pub fn from_csv(line: &str) -> Option<Self> {
+        let f: Vec<&str> = line.trim().split(',').collect();
+        if f.len() != 18 {
+            return None;
+        }
+        let n = |i: usize| f[i].parse::<f64>().ok();
+        Some(BenchRow {
+            implementation: f[0].into(),
+            method: f[1].into(),
+            dtype: f[2].into(),
+            n: n(3)? as u64,
+            dim: n(4)? as u64,
+            param: n(5)? as u64,
+            batch: n(6)? as u64,
+            queries: n(7)? as u64,
+            p50_us: n(8)?,
+            p99_us: n(9)?,
+            mean_us: n(10)?,
+            recall1: n(11)?,
+            recall10: n(12)?,
+            build_s: n(13)?,
+            bytes: n(14)? as u64,
+            open_ms: n(15)?,
+            rss_mb: n(16)?,
+            bw_bound_us: n(17)?,
+        })
+    }
+}
+
+/// Everything a run measured.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BenchReport {
+    pub config: BenchConfig,
+    pub kernels: &'static str,
+    pub bandwidth_gb_s: f64,
+    pub rows: Vec<BenchRow>,
+    pub files: Vec<PathBuf>,
+}
+
+/// Resident set size of this process (MiB), from /proc/self/status.
+pub fn rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// Single-core streaming read bandwidth (bytes/s): best of 5 sums over a
+/// 512 MiB buffer (well beyond any cache).
+pub fn read_bandwidth() -> f64 {
+    let n = 128 << 20; // f32s
+    let buf: Vec<f32> = (0..n).map(|i| (i % 7) as f32).collect();
+    let mut best = f64::MAX;
+    let mut sink = 0.0f32;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let mut acc = [0.0f32; 16];
+        for c in buf.chunks_exact(16) {
+            for i in 0..16 {
+                acc[i] += c[i];
+            }
+        }
+        sink += acc.iter().sum::<f32>();
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(sink);
+    (n * 4) as f64 / best
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+fn stats(mut us: Vec<f64>) -> (f64, f64, f64) {
+    us.sort_by(|a, b| a.total_cmp(b));
+    let mean = us.iter().sum::<f64>() / us.len().max(1) as f64;
+    (percentile(&us, 0.5), percentile(&us, 0.99), mean)
+}
+
+fn recall(got: &[crate::search::Hit], truth: &[crate::search::Hit], k: usize) -> f64 {
+    let t: Vec<u64> = truth.iter().take(k).map(|h| h.row).collect();
+    if t.is_empty() {
+        return 1.0;
+    }
+    got.iter().take(k).filter(|h| t.contains(&h.row)).count() as f64 / t.len() as f64
+}
+
+/// Runs the benchmark, writing `bench.csv`, `bench.json`, `latency.svg`,
+/// `queries.f32`, `gt-N.u32` and `dataset.json` into `cfg.out`.
+/// `log` receives progress lines.
+pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchReport> {
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| super::IndexError::io(p, e)
+    };
+    std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
+    log("measuring single-core read bandwidth (512 MiB streaming sum)");
+    let bw = read_bandwidth();
+    log(&format!("  {:.2} GB/s; kernels: {}", bw / 1e9, crate::search::kernels::kernels().name));
+    let mix = Mixture::new(cfg.dim, cfg.clusters, cfg.sigma, cfg.seed);
+    let queries: Vec<Vec<f32>> = (0..cfg.queries as u64)
+        .map(|j| {
+            let mut q = vec![0.0; cfg.dim];
+            mix.query(j, &mut q);
+            q
+        })
+        .collect();
+    let qflat: Vec<f32> = queries.iter().flatten().copied().collect();
+    let qpath = cfg.out.join("queries.f32");
+    std::fs::write(&qpath, bytemuck::cast_slice::<f32, u8>(&qflat)).map_err(io(&qpath))?;
+    let mut dtypes = vec![Dtype::F32];
+    dtypes.extend(cfg.dtypes.iter().copied().filter(|d| *d != Dtype::F32));
+    let hnsw_params = HnswParams {
+        m: cfg.m,
+        ef_construction: cfg.ef_construction,
+        seed: cfg.seed,
+    };
+    let mut rows = Vec::new();
+    let mut files = vec![qpath.clone()];
+    let mut dataset_sizes = Vec::new();
+    for &n in &cfg.sizes {
+        let mut truth: Vec<Vec<crate::search::Hit>> = Vec::new();
+        for &dtype in &dtypes {
+            let with_hnsw = dtype == Dtype::F32 && n <= cfg.hnsw_max_size;
+            let dir = cfg.out.join(format!("index-{n}-{}", dtype.name()));
+            if dir.exists() {
+                std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+            }
+            log(&format!("n={n} {}: building{}", dtype.name(), if with_hnsw { " (with HNSW)" } else { "" }));
+            let t = Instant::now();
+            let params = synthetic_params(cfg.dim, 1, dtype, Metric::L2);
+            let summary = build_synthetic(&dir, &mix, n, 1, params, with_hnsw.then_some(hnsw_params), 1 << 16)?;
+            let build_s = t.elapsed().as_secs_f64();
+            let rss0 = rss_mb();
+            let mut opens = Vec::new();
+            for _ in 0..21 {
+                let t = Instant::now();
+                let idx = Index::open(&dir)?;
+                opens.push(t.elapsed().as_secs_f64() * 1e3);
+                drop(idx);
+            }
+            let open_ms = stats(opens).0;
+            let idx = Index::open(&dir)?;
+            let shard = &idx.shards[0];
+            let view = shard.rows()?;
+            let qrefs: Vec<&[f32]> = queries.iter().map(|q| q.as_slice()).collect();
+            if dtype == Dtype::F32 {
+                truth = exact::search_batch(&view, Metric::L2, &qrefs, cfg.k, None, true);
+                let gt: Vec<u32> = truth
+                    .iter()
+                    .flat_map(|h| {
+                        let mut r: Vec<u32> = h.iter().map(|x| x.row as u32).collect();
+                        r.resize(cfg.k, u32::MAX);
+                        r
+                    })
+                    .collect();
+                let gp = cfg.out.join(format!("gt-{n}.u32"));
+                std::fs::write(&gp, bytemuck::cast_slice::<u32, u8>(&gt)).map_err(io(&gp))?;
+                files.push(gp.clone());
+                dataset_sizes.push(serde_json::json!({
+                    "n": n,
+                    "shard": dir.join("shard-00000.vdx"),
+                    "offset": shard.meta.matrix_offset,
+                    "gt": gp,
+                    "hnsw": with_hnsw,
+                }));
+            }
+            let base = BenchRow {
+                implementation: "viewdex".into(),
+                dtype: dtype.name().into(),
+                n: n as u64,
+                dim: cfg.dim as u64,
+                queries: queries.len() as u64,
+                build_s,
+                bytes: summary.bytes,
+                open_ms,
+                ..Default::default()
+            };
+            let bytes_scanned = (n * cfg.dim * dtype.elem_size()) as f64;
+            let bw_bound_us = bytes_scanned / bw * 1e6;
+            let mut s = Searcher::new();
+            // Warm the page cache and the branch predictors.
+            for q in queries.iter().take(3) {
+                search_shard(shard, q, cfg.k, Method::Exact, None, &mut s).map_err(search_err(&dir))?;
+            }
+            let mut lat = Vec::new();
+            let (mut r1, mut r10) = (0.0, 0.0);
+            for (j, q) in queries.iter().enumerate() {
+                let t = Instant::now();
+                let h = search_shard(shard, q, cfg.k, Method::Exact, None, &mut s).map_err(search_err(&dir))?;
+                lat.push(t.elapsed().as_secs_f64() * 1e6);
+                r1 += recall(&h, &truth[j], 1);
+                r10 += recall(&h, &truth[j], 10);
+            }
+            let nq = queries.len().max(1) as f64;
+            let (p50, p99, mean) = stats(lat);
+            let rss = rss_mb();
+            log(&format!(
+                "  exact 1-at-a-time: p50 {p50:.1} µs, p99 {p99:.1} µs (bandwidth bound {bw_bound_us:.1} µs), recall@10 {:.4}",
+                r10 / nq
+            ));
+            rows.push(BenchRow {
+                method: "exact".into(),
+                batch: 1,
+                p50_us: p50,
+                p99_us: p99,
+                mean_us: mean,
+                recall1: r1 / nq,
+                recall10: r10 / nq,
+                rss_mb: rss - rss0.min(rss),
+                bw_bound_us,
+                ..base.clone()
+            });
+            for &b in &cfg.batches {
+                let mut lat = Vec::new();
+                let (mut r1, mut r10) = (0.0, 0.0);
+                for (c, chunk) in qrefs.chunks(b).enumerate() {
+                    let t = Instant::now();
+                    let hs = exact::search_batch(&view, Metric::L2, chunk, cfg.k, None, false);
+                    let per = t.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64;
+                    for (i, h) in hs.iter().enumerate() {
+                        lat.push(per);
+                        r1 += recall(h, &truth[c * b + i], 1);
+                        r10 += recall(h, &truth[c * b + i], 10);
+                    }
+                }
+                let (p50, p99, mean) = stats(lat);
+                log(&format!("  exact batch {b}: {p50:.1} µs per query"));
+                rows.push(BenchRow {
+                    method: "exact".into(),
+                    batch: b as u64,
+                    p50_us: p50,
+                    p99_us: p99,
+                    mean_us: mean,
+                    recall1: r1 / nq,
+                    recall10: r10 / nq,
+                    bw_bound_us: bw_bound_us / b as f64,
+                    ..base.clone()
+                });
+            }
+            if with_hnsw {
+                for &ef in &cfg.efs {
+                    for q in queries.iter().take(10) {
+                        search_shard(shard, q, cfg.k, Method::Hnsw { ef }, None, &mut s).map_err(search_err(&dir))?;
+                    }
+                    let mut lat = Vec::new();
+                    let (mut r1, mut r10) = (0.0, 0.0);
+                    for (j, q) in queries.iter().enumerate() {
+                        let t = Instant::now();
+                        let h = search_shard(shard, q, cfg.k, Method::Hnsw { ef }, None, &mut s)
+                            .map_err(search_err(&dir))?;
+                        lat.push(t.elapsed().as_secs_f64() * 1e6);
+                        r1 += recall(&h, &truth[j], 1);
+                        r10 += recall(&h, &truth[j], 10);
+                    }
+                    let (p50, p99, mean) = stats(lat);
+                    log(&format!(
+                        "  hnsw ef={ef}: p50 {p50:.1} µs, p99 {p99:.1} µs, recall@1 {:.4}, recall@10 {:.4}",
+                        r1 / nq,
+                        r10 / nq
+                    ));
+                    rows.push(BenchRow {
+                        method: "hnsw".into(),
+                        param: ef as u64,
+                        batch: 1,
+                        p50_us: p50,
+                        p99_us: p99,
+                        mean_us: mean,
+                        recall1: r1 / nq,
+                        recall10: r10 / nq,
+                        rss_mb: rss_mb() - rss0.min(rss_mb()),
+                        ..base.clone()
+                    });
+                }
+            }
+            drop(idx);
+            if !cfg.keep && dtype != Dtype::F32 {
+                std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+            }
+        }
+    }
+    let ds = serde_json::json!({
+        "dim": cfg.dim,
+        "k": cfg.k,
+        "m": cfg.m,
+        "ef_construction": cfg.ef_construction,
+        "efs": cfg.efs,
+        "queries": qpath,
+        "n_queries": queries.len(),
+        "sizes": dataset_sizes,
+        "note": "shard matrices are little-endian f32, row-major, n × dim, at byte `offset` of `shard`; gt files hold k u32 row ids per query",
+    });
+    let dp = cfg.out.join("dataset.json");
+    std::fs::write(&dp, serde_json::to_vec_pretty(&ds).unwrap_or_default()).map_err(io(&dp))?;
+    files.push(dp);
+    let report = BenchReport {
+        config: cfg.clone(),
+        kernels: crate::search::kernels::kernels().name,
+        bandwidth_gb_s: bw / 1e9,
+        rows,
+        files,
+    };
+    let mut report = report;
+    report.files.extend(write_outputs(&cfg.out, &report.rows, Some(&report))?);
+    Ok(report)
+}
+
+fn search_err(dir: &Path) -> impl Fn(crate::search::SearchError) -> super::IndexError + '_ {
+    move |e| super::IndexError::Usage {
+        path: dir.into(),
+        what: e.to_string(),
+    }
+}
+
+/// Writes `bench.csv`, `latency.svg` and (with a report) `bench.json`.
+pub fn write_outputs(out: &Path, rows: &[BenchRow], report: Option<&BenchReport>) -> Result<Vec<PathBuf>> {
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| super::IndexError::io(p, e)
+    };
+    let mut files = Vec::new();
+    let csv = out.join("bench.csv");
+    let mut s = String::from(CSV_HEADER);
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.to_csv());
+        s.push('\n');
+    }
+    std::fs::write(&csv, s).map_err(io(&csv))?;
+    files.push(csv);
+    if let Some(rep) = report {
+        let j = out.join("bench.json");
+        std::fs::write(&j, serde_json::to_vec_pretty(rep).unwrap_or_default()).map_err(io(&j))?;
+        files.push(j);
+    }
+    let svg = out.join("latency.svg");
+    std::fs::write(&svg, super::bench_plot::svg(rows)).map_err(io(&svg))?;
+    files.push(svg);
+    Ok(files)
+}
+
+/// Reads CSVs in the bench schema (header lines are skipped).
+pub fn read_csvs(paths: &[PathBuf]) -> Result<Vec<BenchRow>> {
+    let mut rows = Vec::new();
+    for p in paths {
+        let s = std::fs::read_to_string(p).map_err(|e| super::IndexError::io(p, e))?;
+        for (i, line) in s.lines().enumerate() {
+            if line.trim().is_empty() || line.starts_with("implementation,") {
+                continue;
+            }
+            rows.push(BenchRow::from_csv(line).ok_or_else(|| {
+                super::IndexError::inconsistent(p, format!("line {}: not in the bench CSV schema", i + 1))
+            })?);
+        }
+    }
+    Ok(rows)
+}

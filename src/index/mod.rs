@@ -6,8 +6,10 @@
 //! its HNSW graph). Every file shares the container of [`format`].
 
 pub mod bench;
+pub mod bench_plot;
 pub mod error;
 pub mod format;
+pub mod info;
 pub mod manifest;
 pub mod models;
 pub mod reader;
