@@ -48,6 +48,10 @@ pub struct Args {
     /// tools/bench_reference.py).
     #[arg(long)]
     pub keep: bool,
+    /// Latency clock: `cpu` (this thread's CPU time; robust on a shared
+    /// machine) or `wall`.
+    #[arg(long, default_value = "cpu")]
+    pub clock: String,
     /// Only merge these CSVs (comma-separated) and re-plot into --out.
     #[arg(long, value_delimiter = ',')]
     pub plot_only: Vec<PathBuf>,
@@ -73,7 +77,13 @@ pub fn run(a: Args) -> Result<i32> {
     if a.dim == 0 || a.queries == 0 || a.sizes.contains(&0) || a.batch.contains(&0) {
         bail!("--dim, --queries, --sizes and --batch must be positive");
     }
+    let clock = match a.clock.as_str() {
+        "cpu" => bench::Clock::ThreadCpu,
+        "wall" => bench::Clock::Wall,
+        c => bail!("--clock {c}: expected cpu or wall"),
+    };
     let cfg = BenchConfig {
+        clock,
         sizes: a.sizes,
         dim: a.dim,
         queries: a.queries,

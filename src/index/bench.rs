@@ -164,6 +164,8 @@ pub struct BenchConfig {
     pub out: PathBuf,
     /// Keep the index directories (the reference script reads their shards).
     pub keep: bool,
+    /// Clock of the latency figures.
+    pub clock: Clock,
 }
 
 /// One CSV row (the schema `tools/bench_reference.py` writes too).
@@ -252,10 +254,38 @@ impl BenchRow {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct BenchReport {
     pub config: BenchConfig,
+    pub date_unix: u64,
     pub kernels: &'static str,
     pub bandwidth_gb_s: f64,
     pub rows: Vec<BenchRow>,
     pub files: Vec<PathBuf>,
+}
+
+/// A clock for per-query latency: this thread's CPU time (immune to the
+/// scheduling noise of a shared machine) or wall time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Clock {
+    ThreadCpu,
+    Wall,
+}
+
+/// Nanoseconds on `clock` (origin arbitrary).
+pub fn now_ns(clock: Clock) -> u64 {
+    match clock {
+        Clock::Wall => {
+            static T0: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+            T0.get_or_init(Instant::now).elapsed().as_nanos() as u64
+        }
+        Clock::ThreadCpu => {
+            let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+            // SAFETY: clock_gettime writes one timespec we own.
+            let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+            if rc != 0 {
+                return 0;
+            }
+            ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+        }
+    }
 }
 
 /// Resident set size of this process (MiB), from /proc/self/status.
@@ -272,13 +302,13 @@ pub fn rss_mb() -> f64 {
 
 /// Single-core streaming read bandwidth (bytes/s): best of 5 sums over a
 /// 512 MiB buffer (well beyond any cache).
-pub fn read_bandwidth() -> f64 {
+pub fn read_bandwidth(clock: Clock) -> f64 {
     let n = 128 << 20; // f32s
     let buf: Vec<f32> = (0..n).map(|i| (i % 7) as f32).collect();
     let mut best = f64::MAX;
     let mut sink = 0.0f32;
     for _ in 0..5 {
-        let t = Instant::now();
+        let t = now_ns(clock);
         let mut acc = [0.0f32; 16];
         for c in buf.chunks_exact(16) {
             for i in 0..16 {
@@ -286,7 +316,7 @@ pub fn read_bandwidth() -> f64 {
             }
         }
         sink += acc.iter().sum::<f32>();
-        best = best.min(t.elapsed().as_secs_f64());
+        best = best.min((now_ns(clock) - t) as f64 / 1e9);
     }
     std::hint::black_box(sink);
     (n * 4) as f64 / best
@@ -324,7 +354,7 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
     };
     std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
     log("measuring single-core read bandwidth (512 MiB streaming sum)");
-    let bw = read_bandwidth();
+    let bw = read_bandwidth(cfg.clock);
     log(&format!("  {:.2} GB/s; kernels: {}", bw / 1e9, crate::search::kernels::kernels().name));
     let mix = Mixture::new(cfg.dim, cfg.clusters, cfg.sigma, cfg.seed);
     let queries: Vec<Vec<f32>> = (0..cfg.queries as u64)
@@ -415,9 +445,9 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
             let mut lat = Vec::new();
             let (mut r1, mut r10) = (0.0, 0.0);
             for (j, q) in queries.iter().enumerate() {
-                let t = Instant::now();
+                let t = now_ns(cfg.clock);
                 let h = search_shard(shard, q, cfg.k, Method::Exact, None, &mut s).map_err(search_err(&dir))?;
-                lat.push(t.elapsed().as_secs_f64() * 1e6);
+                lat.push((now_ns(cfg.clock) - t) as f64 / 1e3);
                 r1 += recall(&h, &truth[j], 1);
                 r10 += recall(&h, &truth[j], 10);
             }
@@ -444,9 +474,9 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
                 let mut lat = Vec::new();
                 let (mut r1, mut r10) = (0.0, 0.0);
                 for (c, chunk) in qrefs.chunks(b).enumerate() {
-                    let t = Instant::now();
+                    let t = now_ns(cfg.clock);
                     let hs = exact::search_batch(&view, Metric::L2, chunk, cfg.k, None, false);
-                    let per = t.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64;
+                    let per = (now_ns(cfg.clock) - t) as f64 / 1e3 / chunk.len() as f64;
                     for (i, h) in hs.iter().enumerate() {
                         lat.push(per);
                         r1 += recall(h, &truth[c * b + i], 1);
@@ -475,10 +505,10 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
                     let mut lat = Vec::new();
                     let (mut r1, mut r10) = (0.0, 0.0);
                     for (j, q) in queries.iter().enumerate() {
-                        let t = Instant::now();
+                        let t = now_ns(cfg.clock);
                         let h = search_shard(shard, q, cfg.k, Method::Hnsw { ef }, None, &mut s)
                             .map_err(search_err(&dir))?;
-                        lat.push(t.elapsed().as_secs_f64() * 1e6);
+                        lat.push((now_ns(cfg.clock) - t) as f64 / 1e3);
                         r1 += recall(&h, &truth[j], 1);
                         r10 += recall(&h, &truth[j], 10);
                     }
@@ -516,6 +546,7 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
         "efs": cfg.efs,
         "queries": qpath,
         "n_queries": queries.len(),
+        "clock": if cfg.clock == Clock::ThreadCpu { "cpu" } else { "wall" },
         "sizes": dataset_sizes,
         "note": "shard matrices are little-endian f32, row-major, n × dim, at byte `offset` of `shard`; gt files hold k u32 row ids per query",
     });
@@ -524,6 +555,9 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
     files.push(dp);
     let report = BenchReport {
         config: cfg.clone(),
+        date_unix: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
         kernels: crate::search::kernels::kernels().name,
         bandwidth_gb_s: bw / 1e9,
         rows,

@@ -14,6 +14,8 @@ use rayon::prelude::*;
 
 /// Queries scanned together in one pass over the rows.
 pub const QUERIES_PER_PASS: usize = 8;
+/// Rows per kernel call in a one-query scan of f32 rows.
+const BLOCK_ROWS: usize = 256;
 
 fn clamp(range: Option<(usize, usize)>, n: usize) -> (usize, usize) {
     match range {
@@ -32,6 +34,29 @@ fn scan_one<R: RowSource>(rows: &R, metric: Metric, q: &[f32], k: usize, range: 
         Metric::Cosine => kern.dot,
     };
     let mut thr = top.threshold();
+    if rows.f32_block(a, b).is_some() {
+        // f32 rows: distances of a block of rows in one kernel call.
+        let block_kernel = match metric {
+            Metric::L2 => kern.l2_rows,
+            Metric::Cosine => kern.dot_rows,
+        };
+        let mut d = [0.0f32; BLOCK_ROWS];
+        let mut s = a;
+        while s < b {
+            let e = (s + BLOCK_ROWS).min(b);
+            let block = rows.f32_block(s, e).unwrap_or(&[]);
+            block_kernel(q, block, rows.dim(), &mut d[..e - s]);
+            for (i, &di) in d[..e - s].iter().enumerate() {
+                let di = if metric == Metric::Cosine { 1.0 - di } else { di };
+                if di <= thr {
+                    top.push(di, (s + i) as u64);
+                    thr = top.threshold();
+                }
+            }
+            s = e;
+        }
+        return top.into_sorted();
+    }
     for r in a..b {
         let x = rows.row(r, &mut scratch);
         let d = match metric {

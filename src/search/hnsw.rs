@@ -251,10 +251,16 @@ impl Searcher {
             let links = g
                 .links(c.1 as usize, level)
                 .ok_or_else(|| GraphError(format!("links of node {} at level {level}", c.1)))?;
-            for &nb in links {
+            if let Some(&first) = links.first() {
+                rows.prefetch(first as usize);
+            }
+            for (li, &nb) in links.iter().enumerate() {
                 let nbu = nb as usize;
                 if nbu >= n {
                     return Err(GraphError(format!("link {nb} of node {} out of range", c.1)));
+                }
+                if let Some(&next) = links.get(li + 1) {
+                    rows.prefetch(next as usize);
                 }
                 if !self.visited.insert(nbu) {
                     continue;

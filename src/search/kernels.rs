@@ -1,8 +1,11 @@
 //! Distance kernels: squared L2 and dot product over f32 slices.
 //!
-//! The loops keep 16 independent accumulators over `chunks_exact(16)` so LLVM
-//! vectorises them without fast-math; on x86-64 an AVX2 copy of the same code
-//! is picked once at run time (the crate is built for baseline SSE2).
+//! The portable loops keep 16 independent accumulators over
+//! `chunks_exact(16)` so LLVM vectorises them without fast-math. On x86-64
+//! with AVX2+FMA+F16C, explicit intrinsics (4 × 8-lane accumulators, a
+//! 4-query register-blocked batch kernel) are picked once at run time; the
+//! crate itself is built for baseline SSE2. The two paths can differ in the
+//! last bits (FMA), so HNSW graphs are byte-identical per CPU kind.
 
 use std::sync::OnceLock;
 
@@ -86,6 +89,10 @@ pub struct Kernels {
     pub l2: fn(&[f32], &[f32]) -> f32,
     pub dot: fn(&[f32], &[f32]) -> f32,
     pub l2_multi: fn(&[&[f32]], &[f32], &mut [f32]),
+    /// Distances of `q` to consecutive rows of `dim` (`rows.len() / dim` of
+    /// them) into `out`: squared L2, or dot products.
+    pub l2_rows: fn(&[f32], &[f32], usize, &mut [f32]),
+    pub dot_rows: fn(&[f32], &[f32], usize, &mut [f32]),
     pub f16_decode: fn(&[half::f16], &mut [f32]),
     pub i8_decode: fn(&[i8], f32, &mut [f32]),
     pub name: &'static str,
@@ -100,6 +107,16 @@ fn dot_base(a: &[f32], b: &[f32]) -> f32 {
 fn l2_multi_base(qs: &[&[f32]], row: &[f32], out: &mut [f32]) {
     l2_multi_body(qs, row, out)
 }
+fn l2_rows_base(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
+    for (o, r) in out.iter_mut().zip(rows.chunks_exact(dim)) {
+        *o = l2_body(q, r);
+    }
+}
+fn dot_rows_base(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
+    for (o, r) in out.iter_mut().zip(rows.chunks_exact(dim)) {
+        *o = dot_body(q, r);
+    }
+}
 fn f16_base(src: &[half::f16], out: &mut [f32]) {
     f16_body(src, out)
 }
@@ -109,28 +126,158 @@ fn i8_base(src: &[i8], scale: f32, out: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    #[target_feature(enable = "avx2,f16c")]
+    //! Explicit AVX2 + FMA + F16C kernels (LLVM's auto-vectorisation of the
+    //! portable loop used 128-bit lanes with shuffles in the hot loop).
+    use std::arch::x86_64::*;
+
+    #[inline(always)]
+    unsafe fn hsum(v: __m256) -> f32 {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
+        _mm_cvtss_f32(s)
+    }
+
+    #[target_feature(enable = "avx2,fma,f16c")]
     unsafe fn l2_t(a: &[f32], b: &[f32]) -> f32 {
-        super::l2_body(a, b)
+        let n = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        // SAFETY: every load reads [i, i+8) with i + 8 <= n.
+        unsafe {
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut i = 0;
+            while i + 32 <= n {
+                for (j, a) in acc.iter_mut().enumerate() {
+                    let d = _mm256_sub_ps(_mm256_loadu_ps(pa.add(i + 8 * j)), _mm256_loadu_ps(pb.add(i + 8 * j)));
+                    *a = _mm256_fmadd_ps(d, d, *a);
+                }
+                i += 32;
+            }
+            while i + 8 <= n {
+                let d = _mm256_sub_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)));
+                acc[0] = _mm256_fmadd_ps(d, d, acc[0]);
+                i += 8;
+            }
+            let v = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
+            let mut s = hsum(v);
+            while i < n {
+                let d = *pa.add(i) - *pb.add(i);
+                s += d * d;
+                i += 1;
+            }
+            s
+        }
     }
-    #[target_feature(enable = "avx2,f16c")]
+
+    #[target_feature(enable = "avx2,fma,f16c")]
     unsafe fn dot_t(a: &[f32], b: &[f32]) -> f32 {
-        super::dot_body(a, b)
+        let n = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        // SAFETY: every load reads [i, i+8) with i + 8 <= n.
+        unsafe {
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut i = 0;
+            while i + 32 <= n {
+                for (j, a) in acc.iter_mut().enumerate() {
+                    *a = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8 * j)), _mm256_loadu_ps(pb.add(i + 8 * j)), *a);
+                }
+                i += 32;
+            }
+            while i + 8 <= n {
+                acc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc[0]);
+                i += 8;
+            }
+            let v = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
+            let mut s = hsum(v);
+            while i < n {
+                s += *pa.add(i) * *pb.add(i);
+                i += 1;
+            }
+            s
+        }
     }
-    #[target_feature(enable = "avx2,f16c")]
+
+    /// Four queries against one row: the row is loaded once per 8 lanes.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    unsafe fn l2_x4(q: [&[f32]; 4], row: &[f32], out: &mut [f32]) {
+        let n = q.iter().fold(row.len(), |m, x| m.min(x.len()));
+        let pr = row.as_ptr();
+        // SAFETY: every load reads [i, i+8) with i + 8 <= n, n ≤ each length.
+        unsafe {
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut i = 0;
+            while i + 8 <= n {
+                let x = _mm256_loadu_ps(pr.add(i));
+                for j in 0..4 {
+                    let d = _mm256_sub_ps(_mm256_loadu_ps(q[j].as_ptr().add(i)), x);
+                    acc[j] = _mm256_fmadd_ps(d, d, acc[j]);
+                }
+                i += 8;
+            }
+            for j in 0..4 {
+                let mut s = hsum(acc[j]);
+                for t in i..n {
+                    let d = q[j][t] - row[t];
+                    s += d * d;
+                }
+                out[j] = s;
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma,f16c")]
     unsafe fn l2_multi_t(qs: &[&[f32]], row: &[f32], out: &mut [f32]) {
-        super::l2_multi_body(qs, row, out)
+        let mut j = 0;
+        while j + 4 <= qs.len().min(out.len()) {
+            // SAFETY: same target features as this function.
+            unsafe { l2_x4([qs[j], qs[j + 1], qs[j + 2], qs[j + 3]], row, &mut out[j..j + 4]) };
+            j += 4;
+        }
+        while j < qs.len().min(out.len()) {
+            // SAFETY: as above.
+            out[j] = unsafe { l2_t(qs[j], row) };
+            j += 1;
+        }
     }
-    #[target_feature(enable = "avx2,f16c")]
+
+    #[target_feature(enable = "avx2,fma,f16c")]
+    unsafe fn l2_rows_t(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
+        for (o, r) in out.iter_mut().zip(rows.chunks_exact(dim)) {
+            // SAFETY: same target features as this function.
+            *o = unsafe { l2_t(q, r) };
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma,f16c")]
+    unsafe fn dot_rows_t(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
+        for (o, r) in out.iter_mut().zip(rows.chunks_exact(dim)) {
+            // SAFETY: same target features as this function.
+            *o = unsafe { dot_t(q, r) };
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma,f16c")]
     unsafe fn f16_t(src: &[half::f16], out: &mut [f32]) {
-        super::f16_body(src, out)
+        let n = src.len().min(out.len());
+        let mut i = 0;
+        while i + 8 <= n {
+            // SAFETY: i + 8 <= n bounds both the 16-byte load and the 32-byte store.
+            unsafe {
+                let h = _mm_loadu_si128(src.as_ptr().add(i) as *const _);
+                _mm256_storeu_ps(out.as_mut_ptr().add(i), _mm256_cvtph_ps(h));
+            }
+            i += 8;
+        }
+        super::f16_body(&src[i..n], &mut out[i..n])
     }
-    #[target_feature(enable = "avx2,f16c")]
+
+    #[target_feature(enable = "avx2,fma,f16c")]
     unsafe fn i8_t(src: &[i8], scale: f32, out: &mut [f32]) {
         super::i8_body(src, scale, out)
     }
-    // SAFETY (all five): only installed after `is_x86_feature_detected!`
-    // confirmed AVX2 and F16C on this CPU.
+
+    // SAFETY (all seven): only installed after `is_x86_feature_detected!`
+    // confirmed AVX2, FMA and F16C on this CPU.
     pub(super) fn l2(a: &[f32], b: &[f32]) -> f32 {
         unsafe { l2_t(a, b) }
     }
@@ -142,6 +289,12 @@ mod avx2 {
     }
     pub(super) fn f16(src: &[half::f16], out: &mut [f32]) {
         unsafe { f16_t(src, out) }
+    }
+    pub(super) fn l2_rows(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
+        unsafe { l2_rows_t(q, rows, dim, out) }
+    }
+    pub(super) fn dot_rows(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
+        unsafe { dot_rows_t(q, rows, dim, out) }
     }
     pub(super) fn i8(src: &[i8], scale: f32, out: &mut [f32]) {
         unsafe { i8_t(src, scale, out) }
@@ -159,15 +312,18 @@ pub fn kernels() -> &'static Kernels {
             let forced_base = std::env::var("VIEWDEX_SIMD").is_ok_and(|v| v == "base");
             if !forced_base
                 && std::is_x86_feature_detected!("avx2")
+                && std::is_x86_feature_detected!("fma")
                 && std::is_x86_feature_detected!("f16c")
             {
                 return Kernels {
                     l2: avx2::l2,
                     dot: avx2::dot,
                     l2_multi: avx2::l2_multi,
+                    l2_rows: avx2::l2_rows,
+                    dot_rows: avx2::dot_rows,
                     f16_decode: avx2::f16,
                     i8_decode: avx2::i8,
-                    name: "avx2",
+                    name: "avx2+fma",
                 };
             }
         }
@@ -175,6 +331,8 @@ pub fn kernels() -> &'static Kernels {
             l2: l2_base,
             dot: dot_base,
             l2_multi: l2_multi_base,
+            l2_rows: l2_rows_base,
+            dot_rows: dot_rows_base,
             f16_decode: f16_base,
             i8_decode: i8_base,
             name: "base",
@@ -226,10 +384,18 @@ mod tests {
             assert!((l2_base(&a, &b) as f64 - e).abs() <= 1e-4 * (1.0 + e));
             let d: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
             assert!((dot(&a, &b) as f64 - d).abs() <= 1e-4 * (1.0 + d.abs()));
-            let mut out = [0.0f32; 2];
-            (kernels().l2_multi)(&[&a, &b], &b, &mut out);
-            assert_eq!(out[1], 0.0);
-            assert!((out[0] as f64 - e).abs() <= 1e-4 * (1.0 + e));
+            let h: Vec<half::f16> = a.iter().map(|&x| half::f16::from_f32(x)).collect();
+            let mut d1 = vec![0.0f32; n];
+            let mut d2 = vec![0.0f32; n];
+            (kernels().f16_decode)(&h, &mut d1);
+            f16_base(&h, &mut d2);
+            assert_eq!(d1, d2);
+            let mut out = [0.0f32; 6];
+            (kernels().l2_multi)(&[&a, &b, &a, &b, &a, &b], &b, &mut out);
+            for j in 0..6 {
+                let want = if j % 2 == 1 { 0.0 } else { e };
+                assert!((out[j] as f64 - want).abs() <= 1e-4 * (1.0 + want), "n={n} j={j}");
+            }
         }
     }
 }

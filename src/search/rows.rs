@@ -16,6 +16,38 @@ pub trait RowSource: Sync {
     }
     /// Row `r` as f32; decodes into `scratch` (length `dim`) when needed.
     fn row<'a>(&'a self, r: usize, scratch: &'a mut [f32]) -> &'a [f32];
+    /// Hints the CPU to start loading row `r` (graph search knows the next
+    /// row before it needs it). Out-of-range rows are ignored.
+    #[inline(always)]
+    fn prefetch(&self, _r: usize) {}
+    /// Rows `[start, end)` as one f32 slice, when stored as f32.
+    #[inline(always)]
+    fn f32_block(&self, _start: usize, _end: usize) -> Option<&[f32]> {
+        None
+    }
+}
+
+/// Prefetches the first cache lines (at most four) of `bytes` bytes from `s[start]`.
+#[inline(always)]
+fn prefetch_bytes<T>(s: &[T], start: usize, bytes: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        if start < s.len() {
+            let p = s[start..].as_ptr() as *const i8;
+            let lines = bytes.div_ceil(64).min(4);
+            for l in 0..lines {
+                // SAFETY: prefetch never faults; the address is in (or just
+                // past the end of) a live slice.
+                #[allow(unused_unsafe)]
+                unsafe {
+                    _mm_prefetch(p.wrapping_add(l * 64), _MM_HINT_T0)
+                };
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (s, start, bytes);
 }
 
 #[derive(Clone, Copy)]
@@ -52,6 +84,14 @@ impl RowSource for F32Rows<'_> {
     fn row<'a>(&'a self, r: usize, _scratch: &'a mut [f32]) -> &'a [f32] {
         &self.data[r * self.dim..(r + 1) * self.dim]
     }
+    #[inline(always)]
+    fn prefetch(&self, r: usize) {
+        prefetch_bytes(self.data, r * self.dim, self.dim * 4)
+    }
+    #[inline(always)]
+    fn f32_block(&self, start: usize, end: usize) -> Option<&[f32]> {
+        self.data.get(start * self.dim..end * self.dim)
+    }
 }
 
 impl RowSource for F16Rows<'_> {
@@ -65,6 +105,10 @@ impl RowSource for F16Rows<'_> {
     fn row<'a>(&'a self, r: usize, scratch: &'a mut [f32]) -> &'a [f32] {
         (kernels().f16_decode)(&self.data[r * self.dim..(r + 1) * self.dim], scratch);
         &scratch[..self.dim]
+    }
+    #[inline(always)]
+    fn prefetch(&self, r: usize) {
+        prefetch_bytes(self.data, r * self.dim, self.dim * 2)
     }
 }
 
@@ -80,6 +124,10 @@ impl RowSource for I8RowRows<'_> {
         (kernels().i8_decode)(&self.data[r * self.dim..(r + 1) * self.dim], self.scales[r], scratch);
         &scratch[..self.dim]
     }
+    #[inline(always)]
+    fn prefetch(&self, r: usize) {
+        prefetch_bytes(self.data, r * self.dim, self.dim)
+    }
 }
 
 impl RowSource for I8ShardRows<'_> {
@@ -93,6 +141,10 @@ impl RowSource for I8ShardRows<'_> {
     fn row<'a>(&'a self, r: usize, scratch: &'a mut [f32]) -> &'a [f32] {
         (kernels().i8_decode)(&self.data[r * self.dim..(r + 1) * self.dim], self.scale, scratch);
         &scratch[..self.dim]
+    }
+    #[inline(always)]
+    fn prefetch(&self, r: usize) {
+        prefetch_bytes(self.data, r * self.dim, self.dim)
     }
 }
 
