@@ -10,8 +10,16 @@ fn bench(c: &mut Criterion) {
     let t = tempfile::tempdir().unwrap();
     let mix = Mixture::new(128, 100, 0.6, 1);
     let hp = HnswParams::default();
-    build_synthetic(t.path(), &mix, 10_000, 1, synthetic_params(128, 1, Dtype::F32, Metric::L2), Some(hp), 1 << 16)
-        .unwrap();
+    build_synthetic(
+        t.path(),
+        &mix,
+        10_000,
+        1,
+        synthetic_params(128, 1, Dtype::F32, Metric::L2),
+        Some(hp),
+        1 << 16,
+    )
+    .unwrap();
     let idx = Index::open(t.path()).unwrap();
     let mut q = vec![0.0; 128];
     mix.query(0, &mut q);
@@ -20,9 +28,21 @@ fn bench(c: &mut Criterion) {
         b.iter(|| search_shard(&idx.shards[0], &q, 10, Method::Exact, None, &mut s).unwrap())
     });
     c.bench_function("hnsw ef=64 1e4x128 f32", |b| {
-        b.iter(|| search_shard(&idx.shards[0], &q, 10, Method::Hnsw { ef: 64 }, None, &mut s).unwrap())
+        b.iter(|| {
+            search_shard(
+                &idx.shards[0],
+                &q,
+                10,
+                Method::Hnsw { ef: 64 },
+                None,
+                &mut s,
+            )
+            .unwrap()
+        })
     });
-    c.bench_function("open 1e4x128", |b| b.iter(|| Index::open(t.path()).unwrap()));
+    c.bench_function("open 1e4x128", |b| {
+        b.iter(|| Index::open(t.path()).unwrap())
+    });
 }
 
 criterion_group!(benches, bench);

@@ -27,7 +27,7 @@ fn build(dir: &Path, dtype: Dtype, metric: Metric, hnsw: bool) -> Mixture {
         synthetic_descriptors(&mix, i, NV, &mut buf);
         w.put(row, &buf).unwrap();
     }
-    let hp = hnsw.then(|| HnswParams {
+    let hp = hnsw.then_some(HnswParams {
         m: 4,
         ef_construction: 20,
         seed: 1,
@@ -41,7 +41,12 @@ fn build(dir: &Path, dtype: Dtype, metric: Metric, hnsw: bool) -> Mixture {
 
 #[test]
 fn round_trip_all_dtypes() {
-    for (dtype, tol) in [(Dtype::F32, 0.0), (Dtype::F16, 1e-3), (Dtype::I8Row, 1e-2), (Dtype::I8Shard, 1e-2)] {
+    for (dtype, tol) in [
+        (Dtype::F32, 0.0),
+        (Dtype::F16, 1e-3),
+        (Dtype::I8Row, 1e-2),
+        (Dtype::I8Shard, 1e-2),
+    ] {
         let t = tempfile::tempdir().unwrap();
         let mix = build(t.path(), dtype, Metric::L2, true);
         let idx = Index::open(t.path()).unwrap();
@@ -59,8 +64,13 @@ fn round_trip_all_dtypes() {
             for row in c.start..c.end {
                 let info = idx.models.get(row).unwrap();
                 assert_eq!(info.category as usize, ci);
-                assert!(info.id.ends_with(&format!("{}", synthetic_index_of(info.id))));
-                assert_eq!(info.source_path, format!("synthetic/{}.obj", synthetic_index_of(info.id)));
+                assert!(info
+                    .id
+                    .ends_with(&format!("{}", synthetic_index_of(info.id))));
+                assert_eq!(
+                    info.source_path,
+                    format!("synthetic/{}.obj", synthetic_index_of(info.id))
+                );
                 let i = synthetic_index_of(info.id);
                 assert_eq!(format!("cat{:02}", i % 3), c.name);
                 assert!(seen.insert(i));
@@ -113,13 +123,24 @@ fn cosine_rows_are_stored_normalised() {
     let mut q = vec![0.0; DIM];
     mix.point(2, &mut q);
     q.iter_mut().for_each(|x| *x *= 10.0);
-    let hits = search_shard(&idx.shards[0], &q, 1, Method::Exact, None, &mut Searcher::new()).unwrap();
+    let hits = search_shard(
+        &idx.shards[0],
+        &q,
+        1,
+        Method::Exact,
+        None,
+        &mut Searcher::new(),
+    )
+    .unwrap();
     assert_eq!(hits[0].row, 2);
     assert!(hits[0].distance.abs() < 1e-5);
 }
 
 fn files(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     v.sort();
     v
 }
@@ -142,7 +163,8 @@ fn try_use(dir: &Path) -> Result<(), String> {
     let mut s = Searcher::new();
     for sh in &idx.shards {
         search_shard(sh, &q, 5, Method::Exact, None, &mut s).map_err(|e| e.to_string())?;
-        search_shard(sh, &q, 5, Method::Hnsw { ef: 16 }, None, &mut s).map_err(|e| e.to_string())?;
+        search_shard(sh, &q, 5, Method::Hnsw { ef: 16 }, None, &mut s)
+            .map_err(|e| e.to_string())?;
     }
     for r in 0..idx.models.len() {
         idx.models.get(r).map_err(|e| e.to_string())?;
@@ -162,16 +184,21 @@ fn every_flipped_region_is_reported() {
     let man_h = header(&base.path().join("MANIFEST.vdx"));
     // (file, offset, region verify must name, whether open must fail)
     let cases: Vec<(&str, u64, &str, bool)> = vec![
-        ("shard-00000.vdx", 9, "file", true),                         // header: version byte
-        ("shard-00000.vdx", 70, "file", true),                        // header: meta
-        ("shard-00000.vdx", m.matrix_offset + 13, "matrix", false),   // matrix
-        ("shard-00000.vdx", m.graph_offset + 200, "graph", false),    // graph links
-        ("shard-00000.vdx", h.table_offset + 1, "file", true),        // block table
-        ("models.vdx", 20, "file", true),                             // header
-        ("models.vdx", 128 + 33, "model table", false),               // records
-        ("models.vdx", models_h.table_offset - 70, "model table", false), // string heap
-        ("MANIFEST.vdx", 30, "file", true),                           // header
-        ("MANIFEST.vdx", man_h.data_offset + 10, "file", true),       // JSON
+        ("shard-00000.vdx", 9, "file", true),  // header: version byte
+        ("shard-00000.vdx", 70, "file", true), // header: meta
+        ("shard-00000.vdx", m.matrix_offset + 13, "matrix", false), // matrix
+        ("shard-00000.vdx", m.graph_offset + 200, "graph", false), // graph links
+        ("shard-00000.vdx", h.table_offset + 1, "file", true), // block table
+        ("models.vdx", 20, "file", true),      // header
+        ("models.vdx", 128 + 33, "model table", false), // records
+        (
+            "models.vdx",
+            models_h.table_offset - 70,
+            "model table",
+            false,
+        ), // string heap
+        ("MANIFEST.vdx", 30, "file", true),    // header
+        ("MANIFEST.vdx", man_h.data_offset + 10, "file", true), // JSON
     ];
     for (file, off, region, open_fails) in cases {
         let t = tempfile::tempdir().unwrap();
@@ -183,14 +210,18 @@ fn every_flipped_region_is_reported() {
         let rep = verify(t.path()).unwrap();
         assert!(!rep.is_clean(), "{file}@{off}: verify found nothing");
         assert!(
-            rep.problems.iter().any(|pr| pr.file == p && pr.region.contains(region)),
+            rep.problems
+                .iter()
+                .any(|pr| pr.file == p && pr.region.contains(region)),
             "{file}@{off}: {:?}",
             rep.problems
         );
         let used = std::panic::catch_unwind(|| try_use(t.path()));
         let used = used.unwrap_or_else(|_| panic!("{file}@{off}: panicked"));
         if open_fails {
-            let e = Index::open(t.path()).err().unwrap_or_else(|| panic!("{file}@{off}: opened"));
+            let e = Index::open(t.path())
+                .err()
+                .unwrap_or_else(|| panic!("{file}@{off}: opened"));
             assert!(e.to_string().contains(file), "{e}");
         } else {
             let _ = used; // may succeed (data is only checked by verify) or fail cleanly
@@ -218,8 +249,15 @@ fn graph_links_out_of_range_give_an_error_not_a_panic() {
     }
     std::fs::write(&p, b).unwrap();
     let idx = Index::open(t.path()).unwrap();
-    let e = search_shard(&idx.shards[1], &[0.1; DIM], 5, Method::Hnsw { ef: 16 }, None, &mut Searcher::new())
-        .unwrap_err();
+    let e = search_shard(
+        &idx.shards[1],
+        &[0.1; DIM],
+        5,
+        Method::Hnsw { ef: 16 },
+        None,
+        &mut Searcher::new(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("shard-00001.vdx"), "{e}");
     assert!(!verify(t.path()).unwrap().is_clean());
 }
@@ -241,14 +279,23 @@ fn truncation_wrong_magic_version_missing_incomplete() {
             Ok(_) => panic!("len {len}: opened"),
         }
         let rep = verify(dir).unwrap();
-        assert!(rep.problems.iter().any(|p| p.file == s2 && p.message.contains("truncated")));
+        assert!(rep
+            .problems
+            .iter()
+            .any(|p| p.file == s2 && p.message.contains("truncated")));
     }
     // A foreign file.
     std::fs::write(&s2, vec![7u8; 4096]).unwrap();
-    assert!(matches!(Index::open(dir), Err(IndexError::WrongMagic { .. })));
+    assert!(matches!(
+        Index::open(dir),
+        Err(IndexError::WrongMagic { .. })
+    ));
     // Another kind of index file under a shard's name.
     std::fs::copy(dir.join("models.vdx"), &s2).unwrap();
-    assert!(matches!(Index::open(dir), Err(IndexError::WrongMagic { .. })));
+    assert!(matches!(
+        Index::open(dir),
+        Err(IndexError::WrongMagic { .. })
+    ));
     // A newer version with a valid header checksum.
     let mut b = orig.clone();
     let mut h: FileHeader = bytemuck::pod_read_unaligned(&b[..HEADER_LEN]);
@@ -257,7 +304,9 @@ fn truncation_wrong_magic_version_missing_incomplete() {
     b[..HEADER_LEN].copy_from_slice(bytemuck::bytes_of(&h));
     std::fs::write(&s2, &b).unwrap();
     match Index::open(dir) {
-        Err(IndexError::UnsupportedVersion { found: 99, path, .. }) => assert_eq!(path, s2),
+        Err(IndexError::UnsupportedVersion {
+            found: 99, path, ..
+        }) => assert_eq!(path, s2),
         other => panic!("{:?}", other.err()),
     }
     std::fs::write(&s2, &orig).unwrap();
@@ -279,8 +328,14 @@ fn truncation_wrong_magic_version_missing_incomplete() {
     .unwrap();
     w.put(0, &vec![0.5; NV * DIM]).unwrap();
     w.commit().unwrap();
-    assert!(matches!(Index::open(u.path()), Err(IndexError::Incomplete { .. })));
-    assert!(w.put(0, &vec![0.5; NV * DIM]).is_err(), "a row is written once");
+    assert!(matches!(
+        Index::open(u.path()),
+        Err(IndexError::Incomplete { .. })
+    ));
+    assert!(
+        w.put(0, &vec![0.5; NV * DIM]).is_err(),
+        "a row is written once"
+    );
     assert!(w.put(1, &[0.5; 3]).is_err(), "wrong length");
     assert!(w.put(9, &vec![0.5; NV * DIM]).is_err(), "row out of range");
     let mut nan = vec![0.5; NV * DIM];
@@ -305,7 +360,11 @@ fn swapped_in_shard_of_another_index_is_rejected() {
         64,
     )
     .unwrap();
-    std::fs::copy(b.path().join("shard-00001.vdx"), a.path().join("shard-00001.vdx")).unwrap();
+    std::fs::copy(
+        b.path().join("shard-00001.vdx"),
+        a.path().join("shard-00001.vdx"),
+    )
+    .unwrap();
     let e = Index::open(a.path()).err().expect("opened a mixed index");
     assert!(matches!(e, IndexError::Inconsistent { .. }), "{e}");
     assert!(e.to_string().contains("shard-00001.vdx"));

@@ -10,7 +10,9 @@
 
 use std::path::{Path, PathBuf};
 use viewdex::index::bench::ring_grid;
-use viewdex::index::{verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry};
+use viewdex::index::{
+    verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry,
+};
 use viewdex::search::rows::RowSource;
 use viewdex::search::{search_shard, HnswParams, Method, Searcher};
 
@@ -60,7 +62,9 @@ fn write(dir: &Path) {
             w.skip(row, "golden skip").unwrap();
             continue;
         }
-        let d: Vec<f32> = (0..NV).flat_map(|v| (0..DIM).map(move |j| value(i, v, j))).collect();
+        let d: Vec<f32> = (0..NV)
+            .flat_map(|v| (0..DIM).map(move |j| value(i, v, j)))
+            .collect();
         w.put(row, &d).unwrap();
     }
     w.finish(Some(HnswParams {
@@ -90,8 +94,15 @@ fn golden_index_reads_back_exactly() {
     assert_eq!(m.n_models, 20);
     assert_eq!(m.n_viewpoints as usize, NV);
     assert_eq!(m.skipped.len(), 1);
-    assert_eq!((m.skipped[0].id.as_str(), m.skipped[0].reason.as_str()), ("g13", "golden skip"));
-    let cats: Vec<_> = m.categories.iter().map(|c| (c.name.as_str(), c.start, c.end)).collect();
+    assert_eq!(
+        (m.skipped[0].id.as_str(), m.skipped[0].reason.as_str()),
+        ("g13", "golden skip")
+    );
+    let cats: Vec<_> = m
+        .categories
+        .iter()
+        .map(|c| (c.name.as_str(), c.start, c.end))
+        .collect();
     // Sorted by name: car = 2,5,…,20 (7); chair = 1,4,…,19 without 13 (6); sofa = 0,3,…,18 (7).
     assert_eq!(cats, [("car", 0, 7), ("chair", 7, 13), ("sofa", 13, 20)]);
     assert_eq!(m.hnsw.unwrap().m, 4);
@@ -102,7 +113,10 @@ fn golden_index_reads_back_exactly() {
         let i: usize = info.id[1..].parse().unwrap();
         assert_eq!(info.source_path, format!("golden/{i}/model.obj"));
         assert_eq!(info.box_dims, [1.0, i as f32 / 32.0, 0.5]);
-        assert_eq!(m.categories[info.category as usize].name, ["sofa", "chair", "car"][i % 3]);
+        assert_eq!(
+            m.categories[info.category as usize].name,
+            ["sofa", "chair", "car"][i % 3]
+        );
         for v in 0..NV {
             let view = idx.shards[v].rows().unwrap();
             let got = viewdex::with_rows!(view, r => r.row(row as usize, &mut scratch).to_vec());
@@ -110,11 +124,21 @@ fn golden_index_reads_back_exactly() {
             assert_eq!(got, want, "row {row} viewpoint {v}");
             let g = idx.shards[v].graph().unwrap();
             assert!(g.is_some());
-            let hits = search_shard(&idx.shards[v], &want, 1, Method::Hnsw { ef: 8 }, None, &mut s).unwrap();
+            let hits = search_shard(
+                &idx.shards[v],
+                &want,
+                1,
+                Method::Hnsw { ef: 8 },
+                None,
+                &mut s,
+            )
+            .unwrap();
             assert_eq!(hits[0].distance, 0.0);
         }
     }
-    let ids: Vec<String> = (0..20).map(|r| idx.models.get(r).unwrap().id.to_string()).collect();
+    let ids: Vec<String> = (0..20)
+        .map(|r| idx.models.get(r).unwrap().id.to_string())
+        .collect();
     assert_eq!(ids[..3], ["g02", "g05", "g08"]);
     assert!(verify(&golden_dir()).unwrap().is_clean());
 }
@@ -132,6 +156,9 @@ fn rebuild_matches_golden_bytes() {
     for n in names {
         let a = std::fs::read(golden_dir().join(&n)).unwrap();
         let b = std::fs::read(t.path().join(&n)).unwrap();
-        assert!(a == b, "{n:?}: the writer no longer produces the golden bytes");
+        assert!(
+            a == b,
+            "{n:?}: the writer no longer produces the golden bytes"
+        );
     }
 }

@@ -5,7 +5,9 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use viewdex::index::bench::{synthetic_descriptors, synthetic_index_of, synthetic_models, synthetic_params, Mixture};
+use viewdex::index::bench::{
+    synthetic_descriptors, synthetic_index_of, synthetic_models, synthetic_params, Mixture,
+};
 use viewdex::index::{Dtype, Index, IndexWriter, Metric};
 use viewdex::search::HnswParams;
 
@@ -72,7 +74,13 @@ fn journal_records(dir: &Path) -> usize {
 fn run_child_and_kill(dir: &Path, after_records: usize) {
     let exe = std::env::current_exe().unwrap();
     let mut child = Command::new(exe)
-        .args(["--exact", "resume_child_writer", "--nocapture", "--test-threads", "1"])
+        .args([
+            "--exact",
+            "resume_child_writer",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
         .env(ENV, dir)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -80,7 +88,10 @@ fn run_child_and_kill(dir: &Path, after_records: usize) {
         .unwrap();
     let t0 = Instant::now();
     while journal_records(dir) < after_records {
-        assert!(t0.elapsed() < Duration::from_secs(60), "child made no progress");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "child made no progress"
+        );
         if let Some(st) = child.try_wait().unwrap() {
             panic!("child exited early: {st}");
         }
@@ -95,7 +106,10 @@ fn read_dir_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
         .unwrap()
         .map(|e| {
             let e = e.unwrap();
-            (e.file_name().into_string().unwrap(), std::fs::read(e.path()).unwrap())
+            (
+                e.file_name().into_string().unwrap(),
+                std::fs::read(e.path()).unwrap(),
+            )
         })
         .collect();
     v.sort();
@@ -107,14 +121,27 @@ fn killed_build_resumes_to_the_same_index() {
     let killed = tempfile::tempdir().unwrap();
     run_child_and_kill(killed.path(), 60);
     assert!(!killed.path().join("MANIFEST.vdx").exists());
-    assert!(Index::open(killed.path()).is_err(), "a killed build opened as an index");
-    let pending1 = IndexWriter::resume(killed.path()).unwrap().pending_rows().len();
-    assert!(pending1 > 0 && pending1 < N - 50, "pending after first kill: {pending1}");
+    assert!(
+        Index::open(killed.path()).is_err(),
+        "a killed build opened as an index"
+    );
+    let pending1 = IndexWriter::resume(killed.path())
+        .unwrap()
+        .pending_rows()
+        .len();
+    assert!(
+        pending1 > 0 && pending1 < N - 50,
+        "pending after first kill: {pending1}"
+    );
 
     run_child_and_kill(killed.path(), 150);
     let mut w = IndexWriter::resume(killed.path()).unwrap();
     let pending2 = w.pending_rows();
-    assert!(pending2.len() < pending1 && !pending2.is_empty(), "{} vs {pending1}", pending2.len());
+    assert!(
+        pending2.len() < pending1 && !pending2.is_empty(),
+        "{} vs {pending1}",
+        pending2.len()
+    );
     fill(&mut w, Duration::ZERO);
     w.finish(hnsw()).unwrap();
 
@@ -161,6 +188,9 @@ fn resume_after_a_kill_during_finish() {
     let idx = Index::open(d.path()).unwrap();
     assert_eq!(idx.manifest.n_models, 39);
     assert!(viewdex::index::verify(d.path()).unwrap().is_clean());
-    assert!(IndexWriter::resume(d.path()).is_err(), "resume of a complete index");
+    assert!(
+        IndexWriter::resume(d.path()).is_err(),
+        "resume of a complete index"
+    );
     assert!(IndexWriter::create(d.path(), params(), synthetic_models(3, 1)).is_err());
 }

@@ -12,7 +12,14 @@ use viewdex::search::{search_shard, Hit, Method, Searcher};
 const DIM: usize = 20;
 
 /// Every row's distance, sorted by (distance, row).
-fn brute(idx: &Index, v: usize, metric: Metric, q: &[f32], k: usize, range: (u64, u64)) -> Vec<Hit> {
+fn brute(
+    idx: &Index,
+    v: usize,
+    metric: Metric,
+    q: &[f32],
+    k: usize,
+    range: (u64, u64),
+) -> Vec<Hit> {
     let mut q = q.to_vec();
     if metric == Metric::Cosine {
         viewdex::search::kernels::normalize(&mut q); // as search_shard does
@@ -36,7 +43,16 @@ fn brute(idx: &Index, v: usize, metric: Metric, q: &[f32], k: usize, range: (u64
 
 fn build(dir: &Path, n: usize, nv: usize, dtype: Dtype, metric: Metric) -> Mixture {
     let mix = Mixture::new(DIM, 6, 0.4, 21);
-    build_synthetic(dir, &mix, n, 4, synthetic_params(DIM, nv, dtype, metric), None, 1000).unwrap();
+    build_synthetic(
+        dir,
+        &mix,
+        n,
+        4,
+        synthetic_params(DIM, nv, dtype, metric),
+        None,
+        1000,
+    )
+    .unwrap();
     mix
 }
 
@@ -72,10 +88,18 @@ fn exact_equals_brute_force_all_dtypes_ranges_and_batches() {
                         })
                         .collect();
                     let qrefs: Vec<&[f32]> = normed.iter().map(|q| q.as_slice()).collect();
-                    let batch = exact::search_batch(&view, metric, &qrefs, k, range.map(|(a, b)| (a as usize, b as usize)), true);
+                    let batch = exact::search_batch(
+                        &view,
+                        metric,
+                        &qrefs,
+                        k,
+                        range.map(|(a, b)| (a as usize, b as usize)),
+                        true,
+                    );
                     for (j, q) in qs.iter().enumerate() {
                         let want = brute(&idx, 1, metric, q, k, rr);
-                        let got = search_shard(&idx.shards[1], q, k, Method::Exact, range, &mut s).unwrap();
+                        let got = search_shard(&idx.shards[1], q, k, Method::Exact, range, &mut s)
+                            .unwrap();
                         assert_eq!(got, want, "{dtype:?} {metric:?} k={k} {range:?} q{j}");
                         assert_eq!(got.len(), k.min((rr.1 - rr.0) as usize));
                         // Batches use the multi-query kernel: same rows, distances equal to rounding.
@@ -99,7 +123,12 @@ fn exact_equals_brute_force_all_dtypes_ranges_and_batches() {
 fn ties_are_broken_by_row() {
     let t = tempfile::tempdir().unwrap();
     let models = viewdex::index::bench::synthetic_models(50, 1);
-    let mut w = IndexWriter::create(t.path(), synthetic_params(DIM, 1, Dtype::F32, Metric::L2), models).unwrap();
+    let mut w = IndexWriter::create(
+        t.path(),
+        synthetic_params(DIM, 1, Dtype::F32, Metric::L2),
+        models,
+    )
+    .unwrap();
     for r in 0..50u32 {
         // Five distinct vectors, each repeated ten times.
         let v = vec![(r % 5) as f32; DIM];
@@ -108,11 +137,22 @@ fn ties_are_broken_by_row() {
     w.finish(None).unwrap();
     let idx = Index::open(t.path()).unwrap();
     let q = vec![1.2; DIM];
-    let got = search_shard(&idx.shards[0], &q, 15, Method::Exact, None, &mut Searcher::new()).unwrap();
+    let got = search_shard(
+        &idx.shards[0],
+        &q,
+        15,
+        Method::Exact,
+        None,
+        &mut Searcher::new(),
+    )
+    .unwrap();
     let want = brute(&idx, 0, Metric::L2, &q, 15, (0, 50));
     assert_eq!(got, want);
     let rows: Vec<u64> = got.iter().map(|h| h.row).collect();
-    assert_eq!(rows, [1, 6, 11, 16, 21, 26, 31, 36, 41, 46, 2, 7, 12, 17, 22]);
+    assert_eq!(
+        rows,
+        [1, 6, 11, 16, 21, 26, 31, 36, 41, 46, 2, 7, 12, 17, 22]
+    );
     let view = idx.shards[0].rows().unwrap();
     let b = exact::search_batch(&view, Metric::L2, &[&q, &q], 15, None, false);
     assert_eq!(b[0], want);
@@ -141,7 +181,10 @@ fn multi_viewpoint_merge_equals_brute_force_over_the_union() {
             .collect();
         best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let want: Vec<(u64, f32, u32)> = best[..7].iter().map(|b| (b.1, b.0, b.2)).collect();
-        let got: Vec<(u64, f32, u32)> = got.iter().map(|h| (h.row, h.distance, h.viewpoint)).collect();
+        let got: Vec<(u64, f32, u32)> = got
+            .iter()
+            .map(|h| (h.row, h.distance, h.viewpoint))
+            .collect();
         assert_eq!(got, want);
     }
     assert!(search_viewpoints(&idx, &q, &[6], 3, Method::Exact, None).is_err());

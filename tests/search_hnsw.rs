@@ -20,7 +20,16 @@ fn params() -> HnswParams {
 
 fn build(dir: &std::path::Path, dtype: Dtype, metric: Metric) -> Mixture {
     let mix = Mixture::new(DIM, 30, 0.35, 8);
-    build_synthetic(dir, &mix, N, 3, synthetic_params(DIM, 1, dtype, metric), Some(params()), 4096).unwrap();
+    build_synthetic(
+        dir,
+        &mix,
+        N,
+        3,
+        synthetic_params(DIM, 1, dtype, metric),
+        Some(params()),
+        4096,
+    )
+    .unwrap();
     mix
 }
 
@@ -46,7 +55,10 @@ fn every_point_finds_itself_and_recall_at_10_is_high() {
         let truth = search_shard(shard, &q, 10, Method::Exact, None, &mut s).unwrap();
         let got = search_shard(shard, &q, 10, Method::Hnsw { ef: EF }, None, &mut s).unwrap();
         assert_eq!(got.len(), 10);
-        found += got.iter().filter(|h| truth.iter().any(|t| t.row == h.row)).count();
+        found += got
+            .iter()
+            .filter(|h| truth.iter().any(|t| t.row == h.row))
+            .count();
         total += 10;
     }
     let recall = found as f64 / total as f64;
@@ -99,10 +111,22 @@ fn category_filter_returns_only_that_range() {
     let (mut found, mut total) = (0, 0);
     for j in 0..100 {
         mix.query(j, &mut q);
-        let truth = search_shard(&idx.shards[0], &q, 10, Method::Exact, Some((a, b)), &mut s).unwrap();
-        let got = search_shard(&idx.shards[0], &q, 10, Method::Hnsw { ef: 128 }, Some((a, b)), &mut s).unwrap();
+        let truth =
+            search_shard(&idx.shards[0], &q, 10, Method::Exact, Some((a, b)), &mut s).unwrap();
+        let got = search_shard(
+            &idx.shards[0],
+            &q,
+            10,
+            Method::Hnsw { ef: 128 },
+            Some((a, b)),
+            &mut s,
+        )
+        .unwrap();
         assert!(got.iter().all(|h| h.row >= a && h.row < b));
-        found += got.iter().filter(|h| truth.iter().any(|t| t.row == h.row)).count();
+        found += got
+            .iter()
+            .filter(|h| truth.iter().any(|t| t.row == h.row))
+            .count();
         total += truth.len();
     }
     assert!(found as f64 >= 0.9 * total as f64, "{found}/{total}");

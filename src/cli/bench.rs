@@ -103,7 +103,19 @@ pub fn run(a: Args) -> Result<i32> {
     let rep = bench::run_bench(&cfg, |l| eprintln!("{l}")).context("running the benchmark")?;
     println!(
         "{:<8} {:<7} {:<6} {:>8} {:>5} {:>10} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9} {:>8}",
-        "method", "dtype", "n", "param", "batch", "p50 µs", "p99 µs", "bound µs", "R@1", "R@10", "build s", "MiB", "open ms"
+        "method",
+        "dtype",
+        "n",
+        "param",
+        "batch",
+        "p50 µs",
+        "p99 µs",
+        "bound µs",
+        "R@1",
+        "R@10",
+        "build s",
+        "MiB",
+        "open ms"
     );
     for r in &rep.rows {
         println!(

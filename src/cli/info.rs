@@ -19,7 +19,8 @@ fn mib(b: u64) -> String {
 }
 
 pub fn run(a: Args) -> Result<i32> {
-    let idx = Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
+    let idx =
+        Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let i = idx.info();
     if a.json {
         println!("{}", serde_json::to_string_pretty(&i)?);
@@ -30,7 +31,11 @@ pub fn run(a: Args) -> Result<i32> {
     let g = &p.grid;
     println!("index          {}", i.dir);
     println!("format         version {}", m.format_version);
-    println!("models         {} ({} skipped)", m.n_models, m.skipped.len());
+    println!(
+        "models         {} ({} skipped)",
+        m.n_models,
+        m.skipped.len()
+    );
     println!(
         "viewpoints     {} (azimuth step {}°, elevation {}..{}° step {}°, theta {}..{}° step {}°, distance {})",
         m.n_viewpoints,
@@ -43,16 +48,36 @@ pub fn run(a: Args) -> Result<i32> {
         g.theta_step,
         g.distance
     );
-    println!("descriptors    dim {}, {}, {:?}", p.dim, p.dtype.name(), p.metric);
-    println!("render         {} px, framing margin {}", p.render_size, p.framing_margin);
-    println!("embedding      {} (checksum {})", p.embedding.name, p.embedding.checksum);
+    println!(
+        "descriptors    dim {}, {}, {:?}",
+        p.dim,
+        p.dtype.name(),
+        p.metric
+    );
+    println!(
+        "render         {} px, framing margin {}",
+        p.render_size, p.framing_margin
+    );
+    println!(
+        "embedding      {} (checksum {})",
+        p.embedding.name, p.embedding.checksum
+    );
     match &m.hnsw {
-        Some(h) => println!("hnsw           m {}, ef_construction {}, seed {}", h.m, h.ef_construction, h.seed),
+        Some(h) => println!(
+            "hnsw           m {}, ef_construction {}, seed {}",
+            h.m, h.ef_construction, h.seed
+        ),
         None => println!("hnsw           none (exact search only)"),
     }
     println!("categories     {}", m.categories.len());
     for c in &m.categories {
-        println!("  {:<20} rows {}..{} ({})", c.name, c.start, c.end, c.end - c.start);
+        println!(
+            "  {:<20} rows {}..{} ({})",
+            c.name,
+            c.start,
+            c.end,
+            c.end - c.start
+        );
     }
     println!(
         "size           {} total: matrices {}, graphs {}, model table {} ({:.1} B per model-viewpoint)",

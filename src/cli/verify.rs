@@ -16,7 +16,8 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<i32> {
     let t = std::time::Instant::now();
-    let rep = viewdex::index::verify(&a.index).with_context(|| format!("verifying index {}", a.index.display()))?;
+    let rep = viewdex::index::verify(&a.index)
+        .with_context(|| format!("verifying index {}", a.index.display()))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

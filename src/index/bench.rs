@@ -19,7 +19,9 @@ const QUERY_STREAM: u64 = 0x9e3779b97f4a7c15;
 impl Mixture {
     pub fn new(dim: usize, n_clusters: usize, sigma: f32, seed: u64) -> Self {
         let mut rng = Rng::new(seed);
-        let centers = (0..dim * n_clusters.max(1)).map(|_| rng.normal() as f32).collect();
+        let centers = (0..dim * n_clusters.max(1))
+            .map(|_| rng.normal() as f32)
+            .collect();
         Mixture {
             dim,
             n_clusters: n_clusters.max(1),
@@ -72,7 +74,12 @@ pub fn ring_grid(n: usize) -> GridSpec {
 }
 
 /// Build parameters of a synthetic index.
-pub fn synthetic_params(dim: usize, n_viewpoints: usize, dtype: Dtype, metric: Metric) -> IndexParams {
+pub fn synthetic_params(
+    dim: usize,
+    n_viewpoints: usize,
+    dtype: Dtype,
+    metric: Metric,
+) -> IndexParams {
     IndexParams {
         grid: ring_grid(n_viewpoints),
         render_size: 128,
@@ -105,7 +112,10 @@ pub fn synthetic_models(n: usize, n_categories: usize) -> Vec<ModelEntry> {
 pub fn synthetic_descriptors(mix: &Mixture, i: u64, n_viewpoints: usize, out: &mut [f32]) {
     let d = mix.dim;
     for v in 0..n_viewpoints {
-        mix.point(i * n_viewpoints as u64 + v as u64, &mut out[v * d..(v + 1) * d]);
+        mix.point(
+            i * n_viewpoints as u64 + v as u64,
+            &mut out[v * d..(v + 1) * d],
+        );
     }
 }
 
@@ -277,7 +287,10 @@ pub fn now_ns(clock: Clock) -> u64 {
             T0.get_or_init(Instant::now).elapsed().as_nanos() as u64
         }
         Clock::ThreadCpu => {
-            let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+            let mut ts = libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            };
             // SAFETY: clock_gettime writes one timespec we own.
             let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
             if rc != 0 {
@@ -355,7 +368,11 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
     std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
     log("measuring single-core read bandwidth (512 MiB streaming sum)");
     let bw = read_bandwidth(cfg.clock);
-    log(&format!("  {:.2} GB/s; kernels: {}", bw / 1e9, crate::search::kernels::kernels().name));
+    log(&format!(
+        "  {:.2} GB/s; kernels: {}",
+        bw / 1e9,
+        crate::search::kernels::kernels().name
+    ));
     let mix = Mixture::new(cfg.dim, cfg.clusters, cfg.sigma, cfg.seed);
     let queries: Vec<Vec<f32>> = (0..cfg.queries as u64)
         .map(|j| {
@@ -385,10 +402,22 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
             if dir.exists() {
                 std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
             }
-            log(&format!("n={n} {}: building{}", dtype.name(), if with_hnsw { " (with HNSW)" } else { "" }));
+            log(&format!(
+                "n={n} {}: building{}",
+                dtype.name(),
+                if with_hnsw { " (with HNSW)" } else { "" }
+            ));
             let t = Instant::now();
             let params = synthetic_params(cfg.dim, 1, dtype, Metric::L2);
-            let summary = build_synthetic(&dir, &mix, n, 1, params, with_hnsw.then_some(hnsw_params), 1 << 16)?;
+            let summary = build_synthetic(
+                &dir,
+                &mix,
+                n,
+                1,
+                params,
+                with_hnsw.then_some(hnsw_params),
+                1 << 16,
+            )?;
             let build_s = t.elapsed().as_secs_f64();
             let rss0 = rss_mb();
             let mut opens = Vec::new();
@@ -440,13 +469,15 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
             let mut s = Searcher::new();
             // Warm the page cache and the branch predictors.
             for q in queries.iter().take(3) {
-                search_shard(shard, q, cfg.k, Method::Exact, None, &mut s).map_err(search_err(&dir))?;
+                search_shard(shard, q, cfg.k, Method::Exact, None, &mut s)
+                    .map_err(search_err(&dir))?;
             }
             let mut lat = Vec::new();
             let (mut r1, mut r10) = (0.0, 0.0);
             for (j, q) in queries.iter().enumerate() {
                 let t = now_ns(cfg.clock);
-                let h = search_shard(shard, q, cfg.k, Method::Exact, None, &mut s).map_err(search_err(&dir))?;
+                let h = search_shard(shard, q, cfg.k, Method::Exact, None, &mut s)
+                    .map_err(search_err(&dir))?;
                 lat.push((now_ns(cfg.clock) - t) as f64 / 1e3);
                 r1 += recall(&h, &truth[j], 1);
                 r10 += recall(&h, &truth[j], 10);
@@ -500,7 +531,8 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
             if with_hnsw {
                 for &ef in &cfg.efs {
                     for q in queries.iter().take(10) {
-                        search_shard(shard, q, cfg.k, Method::Hnsw { ef }, None, &mut s).map_err(search_err(&dir))?;
+                        search_shard(shard, q, cfg.k, Method::Hnsw { ef }, None, &mut s)
+                            .map_err(search_err(&dir))?;
                     }
                     let mut lat = Vec::new();
                     let (mut r1, mut r10) = (0.0, 0.0);
@@ -564,7 +596,9 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
         files,
     };
     let mut report = report;
-    report.files.extend(write_outputs(&cfg.out, &report.rows, Some(&report))?);
+    report
+        .files
+        .extend(write_outputs(&cfg.out, &report.rows, Some(&report))?);
     Ok(report)
 }
 
@@ -576,7 +610,11 @@ fn search_err(dir: &Path) -> impl Fn(crate::search::SearchError) -> super::Index
 }
 
 /// Writes `bench.csv`, `latency.svg` and (with a report) `bench.json`.
-pub fn write_outputs(out: &Path, rows: &[BenchRow], report: Option<&BenchReport>) -> Result<Vec<PathBuf>> {
+pub fn write_outputs(
+    out: &Path,
+    rows: &[BenchRow],
+    report: Option<&BenchReport>,
+) -> Result<Vec<PathBuf>> {
     let io = |p: &Path| {
         let p = p.to_path_buf();
         move |e| super::IndexError::io(p, e)
@@ -612,7 +650,10 @@ pub fn read_csvs(paths: &[PathBuf]) -> Result<Vec<BenchRow>> {
                 continue;
             }
             rows.push(BenchRow::from_csv(line).ok_or_else(|| {
-                super::IndexError::inconsistent(p, format!("line {}: not in the bench CSV schema", i + 1))
+                super::IndexError::inconsistent(
+                    p,
+                    format!("line {}: not in the bench CSV schema", i + 1),
+                )
             })?);
         }
     }

@@ -14,8 +14,8 @@ fn label(r: &BenchRow) -> String {
 }
 
 const COLORS: [&str; 12] = [
-    "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
-    "#7f7f7f", "#393b79", "#637939",
+    "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
+    "#bcbd22", "#7f7f7f", "#393b79", "#637939",
 ];
 
 /// Renders the plot.
@@ -23,9 +23,16 @@ pub fn svg(rows: &[BenchRow]) -> String {
     let mut series: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     for r in rows {
         if r.p50_us > 0.0 && r.n > 0 {
-            series.entry(label(r)).or_default().push((r.n as f64, r.p50_us));
+            series
+                .entry(label(r))
+                .or_default()
+                .push((r.n as f64, r.p50_us));
         }
-        if r.implementation == "viewdex" && r.method == "exact" && r.batch == 1 && r.bw_bound_us > 0.0 {
+        if r.implementation == "viewdex"
+            && r.method == "exact"
+            && r.batch == 1
+            && r.bw_bound_us > 0.0
+        {
             series
                 .entry(format!("bandwidth bound {}", r.dtype))
                 .or_default()
@@ -47,8 +54,14 @@ pub fn svg(rows: &[BenchRow]) -> String {
     if x0 > x1 {
         (x0, x1, y0, y1) = (1.0, 10.0, 1.0, 10.0);
     }
-    let (lx0, lx1) = (x0.log10().floor(), x1.log10().ceil().max(x0.log10().floor() + 1.0));
-    let (ly0, ly1) = (y0.log10().floor(), y1.log10().ceil().max(y0.log10().floor() + 1.0));
+    let (lx0, lx1) = (
+        x0.log10().floor(),
+        x1.log10().ceil().max(x0.log10().floor() + 1.0),
+    );
+    let (ly0, ly1) = (
+        y0.log10().floor(),
+        y1.log10().ceil().max(y0.log10().floor() + 1.0),
+    );
     let (w, h, ml, mr, mt, mb) = (980.0, 600.0, 80.0, 330.0, 40.0, 60.0);
     let pw = w - ml - mr;
     let ph = h - mt - mb;
@@ -67,19 +80,36 @@ pub fn svg(rows: &[BenchRow]) -> String {
     );
     for d in lx0 as i32..=lx1 as i32 {
         let x = sx(10f64.powi(d));
-        let _ = writeln!(s, r##"<line x1="{x}" y1="{mt}" x2="{x}" y2="{}" stroke="#ddd"/>"##, mt + ph);
-        let _ = writeln!(s, r#"<text x="{x}" y="{}" text-anchor="middle">1e{d}</text>"#, mt + ph + 18.0);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x}" y1="{mt}" x2="{x}" y2="{}" stroke="#ddd"/>"##,
+            mt + ph
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{x}" y="{}" text-anchor="middle">1e{d}</text>"#,
+            mt + ph + 18.0
+        );
     }
     for d in ly0 as i32..=ly1 as i32 {
         let y = sy(10f64.powi(d));
-        let _ = writeln!(s, r##"<line x1="{ml}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/>"##, ml + pw);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{ml}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/>"##,
+            ml + pw
+        );
         let lab = match d {
             0 => "1 µs".to_string(),
             3 => "1 ms".to_string(),
             6 => "1 s".to_string(),
             _ => format!("1e{d} µs"),
         };
-        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="end">{lab}</text>"#, ml - 6.0, y + 4.0);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="end">{lab}</text>"#,
+            ml - 6.0,
+            y + 4.0
+        );
     }
     let _ = writeln!(
         s,
@@ -108,14 +138,22 @@ pub fn svg(rows: &[BenchRow]) -> String {
         } else {
             "none"
         };
-        let path: Vec<String> = p.iter().map(|&(x, y)| format!("{:.1},{:.1}", sx(x), sy(y))).collect();
+        let path: Vec<String> = p
+            .iter()
+            .map(|&(x, y)| format!("{:.1},{:.1}", sx(x), sy(y)))
+            .collect();
         let _ = writeln!(
             s,
             r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="2" stroke-dasharray="{dash}"/>"#,
             path.join(" ")
         );
         for &(x, y) in p {
-            let _ = writeln!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{c}"/>"#, sx(x), sy(y));
+            let _ = writeln!(
+                s,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{c}"/>"#,
+                sx(x),
+                sy(y)
+            );
         }
         let ly = mt + 10.0 + i as f64 * 18.0;
         let lx = ml + pw + 15.0;
@@ -124,12 +162,20 @@ pub fn svg(rows: &[BenchRow]) -> String {
             r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{c}" stroke-width="2" stroke-dasharray="{dash}"/>"#,
             lx + 30.0
         );
-        let _ = writeln!(s, r#"<text x="{}" y="{}">{}</text>"#, lx + 36.0, ly + 4.0, xml_escape(name));
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}">{}</text>"#,
+            lx + 36.0,
+            ly + 4.0,
+            xml_escape(name)
+        );
     }
     s.push_str("</svg>\n");
     s
 }
 
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }

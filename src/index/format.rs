@@ -367,7 +367,10 @@ impl MappedFile {
             && header.data_len.div_ceil(bs) == header.n_blocks as u64
             && header.table_offset.checked_add(header.n_blocks as u64 * 4) == Some(header.file_len);
         if !ok {
-            return Err(IndexError::inconsistent(path, "header lengths do not add up"));
+            return Err(IndexError::inconsistent(
+                path,
+                "header lengths do not add up",
+            ));
         }
         let t = header.table_offset as usize;
         let table = &map[t..t + header.n_blocks as usize * 4];

@@ -29,7 +29,12 @@ const _: () = assert!(std::mem::size_of::<ModelRecord>() == 32);
 
 /// Writes the table for `models` (already in row order); `cat_of[i]` is the
 /// category index of row i.
-pub fn write_models(path: &Path, models: &[&ModelEntry], cat_of: &[u32], n_cat: u32) -> Result<format::FileHeader> {
+pub fn write_models(
+    path: &Path,
+    models: &[&ModelEntry],
+    cat_of: &[u32],
+    n_cat: u32,
+) -> Result<format::FileHeader> {
     let mut w = FileWriter::create(path)?;
     let records_offset = w.pos();
     let mut off = 0u64;
@@ -104,12 +109,17 @@ impl ModelTable {
                 format!("row {row} out of range ({} rows)", self.meta.n_rows),
             ));
         }
-        let b = self.file.slice(self.meta.records_offset + row * 32, 32, "record")?;
-        let r: ModelRecord = bytemuck::pod_read_unaligned(b);
-        let heap = self
+        let b = self
             .file
-            .slice(self.meta.strings_offset, self.meta.strings_len, "string heap")?;
-        let bad = || IndexError::inconsistent(&self.file.path, format!("record of row {row} is corrupt"));
+            .slice(self.meta.records_offset + row * 32, 32, "record")?;
+        let r: ModelRecord = bytemuck::pod_read_unaligned(b);
+        let heap = self.file.slice(
+            self.meta.strings_offset,
+            self.meta.strings_len,
+            "string heap",
+        )?;
+        let bad =
+            || IndexError::inconsistent(&self.file.path, format!("record of row {row} is corrupt"));
         let s = usize::try_from(r.str_offset).map_err(|_| bad())?;
         let id_end = s.checked_add(r.id_len as usize).ok_or_else(bad)?;
         let p_end = id_end.checked_add(r.path_len as usize).ok_or_else(bad)?;

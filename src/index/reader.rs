@@ -5,7 +5,7 @@
 
 use super::error::{IndexError, Result};
 use super::format::BadBlock;
-use super::manifest::{Manifest, FileRef, MANIFEST_FILE};
+use super::manifest::{FileRef, Manifest, MANIFEST_FILE};
 use super::models::ModelTable;
 use super::shard::{Shard, ShardExpect};
 use super::writer::BUILD_DIR;
@@ -46,7 +46,9 @@ impl Index {
         }
         let manifest = Manifest::read(&mp)?;
         let p = &manifest.params;
-        if manifest.shards.len() != manifest.n_viewpoints as usize || p.grid.len() != manifest.n_viewpoints as usize {
+        if manifest.shards.len() != manifest.n_viewpoints as usize
+            || p.grid.len() != manifest.n_viewpoints as usize
+        {
             return Err(IndexError::inconsistent(
                 &mp,
                 format!(
@@ -60,17 +62,30 @@ impl Index {
         let mut prev = 0;
         for c in &manifest.categories {
             if c.start != prev || c.end < c.start || c.end > manifest.n_models {
-                return Err(IndexError::inconsistent(&mp, format!("category {} range", c.name)));
+                return Err(IndexError::inconsistent(
+                    &mp,
+                    format!("category {} range", c.name),
+                ));
             }
             prev = c.end;
         }
         if prev != manifest.n_models {
-            return Err(IndexError::inconsistent(&mp, "category ranges do not cover all rows"));
+            return Err(IndexError::inconsistent(
+                &mp,
+                "category ranges do not cover all rows",
+            ));
         }
         let tp = dir.join(&manifest.models_file.name);
         let models = ModelTable::open(&tp)?;
-        check_ref(&tp, &manifest.models_file, models.file.header.file_len, models.file.header.header_crc)?;
-        if models.len() != manifest.n_models || models.meta.n_categories as usize != manifest.categories.len() {
+        check_ref(
+            &tp,
+            &manifest.models_file,
+            models.file.header.file_len,
+            models.file.header.header_crc,
+        )?;
+        if models.len() != manifest.n_models
+            || models.meta.n_categories as usize != manifest.categories.len()
+        {
             return Err(IndexError::inconsistent(
                 &tp,
                 format!("{} rows, manifest says {}", models.len(), manifest.n_models),
@@ -110,7 +125,12 @@ impl Index {
 
     /// Bytes of all files.
     pub fn bytes_on_disk(&self) -> u64 {
-        self.models.file.header.file_len + self.shards.iter().map(|s| s.file.header.file_len).sum::<u64>()
+        self.models.file.header.file_len
+            + self
+                .shards
+                .iter()
+                .map(|s| s.file.header.file_len)
+                .sum::<u64>()
     }
 }
 
@@ -184,7 +204,12 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
     match ModelTable::open(&tp) {
         Ok(t) => {
             rep.bytes_checked += t.file.header.file_len;
-            if let Err(e) = check_ref(&tp, &manifest.models_file, t.file.header.file_len, t.file.header.header_crc) {
+            if let Err(e) = check_ref(
+                &tp,
+                &manifest.models_file,
+                t.file.header.file_len,
+                t.file.header.header_crc,
+            ) {
                 rep.problems.push(problem_of(e, &tp));
             }
             for b in t.file.verify_blocks() {
@@ -207,7 +232,8 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
         match Shard::open(&sp, Some(&want)) {
             Ok(s) => {
                 rep.bytes_checked += s.file.header.file_len;
-                if let Err(e) = check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc) {
+                if let Err(e) = check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc)
+                {
                     rep.problems.push(problem_of(e, &sp));
                 }
                 for b in s.file.verify_blocks() {

@@ -10,7 +10,9 @@
 //! ```
 
 use super::error::{IndexError, Result};
-use super::format::{self, align_up, Dtype, FileHeader, FileWriter, MappedFile, Metric, ShardMeta, MAGIC_SHARD};
+use super::format::{
+    self, align_up, Dtype, FileHeader, FileWriter, MappedFile, Metric, ShardMeta, MAGIC_SHARD,
+};
 use crate::search::hnsw::{Graph, GraphRef, HnswParams};
 use crate::search::kernels::normalize;
 use crate::search::rows::{F16Rows, F32Rows, I8RowRows, I8ShardRows, RowsView};
@@ -92,7 +94,8 @@ pub fn write_shard(path: &Path, s: &ShardSpec<'_>) -> Result<FileHeader> {
         let n = s.live.len();
         let mlen = n * dim * s.dtype.elem_size();
         let mbytes = &map[matrix_offset as usize..matrix_offset as usize + mlen];
-        let sbytes = &map[scales_offset as usize..scales_offset as usize + if scales_offset > 0 { n * 4 } else { 0 }];
+        let sbytes = &map[scales_offset as usize
+            ..scales_offset as usize + if scales_offset > 0 { n * 4 } else { 0 }];
         let view = view_of(mbytes, sbytes, s.dtype, dim, shard_scale)
             .ok_or_else(|| IndexError::inconsistent(path, "matrix just written is misaligned"))?;
         let g = crate::with_rows!(view, r => Graph::build(&r, s.metric, p));
@@ -127,7 +130,13 @@ pub fn write_shard(path: &Path, s: &ShardSpec<'_>) -> Result<FileHeader> {
     w.finish(MAGIC_SHARD, format::meta_bytes(&meta))
 }
 
-fn view_of<'a>(m: &'a [u8], sc: &'a [u8], dtype: Dtype, dim: usize, scale: f32) -> Option<RowsView<'a>> {
+fn view_of<'a>(
+    m: &'a [u8],
+    sc: &'a [u8],
+    dtype: Dtype,
+    dim: usize,
+    scale: f32,
+) -> Option<RowsView<'a>> {
     Some(match dtype {
         Dtype::F32 => RowsView::F32(F32Rows {
             data: bytemuck::try_cast_slice(m).ok()?,
@@ -174,11 +183,19 @@ impl Shard {
         let file = MappedFile::open(path, MAGIC_SHARD, "shard")?;
         let meta: ShardMeta = format::read_meta(&file.header);
         let bad = |w: String| IndexError::inconsistent(path, w);
-        let dtype = Dtype::from_code(meta.dtype).ok_or_else(|| bad(format!("unknown dtype code {}", meta.dtype)))?;
-        let metric =
-            Metric::from_code(meta.metric).ok_or_else(|| bad(format!("unknown metric code {}", meta.metric)))?;
+        let dtype = Dtype::from_code(meta.dtype)
+            .ok_or_else(|| bad(format!("unknown dtype code {}", meta.dtype)))?;
+        let metric = Metric::from_code(meta.metric)
+            .ok_or_else(|| bad(format!("unknown metric code {}", meta.metric)))?;
         if let Some(e) = want {
-            let got = (meta.viewpoint, meta.dim, dtype, metric, meta.n_rows, meta.graph_offset != 0);
+            let got = (
+                meta.viewpoint,
+                meta.dim,
+                dtype,
+                metric,
+                meta.n_rows,
+                meta.graph_offset != 0,
+            );
             let exp = (e.viewpoint, e.dim, e.dtype, e.metric, e.n_rows, e.has_graph);
             if got != exp {
                 return Err(bad(format!(
@@ -238,7 +255,10 @@ impl Shard {
             return Ok(None);
         }
         if m.graph_offset % 64 != 0 {
-            return Err(IndexError::inconsistent(&self.file.path, "graph is not 64-byte aligned"));
+            return Err(IndexError::inconsistent(
+                &self.file.path,
+                "graph is not 64-byte aligned",
+            ));
         }
         let b = self.file.slice(m.graph_offset, m.graph_len, "graph")?;
         GraphRef::parse(b, m.n_rows)

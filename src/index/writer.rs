@@ -18,8 +18,8 @@
 
 use super::error::{IndexError, Result};
 use super::manifest::{
-    read_json_file, shard_file_name, write_json_file, CategoryRange, FileRef, IndexParams, Manifest, ModelEntry,
-    SkippedModel, MANIFEST_FILE, MODELS_FILE,
+    read_json_file, shard_file_name, write_json_file, CategoryRange, FileRef, IndexParams,
+    Manifest, ModelEntry, SkippedModel, MANIFEST_FILE, MODELS_FILE,
 };
 use super::models::write_models;
 use super::shard::{write_shard, ShardSpec};
@@ -124,12 +124,15 @@ impl IndexWriter {
         for v in 0..spec.params.grid.len() {
             let p = tmp.join(raw_name(v));
             let f = File::create(&p).map_err(io(&p))?;
-            f.set_len(row_bytes * spec.models.len() as u64).map_err(io(&p))?;
+            f.set_len(row_bytes * spec.models.len() as u64)
+                .map_err(io(&p))?;
             f.sync_all().map_err(io(&p))?;
         }
         let jp = tmp.join(JOURNAL_FILE);
         let mut j = File::create(&jp).map_err(io(&jp))?;
-        j.write_all(JOURNAL_MAGIC).and_then(|_| j.sync_all()).map_err(io(&jp))?;
+        j.write_all(JOURNAL_MAGIC)
+            .and_then(|_| j.sync_all())
+            .map_err(io(&jp))?;
         fsync_dir(&tmp)?;
         let build = dir.join(BUILD_DIR);
         std::fs::rename(&tmp, &build).map_err(io(&build))?;
@@ -152,14 +155,18 @@ impl IndexWriter {
         }
         let bp = build.join(BUILD_FILE);
         let json = read_json_file(&bp, MAGIC_BUILD, "build spec")?;
-        let spec: BuildSpec =
-            serde_json::from_slice(&json).map_err(|e| IndexError::inconsistent(&bp, format!("build spec: {e}")))?;
+        let spec: BuildSpec = serde_json::from_slice(&json)
+            .map_err(|e| IndexError::inconsistent(&bp, format!("build spec: {e}")))?;
         let n = spec.models.len();
         let row_bytes = spec.params.dim as u64 * 4;
         let mut raw = Vec::new();
         for v in 0..spec.params.grid.len() {
             let p = build.join(raw_name(v));
-            let f = OpenOptions::new().read(true).write(true).open(&p).map_err(io(&p))?;
+            let f = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&p)
+                .map_err(io(&p))?;
             let len = f.metadata().map_err(io(&p))?.len();
             if len != row_bytes * n as u64 {
                 return Err(IndexError::Truncated {
@@ -173,9 +180,16 @@ impl IndexWriter {
         let jp = build.join(JOURNAL_FILE);
         let mut state = vec![ST_PENDING; n];
         let good_len = read_journal(&jp, &mut state)?;
-        let journal = OpenOptions::new().read(true).write(true).open(&jp).map_err(io(&jp))?;
+        let journal = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&jp)
+            .map_err(io(&jp))?;
         // Cut a torn tail so new records follow the last good one.
-        journal.set_len(good_len).and_then(|_| journal.sync_all()).map_err(io(&jp))?;
+        journal
+            .set_len(good_len)
+            .and_then(|_| journal.sync_all())
+            .map_err(io(&jp))?;
         let mut journal = journal;
         std::io::Seek::seek(&mut journal, std::io::SeekFrom::End(0)).map_err(io(&jp))?;
         Ok(IndexWriter {
@@ -220,7 +234,10 @@ impl IndexWriter {
             Some(&ST_PENDING) => Ok(()),
             Some(_) => Err(IndexError::Usage {
                 path: self.build.clone(),
-                what: format!("row {row} (model {}) was already written", self.spec.models[row as usize].id),
+                what: format!(
+                    "row {row} (model {}) was already written",
+                    self.spec.models[row as usize].id
+                ),
             }),
         }
     }
@@ -278,7 +295,8 @@ impl IndexWriter {
             return Ok(());
         }
         for (v, f) in self.raw.iter().enumerate() {
-            f.sync_data().map_err(|e| IndexError::io(self.build.join(raw_name(v)), e))?;
+            f.sync_data()
+                .map_err(|e| IndexError::io(self.build.join(raw_name(v)), e))?;
         }
         let mut rec = Vec::new();
         for (row, st, reason) in &self.batch {
@@ -323,7 +341,7 @@ impl IndexWriter {
         let mut cat_of = Vec::with_capacity(live.len());
         for (i, &r) in live.iter().enumerate() {
             let c = &self.spec.models[r as usize].category;
-            if categories.last().is_none_or(|l| &l.name != c) {
+            if categories.last().map_or(true, |l| &l.name != c) {
                 categories.push(CategoryRange {
                     name: c.clone(),
                     start: i as u64,
@@ -334,7 +352,10 @@ impl IndexWriter {
             last.end = i as u64 + 1;
             cat_of.push(categories.len() as u32 - 1);
         }
-        let entries: Vec<&ModelEntry> = live.iter().map(|&r| &self.spec.models[r as usize]).collect();
+        let entries: Vec<&ModelEntry> = live
+            .iter()
+            .map(|&r| &self.spec.models[r as usize])
+            .collect();
         let mp = self.dir.join(MODELS_FILE);
         let mh = write_models(&mp, &entries, &cat_of, categories.len() as u32)?;
         let p = &self.spec.params;
@@ -379,7 +400,10 @@ impl IndexWriter {
             .filter(|(_, &s)| s == ST_SKIPPED)
             .map(|(r, _)| SkippedModel {
                 id: self.spec.models[r].id.clone(),
-                reason: skipped_reasons.get(&(r as u32)).cloned().unwrap_or_default(),
+                reason: skipped_reasons
+                    .get(&(r as u32))
+                    .cloned()
+                    .unwrap_or_default(),
             })
             .collect();
         let bytes = mh.file_len + headers.iter().map(|h| h.file_len).sum::<u64>();
@@ -424,7 +448,9 @@ fn raw_name(v: usize) -> String {
 /// corruption).
 fn read_journal(p: &Path, state: &mut [u8]) -> Result<u64> {
     let mut buf = Vec::new();
-    File::open(p).and_then(|mut f| f.read_to_end(&mut buf)).map_err(io(p))?;
+    File::open(p)
+        .and_then(|mut f| f.read_to_end(&mut buf))
+        .map_err(io(p))?;
     if buf.len() < 8 || &buf[..8] != JOURNAL_MAGIC {
         return Err(IndexError::WrongMagic {
             path: p.into(),
@@ -453,7 +479,10 @@ fn read_journal(p: &Path, state: &mut [u8]) -> Result<u64> {
         let row = u32::from_le_bytes(payload[..4].try_into().unwrap()) as usize;
         let st = payload[4];
         if row >= state.len() || !(st == ST_DONE || st == ST_SKIPPED) {
-            return Err(IndexError::inconsistent(p, format!("journal record at byte {pos}: row {row}")));
+            return Err(IndexError::inconsistent(
+                p,
+                format!("journal record at byte {pos}: row {row}"),
+            ));
         }
         state[row] = st;
         pos = end;
@@ -463,7 +492,9 @@ fn read_journal(p: &Path, state: &mut [u8]) -> Result<u64> {
 
 fn read_skip_reasons(p: &Path) -> Result<std::collections::HashMap<u32, String>> {
     let mut buf = Vec::new();
-    File::open(p).and_then(|mut f| f.read_to_end(&mut buf)).map_err(io(p))?;
+    File::open(p)
+        .and_then(|mut f| f.read_to_end(&mut buf))
+        .map_err(io(p))?;
     let mut out = std::collections::HashMap::new();
     let mut pos = 8usize;
     while pos + 8 <= buf.len() {

@@ -24,7 +24,13 @@ fn clamp(range: Option<(usize, usize)>, n: usize) -> (usize, usize) {
     }
 }
 
-fn scan_one<R: RowSource>(rows: &R, metric: Metric, q: &[f32], k: usize, range: Option<(usize, usize)>) -> Vec<Hit> {
+fn scan_one<R: RowSource>(
+    rows: &R,
+    metric: Metric,
+    q: &[f32],
+    k: usize,
+    range: Option<(usize, usize)>,
+) -> Vec<Hit> {
     let (a, b) = clamp(range, rows.len());
     let mut top = TopK::new(k);
     let mut scratch = vec![0.0f32; rows.dim()];
@@ -47,7 +53,11 @@ fn scan_one<R: RowSource>(rows: &R, metric: Metric, q: &[f32], k: usize, range: 
             let block = rows.f32_block(s, e).unwrap_or(&[]);
             block_kernel(q, block, rows.dim(), &mut d[..e - s]);
             for (i, &di) in d[..e - s].iter().enumerate() {
-                let di = if metric == Metric::Cosine { 1.0 - di } else { di };
+                let di = if metric == Metric::Cosine {
+                    1.0 - di
+                } else {
+                    di
+                };
                 if di <= thr {
                     top.push(di, (s + i) as u64);
                     thr = top.threshold();
@@ -105,7 +115,13 @@ fn scan_group<R: RowSource>(
 }
 
 /// Exact top-`k` of one query over rows `range` (default all).
-pub fn search(view: &RowsView<'_>, metric: Metric, q: &[f32], k: usize, range: Option<(usize, usize)>) -> Vec<Hit> {
+pub fn search(
+    view: &RowsView<'_>,
+    metric: Metric,
+    q: &[f32],
+    k: usize,
+    range: Option<(usize, usize)>,
+) -> Vec<Hit> {
     with_rows!(view, r => scan_one(r, metric, q, k, range))
 }
 

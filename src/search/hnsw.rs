@@ -104,7 +104,8 @@ impl<'a> GraphRef<'a> {
             )));
         }
         let n = header.n_nodes;
-        if header.m == 0 || header.m0 < header.m || header.m0 > 4096 || header.max_level > MAX_LEVEL {
+        if header.m == 0 || header.m0 < header.m || header.m0 > 4096 || header.max_level > MAX_LEVEL
+        {
             return Err(e("bad graph parameters"));
         }
         if n > 0 && header.entry_point as u64 >= n {
@@ -118,7 +119,8 @@ impl<'a> GraphRef<'a> {
             )));
         }
         let cast = |a: u64, b: u64| -> Result<&'a [u32], GraphError> {
-            bytemuck::try_cast_slice(&bytes[a as usize..b as usize]).map_err(|_| e("misaligned section"))
+            bytemuck::try_cast_slice(&bytes[a as usize..b as usize])
+                .map_err(|_| e("misaligned section"))
         };
         Ok(GraphRef {
             header,
@@ -236,7 +238,7 @@ impl Searcher {
         if self.scratch.len() < rows.dim() {
             self.scratch.resize(rows.dim(), 0.0);
         }
-        let admit = |i: u32| filter.is_none_or(|(a, b)| (i as usize) >= a && (i as usize) < b);
+        let admit = |i: u32| filter.map_or(true, |(a, b)| (i as usize) >= a && (i as usize) < b);
         for &c in entry {
             self.visited.insert(c.1 as usize);
             self.cand.push(Reverse(c));
@@ -257,7 +259,10 @@ impl Searcher {
             for (li, &nb) in links.iter().enumerate() {
                 let nbu = nb as usize;
                 if nbu >= n {
-                    return Err(GraphError(format!("link {nb} of node {} out of range", c.1)));
+                    return Err(GraphError(format!(
+                        "link {nb} of node {} out of range",
+                        c.1
+                    )));
                 }
                 if let Some(&next) = links.get(li + 1) {
                     rows.prefetch(next as usize);
@@ -295,18 +300,24 @@ impl Searcher {
         }
         let n = g.n();
         let ep = g.header.entry_point;
-        let mut cur = Cand(distance(metric, q, rows.row(ep as usize, &mut self.scratch)), ep);
+        let mut cur = Cand(
+            distance(metric, q, rows.row(ep as usize, &mut self.scratch)),
+            ep,
+        );
         let mut level = g.header.max_level;
         while level > to_level {
             let mut changed = true;
             while changed {
                 changed = false;
-                let links = g
-                    .links(cur.1 as usize, level)
-                    .ok_or_else(|| GraphError(format!("links of node {} at level {level}", cur.1)))?;
+                let links = g.links(cur.1 as usize, level).ok_or_else(|| {
+                    GraphError(format!("links of node {} at level {level}", cur.1))
+                })?;
                 for &nb in links {
                     if nb as usize >= n {
-                        return Err(GraphError(format!("link {nb} of node {} out of range", cur.1)));
+                        return Err(GraphError(format!(
+                            "link {nb} of node {} out of range",
+                            cur.1
+                        )));
                     }
                     let d = distance(metric, q, rows.row(nb as usize, &mut self.scratch));
                     if d < cur.0 {
@@ -337,7 +348,11 @@ impl Searcher {
             return Ok(Vec::new());
         }
         if g.n() != rows.len() {
-            return Err(GraphError(format!("{} nodes for {} rows", g.n(), rows.len())));
+            return Err(GraphError(format!(
+                "{} nodes for {} rows",
+                g.n(),
+                rows.len()
+            )));
         }
         let ep = self.descend(g, rows, metric, q, 0)?;
         self.search_level(g, rows, metric, q, &[ep], ef.max(k), 0, filter)?;
@@ -446,13 +461,30 @@ impl Graph {
             let mut per_level: Vec<(u32, Vec<u32>)> = Vec::new();
             for level in (0..=li.min(maxl)).rev() {
                 let gr = g.as_ref();
-                s.search_level(&gr, rows, metric, &q, &[ep], p.ef_construction.max(1) as usize, level, None)
-                    .expect("graph under construction is consistent");
+                s.search_level(
+                    &gr,
+                    rows,
+                    metric,
+                    &q,
+                    &[ep],
+                    p.ef_construction.max(1) as usize,
+                    level,
+                    None,
+                )
+                .expect("graph under construction is consistent");
                 cands.clear();
                 cands.extend(s.top.drain());
                 cands.sort();
                 ep = cands[0];
-                heuristic(rows, metric, &cands, m as usize, &mut selected, &mut sa, &mut sb);
+                heuristic(
+                    rows,
+                    metric,
+                    &cands,
+                    m as usize,
+                    &mut selected,
+                    &mut sa,
+                    &mut sb,
+                );
                 per_level.push((level, selected.iter().map(|c| c.1).collect()));
             }
             for (level, ids) in per_level {
@@ -470,7 +502,10 @@ impl Graph {
                     let base: Vec<f32> = rows.row(nbu, &mut sa).to_vec();
                     cands.clear();
                     for &x in list[1..1 + c].iter().chain(std::iter::once(&(i as u32))) {
-                        cands.push(Cand(distance(metric, &base, rows.row(x as usize, &mut sb)), x));
+                        cands.push(Cand(
+                            distance(metric, &base, rows.row(x as usize, &mut sb)),
+                            x,
+                        ));
                     }
                     cands.sort();
                     heuristic(rows, metric, &cands, cap, &mut selected, &mut sa, &mut sb);
@@ -493,7 +528,10 @@ impl Graph {
     }
 
     /// Serialises the section (layout in the module doc) through `write`.
-    pub fn write_to(&self, mut write: impl FnMut(&[u8]) -> std::io::Result<()>) -> std::io::Result<()> {
+    pub fn write_to(
+        &self,
+        mut write: impl FnMut(&[u8]) -> std::io::Result<()>,
+    ) -> std::io::Result<()> {
         let h = &self.header;
         let (us, l0, up, end) = layout(h.n_nodes, h.m, h.m0, h.n_upper_lists);
         let mut pos = 0u64;

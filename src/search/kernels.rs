@@ -148,7 +148,10 @@ mod avx2 {
             let mut i = 0;
             while i + 32 <= n {
                 for (j, a) in acc.iter_mut().enumerate() {
-                    let d = _mm256_sub_ps(_mm256_loadu_ps(pa.add(i + 8 * j)), _mm256_loadu_ps(pb.add(i + 8 * j)));
+                    let d = _mm256_sub_ps(
+                        _mm256_loadu_ps(pa.add(i + 8 * j)),
+                        _mm256_loadu_ps(pb.add(i + 8 * j)),
+                    );
                     *a = _mm256_fmadd_ps(d, d, *a);
                 }
                 i += 32;
@@ -179,12 +182,20 @@ mod avx2 {
             let mut i = 0;
             while i + 32 <= n {
                 for (j, a) in acc.iter_mut().enumerate() {
-                    *a = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i + 8 * j)), _mm256_loadu_ps(pb.add(i + 8 * j)), *a);
+                    *a = _mm256_fmadd_ps(
+                        _mm256_loadu_ps(pa.add(i + 8 * j)),
+                        _mm256_loadu_ps(pb.add(i + 8 * j)),
+                        *a,
+                    );
                 }
                 i += 32;
             }
             while i + 8 <= n {
-                acc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc[0]);
+                acc[0] = _mm256_fmadd_ps(
+                    _mm256_loadu_ps(pa.add(i)),
+                    _mm256_loadu_ps(pb.add(i)),
+                    acc[0],
+                );
                 i += 8;
             }
             let v = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
@@ -230,7 +241,13 @@ mod avx2 {
         let mut j = 0;
         while j + 4 <= qs.len().min(out.len()) {
             // SAFETY: same target features as this function.
-            unsafe { l2_x4([qs[j], qs[j + 1], qs[j + 2], qs[j + 3]], row, &mut out[j..j + 4]) };
+            unsafe {
+                l2_x4(
+                    [qs[j], qs[j + 1], qs[j + 2], qs[j + 3]],
+                    row,
+                    &mut out[j..j + 4],
+                )
+            };
             j += 4;
         }
         while j < qs.len().min(out.len()) {
@@ -380,7 +397,10 @@ mod tests {
             let a: Vec<f32> = (0..n).map(|_| rng.normal() as f32).collect();
             let b: Vec<f32> = (0..n).map(|_| rng.normal() as f32).collect();
             let e = naive_l2(&a, &b);
-            assert!((l2_sq(&a, &b) as f64 - e).abs() <= 1e-4 * (1.0 + e), "n={n}");
+            assert!(
+                (l2_sq(&a, &b) as f64 - e).abs() <= 1e-4 * (1.0 + e),
+                "n={n}"
+            );
             assert!((l2_base(&a, &b) as f64 - e).abs() <= 1e-4 * (1.0 + e));
             let d: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
             assert!((dot(&a, &b) as f64 - d).abs() <= 1e-4 * (1.0 + d.abs()));
@@ -394,7 +414,10 @@ mod tests {
             (kernels().l2_multi)(&[&a, &b, &a, &b, &a, &b], &b, &mut out);
             for j in 0..6 {
                 let want = if j % 2 == 1 { 0.0 } else { e };
-                assert!((out[j] as f64 - want).abs() <= 1e-4 * (1.0 + want), "n={n} j={j}");
+                assert!(
+                    (out[j] as f64 - want).abs() <= 1e-4 * (1.0 + want),
+                    "n={n} j={j}"
+                );
             }
         }
     }

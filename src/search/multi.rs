@@ -20,19 +20,29 @@ use std::path::PathBuf;
 pub enum Method {
     Exact,
     /// HNSW with beam width `ef` (at least k is used).
-    Hnsw { ef: usize },
+    Hnsw {
+        ef: usize,
+    },
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum SearchError {
     #[error("{file}: query has {got} values, index descriptors have {expected}")]
-    Dim { file: PathBuf, expected: usize, got: usize },
+    Dim {
+        file: PathBuf,
+        expected: usize,
+        got: usize,
+    },
     #[error("{file}: no HNSW graph in this shard (index built without --hnsw); use exact search")]
     NoGraph { file: PathBuf },
     #[error("{file}: {msg}")]
     Graph { file: PathBuf, msg: String },
     #[error("{file}: viewpoint {viewpoint} out of range ({n} shards)")]
-    Viewpoint { file: PathBuf, viewpoint: u32, n: usize },
+    Viewpoint {
+        file: PathBuf,
+        viewpoint: u32,
+        n: usize,
+    },
     #[error("{file}: query value {index} is not finite")]
     NotFinite { file: PathBuf, index: usize },
     #[error(transparent)]
@@ -57,7 +67,10 @@ pub fn search_shard(
         });
     }
     if let Some(index) = q.iter().position(|v| !v.is_finite()) {
-        return Err(SearchError::NotFinite { file: file(), index });
+        return Err(SearchError::NotFinite {
+            file: file(),
+            index,
+        });
     }
     let mut qn;
     let q = if shard.metric == Metric::Cosine {
@@ -72,9 +85,14 @@ pub fn search_shard(
     match method {
         Method::Exact => Ok(exact::search(&rows, shard.metric, q, k, range)),
         Method::Hnsw { ef } => {
-            let g = shard.graph()?.ok_or_else(|| SearchError::NoGraph { file: file() })?;
+            let g = shard
+                .graph()?
+                .ok_or_else(|| SearchError::NoGraph { file: file() })?;
             crate::with_rows!(rows, r => searcher.search(&g, &r, shard.metric, q, k, ef, range))
-                .map_err(|e| SearchError::Graph { file: file(), msg: e.to_string() })
+                .map_err(|e| SearchError::Graph {
+                    file: file(),
+                    msg: e.to_string(),
+                })
         }
     }
 }

@@ -121,7 +121,11 @@ impl RowSource for I8RowRows<'_> {
     }
     #[inline(always)]
     fn row<'a>(&'a self, r: usize, scratch: &'a mut [f32]) -> &'a [f32] {
-        (kernels().i8_decode)(&self.data[r * self.dim..(r + 1) * self.dim], self.scales[r], scratch);
+        (kernels().i8_decode)(
+            &self.data[r * self.dim..(r + 1) * self.dim],
+            self.scales[r],
+            scratch,
+        );
         &scratch[..self.dim]
     }
     #[inline(always)]
@@ -139,7 +143,11 @@ impl RowSource for I8ShardRows<'_> {
     }
     #[inline(always)]
     fn row<'a>(&'a self, r: usize, scratch: &'a mut [f32]) -> &'a [f32] {
-        (kernels().i8_decode)(&self.data[r * self.dim..(r + 1) * self.dim], self.scale, scratch);
+        (kernels().i8_decode)(
+            &self.data[r * self.dim..(r + 1) * self.dim],
+            self.scale,
+            scratch,
+        );
         &scratch[..self.dim]
     }
     #[inline(always)]
