@@ -6,7 +6,7 @@ use viewdex::index::bench::{build_synthetic, synthetic_params, Mixture};
 use viewdex::index::{Dtype, Index, IndexWriter, Metric};
 use viewdex::search::exact;
 use viewdex::search::multi::search_viewpoints;
-use viewdex::search::rows::{distance, RowSource};
+use viewdex::search::rows::RowSource;
 use viewdex::search::{search_shard, Hit, Method, Searcher};
 
 const DIM: usize = 20;
@@ -27,13 +27,12 @@ fn brute(
     let q = &q[..];
     let view = idx.shards[v].rows().unwrap();
     let mut scratch = vec![0.0; DIM];
+    // The same per-row distance the search uses (fused decode for f16/i8;
+    // kernels are checked against naive sums in the unit tests).
     let mut all: Vec<Hit> = (range.0..range.1)
-        .map(|r| {
-            let x = viewdex::with_rows!(view, s => s.row(r as usize, &mut scratch).to_vec());
-            Hit {
-                row: r,
-                distance: distance(metric, q, &x),
-            }
+        .map(|r| Hit {
+            row: r,
+            distance: viewdex::with_rows!(view, s => s.dist(metric, q, r as usize, &mut scratch)),
         })
         .collect();
     all.sort_by(|a, b| a.distance.total_cmp(&b.distance).then(a.row.cmp(&b.row)));

@@ -35,10 +35,6 @@ fn scan_one<R: RowSource>(
     let mut top = TopK::new(k);
     let mut scratch = vec![0.0f32; rows.dim()];
     let kern = kernels();
-    let f = match metric {
-        Metric::L2 => kern.l2,
-        Metric::Cosine => kern.dot,
-    };
     let mut thr = top.threshold();
     if rows.f32_block(a, b).is_some() {
         // f32 rows: distances of a block of rows in one kernel call.
@@ -68,11 +64,7 @@ fn scan_one<R: RowSource>(
         return top.into_sorted();
     }
     for r in a..b {
-        let x = rows.row(r, &mut scratch);
-        let d = match metric {
-            Metric::L2 => f(q, x),
-            Metric::Cosine => 1.0 - f(q, x),
-        };
+        let d = rows.dist(metric, q, r, &mut scratch);
         if d <= thr {
             top.push(d, r as u64);
             thr = top.threshold();

@@ -270,7 +270,7 @@ impl Searcher {
                 if !self.visited.insert(nbu) {
                     continue;
                 }
-                let d = distance(metric, q, rows.row(nbu, &mut self.scratch));
+                let d = rows.dist(metric, q, nbu, &mut self.scratch);
                 let worst = self.top.peek().map_or(f32::INFINITY, |t| t.0);
                 if self.top.len() < ef || d < worst {
                     self.cand.push(Reverse(Cand(d, nb)));
@@ -319,7 +319,7 @@ impl Searcher {
                             cur.1
                         )));
                     }
-                    let d = distance(metric, q, rows.row(nb as usize, &mut self.scratch));
+                    let d = rows.dist(metric, q, nb as usize, &mut self.scratch);
                     if d < cur.0 {
                         cur = Cand(d, nb);
                         changed = true;

@@ -93,6 +93,13 @@ pub struct Kernels {
     /// them) into `out`: squared L2, or dot products.
     pub l2_rows: fn(&[f32], &[f32], usize, &mut [f32]),
     pub dot_rows: fn(&[f32], &[f32], usize, &mut [f32]),
+    /// Fused decode + distance for quantised rows (no scratch round trip):
+    /// squared L2 and dot of `q` against an f16 row, and against an i8 row
+    /// times a scale.
+    pub l2_f16: fn(&[f32], &[half::f16]) -> f32,
+    pub dot_f16: fn(&[f32], &[half::f16]) -> f32,
+    pub l2_i8: fn(&[f32], &[i8], f32) -> f32,
+    pub dot_i8: fn(&[f32], &[i8], f32) -> f32,
     pub f16_decode: fn(&[half::f16], &mut [f32]),
     pub i8_decode: fn(&[i8], f32, &mut [f32]),
     pub name: &'static str,
@@ -116,6 +123,24 @@ fn dot_rows_base(q: &[f32], rows: &[f32], dim: usize, out: &mut [f32]) {
     for (o, r) in out.iter_mut().zip(rows.chunks_exact(dim)) {
         *o = dot_body(q, r);
     }
+}
+fn l2_f16_base(q: &[f32], x: &[half::f16]) -> f32 {
+    q.iter()
+        .zip(x)
+        .map(|(a, b)| (a - b.to_f32()) * (a - b.to_f32()))
+        .sum()
+}
+fn dot_f16_base(q: &[f32], x: &[half::f16]) -> f32 {
+    q.iter().zip(x).map(|(a, b)| a * b.to_f32()).sum()
+}
+fn l2_i8_base(q: &[f32], x: &[i8], s: f32) -> f32 {
+    q.iter()
+        .zip(x)
+        .map(|(a, &b)| (a - b as f32 * s) * (a - b as f32 * s))
+        .sum()
+}
+fn dot_i8_base(q: &[f32], x: &[i8], s: f32) -> f32 {
+    s * q.iter().zip(x).map(|(a, &b)| a * b as f32).sum::<f32>()
 }
 fn f16_base(src: &[half::f16], out: &mut [f32]) {
     f16_body(src, out)
@@ -273,6 +298,123 @@ mod avx2 {
         }
     }
 
+    #[inline(always)]
+    unsafe fn load_f16(p: *const half::f16) -> __m256 {
+        _mm256_cvtph_ps(_mm_loadu_si128(p as *const __m128i))
+    }
+
+    #[inline(always)]
+    unsafe fn load_i8(p: *const i8) -> __m256 {
+        _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(p as *const __m128i)))
+    }
+
+    /// One fused kernel body: `load` decodes 8 lanes of the row at `i`.
+    macro_rules! fused {
+        ($name:ident, $t:ty, $load:ident, l2) => {
+            #[target_feature(enable = "avx2,fma,f16c")]
+            unsafe fn $name(q: &[f32], x: &[$t], scale: f32) -> f32 {
+                let n = q.len().min(x.len());
+                // SAFETY: loads read [i, i+8) with i + 8 <= n.
+                unsafe {
+                    let sv = _mm256_set1_ps(scale);
+                    let mut acc = [_mm256_setzero_ps(); 2];
+                    let mut i = 0;
+                    while i + 16 <= n {
+                        for j in 0..2 {
+                            let xv = _mm256_mul_ps($load(x.as_ptr().add(i + 8 * j)), sv);
+                            let d = _mm256_sub_ps(_mm256_loadu_ps(q.as_ptr().add(i + 8 * j)), xv);
+                            acc[j] = _mm256_fmadd_ps(d, d, acc[j]);
+                        }
+                        i += 16;
+                    }
+                    while i + 8 <= n {
+                        let xv = _mm256_mul_ps($load(x.as_ptr().add(i)), sv);
+                        let d = _mm256_sub_ps(_mm256_loadu_ps(q.as_ptr().add(i)), xv);
+                        acc[0] = _mm256_fmadd_ps(d, d, acc[0]);
+                        i += 8;
+                    }
+                    let mut s = hsum(_mm256_add_ps(acc[0], acc[1]));
+                    for t in i..n {
+                        let d = q[t] - to_f32(x[t]) * scale;
+                        s += d * d;
+                    }
+                    s
+                }
+            }
+        };
+        ($name:ident, $t:ty, $load:ident, dot) => {
+            #[target_feature(enable = "avx2,fma,f16c")]
+            unsafe fn $name(q: &[f32], x: &[$t], scale: f32) -> f32 {
+                let n = q.len().min(x.len());
+                // SAFETY: loads read [i, i+8) with i + 8 <= n.
+                unsafe {
+                    let mut acc = [_mm256_setzero_ps(); 2];
+                    let mut i = 0;
+                    while i + 16 <= n {
+                        for j in 0..2 {
+                            let xv = $load(x.as_ptr().add(i + 8 * j));
+                            acc[j] = _mm256_fmadd_ps(
+                                _mm256_loadu_ps(q.as_ptr().add(i + 8 * j)),
+                                xv,
+                                acc[j],
+                            );
+                        }
+                        i += 16;
+                    }
+                    while i + 8 <= n {
+                        let xv = $load(x.as_ptr().add(i));
+                        acc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(q.as_ptr().add(i)), xv, acc[0]);
+                        i += 8;
+                    }
+                    let mut s = hsum(_mm256_add_ps(acc[0], acc[1]));
+                    for t in i..n {
+                        s += q[t] * to_f32(x[t]);
+                    }
+                    s * scale
+                }
+            }
+        };
+    }
+
+    trait ToF32: Copy {
+        fn f(self) -> f32;
+    }
+    impl ToF32 for half::f16 {
+        #[inline(always)]
+        fn f(self) -> f32 {
+            self.to_f32()
+        }
+    }
+    impl ToF32 for i8 {
+        #[inline(always)]
+        fn f(self) -> f32 {
+            self as f32
+        }
+    }
+    #[inline(always)]
+    fn to_f32<T: ToF32>(x: T) -> f32 {
+        x.f()
+    }
+
+    fused!(l2_f16_t, half::f16, load_f16, l2);
+    fused!(dot_f16_t, half::f16, load_f16, dot);
+    fused!(l2_i8_t, i8, load_i8, l2);
+    fused!(dot_i8_t, i8, load_i8, dot);
+
+    // SAFETY (these four): installed only after feature detection (below).
+    pub(super) fn l2_f16(q: &[f32], x: &[half::f16]) -> f32 {
+        unsafe { l2_f16_t(q, x, 1.0) }
+    }
+    pub(super) fn dot_f16(q: &[f32], x: &[half::f16]) -> f32 {
+        unsafe { dot_f16_t(q, x, 1.0) }
+    }
+    pub(super) fn l2_i8(q: &[f32], x: &[i8], s: f32) -> f32 {
+        unsafe { l2_i8_t(q, x, s) }
+    }
+    pub(super) fn dot_i8(q: &[f32], x: &[i8], s: f32) -> f32 {
+        unsafe { dot_i8_t(q, x, s) }
+    }
+
     #[target_feature(enable = "avx2,fma,f16c")]
     unsafe fn f16_t(src: &[half::f16], out: &mut [f32]) {
         let n = src.len().min(out.len());
@@ -337,6 +479,10 @@ pub fn kernels() -> &'static Kernels {
                     dot: avx2::dot,
                     l2_multi: avx2::l2_multi,
                     l2_rows: avx2::l2_rows,
+                    l2_f16: avx2::l2_f16,
+                    dot_f16: avx2::dot_f16,
+                    l2_i8: avx2::l2_i8,
+                    dot_i8: avx2::dot_i8,
                     dot_rows: avx2::dot_rows,
                     f16_decode: avx2::f16,
                     i8_decode: avx2::i8,
@@ -349,6 +495,10 @@ pub fn kernels() -> &'static Kernels {
             dot: dot_base,
             l2_multi: l2_multi_base,
             l2_rows: l2_rows_base,
+            l2_f16: l2_f16_base,
+            dot_f16: dot_f16_base,
+            l2_i8: l2_i8_base,
+            dot_i8: dot_i8_base,
             dot_rows: dot_rows_base,
             f16_decode: f16_base,
             i8_decode: i8_base,
@@ -410,6 +560,29 @@ mod tests {
             (kernels().f16_decode)(&h, &mut d1);
             f16_base(&h, &mut d2);
             assert_eq!(d1, d2);
+            let k = kernels();
+            let e16 = naive_l2(&a, &d2);
+            assert!(
+                ((k.l2_f16)(&a, &h) as f64 - e16).abs() <= 1e-4 * (1.0 + e16),
+                "n={n}"
+            );
+            assert!(((k.l2_f16)(&a, &h) - l2_f16_base(&a, &h)).abs() <= 1e-4 * (1.0 + e16 as f32));
+            let dd: f32 = a.iter().zip(&d2).map(|(x, y)| x * y).sum();
+            assert!(((k.dot_f16)(&a, &h) - dot_f16_base(&a, &h)).abs() <= 1e-4 * (1.0 + dd.abs()));
+            let q8: Vec<i8> = (0..n).map(|i| (i as i32 * 37 % 255 - 127) as i8).collect();
+            let dec: Vec<f32> = q8.iter().map(|&x| x as f32 * 0.01).collect();
+            let e8 = naive_l2(&a, &dec);
+            assert!(
+                ((k.l2_i8)(&a, &q8, 0.01) as f64 - e8).abs() <= 1e-4 * (1.0 + e8),
+                "n={n}"
+            );
+            assert!(
+                ((k.l2_i8)(&a, &q8, 0.01) - l2_i8_base(&a, &q8, 0.01)).abs()
+                    <= 1e-4 * (1.0 + e8 as f32)
+            );
+            let d8: f32 = a.iter().zip(&dec).map(|(x, y)| x * y).sum();
+            assert!(((k.dot_i8)(&a, &q8, 0.01) - d8).abs() <= 1e-4 * (1.0 + d8.abs()));
+            assert!((dot_i8_base(&a, &q8, 0.01) - d8).abs() <= 1e-4 * (1.0 + d8.abs()));
             let mut out = [0.0f32; 6];
             (kernels().l2_multi)(&[&a, &b, &a, &b, &a, &b], &b, &mut out);
             for j in 0..6 {

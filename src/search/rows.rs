@@ -20,6 +20,11 @@ pub trait RowSource: Sync {
     /// row before it needs it). Out-of-range rows are ignored.
     #[inline(always)]
     fn prefetch(&self, _r: usize) {}
+    /// Distance of `q` to row `r` (fused decode for quantised rows).
+    #[inline(always)]
+    fn dist(&self, metric: Metric, q: &[f32], r: usize, scratch: &mut [f32]) -> f32 {
+        distance(metric, q, self.row(r, scratch))
+    }
     /// Rows `[start, end)` as one f32 slice, when stored as f32.
     #[inline(always)]
     fn f32_block(&self, _start: usize, _end: usize) -> Option<&[f32]> {
@@ -95,6 +100,15 @@ impl RowSource for F32Rows<'_> {
 }
 
 impl RowSource for F16Rows<'_> {
+    #[inline(always)]
+    fn dist(&self, metric: Metric, q: &[f32], r: usize, _s: &mut [f32]) -> f32 {
+        let x = &self.data[r * self.dim..(r + 1) * self.dim];
+        let k = kernels();
+        match metric {
+            Metric::L2 => (k.l2_f16)(q, x),
+            Metric::Cosine => 1.0 - (k.dot_f16)(q, x),
+        }
+    }
     fn len(&self) -> usize {
         self.data.len().checked_div(self.dim).unwrap_or(0)
     }
@@ -113,6 +127,15 @@ impl RowSource for F16Rows<'_> {
 }
 
 impl RowSource for I8RowRows<'_> {
+    #[inline(always)]
+    fn dist(&self, metric: Metric, q: &[f32], r: usize, _s: &mut [f32]) -> f32 {
+        let x = &self.data[r * self.dim..(r + 1) * self.dim];
+        let k = kernels();
+        match metric {
+            Metric::L2 => (k.l2_i8)(q, x, self.scales[r]),
+            Metric::Cosine => 1.0 - (k.dot_i8)(q, x, self.scales[r]),
+        }
+    }
     fn len(&self) -> usize {
         self.data.len().checked_div(self.dim).unwrap_or(0)
     }
@@ -135,6 +158,15 @@ impl RowSource for I8RowRows<'_> {
 }
 
 impl RowSource for I8ShardRows<'_> {
+    #[inline(always)]
+    fn dist(&self, metric: Metric, q: &[f32], r: usize, _s: &mut [f32]) -> f32 {
+        let x = &self.data[r * self.dim..(r + 1) * self.dim];
+        let k = kernels();
+        match metric {
+            Metric::L2 => (k.l2_i8)(q, x, self.scale),
+            Metric::Cosine => 1.0 - (k.dot_i8)(q, x, self.scale),
+        }
+    }
     fn len(&self) -> usize {
         self.data.len().checked_div(self.dim).unwrap_or(0)
     }
