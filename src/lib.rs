@@ -14,6 +14,7 @@ pub mod dataset;
 pub mod embed;
 pub mod index;
 pub mod mesh;
+pub mod pipeline;
 pub mod pose;
 pub mod procgen;
 pub mod render;

@@ -63,7 +63,49 @@ def main() -> int:
         "output": outs.ravel().tolist(),
     }
     json.dump(golden, open(os.path.join(out, "tiny_cnn_golden.json"), "w"), indent=1)
+    write_tiny_depth(out, rng)
     return 0
+
+
+def write_tiny_depth(out, rng):
+    """An untrained depth-descriptor network with the shipped models' I/O:
+    input [N,1,64,64] → "descriptor" [N,32], plus its model card. Real ONNX
+    inference for pipeline tests (build-index), not a trained model."""
+    w1 = rng.normal(0, 0.3, (8, 1, 5, 5)).astype(np.float32)
+    b1 = rng.normal(0, 0.1, (8,)).astype(np.float32)
+    w2 = rng.normal(0, 0.2, (16, 8, 3, 3)).astype(np.float32)
+    b2 = rng.normal(0, 0.1, (16,)).astype(np.float32)
+    w3 = rng.normal(0, 0.1, (32, 16 * 8 * 8)).astype(np.float32)
+    b3 = rng.normal(0, 0.1, (32,)).astype(np.float32)
+    inits = [numpy_helper.from_array(a, n) for a, n in
+             [(w1, "w1"), (b1, "b1"), (w2, "w2"), (b2, "b2"), (w3, "w3"), (b3, "b3")]]
+    nodes = [
+        helper.make_node("Conv", ["input", "w1", "b1"], ["c1"], pads=[2, 2, 2, 2], strides=[2, 2]),
+        helper.make_node("Relu", ["c1"], ["r1"]),
+        helper.make_node("Conv", ["r1", "w2", "b2"], ["c2"], pads=[1, 1, 1, 1], strides=[2, 2]),
+        helper.make_node("Relu", ["c2"], ["r2"]),
+        helper.make_node("AveragePool", ["r2"], ["p"], kernel_shape=[2, 2], strides=[2, 2]),
+        helper.make_node("Flatten", ["p"], ["f"]),
+        helper.make_node("Gemm", ["f", "w3", "b3"], ["descriptor"], transB=1),
+    ]
+    graph = helper.make_graph(
+        nodes, "tiny_depth",
+        [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", 1, 64, 64])],
+        [helper.make_tensor_value_info("descriptor", TensorProto.FLOAT, ["batch", 32])],
+        inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, os.path.join(out, "tiny_depth.onnx"))
+    card = {
+        "kind": "depth", "input_size": 64, "channels": "depth", "mean": [], "std": [],
+        "depth": {"offset": 3.0, "scale": 0.5, "background": 2.0},
+        "descriptor_dim": 32, "categories": [],
+        "outputs": {"descriptor": "[N, 32] (untrained: random weights, for pipeline tests)"},
+        "training": {"note": "none: weights drawn from a fixed seed by tools/make_test_onnx.py"},
+        "validation": {},
+    }
+    json.dump(card, open(os.path.join(out, "tiny_depth.json"), "w"), indent=1)
 
 
 if __name__ == "__main__":

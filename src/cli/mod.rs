@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod build_index;
 mod gen_models;
 mod info;
 mod render;
@@ -28,6 +29,8 @@ pub enum Command {
     GenModels(gen_models::Args),
     /// Render one model (depth or RGB) under a viewpoint, or a contact sheet of the pose grid.
     Render(render::Args),
+    /// Build the per-viewpoint index of a collection: render, embed, write (resumable).
+    BuildIndex(build_index::Args),
     /// Benchmark the index: latency, recall, build time, size and open time against index size.
     Bench(bench::Args),
     /// Print an index's manifest and sizes.
@@ -43,6 +46,7 @@ pub fn run() -> Result<i32> {
         Command::Scan(a) => scan::run(a),
         Command::GenModels(a) => gen_models::run(a),
         Command::Render(a) => render::run(a),
+        Command::BuildIndex(a) => build_index::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),

@@ -1,0 +1,222 @@
+//! `viewdex build-index`: render every model of a collection on the pose
+//! grid, embed the depth images and write the per-viewpoint index.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use viewdex::camera::GridSpec;
+use viewdex::dataset::DiscoverOptions;
+use viewdex::embed::BackendChoice;
+use viewdex::index::{Dtype, Metric};
+use viewdex::mesh::{Axis, FrameSpec, LoadOptions};
+use viewdex::pipeline::{build_index, BuildOptions};
+use viewdex::render::RendererChoice;
+use viewdex::search::HnswParams;
+
+/// Flags of `viewdex build-index`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The collection: ShapeNetCore v1/v2 layout or any folder tree of .obj/.gltf/.glb.
+    pub dataset: PathBuf,
+    /// Output index directory (created; must not already hold an index).
+    #[arg(short, long, value_name = "INDEX")]
+    pub output: PathBuf,
+    /// Pose grid, e.g. `az=10,el=-20:60:10,theta=0,dist=3` (default: the paper's 10° grid).
+    #[arg(long, value_name = "SPEC")]
+    pub grid: Option<String>,
+    /// Render size in pixels (default: the depth network's input size; must match it).
+    #[arg(long, value_name = "S")]
+    pub size: Option<u32>,
+    /// Crop-framing margin, as a fraction of the image side on each edge.
+    #[arg(long, value_name = "M", default_value_t = 0.05)]
+    pub margin: f64,
+    /// Which renderer draws the depth images.
+    #[arg(long, value_enum, default_value_t = RendererChoice::Auto)]
+    pub renderer: RendererChoice,
+    /// Folder with the networks (`depth.onnx` and its model card `depth.json`).
+    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
+    pub model_dir: PathBuf,
+    /// The depth network itself (overrides --model-dir); its card is the .json beside it.
+    #[arg(long, value_name = "FILE")]
+    pub depth_model: Option<PathBuf>,
+    /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    /// Also build an HNSW graph in every shard.
+    #[arg(long)]
+    pub hnsw: bool,
+    /// HNSW links per node (upper levels; level 0 gets 2·M).
+    #[arg(long, value_name = "M", default_value_t = 16)]
+    pub m: u32,
+    /// HNSW candidate list size while building.
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    pub ef_construction: u32,
+    /// Only these categories (names or synset ids), comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    pub categories: Vec<String>,
+    /// ShapeNet taxonomy.json to name extra synsets.
+    #[arg(long, value_name = "FILE")]
+    pub taxonomy: Option<PathBuf>,
+    /// Source up axis (+x,-x,+y,-y,+z,-z); ShapeNet's is +y.
+    #[arg(long, default_value = "+y", allow_hyphen_values = true)]
+    pub up: String,
+    /// Source front axis; ShapeNet's is -z.
+    #[arg(long, default_value = "-z", allow_hyphen_values = true)]
+    pub front: String,
+    /// Continue an interrupted build in INDEX: finished models are not redone.
+    #[arg(long)]
+    pub resume: bool,
+    /// Worker threads (0 = all cores).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub threads: usize,
+    /// Depth views per inference batch.
+    #[arg(long, value_name = "N", default_value_t = 108)]
+    pub batch: usize,
+    /// Stored element type: f32, f16, i8-row, i8-shard.
+    #[arg(long, default_value = "f32")]
+    pub dtype: String,
+    /// Distance: l2 or cosine.
+    #[arg(long, default_value = "l2")]
+    pub metric: String,
+    /// Stop after writing N models (the build stays resumable); for testing resume.
+    #[arg(long, value_name = "N", hide = true)]
+    pub stop_after: Option<usize>,
+}
+
+pub fn run(a: Args) -> Result<i32> {
+    let threads = if a.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        a.threads
+    };
+    // Ignore the error if a pool already exists (library users may set one up).
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global();
+    let grid = match &a.grid {
+        Some(s) => s
+            .parse::<GridSpec>()
+            .with_context(|| format!("--grid {s}"))?,
+        None => GridSpec::default(),
+    };
+    let up: Axis = a.up.parse().context("--up")?;
+    let front: Axis = a.front.parse().context("--front")?;
+    let frame = FrameSpec::new(up, front).context("--up/--front")?;
+    let dtype = Dtype::parse(&a.dtype)
+        .with_context(|| format!("--dtype {}: expected f32, f16, i8-row or i8-shard", a.dtype))?;
+    let metric = match a.metric.as_str() {
+        "l2" => Metric::L2,
+        "cosine" => Metric::Cosine,
+        m => bail!("--metric {m}: expected l2 or cosine"),
+    };
+    if !(0.0..0.5).contains(&a.margin) {
+        bail!("--margin {} must be in [0, 0.5)", a.margin);
+    }
+    let depth_model = a
+        .depth_model
+        .clone()
+        .unwrap_or_else(|| a.model_dir.join("depth.onnx"));
+    if !depth_model.is_file() {
+        bail!(
+            "no depth network at {} (pass --model-dir or --depth-model; trained networks are not shipped yet, see README \"Status\")",
+            depth_model.display()
+        );
+    }
+    let renderer = super::render::make_renderer(a.renderer, true)?;
+    let opts = BuildOptions {
+        dataset: a.dataset.clone(),
+        out: a.output.clone(),
+        grid,
+        size: a.size,
+        margin: a.margin,
+        depth_model,
+        backend: a.backend,
+        hnsw: a.hnsw.then_some(HnswParams {
+            m: a.m,
+            ef_construction: a.ef_construction,
+            seed: 42,
+        }),
+        discover: DiscoverOptions {
+            taxonomy: a.taxonomy.clone(),
+            categories: a.categories.clone(),
+        },
+        load: LoadOptions {
+            frame,
+            ..Default::default()
+        },
+        resume: a.resume,
+        threads,
+        batch: a.batch.max(1),
+        dtype,
+        metric,
+        stop_after: a.stop_after,
+    };
+    let tty = std::io::stderr().is_terminal();
+    let bar = indicatif::ProgressBar::hidden();
+    if tty {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} models  {msg}  eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+    }
+    let last_log = Mutex::new(Instant::now());
+    let progress = |done: usize, total: usize, vps: f64| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        bar.set_message(format!("{vps:.0} views/s"));
+        if !tty {
+            let mut last = last_log.lock().unwrap_or_else(|e| e.into_inner());
+            if last.elapsed().as_secs_f64() >= 5.0 || done == total {
+                *last = Instant::now();
+                log::info!("{done}/{total} models, {vps:.0} views/s");
+            }
+        }
+    };
+    let report = build_index(&opts, renderer.as_ref(), &progress).with_context(|| {
+        format!(
+            "building {} from {}",
+            a.output.display(),
+            a.dataset.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    println!(
+        "{} {}: {} models indexed ({} resumed, {} this run, {} skipped), {} viewpoints at {} px",
+        if report.complete {
+            "built"
+        } else {
+            "partial build (resume with --resume)"
+        },
+        report.index.display(),
+        report.models_indexed,
+        report.models_resumed,
+        report.models_this_run,
+        report.skipped.len(),
+        report.viewpoints,
+        report.render_size
+    );
+    println!(
+        "  {:.0} views/s end to end (render {:.0}/s, embed {:.0}/s), {:.1} s, peak memory {:.0} MB; renderer {}, backend {}",
+        report.views_per_s,
+        report.render_views_per_s,
+        report.embed_views_per_s,
+        report.wall_seconds,
+        report.peak_rss_mb,
+        report.renderer,
+        report.backend
+    );
+    for s in &report.skipped {
+        println!("  skipped {}: {}", s.id, s.reason);
+    }
+    println!(
+        "  report: {}",
+        report.index.join("build-report.json").display()
+    );
+    Ok(0)
+}

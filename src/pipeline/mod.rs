@@ -1,0 +1,490 @@
+//! `build-index`: discover → load → render the pose grid → embed → write,
+//! as three overlapping stages joined by bounded queues.
+//!
+//! ```text
+//!  render thread ──(≤2 models of depth images)──► embed thread ──(≤2 models of descriptors)──► writer (caller's thread)
+//!  load + frame + Renderer::depth                 ModelCard::encode_depth + OnnxModel::run        IndexWriter::put / skip
+//! ```
+//!
+//! Memory is bounded by the queue depths (a few models' renders), not by the
+//! collection. A pre-pass loads every model once (in parallel, like
+//! `viewdex scan`) to learn its box dimensions, which the model table needs
+//! before the first row is written; models that fail to load are skipped
+//! there with their problem. Resume goes through `IndexWriter::resume`: the
+//! writer's journal says which rows are durable, and only the others are
+//! rendered again.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::sync_channel;
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::camera::GridSpec;
+use crate::dataset::{self, DiscoverOptions};
+use crate::embed::card::ModelCard;
+use crate::embed::{BackendChoice, EmbedError, OnnxModel};
+use crate::index::{Dtype, EmbeddingId, IndexError, IndexParams, IndexWriter, Metric, ModelEntry};
+use crate::mesh::LoadOptions;
+use crate::render::{framing, DepthImage, Renderer};
+use crate::search::HnswParams;
+
+/// Why a build could not run (a bad *model* is never one of these: it is skipped).
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+    #[error(transparent)]
+    Index(#[from] IndexError),
+    #[error(transparent)]
+    Embed(#[from] EmbedError),
+    #[error("{path}: {message}")]
+    Config { path: PathBuf, message: String },
+    #[error("{0}")]
+    Pipeline(String),
+}
+
+/// Everything `build-index` needs.
+pub struct BuildOptions {
+    pub dataset: PathBuf,
+    pub out: PathBuf,
+    pub grid: GridSpec,
+    /// Render size; `None` = the depth network's input size.
+    pub size: Option<u32>,
+    pub margin: f64,
+    /// The depth network; its model card is the `.json` beside it.
+    pub depth_model: PathBuf,
+    pub backend: BackendChoice,
+    pub hnsw: Option<HnswParams>,
+    pub discover: DiscoverOptions,
+    pub load: LoadOptions,
+    pub resume: bool,
+    pub threads: usize,
+    /// Views per inference batch.
+    pub batch: usize,
+    pub dtype: Dtype,
+    pub metric: Metric,
+    /// Stop after this many models have been written (for tests of resume).
+    pub stop_after: Option<usize>,
+}
+
+/// One model left out, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct SkippedReport {
+    pub id: String,
+    pub path: String,
+    pub reason: String,
+}
+
+/// Seconds each stage was busy (stages overlap, so they can sum to more than the wall time).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    pub discover: f64,
+    pub prepass_load: f64,
+    pub load_and_frame: f64,
+    pub render: f64,
+    pub embed: f64,
+    pub write: f64,
+    pub finish: f64,
+}
+
+/// The build report, written as `build-report.json` beside the index.
+#[derive(Clone, Debug, Serialize)]
+pub struct BuildReport {
+    pub index: PathBuf,
+    pub dataset: PathBuf,
+    pub models_total: usize,
+    pub models_indexed: u64,
+    /// Rows already durable when this run started (resume).
+    pub models_resumed: usize,
+    /// Models rendered and embedded by this run.
+    pub models_this_run: usize,
+    pub skipped: Vec<SkippedReport>,
+    pub viewpoints: usize,
+    pub render_size: u32,
+    pub views_this_run: u64,
+    pub wall_seconds: f64,
+    /// End-to-end views/s of this run (rendering through writing).
+    pub views_per_s: f64,
+    pub render_views_per_s: f64,
+    pub embed_views_per_s: f64,
+    pub stage_seconds: StageSeconds,
+    pub renderer: String,
+    pub backend: String,
+    pub threads: usize,
+    pub peak_rss_mb: f64,
+    pub bytes_on_disk: u64,
+    /// False when the run stopped early (`stop_after`): resume it.
+    pub complete: bool,
+}
+
+/// Progress callback: (models done, models to do, views/s so far).
+pub type Progress<'a> = &'a (dyn Fn(usize, usize, f64) + Sync);
+
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(0.0)
+}
+
+fn file_checksum(path: &Path) -> Result<String, BuildError> {
+    let bytes = std::fs::read(path).map_err(|e| BuildError::Config {
+        path: path.to_path_buf(),
+        message: format!("cannot read depth network: {e}"),
+    })?;
+    Ok(format!(
+        "crc32:{:08x}:{}",
+        crc32fast::hash(&bytes),
+        bytes.len()
+    ))
+}
+
+/// The model card beside an ONNX file (`x.onnx` → `x.json`).
+pub fn card_path(model: &Path) -> PathBuf {
+    model.with_extension("json")
+}
+
+enum Rendered {
+    Ok { row: u32, views: Vec<DepthImage> },
+    Failed { row: u32, reason: String },
+}
+
+enum Embedded {
+    Ok { row: u32, descriptors: Vec<f32> },
+    Failed { row: u32, reason: String },
+}
+
+/// Runs a whole build (or the rest of one, with `resume`).
+pub fn build_index(
+    opts: &BuildOptions,
+    renderer: &dyn Renderer,
+    progress: Progress<'_>,
+) -> Result<BuildReport, BuildError> {
+    let started = Instant::now();
+    let mut stages = StageSeconds::default();
+    let card_file = card_path(&opts.depth_model);
+    let card = ModelCard::load(&card_file)?;
+    if card.channels != "depth" {
+        return Err(BuildError::Config {
+            path: card_file,
+            message: format!(
+                "model card says channels {:?}; build-index needs a depth network",
+                card.channels
+            ),
+        });
+    }
+    let size = opts.size.unwrap_or(card.input_size);
+    if size != card.input_size {
+        return Err(BuildError::Config {
+            path: card_file,
+            message: format!(
+                "--size {size} differs from the network's input size {}",
+                card.input_size
+            ),
+        });
+    }
+    let net = OnnxModel::load(&opts.depth_model, opts.backend, opts.threads)?;
+    let params = IndexParams {
+        grid: opts.grid,
+        render_size: size,
+        framing_margin: opts.margin as f32,
+        embedding: EmbeddingId {
+            name: opts
+                .depth_model
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            checksum: file_checksum(&opts.depth_model)?,
+        },
+        dim: card.descriptor_dim as u32,
+        dtype: opts.dtype,
+        metric: opts.metric,
+    };
+
+    // The writer: resumed, or created after a pre-pass that learns box dimensions.
+    let t = Instant::now();
+    let resuming = opts.resume && opts.out.join(crate::index::writer::BUILD_DIR).exists();
+    let mut skipped = Vec::new();
+    let mut writer = if resuming {
+        let w = IndexWriter::resume(&opts.out)?;
+        let had = w.params();
+        if had.grid != params.grid
+            || had.render_size != params.render_size
+            || had.dim != params.dim
+            || had.embedding != params.embedding
+        {
+            return Err(BuildError::Config {
+                path: opts.out.clone(),
+                message:
+                    "--resume with different grid, size or depth network than the interrupted build"
+                        .into(),
+            });
+        }
+        stages.discover = t.elapsed().as_secs_f64();
+        w
+    } else {
+        let found = dataset::discover(&opts.dataset, &opts.discover)?;
+        stages.discover = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let loaded: Vec<(dataset::ModelEntry, Result<[f32; 3], String>)> = found
+            .models
+            .into_par_iter()
+            .map(|e| {
+                let r = dataset::scan::load_entry(&e, &opts.load)
+                    .map(|m| m.dims)
+                    .map_err(|p| p.to_string());
+                (e, r)
+            })
+            .collect();
+        stages.prepass_load = t.elapsed().as_secs_f64();
+        let entries: Vec<ModelEntry> = loaded
+            .iter()
+            .map(|(e, r)| ModelEntry {
+                id: e.id.clone(),
+                category: e.category.clone(),
+                source_path: e.path.to_string_lossy().into_owned(),
+                box_dims: *r.as_ref().unwrap_or(&[0.0; 3]),
+            })
+            .collect();
+        let mut w = IndexWriter::create(&opts.out, params.clone(), entries)?;
+        let failed: std::collections::HashMap<&str, &String> = loaded
+            .iter()
+            .filter_map(|(e, r)| {
+                r.as_ref()
+                    .err()
+                    .map(|why| (e.path.to_str().unwrap_or(""), why))
+            })
+            .collect();
+        let rows: Vec<(u32, String)> = w
+            .models()
+            .iter()
+            .enumerate()
+            .filter_map(|(i, m)| {
+                failed
+                    .get(m.source_path.as_str())
+                    .map(|why| (i as u32, (*why).clone()))
+            })
+            .collect();
+        for (row, why) in rows {
+            let m = &w.models()[row as usize];
+            skipped.push(SkippedReport {
+                id: m.id.clone(),
+                path: m.source_path.clone(),
+                reason: why.clone(),
+            });
+            w.skip(row, &why)?;
+        }
+        w.commit()?;
+        w
+    };
+    let models: Vec<ModelEntry> = writer.models().to_vec();
+    let pending = writer.pending_rows();
+    let resumed = models.len() - pending.len();
+    let todo: Vec<u32> = match opts.stop_after {
+        Some(n) => pending.iter().copied().take(n).collect(),
+        None => pending.clone(),
+    };
+    let n_views = opts.grid.len();
+    let dim = card.descriptor_dim;
+
+    // Stage threads.
+    let run_started = Instant::now();
+    let (tx_r, rx_r) = sync_channel::<Rendered>(2);
+    let (tx_e, rx_e) = sync_channel::<Embedded>(2);
+    let mut render_busy = Duration::ZERO;
+    let mut frame_busy = Duration::ZERO;
+    let mut embed_busy = Duration::ZERO;
+    let mut write_busy = Duration::ZERO;
+    let mut this_run = 0usize;
+    let mut views_done = 0u64;
+    let result: Result<(), BuildError> = std::thread::scope(|s| {
+        let todo = &todo;
+        let models = &models;
+        let render_busy = &mut render_busy;
+        let frame_busy = &mut frame_busy;
+        let embed_busy = &mut embed_busy;
+        let card = &card;
+        let net = &net;
+        s.spawn(move || {
+            for &row in todo {
+                let m = &models[row as usize];
+                let t = Instant::now();
+                let loaded = crate::mesh::load(Path::new(&m.source_path), &opts.load);
+                let msg = match loaded {
+                    Err(e) => Rendered::Failed {
+                        row,
+                        reason: e.to_string(),
+                    },
+                    Ok(model) => {
+                        let cams: Result<Vec<_>, _> = (0..n_views)
+                            .map(|v| {
+                                framing::frame_viewpoint(
+                                    &model.mesh,
+                                    &opts.grid.viewpoint(v),
+                                    size,
+                                    opts.margin,
+                                )
+                            })
+                            .collect();
+                        *frame_busy += t.elapsed();
+                        match cams {
+                            Err(e) => Rendered::Failed {
+                                row,
+                                reason: format!("{}: framing: {e}", m.source_path),
+                            },
+                            Ok(cams) => {
+                                let t = Instant::now();
+                                let r = renderer.depth(&model.mesh, &cams);
+                                *render_busy += t.elapsed();
+                                match r {
+                                    Ok(views) => Rendered::Ok { row, views },
+                                    Err(e) => Rendered::Failed {
+                                        row,
+                                        reason: format!("{}: render: {e}", m.source_path),
+                                    },
+                                }
+                            }
+                        }
+                    }
+                };
+                if tx_r.send(msg).is_err() {
+                    return;
+                }
+            }
+        });
+        s.spawn(move || {
+            let s2 = size as usize * size as usize;
+            let mut input = Vec::with_capacity(opts.batch * s2);
+            for msg in rx_r {
+                let out = match msg {
+                    Rendered::Failed { row, reason } => Embedded::Failed { row, reason },
+                    Rendered::Ok { row, views } => {
+                        let t = Instant::now();
+                        let mut descriptors = Vec::with_capacity(views.len() * dim);
+                        let mut err = None;
+                        for chunk in views.chunks(opts.batch.max(1)) {
+                            input.clear();
+                            for v in chunk {
+                                card.encode_depth(v, &mut input);
+                            }
+                            match net.run_named(
+                                &input,
+                                [chunk.len(), 1, size as usize, size as usize],
+                                "descriptor",
+                            ) {
+                                Ok(o) if o.data.len() == chunk.len() * dim => {
+                                    descriptors.extend_from_slice(&o.data)
+                                }
+                                Ok(o) => {
+                                    err = Some(format!(
+                                        "network returned {} values for {} views of dim {dim}",
+                                        o.data.len(),
+                                        chunk.len()
+                                    ));
+                                    break;
+                                }
+                                Err(e) => {
+                                    err = Some(e.to_string());
+                                    break;
+                                }
+                            }
+                        }
+                        *embed_busy += t.elapsed();
+                        match err {
+                            None => Embedded::Ok { row, descriptors },
+                            Some(reason) => Embedded::Failed { row, reason },
+                        }
+                    }
+                };
+                if tx_e.send(out).is_err() {
+                    return;
+                }
+            }
+        });
+        for msg in rx_e {
+            let t = Instant::now();
+            match msg {
+                Embedded::Ok { row, descriptors } => {
+                    writer.put(row, &descriptors)?;
+                    views_done += n_views as u64;
+                }
+                Embedded::Failed { row, reason } => {
+                    let m = &models[row as usize];
+                    skipped.push(SkippedReport {
+                        id: m.id.clone(),
+                        path: m.source_path.clone(),
+                        reason: reason.clone(),
+                    });
+                    writer.skip(row, &reason)?;
+                }
+            }
+            write_busy += t.elapsed();
+            this_run += 1;
+            let secs = run_started.elapsed().as_secs_f64().max(1e-9);
+            progress(this_run, todo.len(), views_done as f64 / secs);
+        }
+        Ok(())
+    });
+    result?;
+    let t = Instant::now();
+    writer.commit()?;
+    write_busy += t.elapsed();
+    let run_secs = run_started.elapsed().as_secs_f64();
+
+    let complete = writer.pending_rows().is_empty();
+    let (indexed, bytes) = if complete {
+        let t = Instant::now();
+        let summary = writer.finish(opts.hnsw)?;
+        stages.finish = t.elapsed().as_secs_f64();
+        (summary.n_models, summary.bytes)
+    } else {
+        ((models.len() - writer.pending_rows().len()) as u64, 0)
+    };
+    stages.load_and_frame = frame_busy.as_secs_f64();
+    stages.render = render_busy.as_secs_f64();
+    stages.embed = embed_busy.as_secs_f64();
+    stages.write = write_busy.as_secs_f64();
+    let report = BuildReport {
+        index: opts.out.clone(),
+        dataset: opts.dataset.clone(),
+        models_total: models.len(),
+        models_indexed: indexed,
+        models_resumed: resumed,
+        models_this_run: this_run,
+        skipped,
+        viewpoints: n_views,
+        render_size: size,
+        views_this_run: views_done,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        views_per_s: views_done as f64 / run_secs.max(1e-9),
+        render_views_per_s: views_done as f64 / stages.render.max(1e-9),
+        embed_views_per_s: views_done as f64 / stages.embed.max(1e-9),
+        stage_seconds: stages,
+        renderer: renderer.name(),
+        backend: net.backend().to_string(),
+        threads: opts.threads,
+        peak_rss_mb: peak_rss_mb(),
+        bytes_on_disk: bytes,
+        complete,
+    };
+    let path = opts.out.join("build-report.json");
+    let json =
+        serde_json::to_vec_pretty(&report).map_err(|e| BuildError::Pipeline(e.to_string()))?;
+    let tmp = opts.out.join(".build-report.json.tmp");
+    std::fs::write(&tmp, json)
+        .and_then(|_| std::fs::rename(&tmp, &path))
+        .map_err(|e| BuildError::Config {
+            path: path.clone(),
+            message: format!("cannot write build report: {e}"),
+        })?;
+    Ok(report)
+}

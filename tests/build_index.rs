@@ -1,0 +1,209 @@
+//! `build-index` end to end on the committed fixture models, with a real
+//! (untrained, fixed-seed) ONNX depth network: stop-and-resume and
+//! SIGKILL-and-resume give exactly the index a one-go build gives, and a
+//! depth render of an indexed model, embedded and searched in its
+//! viewpoint's shard, finds that model at rank 1.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use viewdex::camera::GridSpec;
+use viewdex::embed::card::ModelCard;
+use viewdex::embed::{BackendChoice, OnnxModel};
+use viewdex::index::Index;
+use viewdex::mesh::{load, LoadOptions};
+use viewdex::render::{framing, CpuRenderer, Renderer};
+use viewdex::search::{search_shard, Method, Searcher};
+
+const GRID: &str = "az=30,el=0:30:30,theta=0,dist=3";
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn depth_model() -> PathBuf {
+    root().join("tests/data/tiny_depth.onnx")
+}
+
+fn build(out: &Path, extra: &[&str]) -> std::process::Output {
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("build-index")
+        .arg(root().join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(out)
+        .args([
+            "--grid",
+            GRID,
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+            "--categories",
+            "chair,car,aeroplane",
+        ])
+        .arg("--depth-model")
+        .arg(depth_model())
+        .args(extra)
+        .output()
+        .unwrap();
+    o
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".vdx"))
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn stop_resume_and_kill_resume_equal_a_one_go_build_and_gt_search_finds_the_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = tmp.path().join("one");
+    let t0 = std::time::Instant::now();
+    let o = build(&one, &[]);
+    let one_go = t0.elapsed();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(one.join("build-report.json")).unwrap()).unwrap();
+    assert_eq!(report["models_indexed"], 18);
+    assert_eq!(report["complete"], true);
+
+    // Stop after 5 models, then resume: nothing redone, nothing lost.
+    let part = tmp.path().join("part");
+    let o = build(&part, &["--stop-after", "5"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !part.join("MANIFEST.vdx").exists(),
+        "a partial build must not look complete"
+    );
+    assert!(Index::open(&part).is_err());
+    let o = build(&part, &["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(part.join("build-report.json")).unwrap()).unwrap();
+    assert_eq!(r["models_resumed"], 5);
+    assert_eq!(r["models_this_run"], 13);
+    assert_eq!(
+        files(&one),
+        files(&part),
+        "resumed index differs from a one-go build"
+    );
+
+    // SIGKILL at some moment of the build, then resume.
+    let killed = tmp.path().join("killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("build-index")
+        .arg(root().join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(&killed)
+        .args([
+            "--grid",
+            GRID,
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+            "--categories",
+            "chair,car,aeroplane",
+        ])
+        .arg("--depth-model")
+        .arg(depth_model())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill about half-way through (whatever moment it hits must be safe).
+    std::thread::sleep(one_go / 2);
+    let _ = child.kill();
+    let _ = child.wait();
+    let extra: &[&str] = if killed.join("MANIFEST.vdx").exists() {
+        &[]
+    } else {
+        &["--resume"]
+    };
+    if extra.is_empty() {
+        eprintln!("note: the build finished before the kill");
+    } else {
+        let o = build(&killed, extra);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(
+        files(&one),
+        files(&killed),
+        "kill + resume differs from a one-go build"
+    );
+
+    // GT setting on clean renders: an indexed model's own view is its nearest neighbour.
+    let index = Index::open(&one).unwrap();
+    let grid: GridSpec = GRID.parse().unwrap();
+    let card = ModelCard::load(&depth_model().with_extension("json")).unwrap();
+    let net = OnnxModel::load(&depth_model(), BackendChoice::Tract, 1).unwrap();
+    let renderer = CpuRenderer::default();
+    let mut searcher = Searcher::new();
+    for row in [0u64, 7, 17] {
+        let info = index.models.get(row).unwrap();
+        let model = load(
+            Path::new(&info.source_path.to_string()),
+            &LoadOptions::default(),
+        )
+        .unwrap();
+        for v in [0usize, 5] {
+            let cam = framing::frame_viewpoint(&model.mesh, &grid.viewpoint(v), 64, 0.05).unwrap();
+            let depth = renderer.depth(&model.mesh, &[cam]).unwrap();
+            let mut input = Vec::new();
+            card.encode_depth(&depth[0], &mut input);
+            let d = net.run_named(&input, [1, 1, 64, 64], "descriptor").unwrap();
+            let hits = search_shard(
+                &index.shards[v],
+                &d.data,
+                3,
+                Method::Exact,
+                None,
+                &mut searcher,
+            )
+            .unwrap();
+            assert_eq!(hits[0].row, row, "view {v} of row {row}: {hits:?}");
+            assert!(hits[0].distance < 1e-3, "{hits:?}");
+        }
+    }
+}
+
+#[test]
+fn missing_network_or_dataset_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args(["build-index", "fixtures/shapenet", "-o"])
+        .arg(tmp.path().join("x"))
+        .arg("--depth-model")
+        .arg(tmp.path().join("nope.onnx"))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.onnx"));
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("build-index")
+        .arg(tmp.path().join("no-such-collection"))
+        .arg("-o")
+        .arg(tmp.path().join("y"))
+        .arg("--depth-model")
+        .arg(depth_model())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no-such-collection"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
