@@ -9,7 +9,9 @@ use std::path::Path;
 
 use viewdex::camera::GridSpec;
 use viewdex::mesh::{load, LoadOptions};
-use viewdex::render::{framing, CpuRenderer, GpuOptions, GpuRenderer, RenderError, Renderer};
+use viewdex::render::{
+    framing, CpuRenderer, GpuOptions, GpuRenderer, RenderError, Renderer, Shading,
+};
 
 fn fixture(synset: &str) -> std::path::PathBuf {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -83,6 +85,32 @@ fn cpu_and_gpu_renderers_agree_on_fixture_models() {
         assert!(
             mean_diff < 1e-3,
             "{synset}: mean depth difference {mean_diff}"
+        );
+
+        // RGB: same shading model and colour encoding on both.
+        let shading = Shading::default();
+        let cams = &cams[..36];
+        let a = cpu.rgb(&model.mesh, cams, &shading).unwrap();
+        let b = gpu.rgb(&model.mesh, cams, &shading).unwrap();
+        let (mut sum, mut n, mut big) = (0u64, 0u64, 0u64);
+        for (x, y) in a.iter().zip(&b) {
+            for (p, q) in x.data.iter().zip(&y.data) {
+                let d = (*p as i32 - *q as i32).unsigned_abs() as u64;
+                sum += d;
+                n += 1;
+                big += (d > 8) as u64;
+            }
+        }
+        let mean = sum as f64 / n as f64;
+        let frac_big = big as f64 / n as f64;
+        println!(
+            "{synset}: RGB mean |cpu - gpu| {mean:.3}/255, {:.3}% of values differ by > 8",
+            100.0 * frac_big
+        );
+        assert!(mean < 2.0, "{synset}: RGB mean difference {mean}");
+        assert!(
+            frac_big < 0.02,
+            "{synset}: {frac_big} of RGB values differ by > 8"
         );
     }
 }

@@ -440,6 +440,15 @@ fn px(img: &RgbImage, i: u32, j: u32) -> [u8; 3] {
     [img.data[o], img.data[o + 1], img.data[o + 2]]
 }
 
+/// Linear [0,1] → sRGB [0,1] (the renderers shade in linear light and write sRGB).
+fn srgb(x: f64) -> f64 {
+    if x <= 0.0031308 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
+}
+
 fn close(a: [u8; 3], b: [f64; 3]) -> bool {
     a.iter()
         .zip(b)
@@ -477,7 +486,7 @@ fn rgb_lambert_lit_unlit_and_background() {
         .collect();
     let d = [0.5, 0.25, 1.0];
     for (img, k) in imgs.iter().zip([0.8, 0.2, 0.5]) {
-        let want = d.map(|x| x * k);
+        let want = d.map(|x| srgb(x * k));
         for j in 0..32 {
             for i in 0..32 {
                 let inside = (8..24).contains(&i) && (8..24).contains(&j);
@@ -498,7 +507,7 @@ fn rgb_lambert_lit_unlit_and_background() {
         t.swap(1, 2);
     }
     let f = r.rgb(&flipped, &[c], &lit).unwrap().remove(0);
-    assert!(close(px(&f, 16, 16), d.map(|x| x * 0.8)));
+    assert!(close(px(&f, 16, 16), d.map(|x| srgb(x * 0.8))));
 }
 
 #[test]
@@ -517,7 +526,8 @@ fn rgb_background_image_and_texture() {
     };
     m.materials = vec![Material {
         name: "t".into(),
-        diffuse: [0.3, 0.3, 0.3],
+        // White diffuse: the texel passes through (diffuse × texel × light).
+        diffuse: [1.0, 1.0, 1.0],
         texture: Some(Arc::new(tex.clone())),
     }];
     m.material_ids = vec![0, 0];

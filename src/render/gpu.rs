@@ -9,7 +9,7 @@
 //! Depth is written as the bits of an `f32` into an `R32Uint` target, which
 //! both Vulkan and GL can render to and copy (GL can neither render
 //! `R32Float` nor copy depth textures); a `Depth32Float` attachment does the
-//! z-test. RGB goes to an `Rgba8Unorm` target with alpha 0 for background,
+//! z-test. RGB goes to an `Rgba8UnormSrgb` target (linear shading, sRGB bytes, as the CPU renderer) with alpha 0 for background,
 //! composited over the background colour or image on readback.
 
 use std::sync::{mpsc, Arc};
@@ -290,7 +290,7 @@ impl GpuRenderer {
                 entry_point: Some("fs_main"),
                 compilation_options: Default::default(),
                 targets: &[Some(wgpu::ColorTargetState {
-                    format: wgpu::TextureFormat::Rgba8Unorm,
+                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
                     blend: None,
                     write_mask: wgpu::ColorWrites::ALL,
                 })],
@@ -371,7 +371,7 @@ impl GpuRenderer {
         let geometry = self.upload(mesh, rgb.is_some())?;
         let sphere = bounding_sphere(mesh);
         let format = if rgb.is_some() {
-            wgpu::TextureFormat::Rgba8Unorm
+            wgpu::TextureFormat::Rgba8UnormSrgb
         } else {
             wgpu::TextureFormat::R32Uint
         };
@@ -765,7 +765,7 @@ impl GpuRenderer {
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba8Unorm,
+                format: wgpu::TextureFormat::Rgba8UnormSrgb,
                 usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
                 view_formats: &[],
             },
@@ -907,12 +907,9 @@ fn expand_rgb(mesh: &Mesh) -> (Vec<RgbVertex>, Vec<RangeTexture>) {
             ranges.push((start..start, texture.clone()));
             current = Some(key);
         }
-        // A textured face shows its texture; the diffuse colour tints untextured ones.
-        let color = if texture.is_some() {
-            [1.0; 3]
-        } else {
-            mat.diffuse
-        };
+        // Same as the CPU renderer: diffuse × texel (linearised by the sRGB
+        // texture format) × light, encoded to sRGB by the target format.
+        let color = mat.diffuse;
         let [a, b, c] = mesh.triangles[t].map(|i| mesh.positions[i as usize]);
         let normal = face_normal(a, b, c);
         for (k, p) in [a, b, c].into_iter().enumerate() {
