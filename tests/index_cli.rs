@@ -119,7 +119,7 @@ fn bench_runs_small_and_replots() {
     let svg = std::fs::read_to_string(out.join("latency.svg")).unwrap();
     assert!(
         svg.starts_with("<svg")
-            && svg.contains("viewdex hnsw f32 ef=64")
+            && svg.contains("viewdex hnsw f32 (fastest ef with R@10 ≥ 0.95)")
             && svg.contains("bandwidth bound")
     );
     let ds: serde_json::Value =

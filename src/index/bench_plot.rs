@@ -1,5 +1,6 @@
 //! A self-written SVG plot of bench results: p50 latency against index size,
-//! log-log, one line per method, with a legend.
+//! log-log, one line per method, with a legend. HNSW is drawn at its
+//! operating point (fastest ef with recall@10 ≥ 0.95); the CSV has every ef.
 
 use super::bench::BenchRow;
 use std::collections::BTreeMap;
@@ -21,8 +22,25 @@ const COLORS: [&str; 12] = [
 /// Renders the plot.
 pub fn svg(rows: &[BenchRow]) -> String {
     let mut series: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    // HNSW: per implementation and size, the fastest ef reaching recall@10 ≥ 0.95.
+    let mut hnsw: BTreeMap<(String, String, u64), f64> = BTreeMap::new();
     for r in rows {
-        if r.p50_us > 0.0 && r.n > 0 {
+        if r.method == "hnsw" && r.recall10 >= 0.95 && r.p50_us > 0.0 {
+            let e = hnsw
+                .entry((r.implementation.clone(), r.dtype.clone(), r.n))
+                .or_insert(f64::MAX);
+            *e = e.min(r.p50_us);
+        }
+    }
+    for ((imp, dt, n), us) in hnsw {
+        series
+            .entry(format!("{imp} hnsw {dt} (fastest ef with R@10 ≥ 0.95)"))
+            .or_default()
+            .push((n as f64, us));
+    }
+    for r in rows {
+        let quantised_batch = r.batch > 1 && r.dtype != "f32";
+        if r.p50_us > 0.0 && r.n > 0 && r.method != "hnsw" && !quantised_batch {
             series
                 .entry(label(r))
                 .or_default()
