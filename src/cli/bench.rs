@@ -52,6 +52,10 @@ pub struct Args {
     /// machine) or `wall`.
     #[arg(long, default_value = "cpu")]
     pub clock: String,
+    /// Also time opening a 1000-model index with this many viewpoints
+    /// (324 = the paper's 10° grid); 0 = skip.
+    #[arg(long, default_value_t = 0)]
+    pub open_viewpoints: usize,
     /// Only merge these CSVs (comma-separated) and re-plot into --out.
     #[arg(long, value_delimiter = ',')]
     pub plot_only: Vec<PathBuf>,
@@ -84,6 +88,7 @@ pub fn run(a: Args) -> Result<i32> {
     };
     let cfg = BenchConfig {
         clock,
+        open_viewpoints: a.open_viewpoints,
         sizes: a.sizes,
         dim: a.dim,
         queries: a.queries,

@@ -176,6 +176,9 @@ pub struct BenchConfig {
     pub keep: bool,
     /// Clock of the latency figures.
     pub clock: Clock,
+    /// If > 0, also time opening a 1000-model index with this many
+    /// viewpoints (shards), e.g. 324 for the paper's grid.
+    pub open_viewpoints: usize,
 }
 
 /// One CSV row (the schema `tools/bench_reference.py` writes too).
@@ -568,6 +571,44 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
             if !cfg.keep && dtype != Dtype::F32 {
                 std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
             }
+        }
+    }
+    if cfg.open_viewpoints > 0 {
+        let nv = cfg.open_viewpoints;
+        let dir = cfg.out.join(format!("index-open-{nv}vp"));
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+        }
+        log(&format!(
+            "building a 1000-model index with {nv} viewpoints to time open"
+        ));
+        let params = synthetic_params(cfg.dim, nv, Dtype::F32, Metric::L2);
+        let t = Instant::now();
+        let summary = build_synthetic(&dir, &mix, 1000, 12, params, None, 1000)?;
+        let build_s = t.elapsed().as_secs_f64();
+        let mut opens = Vec::new();
+        for _ in 0..21 {
+            let t = Instant::now();
+            drop(Index::open(&dir)?);
+            opens.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let open_ms = stats(opens).0;
+        log(&format!(
+            "  open: {open_ms:.3} ms (median of 21, wall clock)"
+        ));
+        rows.push(BenchRow {
+            implementation: "viewdex".into(),
+            method: format!("open-{nv}-shards"),
+            dtype: "f32".into(),
+            n: 1000,
+            dim: cfg.dim as u64,
+            build_s,
+            bytes: summary.bytes,
+            open_ms,
+            ..Default::default()
+        });
+        if !cfg.keep {
+            std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
         }
     }
     let ds = serde_json::json!({

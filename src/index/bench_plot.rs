@@ -40,7 +40,7 @@ pub fn svg(rows: &[BenchRow]) -> String {
     }
     for r in rows {
         let quantised_batch = r.batch > 1 && r.dtype != "f32";
-        if r.p50_us > 0.0 && r.n > 0 && r.method != "hnsw" && !quantised_batch {
+        if r.p50_us > 0.0 && r.n > 0 && r.method == "exact" && !quantised_batch {
             series
                 .entry(label(r))
                 .or_default()

@@ -9,6 +9,7 @@ use super::manifest::{FileRef, Manifest, MANIFEST_FILE};
 use super::models::ModelTable;
 use super::shard::{Shard, ShardExpect};
 use super::writer::BUILD_DIR;
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// An open index.
@@ -91,21 +92,27 @@ impl Index {
                 format!("{} rows, manifest says {}", models.len(), manifest.n_models),
             ));
         }
-        let mut shards = Vec::with_capacity(manifest.shards.len());
-        for (v, r) in manifest.shards.iter().enumerate() {
-            let sp = dir.join(&r.name);
-            let want = ShardExpect {
-                viewpoint: v as u32,
-                dim: p.dim,
-                dtype: p.dtype,
-                metric: p.metric,
-                n_rows: manifest.n_models,
-                has_graph: manifest.hnsw.is_some(),
-            };
-            let s = Shard::open(&sp, Some(&want))?;
-            check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc)?;
-            shards.push(s);
-        }
+        // Shards are independent: open them in parallel (one open + mmap +
+        // header read each dominates for grids of hundreds of viewpoints).
+        let shards = manifest
+            .shards
+            .par_iter()
+            .enumerate()
+            .map(|(v, r)| {
+                let sp = dir.join(&r.name);
+                let want = ShardExpect {
+                    viewpoint: v as u32,
+                    dim: p.dim,
+                    dtype: p.dtype,
+                    metric: p.metric,
+                    n_rows: manifest.n_models,
+                    has_graph: manifest.hnsw.is_some(),
+                };
+                let s = Shard::open(&sp, Some(&want))?;
+                check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc)?;
+                Ok(s)
+            })
+            .collect::<Result<Vec<_>>>()?;
         Ok(Index {
             dir: dir.into(),
             manifest,
