@@ -369,3 +369,38 @@ fn swapped_in_shard_of_another_index_is_rejected() {
     assert!(matches!(e, IndexError::Inconsistent { .. }), "{e}");
     assert!(e.to_string().contains("shard-00001.vdx"));
 }
+
+#[test]
+fn empty_and_all_skipped_indexes_open_and_search() {
+    for n in [0usize, 4] {
+        let t = tempfile::tempdir().unwrap();
+        let mut w = IndexWriter::create(
+            t.path(),
+            synthetic_params(DIM, NV, Dtype::I8Row, Metric::L2),
+            viewdex::index::bench::synthetic_models(n, 2),
+        )
+        .unwrap();
+        for row in w.pending_rows() {
+            w.skip(row, "no mesh").unwrap();
+        }
+        let s = w
+            .finish(Some(HnswParams {
+                m: 4,
+                ef_construction: 8,
+                seed: 1,
+            }))
+            .unwrap();
+        assert_eq!((s.n_models, s.n_skipped), (0, n as u64));
+        let idx = Index::open(t.path()).unwrap();
+        assert!(idx.manifest.categories.is_empty());
+        let mut se = Searcher::new();
+        for m in [Method::Exact, Method::Hnsw { ef: 8 }] {
+            assert!(
+                search_shard(&idx.shards[0], &[0.0; DIM], 3, m, None, &mut se)
+                    .unwrap()
+                    .is_empty()
+            );
+        }
+        assert!(verify(t.path()).unwrap().is_clean());
+    }
+}

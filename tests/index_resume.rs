@@ -194,3 +194,37 @@ fn resume_after_a_kill_during_finish() {
     );
     assert!(IndexWriter::create(d.path(), params(), synthetic_models(3, 1)).is_err());
 }
+
+#[test]
+fn torn_journal_tail_is_cut_and_a_corrupt_record_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let mut w = IndexWriter::create(d.path(), params(), synthetic_models(20, 2)).unwrap();
+    w.set_sync_every(1);
+    let mix = mix();
+    let mut buf = vec![0.0; NV * DIM];
+    for row in 0..6u32 {
+        let i = synthetic_index_of(&w.models()[row as usize].id);
+        synthetic_descriptors(&mix, i, NV, &mut buf);
+        w.put(row, &buf).unwrap();
+    }
+    drop(w);
+    let j = d.path().join(".build/journal.log");
+    let good = std::fs::read(&j).unwrap();
+    // A torn last record (as a crash mid-append leaves) is ignored.
+    let mut torn = good.clone();
+    torn.extend_from_slice(&[9, 0, 0, 0, 1, 2]);
+    std::fs::write(&j, &torn).unwrap();
+    let mut w = IndexWriter::resume(d.path()).unwrap();
+    assert_eq!(w.pending_rows().len(), 14);
+    assert_eq!(std::fs::read(&j).unwrap(), good, "torn tail not cut");
+    fill(&mut w, Duration::ZERO);
+    drop(w);
+    // A damaged record before the end is corruption, reported with the file.
+    let mut bad = std::fs::read(&j).unwrap();
+    bad[8 + 8] ^= 0xff; // payload byte of the first record
+    std::fs::write(&j, &bad).unwrap();
+    let e = IndexWriter::resume(d.path())
+        .err()
+        .expect("resumed over a corrupt journal");
+    assert!(e.to_string().contains("journal.log"), "{e}");
+}
