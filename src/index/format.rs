@@ -426,13 +426,6 @@ impl MappedFile {
         }
         bad
     }
-
-    /// Asks the kernel to read the whole file ahead (for scans).
-    pub fn advise_sequential(&self) {
-        if let Some(m) = &self.map {
-            let _ = m.advise(memmap2::Advice::Sequential);
-        }
-    }
 }
 
 fn read_prefix(f: &File, path: &Path) -> Result<[u8; 8]> {
