@@ -17,3 +17,4 @@ pub mod procgen;
 pub mod render;
 pub mod rng;
 pub mod search;
+pub mod synth;

@@ -1,0 +1,243 @@
+//! What a query crop looks like: background (procedural or photo) with
+//! clutter of other models behind, the object lit and recoloured at random,
+//! an optional occluder in front, then the photo effects (low resolution,
+//! blur, tone, sensor noise). Rendered at supersample × S and box-filtered.
+
+use super::background::{self, fractal_noise, photo_colour, Shape};
+use super::image::{hsv_to_rgb, rgb_to_hsv, Img};
+use super::{Collection, QueryConfig, Streams};
+use crate::camera::{pascal, PinholeCamera, Viewpoint};
+use crate::mesh::{Material, Mesh};
+use crate::render::{framing, Background, CpuRenderer, RenderError, Renderer, Shading};
+use crate::rng::Rng;
+
+/// Random Lambert + ambient lighting from the upper hemisphere on the
+/// camera's side (camera frame: y down, z forward; the vector points to the light).
+pub fn random_shading(rng: &mut Rng) -> Shading {
+    let x = rng.range(-1.0, 1.0) as f32;
+    let y = -rng.range(0.05, 1.0) as f32;
+    let z = -rng.range(0.15, 1.0) as f32;
+    Shading {
+        light_dir: [x, y, z],
+        diffuse: rng.range(0.35, 0.9) as f32,
+        ambient: rng.range(0.12, 0.45) as f32,
+        background: Background::Color([0, 0, 0]),
+    }
+}
+
+/// A copy of the mesh with its material colours jittered in hue,
+/// saturation and brightness (sometimes recoloured entirely).
+pub fn jitter_colours(mesh: &Mesh, rng: &mut Rng) -> Mesh {
+    let mut m = mesh.clone();
+    if m.materials.is_empty() {
+        m.materials.push(Material::default());
+        m.material_ids = vec![0; m.triangles.len()];
+    }
+    let hue_shift = rng.range(-0.04, 0.04) as f32;
+    let recolour = rng.chance(0.3);
+    let sat = rng.range(0.6, 1.4) as f32;
+    let val = rng.range(0.6, 1.3) as f32;
+    for mat in m.materials.iter_mut() {
+        let (h, s, v) = rgb_to_hsv(mat.diffuse);
+        let (h, s) = if recolour && rng.chance(0.6) {
+            (rng.f32(), rng.range(0.2, 0.9) as f32)
+        } else {
+            (h + hue_shift + rng.range(-0.02, 0.02) as f32, s * sat)
+        };
+        let v = (v * val * rng.range(0.9, 1.1) as f32).clamp(0.04, 1.0);
+        mat.diffuse = hsv_to_rgb(h, s.clamp(0.0, 1.0), v);
+    }
+    m
+}
+
+/// An RGB render and its coverage mask at the camera's size.
+fn render_layer(
+    r: &CpuRenderer,
+    mesh: &Mesh,
+    cam: &PinholeCamera,
+    shading: &Shading,
+) -> Result<(Img, Vec<bool>), RenderError> {
+    let d = r.depth(mesh, &[*cam])?.remove(0);
+    let rgb = r.rgb(mesh, &[*cam], shading)?.remove(0);
+    Ok((Img::from_rgb8(&rgb), d.data.iter().map(|&z| z > 0.0).collect()))
+}
+
+/// A camera that shows `mesh` from a random pose with its projected box
+/// centred at `centre` with longer side `side` (pixels of a w×w image).
+fn placed_camera(
+    mesh: &Mesh,
+    rng: &mut Rng,
+    centre: [f64; 2],
+    side: f64,
+    w: usize,
+) -> Option<PinholeCamera> {
+    let v = Viewpoint {
+        azimuth: rng.range(0.0, std::f64::consts::TAU),
+        elevation: rng.range(-20f64, 60.0).to_radians(),
+        theta: (10.0 * rng.normal()).to_radians(),
+        distance: rng.range(2.0, 5.0),
+    };
+    let pose = pascal::pose(&v);
+    let b = framing::projected_box(mesh, &pose, 1e-6).ok()?;
+    let long = b.width().max(b.height());
+    if long <= 1e-9 {
+        return None;
+    }
+    let s = side / long;
+    let c = b.centre();
+    Some(PinholeCamera {
+        pose,
+        fx: s,
+        fy: s,
+        cx: centre[0] - s * c[0],
+        cy: centre[1] - s * c[1],
+        width: w as u32,
+        height: w as u32,
+    })
+}
+
+/// The crop's colours (S×S) and the fraction of the object an occluder hides.
+pub(super) fn compose(
+    cfg: &QueryConfig,
+    coll: &Collection,
+    model: usize,
+    cam: &PinholeCamera,
+    r: &CpuRenderer,
+    st: &mut Streams,
+) -> Result<(crate::render::RgbImage, f64), RenderError> {
+    let ss = cfg.supersample.max(1) as usize;
+    let s = cfg.size as usize;
+    let w = s * ss;
+    let f = ss as f64;
+    let hi = PinholeCamera {
+        fx: cam.fx * f,
+        fy: cam.fy * f,
+        cx: cam.cx * f,
+        cy: cam.cy * f,
+        width: w as u32,
+        height: w as u32,
+        ..*cam
+    };
+    let rng = &mut st.appearance;
+
+    // Background.
+    let mut img = if !cfg.backgrounds.is_empty() && rng.chance(cfg.photo_prob) {
+        let p = &cfg.backgrounds[rng.below(cfg.backgrounds.len() as u64) as usize];
+        background::photo_crop(rng, p, w)
+    } else {
+        background::procedural(rng, w)
+    };
+
+    // Clutter: other models behind the object (painted first).
+    if rng.chance(cfg.clutter_prob) && cfg.clutter_max > 0 {
+        let n = 1 + rng.below(cfg.clutter_max as u64);
+        for _ in 0..n {
+            let k = rng.below(coll.models.len() as u64) as usize;
+            let centre = [rng.range(0.0, w as f64), rng.range(0.0, w as f64)];
+            let side = rng.range(0.3, 1.1) * w as f64;
+            let mesh = jitter_colours(&coll.models[k].mesh, rng);
+            let mut shade = random_shading(rng);
+            shade.diffuse *= rng.range(0.5, 1.0) as f32;
+            if let Some(c) = placed_camera(&mesh, rng, centre, side, w) {
+                if let Ok((layer, mask)) = render_layer(r, &mesh, &c, &shade) {
+                    img.paint(&layer, &mask);
+                }
+            }
+        }
+    }
+
+    // The object (the draws happen even when it is not drawn, so a render
+    // without it differs only where it is).
+    let mesh = jitter_colours(&coll.models[model].mesh, rng);
+    let shade = random_shading(rng);
+    let (obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
+    if cfg.draw_object {
+        img.paint(&obj, &obj_mask);
+    }
+
+    // Occluder in front, hiding at most max_occlusion of the object.
+    let mut occlusion = 0.0;
+    let rng = &mut st.occluder;
+    let area = obj_mask.iter().filter(|&&m| m).count();
+    if area > 0 && rng.chance(cfg.occluder_prob) {
+        let (mut x0, mut y0, mut x1, mut y1) = (w, w, 0, 0);
+        for (p, _) in obj_mask.iter().enumerate().filter(|(_, &m)| m) {
+            let (x, y) = (p % w, p / w);
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x + 1);
+            y1 = y1.max(y + 1);
+        }
+        let ob = [x0 as f32, y0 as f32, x1 as f32, y1 as f32];
+        let long = (x1 - x0).max(y1 - y0) as f64;
+        let mut best: Option<(Img, Vec<bool>, f64)> = None;
+        for attempt in 0..8 {
+            let shrink = 1.0 - 0.1 * attempt as f64;
+            let layer = if rng.chance(0.6) {
+                let shape = Shape::random(rng, w, ob, (0.25 * shrink, 0.7 * shrink));
+                let col = photo_colour(rng);
+                let seed = rng.next_u64();
+                let cell = rng.range(0.05, 0.3) as f32 * w as f32;
+                let mut l = Img::new(w, w);
+                shape.fill(&mut l, |x, y| {
+                    let n = 0.7 + 0.6 * fractal_noise(seed, x as f32, y as f32, cell, 3);
+                    [col[0] * n, col[1] * n, col[2] * n]
+                });
+                Some((l, shape.mask(w, w)))
+            } else {
+                let k = rng.below(coll.models.len() as u64) as usize;
+                let centre = [rng.range(ob[0] as f64, ob[2] as f64), rng.range(ob[1] as f64, ob[3] as f64)];
+                let side = rng.range(0.3, 0.8) * shrink * long;
+                let m = jitter_colours(&coll.models[k].mesh, rng);
+                let shade = random_shading(rng);
+                placed_camera(&m, rng, centre, side, w)
+                    .and_then(|c| render_layer(r, &m, &c, &shade).ok())
+            };
+            let Some((l, mask)) = layer else { continue };
+            let hidden = mask.iter().zip(&obj_mask).filter(|(a, b)| **a && **b).count();
+            let frac = hidden as f64 / area as f64;
+            if frac <= cfg.max_occlusion && frac > best.as_ref().map_or(-1.0, |b| b.2) {
+                let good = frac >= 0.03;
+                best = Some((l, mask, frac));
+                if good {
+                    break;
+                }
+            }
+        }
+        if let Some((l, mask, frac)) = best {
+            img.paint(&l, &mask);
+            occlusion = frac;
+        }
+    }
+
+    // Photo effects at the output size.
+    let rng = &mut st.post;
+    let mut out = img.downsample(ss);
+    if rng.chance(cfg.lowres_prob) {
+        let factor = rng.range(1.5, 4.0);
+        let small = ((s as f64 / factor).round() as usize).max(6);
+        out = out
+            .gaussian_blur((0.35 * factor) as f32)
+            .resize(small, small)
+            .resize(s, s);
+    }
+    if rng.chance(cfg.blur_prob) {
+        out = out.gaussian_blur(rng.range(0.3, 1.2) as f32);
+    }
+    let gain = [
+        rng.range(0.9, 1.1) as f32,
+        rng.range(0.9, 1.1) as f32,
+        rng.range(0.9, 1.1) as f32,
+    ];
+    out.tone(
+        gain,
+        rng.range(0.8, 1.15) as f32,
+        rng.range(-0.06, 0.06) as f32,
+        rng.range(0.85, 1.2) as f32,
+    );
+    if cfg.noise_max > 0.0 {
+        let sigma = rng.range(0.0, cfg.noise_max) as f32;
+        out.add_noise(sigma, rng);
+    }
+    Ok((out.to_rgb8(), occlusion))
+}
