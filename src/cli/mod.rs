@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod gen_models;
+mod gen_queries;
 mod info;
 mod render;
 mod scan;
@@ -26,6 +27,8 @@ pub enum Command {
     Scan(scan::Args),
     /// Write a procedural ShapeNet-v2-layout collection of the 12 Pascal3D+ categories.
     GenModels(gen_models::Args),
+    /// Write synthetic query crops (RGB + depth) with full pose annotations.
+    GenQueries(gen_queries::Args),
     /// Render one model (depth or RGB) under a viewpoint, or a contact sheet of the pose grid.
     Render(render::Args),
     /// Benchmark the index: latency, recall, build time, size and open time against index size.
@@ -42,6 +45,7 @@ pub fn run() -> Result<i32> {
     match cli.command {
         Command::Scan(a) => scan::run(a),
         Command::GenModels(a) => gen_models::run(a),
+        Command::GenQueries(a) => gen_queries::run(a),
         Command::Render(a) => render::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),

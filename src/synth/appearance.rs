@@ -134,7 +134,7 @@ pub(super) fn compose(
         for _ in 0..n {
             let k = rng.below(coll.models.len() as u64) as usize;
             let centre = [rng.range(0.0, w as f64), rng.range(0.0, w as f64)];
-            let side = rng.range(0.3, 1.1) * w as f64;
+            let side = rng.range(0.25, 0.9) * w as f64;
             let mesh = jitter_colours(&coll.models[k].mesh, rng);
             let mut shade = random_shading(rng);
             shade.diffuse *= rng.range(0.5, 1.0) as f32;
@@ -144,6 +144,11 @@ pub(super) fn compose(
                 }
             }
         }
+    }
+
+    // Depth of field: the background is often out of focus.
+    if rng.chance(0.4) {
+        img = img.gaussian_blur(rng.range(0.4, 1.5) as f32 * ss as f32);
     }
 
     // The object (the draws happen even when it is not drawn, so a render
@@ -214,7 +219,7 @@ pub(super) fn compose(
     let rng = &mut st.post;
     let mut out = img.downsample(ss);
     if rng.chance(cfg.lowres_prob) {
-        let factor = rng.range(1.5, 4.0);
+        let factor = rng.range(1.5, 3.0);
         let small = ((s as f64 / factor).round() as usize).max(6);
         out = out
             .gaussian_blur((0.35 * factor) as f32)
@@ -222,7 +227,7 @@ pub(super) fn compose(
             .resize(s, s);
     }
     if rng.chance(cfg.blur_prob) {
-        out = out.gaussian_blur(rng.range(0.3, 1.2) as f32);
+        out = out.gaussian_blur(rng.range(0.3, 1.0) as f32);
     }
     let gain = [
         rng.range(0.9, 1.1) as f32,

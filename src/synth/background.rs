@@ -227,3 +227,55 @@ impl Shape {
         }
     }
 }
+
+/// Longer side background photos are reduced to when loaded (memory).
+pub const PHOTO_MAX_SIDE: usize = 384;
+
+/// Loads every `.png` under `dir` (recursively, sorted by path), reduced to
+/// at most `PHOTO_MAX_SIDE`; unreadable files come back as messages.
+pub fn load_photos(dir: &std::path::Path) -> Result<(Vec<Img>, Vec<String>), super::SynthError> {
+    let io = |p: &std::path::Path| {
+        let p = p.to_path_buf();
+        move |source| super::SynthError::Io { path: p, source }
+    };
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).map_err(io(&d))? {
+            let p = e.map_err(io(&d))?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p
+                .extension()
+                .and_then(|x| x.to_str())
+                .is_some_and(|x| x.eq_ignore_ascii_case("png"))
+            {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    let mut photos = Vec::new();
+    let mut bad = Vec::new();
+    for f in files {
+        match crate::render::image_io::read_rgb_png(&f) {
+            Ok(img) if img.width >= 8 && img.height >= 8 => {
+                let im = Img::from_rgb8(&img);
+                let long = im.w.max(im.h);
+                if long > PHOTO_MAX_SIDE {
+                    let k = PHOTO_MAX_SIDE as f32 / long as f32;
+                    let (w, h) = (
+                        ((im.w as f32 * k).round() as usize).max(1),
+                        ((im.h as f32 * k).round() as usize).max(1),
+                    );
+                    photos.push(im.gaussian_blur(0.4 / k).resize(w, h));
+                } else {
+                    photos.push(im);
+                }
+            }
+            Ok(_) => bad.push(format!("{}: smaller than 8x8", f.display())),
+            Err(e) => bad.push(e.to_string()),
+        }
+    }
+    Ok((photos, bad))
+}

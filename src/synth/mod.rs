@@ -199,7 +199,7 @@ impl Default for QueryConfig {
             occluder_prob: 0.0,
             max_occlusion: 0.3,
             lowres_prob: 0.3,
-            blur_prob: 0.3,
+            blur_prob: 0.25,
             noise_max: 0.025,
             photo_prob: 0.7,
             negatives: false,

@@ -9,7 +9,7 @@
 //! index, so a resumed set is byte-identical to a clean one.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fs::{self, File, OpenOptions};
+use std::fs::{self, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -88,6 +88,13 @@ fn write_files(out: &Path, s: &Sample) -> Result<(), SynthError> {
 /// Reads `annotations.jsonl`, keeping the lines that parse (a torn last
 /// line does not); the second value counts the dropped lines.
 pub fn read_annotations(path: &Path) -> Result<(Vec<Annotation>, usize), SynthError> {
+    let (lines, dropped) = read_lines(path)?;
+    Ok((lines.into_iter().map(|l| l.0).collect(), dropped))
+}
+
+/// Parsed lines with their original text (re-serialising parsed floats
+/// need not give the same digits, so resumed lines are kept verbatim).
+fn read_lines(path: &Path) -> Result<(Vec<(Annotation, String)>, usize), SynthError> {
     let text = match fs::read(path) {
         Ok(b) => String::from_utf8_lossy(&b).into_owned(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((Vec::new(), 0)),
@@ -97,17 +104,17 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<Annotation>, usize), SynthEr
     let mut dropped = 0;
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
         match serde_json::from_str::<Annotation>(line) {
-            Ok(a) => kept.push(a),
+            Ok(a) => kept.push((a, line.to_string())),
             Err(_) => dropped += 1,
         }
     }
     Ok((kept, dropped))
 }
 
-fn jsonl(anns: &[Annotation]) -> String {
+fn jsonl<'a>(lines: impl Iterator<Item = &'a String>) -> String {
     let mut s = String::new();
-    for a in anns {
-        s += &serde_json::to_string(a).expect("annotation serialises");
+    for l in lines {
+        s += l;
         s.push('\n');
     }
     s
@@ -178,18 +185,17 @@ pub fn generate(
 
     // What an earlier run finished.
     let ann_path = out.join("annotations.jsonl");
-    let (old, _torn) = read_annotations(&ann_path)?;
-    let mut done: BTreeMap<usize, Annotation> = BTreeMap::new();
-    for a in old {
+    let (old, _torn) = read_lines(&ann_path)?;
+    let mut done: BTreeMap<usize, (Annotation, String)> = BTreeMap::new();
+    for (a, line) in old {
         let files_ok = out.join(&a.image).is_file()
             && out.join(&a.depth).is_file()
             && a.negative_depth.as_ref().map_or(true, |p| out.join(p).is_file());
         if a.index < opts.count && files_ok && a.image == format!("images/{}.png", super::stem(a.index)) {
-            done.entry(a.index).or_insert(a);
+            done.entry(a.index).or_insert((a, line));
         }
     }
-    let kept: Vec<Annotation> = done.values().cloned().collect();
-    write_atomic(&ann_path, jsonl(&kept).as_bytes())?;
+    write_atomic(&ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;
     let resumed = done.len();
     let todo: Vec<usize> = (0..opts.count).filter(|i| !done.contains_key(i)).collect();
 
@@ -232,9 +238,10 @@ pub fn generate(
         for (i, r) in results {
             match r {
                 Ok(a) => {
-                    lines += &serde_json::to_string(&a).expect("annotation serialises");
+                    let line = serde_json::to_string(&a).expect("annotation serialises");
+                    lines += &line;
                     lines.push('\n');
-                    done.insert(i, a);
+                    done.insert(i, (a, line));
                     generated += 1;
                 }
                 Err(e) => {
@@ -250,12 +257,10 @@ pub fn generate(
     bar.finish_and_clear();
     drop(file);
     // Sorted by index: a resumed set equals a clean one byte for byte.
-    let all: Vec<Annotation> = done.values().cloned().collect();
-    write_atomic(&ann_path, jsonl(&all).as_bytes())?;
-    File::open(&ann_path).map_err(io(&ann_path))?;
+    write_atomic(&ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;
 
     let mut per_category = BTreeMap::new();
-    for a in &all {
+    for (a, _) in done.values() {
         *per_category.entry(a.category.clone()).or_insert(0) += 1;
     }
     let seconds = start.elapsed().as_secs_f64();
@@ -268,7 +273,7 @@ pub fn generate(
         seconds,
         samples_per_s: generated as f64 / seconds.max(1e-9),
     };
-    write_meta(all.len() == opts.count, Some(&report))?;
+    write_meta(done.len() == opts.count, Some(&report))?;
     Ok(report)
 }
 
