@@ -1,6 +1,8 @@
 //! `viewdex gen-queries` and `viewdex::synth`: annotation consistency,
 //! masks, determinism, resume, CLI end to end, bad models.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -153,16 +155,29 @@ fn annotations_are_consistent() {
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
         for (p, &z) in dh.data.iter().enumerate() {
             if z > 0.0 {
-                let (x, y) = (((p % (8 * n)) as f64 + 0.5) / 8.0, ((p / (8 * n)) as f64 + 0.5) / 8.0);
+                let (x, y) = (
+                    ((p % (8 * n)) as f64 + 0.5) / 8.0,
+                    ((p / (8 * n)) as f64 + 0.5) / 8.0,
+                );
                 x0 = x0.min(x);
                 y0 = y0.min(y);
                 x1 = x1.max(x);
                 y1 = y1.max(y);
             }
         }
-        let tight = [x0 - a.bbox[0], y0 - a.bbox[1], a.bbox[2] - x1, a.bbox[3] - y1];
+        let tight = [
+            x0 - a.bbox[0],
+            y0 - a.bbox[1],
+            a.bbox[2] - x1,
+            a.bbox[3] - y1,
+        ];
         // Sides the crop cuts off are not checked (the box is the object's, unclipped).
-        let inside = [a.bbox[0] > 0.0, a.bbox[1] > 0.0, a.bbox[2] < sz, a.bbox[3] < sz];
+        let inside = [
+            a.bbox[0] > 0.0,
+            a.bbox[1] > 0.0,
+            a.bbox[2] < sz,
+            a.bbox[3] < sz,
+        ];
         for k in 0..4 {
             assert!(
                 !inside[k] || (-0.07..=1.0).contains(&tight[k]),
@@ -209,7 +224,10 @@ fn depth_is_nonzero_exactly_where_the_object_is() {
                 obj += 1;
                 differ_in += differs as usize;
             } else {
-                assert!(!differs, "sample {index}: pixel {p} changed outside the object");
+                assert!(
+                    !differs,
+                    "sample {index}: pixel {p} changed outside the object"
+                );
             }
         }
         assert!(
@@ -251,7 +269,13 @@ fn files_of(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
-fn gen(coll: &Collection, cfg: &QueryConfig, out: &Path, count: usize, threads: usize) -> synth::GenReport {
+fn gen(
+    coll: &Collection,
+    cfg: &QueryConfig,
+    out: &Path,
+    count: usize,
+    threads: usize,
+) -> synth::GenReport {
     synth::generate(
         cfg,
         coll,
@@ -319,7 +343,10 @@ fn resume_after_a_kill_equals_a_clean_run() {
     assert_eq!((anns.len(), dropped), (30, 1));
 
     let rep = gen(&coll, &cfg, &torn, 40, 2);
-    assert_eq!(rep.resumed, 26, "30 complete lines minus 4 with missing files");
+    assert_eq!(
+        rep.resumed, 26,
+        "30 complete lines minus 4 with missing files"
+    );
     assert_eq!(rep.generated, 14);
     let (anns, dropped) = synth::read_annotations(&jl).unwrap();
     assert_eq!(dropped, 0);
@@ -371,7 +398,9 @@ fn cli_end_to_end() {
         let img = viewdex::render::RgbImage {
             width: 50,
             height: 40,
-            data: (0..50 * 40 * 3).map(|i| (i as u8).wrapping_mul(k + 3)).collect(),
+            data: (0..50 * 40 * 3)
+                .map(|i| (i as u8).wrapping_mul(k + 3))
+                .collect(),
         };
         image_io::write_rgb_png(&bgs.join(format!("bg{k}.png")), &img).unwrap();
     }
@@ -403,12 +432,30 @@ fn cli_end_to_end() {
     ];
     let o = viewdex(&args);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(stdout.contains("24 new"), "{stdout}");
     let text = std::fs::read_to_string(out.join("annotations.jsonl")).unwrap();
     let keys = [
-        "image", "depth", "depth_scale", "negative_depth", "category", "model_id", "model_path",
-        "viewpoint", "R", "t", "K", "image_size", "box", "corners_2d", "dims", "split",
+        "image",
+        "depth",
+        "depth_scale",
+        "negative_depth",
+        "category",
+        "model_id",
+        "model_path",
+        "viewpoint",
+        "R",
+        "t",
+        "K",
+        "image_size",
+        "box",
+        "corners_2d",
+        "dims",
+        "split",
     ];
     let mut per_cat = std::collections::BTreeMap::new();
     for line in text.lines() {
@@ -428,7 +475,9 @@ fn cli_end_to_end() {
         let (d, scale) = image_io::read_depth_png(&out.join(v["depth"].as_str().unwrap())).unwrap();
         assert_eq!((d.width, scale), (96, 10000.0));
         assert!(out.join(v["negative_depth"].as_str().unwrap()).is_file());
-        *per_cat.entry(v["category"].as_str().unwrap().to_string()).or_insert(0) += 1;
+        *per_cat
+            .entry(v["category"].as_str().unwrap().to_string())
+            .or_insert(0) += 1;
     }
     assert_eq!(per_cat.values().cloned().collect::<Vec<_>>(), vec![8, 8, 8]);
     let meta: serde_json::Value =
@@ -449,9 +498,23 @@ fn cli_end_to_end() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("different settings"));
     // Bad flags exit 2.
-    let o = viewdex(&["gen-queries", root.to_str().unwrap(), out.to_str().unwrap(), "--count", "3", "--size", "2"]);
+    let o = viewdex(&[
+        "gen-queries",
+        root.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--count",
+        "3",
+        "--size",
+        "2",
+    ]);
     assert_eq!(o.status.code(), Some(2));
-    let o = viewdex(&["gen-queries", "/nonexistent/collection", out.to_str().unwrap(), "--count", "3"]);
+    let o = viewdex(&[
+        "gen-queries",
+        "/nonexistent/collection",
+        out.to_str().unwrap(),
+        "--count",
+        "3",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/collection"));
 }
@@ -480,12 +543,19 @@ fn bad_models_are_skipped_and_reported() {
     std::fs::write(bad.join("model_normalized.obj"), b"").unwrap();
     let worse = root.join("02958343/garbage1/models");
     std::fs::create_dir_all(&worse).unwrap();
-    std::fs::write(worse.join("model_normalized.obj"), b"v 0 0 0\nv nan 1 0\nf 1 2 3\n").unwrap();
+    std::fs::write(
+        worse.join("model_normalized.obj"),
+        b"v 0 0 0\nv nan 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
 
     let coll = Collection::load(&root, &[], &LoadOptions::default()).unwrap();
     let skipped: BTreeSet<&str> = coll.skipped.iter().map(|s| s.id.as_str()).collect();
     assert_eq!(skipped, ["badbad00", "garbage1"].into_iter().collect());
-    assert!(coll.skipped.iter().all(|s| s.message.contains("model_normalized.obj")));
+    assert!(coll
+        .skipped
+        .iter()
+        .all(|s| s.message.contains("model_normalized.obj")));
 
     let out = dir.path().join("q");
     let o = viewdex(&[

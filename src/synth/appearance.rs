@@ -59,7 +59,10 @@ fn render_layer(
 ) -> Result<(Img, Vec<bool>), RenderError> {
     let d = r.depth(mesh, &[*cam])?.remove(0);
     let rgb = r.rgb(mesh, &[*cam], shading)?.remove(0);
-    Ok((Img::from_rgb8(&rgb), d.data.iter().map(|&z| z > 0.0).collect()))
+    Ok((
+        Img::from_rgb8(&rgb),
+        d.data.iter().map(|&z| z > 0.0).collect(),
+    ))
 }
 
 /// A camera that shows `mesh` from a random pose with its projected box
@@ -191,7 +194,10 @@ pub(super) fn compose(
                 Some((l, shape.mask(w, w)))
             } else {
                 let k = rng.below(coll.models.len() as u64) as usize;
-                let centre = [rng.range(ob[0] as f64, ob[2] as f64), rng.range(ob[1] as f64, ob[3] as f64)];
+                let centre = [
+                    rng.range(ob[0] as f64, ob[2] as f64),
+                    rng.range(ob[1] as f64, ob[3] as f64),
+                ];
                 let side = rng.range(0.3, 0.8) * shrink * long;
                 let m = jitter_colours(&coll.models[k].mesh, rng);
                 let shade = random_shading(rng);
@@ -199,7 +205,11 @@ pub(super) fn compose(
                     .and_then(|c| render_layer(r, &m, &c, &shade).ok())
             };
             let Some((l, mask)) = layer else { continue };
-            let hidden = mask.iter().zip(&obj_mask).filter(|(a, b)| **a && **b).count();
+            let hidden = mask
+                .iter()
+                .zip(&obj_mask)
+                .filter(|(a, b)| **a && **b)
+                .count();
             let frac = hidden as f64 / area as f64;
             if frac <= cfg.max_occlusion && frac > best.as_ref().map_or(-1.0, |b| b.2) {
                 let good = frac >= 0.03;
@@ -236,7 +246,7 @@ pub(super) fn compose(
     ];
     out.tone(
         gain,
-        rng.range(0.8, 1.15) as f32,
+        rng.range(0.85, 1.15) as f32,
         rng.range(-0.06, 0.06) as f32,
         rng.range(0.85, 1.2) as f32,
     );

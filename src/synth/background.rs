@@ -8,7 +8,11 @@ use crate::rng::Rng;
 /// A random colour biased towards the muted tones of indoor/outdoor photos.
 pub fn photo_colour(rng: &mut Rng) -> [f32; 3] {
     let h = rng.f32();
-    let s = if rng.chance(0.3) { rng.range(0.3, 0.8) } else { rng.range(0.0, 0.35) } as f32;
+    let s = if rng.chance(0.3) {
+        rng.range(0.3, 0.8)
+    } else {
+        rng.range(0.0, 0.35)
+    } as f32;
     let v = rng.range(0.15, 0.95) as f32;
     hsv_to_rgb(h, s, v)
 }
@@ -23,7 +27,9 @@ fn lerp3(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
 
 /// Hash of a lattice point to [0, 1).
 fn lattice(seed: u64, x: i64, y: i64) -> f32 {
-    let mut h = seed ^ (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    let mut h = seed
+        ^ (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
     h ^= h >> 33;
     h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
     h ^= h >> 33;
@@ -104,7 +110,11 @@ pub fn procedural(rng: &mut Rng, w: usize) -> Img {
                 for x in 0..w {
                     let p = (x as f32 * dx + y as f32 * dy) / period;
                     let s = (p * std::f32::consts::TAU).sin();
-                    let t = if hard { (s > 0.0) as u8 as f32 } else { 0.5 + 0.5 * s };
+                    let t = if hard {
+                        (s > 0.0) as u8 as f32
+                    } else {
+                        0.5 + 0.5 * s
+                    };
                     let n = fractal_noise(seed, x as f32, y as f32, wf * 0.3, 2) - 0.5;
                     img.set(x, y, lerp3(c0, c1, (t + 0.3 * n).clamp(0.0, 1.0)));
                 }
@@ -136,7 +146,7 @@ pub fn photo_crop(rng: &mut Rng, photo: &Img, w: usize) -> Img {
     let side = photo.w.min(photo.h) as f32 * rng.range(0.25, 1.0) as f32;
     let x0 = rng.range(0.0, (photo.w as f32 - side).max(0.0) as f64) as f32;
     let y0 = rng.range(0.0, (photo.h as f32 - side).max(0.0) as f64) as f32;
-    photo.crop_resize(x0, y0, side, side, w, w, rng.chance(0.5))
+    photo.crop_resize([x0, y0, side, side], w, w, rng.chance(0.5))
 }
 
 /// A filled 2-D shape: ellipse, rotated rectangle or triangle.
@@ -198,7 +208,9 @@ impl Shape {
                 u.abs() <= half[0] && v.abs() <= half[1]
             }
             Shape::Tri { p } => {
-                let e = |a: [f32; 2], b: [f32; 2]| (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+                let e = |a: [f32; 2], b: [f32; 2]| {
+                    (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
+                };
                 let (d0, d1, d2) = (e(p[0], p[1]), e(p[1], p[2]), e(p[2], p[0]));
                 (d0 >= 0.0 && d1 >= 0.0 && d2 >= 0.0) || (d0 <= 0.0 && d1 <= 0.0 && d2 <= 0.0)
             }

@@ -69,7 +69,12 @@ impl Img {
         let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
         let (x1, y1) = ((x0 + 1).min(self.w - 1), (y0 + 1).min(self.h - 1));
         let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
-        let (a, b, c, d) = (self.px(x0, y0), self.px(x1, y0), self.px(x0, y1), self.px(x1, y1));
+        let (a, b, c, d) = (
+            self.px(x0, y0),
+            self.px(x1, y0),
+            self.px(x0, y1),
+            self.px(x1, y1),
+        );
         let mut o = [0.0; 3];
         for k in 0..3 {
             let top = a[k] + (b[k] - a[k]) * ax;
@@ -79,9 +84,10 @@ impl Img {
         o
     }
 
-    /// Resamples the source rectangle [x0, x0+side) × [y0, y0+side) (source
-    /// pixels) to a `w`×`h` image, bilinear, optionally mirrored.
-    pub fn crop_resize(&self, x0: f32, y0: f32, sw: f32, sh: f32, w: usize, h: usize, flip: bool) -> Img {
+    /// Resamples the source rectangle `rect` = [x0, y0, width, height]
+    /// (source pixels) to a `w`×`h` image, bilinear, optionally mirrored.
+    pub fn crop_resize(&self, rect: [f32; 4], w: usize, h: usize, flip: bool) -> Img {
+        let [x0, y0, sw, sh] = rect;
         let mut o = Img::new(w, h);
         for y in 0..h {
             for x in 0..w {
@@ -96,7 +102,7 @@ impl Img {
 
     /// Whole image resized (bilinear) to `w`×`h`.
     pub fn resize(&self, w: usize, h: usize) -> Img {
-        self.crop_resize(0.0, 0.0, self.w as f32, self.h as f32, w, h, false)
+        self.crop_resize([0.0, 0.0, self.w as f32, self.h as f32], w, h, false)
     }
 
     /// Box-filter downsampling by an integer factor (anti-aliasing of a
@@ -224,7 +230,12 @@ mod tests {
 
     #[test]
     fn hsv_round_trip_and_filters_keep_flat_images() {
-        for c in [[0.2, 0.5, 0.9], [0.9, 0.1, 0.1], [0.3, 0.3, 0.3], [0.1, 0.8, 0.2]] {
+        for c in [
+            [0.2, 0.5, 0.9],
+            [0.9, 0.1, 0.1],
+            [0.3, 0.3, 0.3],
+            [0.1, 0.8, 0.2],
+        ] {
             let (h, s, v) = rgb_to_hsv(c);
             let d = hsv_to_rgb(h, s, v);
             for k in 0..3 {

@@ -442,8 +442,8 @@ pub fn sample(cfg: &QueryConfig, coll: &Collection, index: usize) -> Result<Samp
         .map_err(render_err)?
         .remove(0);
 
-    let (rgb, occlusion) = appearance::compose(cfg, coll, mi, &cam, &renderer, &mut st)
-        .map_err(render_err)?;
+    let (rgb, occlusion) =
+        appearance::compose(cfg, coll, mi, &cam, &renderer, &mut st).map_err(render_err)?;
 
     let mut negative = None;
     if cfg.negatives && members.len() > 1 {
@@ -463,7 +463,11 @@ pub fn sample(cfg: &QueryConfig, coll: &Collection, index: usize) -> Result<Samp
         negative = Some((d, nm.id.clone()));
     }
 
-    let dims = [model.dims[0] as f64, model.dims[1] as f64, model.dims[2] as f64];
+    let dims = [
+        model.dims[0] as f64,
+        model.dims[1] as f64,
+        model.dims[2] as f64,
+    ];
     let mut corners = [[0.0; 2]; 8];
     for (i, c) in corners.iter_mut().enumerate() {
         let p = cam.pose.transform(&box_corner(dims, i));

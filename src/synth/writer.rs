@@ -142,11 +142,10 @@ pub fn generate(
     let config = config_json(cfg, opts.count);
     let meta_path = out.join("meta.json");
     if let Ok(text) = fs::read_to_string(&meta_path) {
-        let old: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| SynthError::Meta {
-                path: meta_path.clone(),
-                message: format!("unreadable ({e}); remove it or use a fresh folder"),
-            })?;
+        let old: serde_json::Value = serde_json::from_str(&text).map_err(|e| SynthError::Meta {
+            path: meta_path.clone(),
+            message: format!("unreadable ({e}); remove it or use a fresh folder"),
+        })?;
         let mut a = old.get("config").cloned().unwrap_or_default();
         let mut b = config.clone();
         // Extending a set (a larger --count) is allowed.
@@ -155,7 +154,9 @@ pub fn generate(
         if a != b {
             return Err(SynthError::Meta {
                 path: meta_path,
-                message: "was written with different settings; use a fresh folder or the same flags".into(),
+                message:
+                    "was written with different settings; use a fresh folder or the same flags"
+                        .into(),
             });
         }
     }
@@ -190,8 +191,13 @@ pub fn generate(
     for (a, line) in old {
         let files_ok = out.join(&a.image).is_file()
             && out.join(&a.depth).is_file()
-            && a.negative_depth.as_ref().map_or(true, |p| out.join(p).is_file());
-        if a.index < opts.count && files_ok && a.image == format!("images/{}.png", super::stem(a.index)) {
+            && a.negative_depth
+                .as_ref()
+                .map_or(true, |p| out.join(p).is_file());
+        if a.index < opts.count
+            && files_ok
+            && a.image == format!("images/{}.png", super::stem(a.index))
+        {
             done.entry(a.index).or_insert((a, line));
         }
     }
