@@ -50,6 +50,54 @@ pub fn jitter_colours(mesh: &Mesh, rng: &mut Rng) -> Mesh {
     m
 }
 
+/// Modulates the object's pixels with a pattern fixed to its surface
+/// (stripes, 3-D checks or noise in object coordinates, found by
+/// back-projecting the depth), as a cheap stand-in for textures.
+fn surface_pattern(img: &mut Img, depth: &[f32], cam: &PinholeCamera, rng: &mut Rng) {
+    let kind = rng.below(3);
+    let freq = rng.range(4.0, 16.0);
+    let amp = rng.range(0.15, 0.4) as f32;
+    let axis = rng.below(3) as usize;
+    let seed = rng.next_u64();
+    let tint = photo_colour(rng);
+    let rt = cam.pose.rotation.transpose();
+    let w = cam.width as usize;
+    for (p, &z) in depth.iter().enumerate() {
+        if z <= 0.0 {
+            continue;
+        }
+        let (u, v) = ((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+        let z = z as f64;
+        let c = nalgebra::Vector3::new((u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z);
+        let x = rt * (c - cam.pose.translation);
+        let t = match kind {
+            0 => ((x[axis] * freq * std::f64::consts::TAU).sin() > 0.0) as u8 as f32,
+            1 => {
+                let s = (x * freq * 0.5).map(|q| q.floor() as i64).sum();
+                s.rem_euclid(2) as f32
+            }
+            _ => fractal_noise(
+                seed,
+                (x[0] * freq * 8.0) as f32 + 1000.0,
+                (x[1] * freq * 8.0 + x[2] * freq * 5.0) as f32 + 1000.0,
+                8.0,
+                3,
+            ),
+        };
+        let px = img.px(p % w, p / w);
+        let k = 1.0 - amp * t;
+        img.set(
+            p % w,
+            p / w,
+            [
+                px[0] * k + amp * t * tint[0] * 0.5,
+                px[1] * k + amp * t * tint[1] * 0.5,
+                px[2] * k + amp * t * tint[2] * 0.5,
+            ],
+        );
+    }
+}
+
 /// An RGB render and its coverage mask at the camera's size.
 fn render_layer(
     r: &CpuRenderer,
@@ -158,7 +206,11 @@ pub(super) fn compose(
     // without it differs only where it is).
     let mesh = jitter_colours(&coll.models[model].mesh, rng);
     let shade = random_shading(rng);
-    let (obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
+    let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
+    if rng.chance(cfg.pattern_prob) {
+        let depth = r.depth(&mesh, &[hi])?.remove(0);
+        surface_pattern(&mut obj, &depth.data, &hi, rng);
+    }
     if cfg.draw_object {
         img.paint(&obj, &obj_mask);
     }

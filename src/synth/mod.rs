@@ -161,6 +161,8 @@ pub struct QueryConfig {
     /// Probability of 1..=clutter_max other models behind the object.
     pub clutter_prob: f64,
     pub clutter_max: u32,
+    /// Probability of a surface pattern (stripes, checks, noise) on the object.
+    pub pattern_prob: f64,
     /// Probability of an occluder (shape or model) in front of the object.
     pub occluder_prob: f64,
     /// Largest fraction of the object's pixels an occluder may cover.
@@ -196,6 +198,7 @@ impl Default for QueryConfig {
             jitter: Jitter::default(),
             clutter_prob: 0.6,
             clutter_max: 3,
+            pattern_prob: 0.25,
             occluder_prob: 0.0,
             max_occlusion: 0.3,
             lowres_prob: 0.3,
@@ -251,6 +254,7 @@ impl QueryConfig {
         for (name, p) in [
             ("clutter_prob", self.clutter_prob),
             ("occluder_prob", self.occluder_prob),
+            ("pattern_prob", self.pattern_prob),
             ("max_occlusion", self.max_occlusion),
             ("lowres_prob", self.lowres_prob),
             ("blur_prob", self.blur_prob),
