@@ -353,7 +353,10 @@ fn resume_after_a_kill_equals_a_clean_run() {
     let idx: BTreeSet<usize> = anns.iter().map(|a| a.index).collect();
     assert_eq!(idx, (0..40).collect());
     assert_eq!(anns.len(), 40);
-    let _ = std::fs::remove_file(torn.join("images/000035.png.tmp"));
+    assert!(
+        !torn.join("images/000035.png.tmp").exists(),
+        "stale temp file kept"
+    );
     let (fc, ft) = (files_of(&clean), files_of(&torn));
     assert_eq!(
         fc.iter().map(|f| &f.0).collect::<Vec<_>>(),

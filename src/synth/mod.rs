@@ -219,8 +219,8 @@ impl QueryConfig {
     pub fn validate(&self) -> Result<(), SynthError> {
         let bad = |m: String| Err(SynthError::Config(m));
         let v = &self.viewpoints;
-        if !(8..=4096).contains(&self.size) {
-            return bad(format!("size {} must be in 8..=4096", self.size));
+        if !(8..=1024).contains(&self.size) {
+            return bad(format!("size {} must be in 8..=1024", self.size));
         }
         if !(1..=4).contains(&self.supersample) {
             return bad(format!("supersample {} must be in 1..=4", self.supersample));

@@ -139,6 +139,14 @@ pub fn generate(
     for d in [out.clone(), out.join("images"), out.join("depth")] {
         fs::create_dir_all(&d).map_err(io(&d))?;
     }
+    // Temporary files of a killed run.
+    for d in [out.join("images"), out.join("depth")] {
+        for e in fs::read_dir(&d).map_err(io(&d))?.flatten() {
+            if e.file_name().to_string_lossy().ends_with(".png.tmp") {
+                let _ = fs::remove_file(e.path());
+            }
+        }
+    }
     let config = config_json(cfg, opts.count);
     let meta_path = out.join("meta.json");
     if let Ok(text) = fs::read_to_string(&meta_path) {
