@@ -526,3 +526,71 @@ pub fn sample(cfg: &QueryConfig, coll: &Collection, index: usize) -> Result<Samp
         annotation,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn viewpoints_follow_the_documented_distribution() {
+        let d = ViewpointDist::default();
+        let mut rng = Rng::new(3);
+        let n = 20000;
+        let (mut el, mut el2, mut th2, mut az_hi) = (0.0, 0.0, 0.0, 0);
+        for _ in 0..n {
+            let v = d.sample(&mut rng);
+            let (a, e, t) = (
+                v.azimuth.to_degrees(),
+                v.elevation.to_degrees(),
+                v.theta.to_degrees(),
+            );
+            assert!((0.0..360.0).contains(&a) && (-20.0..=60.0).contains(&e));
+            assert!((2.0..5.5).contains(&v.distance));
+            el += e;
+            el2 += e * e;
+            th2 += t * t;
+            az_hi += (a >= 180.0) as usize;
+        }
+        let nf = n as f64;
+        let mean = el / nf;
+        let sd = (el2 / nf - mean * mean).sqrt();
+        // N(10, 12) truncated to [-20, 60]: mean 10.2, sd 11.7.
+        assert!((mean - 10.2).abs() < 0.4, "elevation mean {mean}");
+        assert!((sd - 11.7).abs() < 0.3, "elevation sd {sd}");
+        assert!(((th2 / nf).sqrt() - 5.0).abs() < 0.2);
+        assert!((az_hi as f64 / nf - 0.5).abs() < 0.02);
+    }
+
+    #[test]
+    fn config_ranges_are_checked() {
+        assert!(QueryConfig::default().validate().is_ok());
+        let far = QueryConfig {
+            viewpoints: ViewpointDist {
+                distance_max: 6.0,
+                ..ViewpointDist::default()
+            },
+            ..QueryConfig::default()
+        };
+        assert!(far
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("depth PNG"));
+        for bad in [
+            QueryConfig {
+                size: 4,
+                ..QueryConfig::default()
+            },
+            QueryConfig {
+                occluder_prob: 1.5,
+                ..QueryConfig::default()
+            },
+            QueryConfig {
+                supersample: 0,
+                ..QueryConfig::default()
+            },
+        ] {
+            assert!(bad.validate().is_err());
+        }
+    }
+}
