@@ -247,6 +247,61 @@ fn depth_is_nonzero_exactly_where_the_object_is() {
     assert!(occluded >= 12, "only {occluded} of 24 samples occluded");
 }
 
+#[test]
+fn supersampled_rgb_is_aligned_with_the_depth() {
+    // At 2x supersampling a crop pixel changes when any of its 2x2
+    // sub-pixels is covered under the annotated camera scaled by 2: a
+    // half-pixel misalignment of the 2x camera would break this.
+    let coll = collection();
+    let r = CpuRenderer::default();
+    let cfg = QueryConfig {
+        seed: 6,
+        supersample: 2,
+        lowres_prob: 0.0,
+        blur_prob: 0.0,
+        noise_max: 0.0,
+        ..QueryConfig::default()
+    };
+    let without = QueryConfig {
+        draw_object: false,
+        ..cfg.clone()
+    };
+    for index in 0..12 {
+        let s = synth::sample(&cfg, &coll, index).unwrap();
+        let b = synth::sample(&without, &coll, index).unwrap();
+        let a = &s.annotation;
+        let cam = camera_of(a);
+        let hi = PinholeCamera {
+            fx: cam.fx * 2.0,
+            fy: cam.fy * 2.0,
+            cx: cam.cx * 2.0,
+            cy: cam.cy * 2.0,
+            width: a.image_size * 2,
+            height: a.image_size * 2,
+            ..cam
+        };
+        let model = coll.models.iter().find(|m| m.id == a.model_id).unwrap();
+        let dh = r.depth(&model.mesh, &[hi]).unwrap().remove(0);
+        let n = a.image_size as usize;
+        let (mut covered, mut agree) = (0, 0);
+        for p in 0..n * n {
+            let (x, y) = (p % n, p / n);
+            let any = (0..4).any(|k| dh.data[(2 * y + k / 2) * 2 * n + 2 * x + k % 2] > 0.0);
+            let differs = s.rgb.data[p * 3..p * 3 + 3] != b.rgb.data[p * 3..p * 3 + 3];
+            assert!(
+                any || !differs,
+                "sample {index}: pixel ({x}, {y}) changed off the object"
+            );
+            covered += any as usize;
+            agree += (any && differs) as usize;
+        }
+        assert!(
+            agree as f64 >= 0.95 * covered as f64,
+            "sample {index}: {agree} of {covered}"
+        );
+    }
+}
+
 fn files_of(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut v = Vec::new();
     for sub in ["images", "depth"] {
