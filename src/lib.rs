@@ -20,3 +20,4 @@ pub mod procgen;
 pub mod render;
 pub mod rng;
 pub mod search;
+pub mod synth;

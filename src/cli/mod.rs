@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod build_index;
 mod gen_models;
+mod gen_queries;
 mod info;
 mod render;
 mod scan;
@@ -27,6 +28,8 @@ pub enum Command {
     Scan(scan::Args),
     /// Write a procedural ShapeNet-v2-layout collection of the 12 Pascal3D+ categories.
     GenModels(gen_models::Args),
+    /// Write synthetic query crops (RGB + depth) with full pose annotations.
+    GenQueries(gen_queries::Args),
     /// Render one model (depth or RGB) under a viewpoint, or a contact sheet of the pose grid.
     Render(render::Args),
     /// Build the per-viewpoint index of a collection: render, embed, write (resumable).
@@ -45,6 +48,7 @@ pub fn run() -> Result<i32> {
     match cli.command {
         Command::Scan(a) => scan::run(a),
         Command::GenModels(a) => gen_models::run(a),
+        Command::GenQueries(a) => gen_queries::run(a),
         Command::Render(a) => render::run(a),
         Command::BuildIndex(a) => build_index::run(a),
         Command::Bench(a) => bench::run(a),
