@@ -254,7 +254,7 @@ impl Shard {
         if m.graph_offset == 0 {
             return Ok(None);
         }
-        if m.graph_offset % 64 != 0 {
+        if !m.graph_offset.is_multiple_of(64) {
             return Err(IndexError::inconsistent(
                 &self.file.path,
                 "graph is not 64-byte aligned",

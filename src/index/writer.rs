@@ -341,7 +341,7 @@ impl IndexWriter {
         let mut cat_of = Vec::with_capacity(live.len());
         for (i, &r) in live.iter().enumerate() {
             let c = &self.spec.models[r as usize].category;
-            if categories.last().map_or(true, |l| &l.name != c) {
+            if categories.last().is_none_or(|l| &l.name != c) {
                 categories.push(CategoryRange {
                     name: c.clone(),
                     start: i as u64,

@@ -238,7 +238,7 @@ impl Searcher {
         if self.scratch.len() < rows.dim() {
             self.scratch.resize(rows.dim(), 0.0);
         }
-        let admit = |i: u32| filter.map_or(true, |(a, b)| (i as usize) >= a && (i as usize) < b);
+        let admit = |i: u32| filter.is_none_or(|(a, b)| (i as usize) >= a && (i as usize) < b);
         for &c in entry {
             self.visited.insert(c.1 as usize);
             self.cand.push(Reverse(c));

@@ -201,7 +201,7 @@ pub fn generate(
             && out.join(&a.depth).is_file()
             && a.negative_depth
                 .as_ref()
-                .map_or(true, |p| out.join(p).is_file());
+                .is_none_or(|p| out.join(p).is_file());
         if a.index < opts.count
             && files_ok
             && a.image == format!("images/{}.png", super::stem(a.index))
