@@ -1,0 +1,275 @@
+"""Training: ``pose`` (stage 1, pose loss) and ``descriptor`` (stage 2, triplet
+loss between the pose net's descriptor of an RGB crop and the depth net's
+descriptors of the matching and a non-matching model's depth image, same pose).
+
+In stage 2 the pose network stays trainable and keeps its pose loss (weight
+``--pose-weight``), so its descriptor layer moves towards the depth network's
+space without its heads — which read that layer — drifting away.
+"""
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+import torch
+
+from . import CATEGORIES
+from .card import encode_depth, encode_rgb
+from .data import augment_pose_batch, blur, load_samples
+from .losses import pose_loss, triplet_loss
+from .models import DepthNet, NetConfig, PoseNet
+
+
+def pick_device(name="auto"):
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def _targets(s, idx, corners=None, device="cpu"):
+    c = s.corners[idx] if corners is None else corners
+    return (torch.from_numpy((c / s.size).reshape(len(idx), 16).astype(np.float32)).to(device),
+            torch.from_numpy(s.dims[idx]).to(device),
+            torch.from_numpy(s.cat[idx]).to(device))
+
+
+def _rgb_tensor(rgb, device):
+    return torch.from_numpy(encode_rgb(rgb)).to(device)
+
+
+def _depth_tensor(z, device):
+    return torch.from_numpy(encode_depth(z)).to(device)
+
+
+def _schedule(opt, lr, epoch, epochs):
+    """The paper's steps (÷10 after 50 % and 90 % of the epochs)."""
+    f = 1.0 if epoch < 0.5 * epochs else (0.1 if epoch < 0.9 * epochs else 0.01)
+    for g in opt.param_groups:
+        g["lr"] = lr * f
+
+
+@torch.no_grad()
+def evaluate_pose(net, s, device, batch=200):
+    """Validation loss and mean corner error in pixels (agnostic and GT head)."""
+    net.eval()
+    losses, err_spec, err_agn = [], [], []
+    for i in range(0, len(s), batch):
+        idx = np.arange(i, min(i + batch, len(s)))
+        pred, _ = net(_rgb_tensor(s.rgb[idx], device))
+        c, d, cat = _targets(s, idx, device=device)
+        losses.append(pose_loss(pred, c, d, cat).item() * len(idx))
+        p = pred.cpu().numpy()
+        gt = s.corners[idx]
+        agn = p[:, -1, :16].reshape(-1, 8, 2) * s.size
+        err_agn.append(np.linalg.norm(agn - gt, axis=2).mean(1))
+        k = np.where(s.cat[idx] >= 0, s.cat[idx], len(CATEGORIES))
+        spec = p[np.arange(len(idx)), k, :16].reshape(-1, 8, 2) * s.size
+        err_spec.append(np.linalg.norm(spec - gt, axis=2).mean(1))
+    net.train()
+    return {"loss": float(np.sum(losses) / len(s)),
+            "corner_px_specific": float(np.concatenate(err_spec).mean()),
+            "corner_px_agnostic": float(np.concatenate(err_agn).mean())}
+
+
+def train_pose(args):
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    device = pick_device(args.device)
+    tr = load_samples(args.data, split="train")
+    va = load_samples(args.val, split="val") if args.val else _maybe_split(args.data, "val")
+    cfg = NetConfig(tr.size, args.width, args.depth, args.dim)
+    net = PoseNet(cfg).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    history, step, t0 = [], 0, time.time()
+    for epoch in range(args.epochs):
+        _schedule(opt, args.lr, epoch, args.epochs)
+        order = rng.permutation(len(tr))
+        run = []
+        for i in range(0, len(order), args.batch):
+            idx = order[i:i + args.batch]
+            img, cor = augment_pose_batch(tr.rgb[idx], tr.corners[idx], rng,
+                                          do_jitter=not args.no_jitter, do_blur=not args.no_blur)
+            c, d, cat = _targets(tr, idx, cor, device)
+            pred, _ = net(_rgb_tensor(img, device))
+            loss = pose_loss(pred, c, d, cat, alpha=args.alpha)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            run.append(loss.item())
+            step += 1
+            if args.max_steps and step >= args.max_steps:
+                break
+        h = {"epoch": epoch + 1, "steps": step, "train_loss": float(np.mean(run)),
+             "seconds": round(time.time() - t0, 1)}
+        if va is not None:
+            h["val"] = evaluate_pose(net, va, device)
+        history.append(h)
+        print(json.dumps(h), flush=True)
+        if args.max_steps and step >= args.max_steps:
+            break
+    info = {"data": os.path.abspath(args.data), "train_samples": len(tr),
+            "val_samples": 0 if va is None else len(va), "epochs": len(history), "steps": step,
+            "batch": args.batch, "lr": args.lr, "weight_decay": args.weight_decay,
+            "alpha": args.alpha, "jitter": not args.no_jitter, "blur": not args.no_blur,
+            "seconds": round(time.time() - t0, 1), "device": str(device),
+            "torch_threads": torch.get_num_threads(), "config": cfg.to_dict()}
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "pose.pt")
+    torch.save({"config": cfg.to_dict(), "state": net.state_dict(), "history": history,
+                "training": info}, path)
+    print(f"wrote {path} ({info['seconds']} s on {device})")
+    return path
+
+
+def _maybe_split(path, split):
+    from .data import DataError, read_jsonl
+    _, recs = read_jsonl(path)
+    if not any(r.get("split") == split for r in recs):
+        return None
+    try:
+        return load_samples(path, split=split)
+    except DataError:
+        return None
+
+
+def load_pose(path, device="cpu"):
+    ck = torch.load(path, map_location=device, weights_only=False)
+    net = PoseNet(NetConfig(**ck["config"])).to(device)
+    net.load_state_dict(ck["state"])
+    return net, ck
+
+
+def load_depth_net(path, device="cpu"):
+    ck = torch.load(path, map_location=device, weights_only=False)
+    net = DepthNet(NetConfig(**ck["config"])).to(device)
+    net.load_state_dict(ck["state"])
+    return net, ck
+
+
+@torch.no_grad()
+def evaluate_descriptor(pose, dnet, s, device, batch=200):
+    """Triplet loss and the fraction of samples whose positive is nearer than the negative."""
+    pose.eval()
+    dnet.eval()
+    losses, ok = [], []
+    for i in range(0, len(s), batch):
+        idx = np.arange(i, min(i + batch, len(s)))
+        _, a = pose(_rgb_tensor(s.rgb[idx], device))
+        p = dnet(_depth_tensor(s.depth[idx], device))
+        n = dnet(_depth_tensor(s.neg_depth[idx], device))
+        losses.append(triplet_loss(a, p, n).item() * len(idx))
+        ok.append(((a - p).norm(dim=1) < (a - n).norm(dim=1)).cpu().numpy())
+    pose.train()
+    dnet.train()
+    return {"triplet_loss": float(np.sum(losses) / len(s)),
+            "triplet_accuracy": float(np.concatenate(ok).mean())}
+
+
+def train_descriptor(args):
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed + 1)
+    device = pick_device(args.device)
+    pose, pck = load_pose(args.pose, device)
+    tr = load_samples(args.data, split="train", need_depth=True)
+    if tr.size != pose.cfg.input_size:
+        raise SystemExit(f"{args.data}: crops are {tr.size} px, pose net {args.pose} expects "
+                         f"{pose.cfg.input_size}")
+    va = None
+    if args.val:
+        va = load_samples(args.val, split="val", need_depth=True)
+    else:
+        from .data import read_jsonl
+        if any(r.get("split") == "val" for r in read_jsonl(args.data)[1]):
+            va = load_samples(args.data, split="val", need_depth=True)
+    cfg = NetConfig(tr.size, args.width, args.depth, pose.cfg.descriptor_dim)
+    dnet = DepthNet(cfg).to(device)
+    params = list(dnet.parameters()) + ([] if args.freeze_pose else list(pose.parameters()))
+    if args.freeze_pose:
+        pose.requires_grad_(False)
+    opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
+    history, step, t0 = [], 0, time.time()
+    print(f"negatives: {tr.neg_from_file} of {len(tr)} from negative_depth, the rest from "
+          "another model of the same category", flush=True)
+    for epoch in range(args.epochs):
+        _schedule(opt, args.lr, epoch, args.epochs)
+        order = rng.permutation(len(tr))
+        run = []
+        for i in range(0, len(order), args.batch):
+            idx = order[i:i + args.batch]
+            img = np.stack([blur(tr.rgb[j], rng) for j in idx]) if not args.no_blur else tr.rgb[idx]
+            pred, a = pose(_rgb_tensor(img, device))
+            both = dnet(_depth_tensor(np.concatenate([tr.depth[idx], tr.neg_depth[idx]]), device))
+            p, n = both[:len(idx)], both[len(idx):]
+            loss = triplet_loss(a, p, n, margin=args.margin)
+            if not args.freeze_pose and args.pose_weight > 0:
+                c, d, cat = _targets(tr, idx, device=device)
+                loss = loss + args.pose_weight * pose_loss(pred, c, d, cat)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            run.append(loss.item())
+            step += 1
+            if args.max_steps and step >= args.max_steps:
+                break
+        h = {"epoch": epoch + 1, "steps": step, "train_loss": float(np.mean(run)),
+             "seconds": round(time.time() - t0, 1)}
+        if va is not None:
+            h["val"] = evaluate_descriptor(pose, dnet, va, device)
+            h["val"].update(evaluate_pose(pose, va, device))
+        history.append(h)
+        print(json.dumps(h), flush=True)
+        if args.max_steps and step >= args.max_steps:
+            break
+    info = {"data": os.path.abspath(args.data), "train_samples": len(tr),
+            "val_samples": 0 if va is None else len(va), "epochs": len(history), "steps": step,
+            "batch": args.batch, "lr": args.lr, "weight_decay": args.weight_decay,
+            "margin": args.margin, "pose_weight": 0.0 if args.freeze_pose else args.pose_weight,
+            "negatives_from_file": tr.neg_from_file, "seconds": round(time.time() - t0, 1),
+            "device": str(device), "torch_threads": torch.get_num_threads(),
+            "config": cfg.to_dict()}
+    os.makedirs(args.out, exist_ok=True)
+    dpath = os.path.join(args.out, "depth.pt")
+    torch.save({"config": cfg.to_dict(), "state": dnet.state_dict(), "history": history,
+                "training": info}, dpath)
+    if not args.freeze_pose:
+        pck = dict(pck)
+        pck["state"] = pose.state_dict()
+        pck["descriptor_training"] = info
+        torch.save(pck, os.path.join(args.out, "pose.pt"))
+    print(f"wrote {dpath} ({info['seconds']} s on {device})")
+    return dpath
+
+
+def add_common(p):
+    p.add_argument("--data", required=True, help="gen-queries folder or annotations.jsonl")
+    p.add_argument("--val", help="held-out annotations (default: split 'val' of --data)")
+    p.add_argument("--out", required=True, help="output folder for checkpoints")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--batch", type=int, default=50)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--weight-decay", type=float, default=1e-5)
+    p.add_argument("--max-steps", type=int, default=0, help="stop after N steps (0: no limit)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto", help="auto (CUDA if available), cpu, cuda")
+    p.add_argument("--no-blur", action="store_true")
+    p.add_argument("--width", type=int, default=16, help="backbone base width")
+    p.add_argument("--depth", type=int, default=18, choices=[10, 18, 34])
+
+
+def add_pose_args(p):
+    add_common(p)
+    p.add_argument("--dim", type=int, default=128, help="descriptor dimension D")
+    p.add_argument("--alpha", type=float, default=1.0, help="weight of the dimension loss")
+    p.add_argument("--no-jitter", action="store_true")
+
+
+def add_descriptor_args(p):
+    add_common(p)
+    p.add_argument("--pose", required=True, help="pose.pt from the pose stage")
+    p.add_argument("--margin", type=float, default=1.0)
+    p.add_argument("--pose-weight", type=float, default=1.0,
+                   help="weight of the pose loss kept during the descriptor stage")
+    p.add_argument("--freeze-pose", action="store_true",
+                   help="train only the depth network (pose descriptor fixed)")
