@@ -97,8 +97,10 @@ def generate(out, n_views=12, size=64, distance=3.0, seed=0, categories=("car", 
             R, _ = _rot(az, el, th)
             t = np.array([0.0, 0.0, distance])
             z, nrm = _cast(m["shape"], m["dims"] / 2, R, t, K, size)
-            shade = 0.35 + 0.65 * np.clip(-(nrm @ light), 0, 1)
-            img = np.where((z > 0)[..., None], shade[..., None] * m["colour"], 40.0)
+            shade = 0.45 + 0.55 * np.clip(nrm @ light, 0, 1)
+            # tint by the object-frame normal so that faces differ (no box symmetry)
+            tint = 0.5 * m["colour"] + 0.5 * 255 * (nrm @ R + 1) / 2
+            img = np.where((z > 0)[..., None], shade[..., None] * tint, 40.0)
             name = f"{n:06d}"
             Image.fromarray(np.clip(img, 0, 255).astype(np.uint8)).save(
                 os.path.join(out, "images", name + ".png"))
