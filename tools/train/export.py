@@ -9,6 +9,7 @@ computed in float64. Outputs are onnxruntime's (Python, CPU) for that input.
 import argparse
 import json
 import os
+import warnings
 
 import numpy as np
 import torch
@@ -32,8 +33,11 @@ def export_onnx(net, path, channels, output_names):
     dummy = torch.from_numpy(golden_input((GOLDEN_BATCH, channels, S, S)))
     axes = {"input": {0: "batch"}}
     axes.update({n: {0: "batch"} for n in output_names})
-    torch.onnx.export(net, (dummy,), path, dynamo=False, opset_version=17,
-                      input_names=["input"], output_names=output_names, dynamic_axes=axes)
+    with warnings.catch_warnings():
+        # the TorchScript exporter is deprecated but is the one that writes opset 17
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(net, (dummy,), path, dynamo=False, opset_version=17,
+                          input_names=["input"], output_names=output_names, dynamic_axes=axes)
 
 
 def run_onnx(path, x, threads=2):

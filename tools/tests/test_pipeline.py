@@ -1,0 +1,105 @@
+"""End to end on the synthetic set: train both stages a few steps → export →
+onnxruntime matches PyTorch → goldens → eval table."""
+
+import argparse
+import json
+import os
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from tools.train import NUM_HEADS, train
+from tools.train.card import encode_depth, encode_rgb
+from tools.train.data import load_samples
+from tools.train.eval import evaluate, markdown
+from tools.train.export import export_all, golden_input, run_onnx
+
+TINY = ["--width", "8", "--depth", "10", "--batch", "10", "--device", "cpu"]
+
+
+def _args(adder, argv):
+    p = argparse.ArgumentParser()
+    adder(p)
+    return p.parse_args(argv)
+
+
+@pytest.fixture(scope="module")
+def trained(synth_dir, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("run"))
+    torch.set_num_threads(2)
+    a = _args(train.add_pose_args, ["--data", synth_dir, "--out", out, "--epochs", "10",
+                                    "--dim", "32", "--lr", "3e-3", "--no-jitter", "--no-blur"]
+              + TINY)
+    train.train_pose(a)
+    d = _args(train.add_descriptor_args, ["--data", synth_dir, "--out", out, "--epochs", "2",
+                                          "--pose", os.path.join(out, "pose.pt")] + TINY)
+    train.train_descriptor(d)
+    written = export_all(out)
+    return out, written
+
+
+def test_pose_training_reduces_loss(trained):
+    out, _ = trained
+    ck = torch.load(os.path.join(out, "pose.pt"), weights_only=False)
+    h = ck["history"]
+    assert len(h) == 10
+    assert h[-1]["train_loss"] < 0.7 * h[0]["train_loss"]
+    assert "descriptor_training" in ck  # stage 2 kept training the pose net
+
+
+def test_onnx_matches_pytorch_on_real_inputs(trained, synth_dir):
+    out, written = trained
+    assert written["pose"][2] < 1e-4 and written["depth"][2] < 1e-4
+    s = load_samples(synth_dir, split="val", need_depth=True)
+    pose, _ = train.load_pose(os.path.join(out, "pose.pt"))
+    dnet, _ = train.load_depth_net(os.path.join(out, "depth.pt"))
+    pose.eval()
+    dnet.eval()
+    x = encode_rgb(s.rgb[:5])
+    got = run_onnx(os.path.join(out, "pose.onnx"), x)
+    with torch.no_grad():
+        p, d = pose(torch.from_numpy(x))
+    assert got["pose"].shape == (5, NUM_HEADS, 19) and got["descriptor"].shape == (5, 32)
+    assert np.abs(got["pose"] - p.numpy()).max() < 1e-4
+    assert np.abs(got["descriptor"] - d.numpy()).max() < 1e-4
+    z = encode_depth(s.depth[:7])
+    got = run_onnx(os.path.join(out, "depth.onnx"), z)["descriptor"]
+    with torch.no_grad():
+        ref = dnet(torch.from_numpy(z)).numpy()
+    assert got.shape == (7, 32) and np.abs(got - ref).max() < 1e-4
+
+
+def test_cards_and_goldens(trained):
+    out, _ = trained
+    for kind, ch in (("pose", 3), ("depth", 1)):
+        card = json.load(open(os.path.join(out, f"{kind}.json")))
+        assert card["kind"] == kind and card["input_size"] == 64 and card["descriptor_dim"] == 32
+        assert card["training"]["device"] == "cpu" and card["training"]["steps"] > 0
+        g = json.load(open(os.path.join(out, f"{kind}.golden.json")))
+        x = golden_input(g["input_shape"])
+        assert g["input_shape"] == [2, ch, 64, 64]
+        assert np.allclose(x.reshape(-1)[:8], g["input_first"])
+        again = run_onnx(os.path.join(out, f"{kind}.onnx"), x)
+        for name, o in g["outputs"].items():
+            assert np.allclose(np.asarray(o["data"]).reshape(o["shape"]), again[name], atol=1e-5)
+        m = onnx.load(os.path.join(out, f"{kind}.onnx"))
+        assert [o.version for o in m.opset_import if o.domain in ("", "ai.onnx")] == [17]
+        assert m.graph.input[0].name == "input"
+        assert m.graph.input[0].type.tensor_type.shape.dim[0].dim_param == "batch"
+    pose_card = json.load(open(os.path.join(out, "pose.json")))
+    assert pose_card["categories"][5] == "car" and len(pose_card["mean"]) == 3
+    assert json.load(open(os.path.join(out, "depth.json")))["depth"]["scale"] > 0
+
+
+def test_eval_table(trained, synth_dir):
+    out, _ = trained
+    res = evaluate(os.path.join(out, "pose.onnx"), synth_dir, "test")
+    assert set(res["specific"]) == {"car", "chair", "mean"}
+    assert res["samples"] == res["specific"]["mean"]["n"] > 0
+    for head in ("specific", "agnostic"):
+        m = res[head]["mean"]
+        assert 0.0 <= m["MedErr"] <= 180.0 and 0.0 <= m["Acc_pi_6"] <= 1.0
+    md = markdown(res)
+    assert "| category-specific |" in md and "| agnostic |" in md and "MedErr" in md
