@@ -11,6 +11,7 @@ if ROOT not in sys.path:
 @pytest.fixture(scope="session")
 def synth_dir(tmp_path_factory):
     from .synth import generate
+
     d = tmp_path_factory.mktemp("synth")
     generate(str(d), n_views=12)
     return str(d)

@@ -58,7 +58,7 @@ def _cast(shape, half, R, t, K, S):
         tn = (-b - np.sqrt(np.where(hit, disc, 0))) / (2 * a)
         hit &= tn > 0
         p = o + tn[:, None] * d
-        nrm = p / half ** 2
+        nrm = p / half**2
     z = np.where(hit, tn, 0.0)  # ray z component is 1 in camera frame → tn = camera z
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
     return z.reshape(S, S), (nrm @ R.T).reshape(S, S, 3)
@@ -71,14 +71,28 @@ def make_models(categories=("car", "chair"), per_category=3, seed=0):
         for k in range(per_category):
             ext = rng.uniform(0.3, 1.0, 3)
             ext /= ext.max()
-            models.append({"category": c, "model_id": f"{c}_{k}",
-                           "shape": "box" if (k % 2 == 0) else "ellipsoid",
-                           "dims": ext, "colour": rng.uniform(60, 230, 3)})
+            models.append(
+                {
+                    "category": c,
+                    "model_id": f"{c}_{k}",
+                    "shape": "box" if (k % 2 == 0) else "ellipsoid",
+                    "dims": ext,
+                    "colour": rng.uniform(60, 230, 3),
+                }
+            )
     return models
 
 
-def generate(out, n_views=12, size=64, distance=3.0, seed=0, categories=("car", "chair"),
-             per_category=3, splits=("train", "val", "test")):
+def generate(
+    out,
+    n_views=12,
+    size=64,
+    distance=3.0,
+    seed=0,
+    categories=("car", "chair"),
+    per_category=3,
+    splits=("train", "val", "test"),
+):
     """Writes out/annotations.jsonl, images/, depth/. Returns the records."""
     rng = np.random.default_rng(seed + 100)
     os.makedirs(os.path.join(out, "images"), exist_ok=True)
@@ -103,31 +117,47 @@ def generate(out, n_views=12, size=64, distance=3.0, seed=0, categories=("car", 
             img = np.where((z > 0)[..., None], shade[..., None] * tint, 40.0)
             name = f"{n:06d}"
             Image.fromarray(np.clip(img, 0, 255).astype(np.uint8)).save(
-                os.path.join(out, "images", name + ".png"))
+                os.path.join(out, "images", name + ".png")
+            )
             _save_depth(os.path.join(out, "depth", name + ".png"), z)
             neg = models[same[v % len(same)]]
             zn, _ = _cast(neg["shape"], neg["dims"] / 2, R, t, K, size)
             _save_depth(os.path.join(out, "depth", name + "_neg.png"), zn)
-            corners = np.array([[(1 if i & 1 else -1), (1 if i & 2 else -1), (1 if i & 4 else -1)]
-                                for i in range(8)]) * m["dims"] / 2
+            corners = (
+                np.array(
+                    [
+                        [(1 if i & 1 else -1), (1 if i & 2 else -1), (1 if i & 4 else -1)]
+                        for i in range(8)
+                    ]
+                )
+                * m["dims"]
+                / 2
+            )
             pc = (corners @ R.T + t) @ K.T
             uv = pc[:, :2] / pc[:, 2:]
             ys, xs = np.nonzero(z > 0)
-            rec = {"image": f"images/{name}.png", "depth": f"depth/{name}.png",
-                   "depth_scale": DEPTH_SCALE, "negative_depth": f"depth/{name}_neg.png",
-                   "category": m["category"], "model_id": m["model_id"],
-                   "model_path": f"synthetic/{m['model_id']}.obj",
-                   "viewpoint": {"azimuth": az, "elevation": el, "theta": th,
-                                 "distance": distance},
-                   "R": R.tolist(), "t": t.tolist(), "K": K.tolist(), "image_size": size,
-                   "box": [int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1],
-                   "corners_2d": uv.tolist(), "dims": m["dims"].tolist(),
-                   "split": splits[n % len(splits)] if v >= 2 else "train"}
+            rec = {
+                "image": f"images/{name}.png",
+                "depth": f"depth/{name}.png",
+                "depth_scale": DEPTH_SCALE,
+                "negative_depth": f"depth/{name}_neg.png",
+                "category": m["category"],
+                "model_id": m["model_id"],
+                "model_path": f"synthetic/{m['model_id']}.obj",
+                "viewpoint": {"azimuth": az, "elevation": el, "theta": th, "distance": distance},
+                "R": R.tolist(),
+                "t": t.tolist(),
+                "K": K.tolist(),
+                "image_size": size,
+                "box": [int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1],
+                "corners_2d": uv.tolist(),
+                "dims": m["dims"].tolist(),
+                "split": splits[n % len(splits)] if v >= 2 else "train",
+            }
             recs.append(rec)
             n += 1
     with open(os.path.join(out, "annotations.jsonl"), "w") as fo:
-        for r in recs:
-            fo.write(json.dumps(r) + "\n")
+        fo.writelines(json.dumps(r) + "\n" for r in recs)
     return recs
 
 

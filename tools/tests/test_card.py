@@ -30,12 +30,13 @@ def test_depth_encoding_is_card_rs_formula():
 
 
 def _struct_fields(src, name):
-    body = re.search(r"pub struct " + name + r" \{(.*?)\n\}", src, re.S).group(1)
+    body = re.search(r"pub struct " + name + r" \{(.*?)\n\}", src, re.DOTALL).group(1)
     return set(re.findall(r"pub (\w+):", body))
 
 
 def test_card_has_exactly_the_fields_of_card_rs():
-    src = open(CARD_RS).read()
+    with open(CARD_RS) as f:
+        src = f.read()
     for kind in ("pose", "depth"):
         card = make_card(kind, 64, 128, {}, {}, {})
         assert set(card) == _struct_fields(src, "ModelCard")

@@ -48,8 +48,13 @@ def test_pnp_from_exact_corners_recovers_rotation(synth_dir):
 def test_errors_name_the_file(tmp_path):
     d = tmp_path / "bad"
     d.mkdir()
-    rec = {"image": "images/missing.png", "corners_2d": [[0, 0]] * 8, "dims": [1, 1, 1],
-           "category": "car", "image_size": 64}
+    rec = {
+        "image": "images/missing.png",
+        "corners_2d": [[0, 0]] * 8,
+        "dims": [1, 1, 1],
+        "category": "car",
+        "image_size": 64,
+    }
     (d / "annotations.jsonl").write_text(json.dumps(rec) + "\n")
     with pytest.raises(DataError, match="missing.png"):
         load_samples(str(d))

@@ -13,11 +13,11 @@ def test_pose_loss_matches_hand_computation():
     pred = torch.zeros(2, 13, 19)
     corners = torch.zeros(2, 16)
     dims = torch.zeros(2, 3)
-    corners[0, 0] = 0.1      # large error → linear part: 0.1 − 0.005
-    corners[0, 5] = 0.004    # small error → quadratic: 0.5·0.004²/0.01
+    corners[0, 0] = 0.1  # large error → linear part: 0.1 − 0.005
+    corners[0, 5] = 0.004  # small error → quadratic: 0.5·0.004²/0.01
     dims[0, 1] = 0.02
-    pred[1, 3, 2] = -0.5     # category 3's head of sample 1 (counts)
-    pred[1, 7, 2] = 9.0      # another category's head (must not count)
+    pred[1, 3, 2] = -0.5  # category 3's head of sample 1 (counts)
+    pred[1, 7, 2] = 9.0  # another category's head (must not count)
     pred[1, AGNOSTIC, 17] = 0.006
     cat = torch.tensor([0, 3])
     per0 = 2 * (huber(0.1) + huber(0.004) + huber(0.02))  # specific + agnostic heads
@@ -39,8 +39,8 @@ def test_pose_loss_alpha_and_unknown_category():
 
 def test_triplet_loss_matches_hand_computation():
     a = torch.tensor([[0.0, 0.0], [0.0, 0.0]])
-    p = torch.tensor([[3.0, 4.0], [1.0, 0.0]])   # s+ = 5, 1
-    n = torch.tensor([[0.0, 2.0], [0.0, 3.0]])   # s− = 2, 3
+    p = torch.tensor([[3.0, 4.0], [1.0, 0.0]])  # s+ = 5, 1
+    n = torch.tensor([[0.0, 2.0], [0.0, 3.0]])  # s− = 2, 3
     # max(0, 5 − 2 + 1) = 4, max(0, 1 − 3 + 1) = 0 → mean 2
     assert abs(triplet_loss(a, p, n).item() - 2.0) < 1e-6
     assert abs(triplet_loss(a, p, n, margin=3.0).item() - (6 + 1) / 2) < 1e-6

@@ -10,8 +10,9 @@ from tools.train.pascal3d import D_FLIP, convert, pascal_camera, pascal_K, proje
 
 VECTORS = "/work/shared/pascal3d-camera-vectors.json"
 if not os.path.exists(VECTORS):
-    VECTORS = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared",
-                           "pascal3d-camera-vectors.json")
+    VECTORS = os.path.join(
+        os.path.dirname(__file__), "..", "..", "..", "shared", "pascal3d-camera-vectors.json"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -29,8 +30,9 @@ def test_every_camera_vector(vectors):
         assert np.allclose(C, c["camera_centre"], atol=1e-7)
         assert np.allclose(R, c["R_world_to_camera"], atol=1e-7)
         assert np.allclose(D_FLIP @ R_cv, c["R_viewpoint_with_theta"], atol=1e-7)
-        assert np.allclose(rot_z(np.radians(c["theta"])) @ R, c["R_viewpoint_with_theta"],
-                           atol=1e-7)
+        assert np.allclose(
+            rot_z(np.radians(c["theta"])) @ R, c["R_viewpoint_with_theta"], atol=1e-7
+        )
         uv = np.asarray(c["projections_uv"])
         assert np.allclose(project_toolkit(c["points"], c), uv, atol=1e-4)
         # the OpenCV form (R_cv, t_cv, K) gives the same pixels
@@ -46,30 +48,47 @@ def test_geodesic_pairs(vectors):
 
 def _make_tree(root):
     from scipy.io import savemat
+
     lo, hi = np.array([-0.4, -0.2, 0.0]), np.array([0.6, 0.2, 0.3])
     os.makedirs(os.path.join(root, "CAD", "car"))
     with open(os.path.join(root, "CAD", "car", "01.off"), "w") as f:
         v = box_corners(hi - lo) + (hi + lo) / 2
         f.write("OFF\n8 0 0\n" + "".join(f"{a} {b} {c}\n" for a, b, c in v))
-    vp = {"azimuth": 40.0, "elevation": 15.0, "theta": 5.0, "distance": 12.0, "focal": 1.0,
-          "px": 320.0, "py": 240.0, "viewport": 3000.0}
+    vp = {
+        "azimuth": 40.0,
+        "elevation": 15.0,
+        "theta": 5.0,
+        "distance": 12.0,
+        "focal": 1.0,
+        "px": 320.0,
+        "py": 240.0,
+        "viewport": 3000.0,
+    }
     world = box_corners(hi - lo) + (hi + lo) / 2
     uv = project_toolkit(world, vp)
     bbox = np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
     img = np.full((480, 640, 3), 20, np.uint8)
     x1, y1, x2, y2 = bbox
-    img[int(np.ceil(y1 - 1)):int(y2), int(np.ceil(x1 - 1)):int(x2)] = [200, 100, 50]
+    img[int(np.ceil(y1 - 1)) : int(y2), int(np.ceil(x1 - 1)) : int(x2)] = [200, 100, 50]
     os.makedirs(os.path.join(root, "Images", "car_imagenet"))
     Image.fromarray(img).save(os.path.join(root, "Images", "car_imagenet", "n01.png"))
-    dt = [("class", "O"), ("bbox", "O"), ("viewpoint", "O"), ("cad_index", "O"),
-          ("truncated", "O"), ("occluded", "O")]
+    dt = [
+        ("class", "O"),
+        ("bbox", "O"),
+        ("viewpoint", "O"),
+        ("cad_index", "O"),
+        ("truncated", "O"),
+        ("occluded", "O"),
+    ]
     objs = np.zeros((1, 3), dtype=dt)
     coarse = dict(vp, distance=0.0)
     for k, (cls, v) in enumerate([("car", vp), ("car", coarse), ("person", vp)]):
         objs[0, k] = (cls, bbox, v, 1.0, 0.0, 0.0)
     os.makedirs(os.path.join(root, "Annotations", "car_imagenet"))
-    savemat(os.path.join(root, "Annotations", "car_imagenet", "n01.mat"),
-            {"record": {"filename": "n01.png", "objects": objs}})
+    savemat(
+        os.path.join(root, "Annotations", "car_imagenet", "n01.mat"),
+        {"record": {"filename": "n01.png", "objects": objs}},
+    )
     return vp, world, bbox
 
 
@@ -78,7 +97,7 @@ def test_convert_tiny_mat(tmp_path):
     vp, world, bbox = _make_tree(root)
     counts = convert(root, out, size=64, classes=["car"])
     assert counts["written"] == 1 and counts["coarse_skipped"] == 1 and counts["objects"] == 2
-    rec = json.loads(open(os.path.join(out, "annotations.jsonl")).readline())
+    rec = _json_line(os.path.join(out, "annotations.jsonl"))
     assert rec["category"] == "car" and rec["image_size"] == 64
     assert np.isclose(max(rec["dims"]), 1.0)
     # corners: toolkit projection → our pixel convention → crop coordinates
@@ -98,3 +117,8 @@ def test_convert_tiny_mat(tmp_path):
     assert np.abs(crop[32, 32].astype(int) - [200, 100, 50]).max() <= 2
     # the box is wider than tall: the top rows of the square crop are background
     assert (x2 - x1) > (y2 - y1) and np.abs(crop[1, 32].astype(int) - 20).max() <= 2
+
+
+def _json_line(path):
+    with open(path) as f:
+        return json.loads(f.readline())

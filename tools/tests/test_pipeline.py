@@ -29,12 +29,30 @@ def _args(adder, argv):
 def trained(synth_dir, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("run"))
     torch.set_num_threads(2)
-    a = _args(train.add_pose_args, ["--data", synth_dir, "--out", out, "--epochs", "10",
-                                    "--dim", "32", "--lr", "3e-3", "--no-jitter", "--no-blur"]
-              + TINY)
+    a = _args(
+        train.add_pose_args,
+        [
+            "--data",
+            synth_dir,
+            "--out",
+            out,
+            "--epochs",
+            "10",
+            "--dim",
+            "32",
+            "--lr",
+            "3e-3",
+            "--no-jitter",
+            "--no-blur",
+        ]
+        + TINY,
+    )
     train.train_pose(a)
-    d = _args(train.add_descriptor_args, ["--data", synth_dir, "--out", out, "--epochs", "2",
-                                          "--pose", os.path.join(out, "pose.pt")] + TINY)
+    d = _args(
+        train.add_descriptor_args,
+        ["--data", synth_dir, "--out", out, "--epochs", "2", "--pose", os.path.join(out, "pose.pt")]
+        + TINY,
+    )
     train.train_descriptor(d)
     written = export_all(out)
     return out, written
@@ -74,10 +92,10 @@ def test_onnx_matches_pytorch_on_real_inputs(trained, synth_dir):
 def test_cards_and_goldens(trained):
     out, _ = trained
     for kind, ch in (("pose", 3), ("depth", 1)):
-        card = json.load(open(os.path.join(out, f"{kind}.json")))
+        card = _json(os.path.join(out, f"{kind}.json"))
         assert card["kind"] == kind and card["input_size"] == 64 and card["descriptor_dim"] == 32
         assert card["training"]["device"] == "cpu" and card["training"]["steps"] > 0
-        g = json.load(open(os.path.join(out, f"{kind}.golden.json")))
+        g = _json(os.path.join(out, f"{kind}.golden.json"))
         x = golden_input(g["input_shape"])
         assert g["input_shape"] == [2, ch, 64, 64]
         assert np.allclose(x.reshape(-1)[:8], g["input_first"])
@@ -88,9 +106,9 @@ def test_cards_and_goldens(trained):
         assert [o.version for o in m.opset_import if o.domain in ("", "ai.onnx")] == [17]
         assert m.graph.input[0].name == "input"
         assert m.graph.input[0].type.tensor_type.shape.dim[0].dim_param == "batch"
-    pose_card = json.load(open(os.path.join(out, "pose.json")))
+    pose_card = _json(os.path.join(out, "pose.json"))
     assert pose_card["categories"][5] == "car" and len(pose_card["mean"]) == 3
-    assert json.load(open(os.path.join(out, "depth.json")))["depth"]["scale"] > 0
+    assert _json(os.path.join(out, "depth.json"))["depth"]["scale"] > 0
 
 
 def test_eval_table(trained, synth_dir):
@@ -103,3 +121,8 @@ def test_eval_table(trained, synth_dir):
         assert 0.0 <= m["MedErr"] <= 180.0 and 0.0 <= m["Acc_pi_6"] <= 1.0
     md = markdown(res)
     assert "| category-specific |" in md and "| agnostic |" in md and "MedErr" in md
+
+
+def _json(path):
+    with open(path) as f:
+        return json.load(f)

@@ -5,8 +5,18 @@ Run as ``python -m tools.train <command>`` from the repository root; see
 """
 
 CATEGORIES = [
-    "aeroplane", "bicycle", "boat", "bottle", "bus", "car", "chair",
-    "diningtable", "motorbike", "sofa", "train", "tvmonitor",
+    "aeroplane",
+    "bicycle",
+    "boat",
+    "bottle",
+    "bus",
+    "car",
+    "chair",
+    "diningtable",
+    "motorbike",
+    "sofa",
+    "train",
+    "tvmonitor",
 ]
 """Head order of the pose network; head ``len(CATEGORIES)`` is category-agnostic."""
 

@@ -9,11 +9,18 @@ import sys
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in ("export", "eval", "bench", "pascal3d", "shapenet"):
-        mod = {"export": "export", "eval": "eval", "bench": "bench_onnx",
-               "pascal3d": "pascal3d", "shapenet": "shapenet"}[argv[0]]
+        mod = {
+            "export": "export",
+            "eval": "eval",
+            "bench": "bench_onnx",
+            "pascal3d": "pascal3d",
+            "shapenet": "shapenet",
+        }[argv[0]]
         import importlib
+
         return importlib.import_module(f"tools.train.{mod}").main(argv[1:])
     from . import train
+
     ap = argparse.ArgumentParser(prog="python -m tools.train", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     train.add_pose_args(sub.add_parser("pose", help="stage 1: pose network"))
@@ -37,6 +44,7 @@ def run_all(a):
     from . import train
     from .eval import evaluate, markdown
     from .export import export_all
+
     train.train_pose(a)
     d = argparse.Namespace(**vars(a))
     d.pose = os.path.join(a.out, "pose.pt")
@@ -52,8 +60,10 @@ def run_all(a):
     with open(os.path.join(a.out, "eval.json"), "w") as f:
         json.dump(res, f, indent=2)
     # Re-export so that the pose card carries the test figures.
-    export_all(a.out, validation={"pose": {"test": {k: res[k] for k in
-                                                    ("specific", "agnostic", "samples")}}})
+    export_all(
+        a.out,
+        validation={"pose": {"test": {k: res[k] for k in ("specific", "agnostic", "samples")}}},
+    )
 
 
 if __name__ == "__main__":

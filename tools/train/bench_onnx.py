@@ -22,6 +22,7 @@ DEFAULT_CONFIGS = "64:16:10,64:16:18,64:32:18,96:32:18,128:64:18"
 
 def bench_one(cfg, seconds=5.0, batch=64, threads=2):
     import onnxruntime as ort
+
     torch.manual_seed(0)
     net = DepthNet(cfg).eval()
     params = sum(p.numel() for p in net.parameters())
@@ -42,18 +43,30 @@ def bench_one(cfg, seconds=5.0, batch=64, threads=2):
             sess.run(None, {"input": x})
             n += 1
         dt = time.perf_counter() - t0
-    return {"input_size": cfg.input_size, "width": cfg.width, "depth": cfg.depth,
-            "descriptor_dim": cfg.descriptor_dim, "params": params, "onnx_bytes": size,
-            "images_per_s": n * batch / dt, "batch": batch, "threads": threads}
+    return {
+        "input_size": cfg.input_size,
+        "width": cfg.width,
+        "depth": cfg.depth,
+        "descriptor_dim": cfg.descriptor_dim,
+        "params": params,
+        "onnx_bytes": size,
+        "images_per_s": n * batch / dt,
+        "batch": batch,
+        "threads": threads,
+    }
 
 
 def markdown(rows):
-    out = ["| input | width | depth | params | ONNX MB | depth images/s |",
-           "|---|---|---|---|---|---|"]
+    out = [
+        "| input | width | depth | params | ONNX MB | depth images/s |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        out.append(f"| {r['input_size']} | {r['width']} | ResNet-{r['depth']} | "
-                   f"{r['params'] / 1e6:.2f} M | {r['onnx_bytes'] / 1e6:.1f} | "
-                   f"{r['images_per_s']:.0f} |")
+        out.append(
+            f"| {r['input_size']} | {r['width']} | ResNet-{r['depth']} | "
+            f"{r['params'] / 1e6:.2f} M | {r['onnx_bytes'] / 1e6:.1f} | "
+            f"{r['images_per_s']:.0f} |"
+        )
     return "\n".join(out)
 
 

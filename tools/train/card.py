@@ -32,8 +32,11 @@ def encode_rgb(img, mean=MEAN, std=STD) -> np.ndarray:
 def encode_depth(z, enc=DEPTH_ENCODING) -> np.ndarray:
     """[..., H, W] linear camera z (0 = background) → [..., 1, H, W] float32 input."""
     z = np.asarray(z, dtype=np.float32)
-    x = np.where(z > 0, (z - np.float32(enc["offset"])) / np.float32(enc["scale"]),
-                 np.float32(enc["background"])).astype(np.float32)
+    x = np.where(
+        z > 0,
+        (z - np.float32(enc["offset"])) / np.float32(enc["scale"]),
+        np.float32(enc["background"]),
+    ).astype(np.float32)
     return x[..., None, :, :]
 
 

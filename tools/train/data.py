@@ -127,6 +127,7 @@ def load_samples(path, split=None, need_depth=False, size=None):
 def _fill_negatives(s, have_neg):
     """Records without "negative_depth": take the depth of a sample of the same
     category, another model and (if any) the nearest viewpoint."""
+
     def key(r):
         v = r.get("viewpoint", {})
         return np.array([v.get("azimuth", 0.0), v.get("elevation", 0.0), v.get("theta", 0.0)])
@@ -163,10 +164,12 @@ def resample(img, centre, scale, order=1):
     off_y = centre[1] + (0.5 - S / 2) * scale - 0.5
     off_x = centre[0] + (0.5 - S / 2) * scale - 0.5
     if img.ndim == 3:
-        return ndimage.affine_transform(img, [scale, scale, 1.0], [off_y, off_x, 0.0],
-                                        order=order, mode="constant", cval=0)
-    return ndimage.affine_transform(img, [scale, scale], [off_y, off_x],
-                                    order=order, mode="constant", cval=0)
+        return ndimage.affine_transform(
+            img, [scale, scale, 1.0], [off_y, off_x, 0.0], order=order, mode="constant", cval=0
+        )
+    return ndimage.affine_transform(
+        img, [scale, scale], [off_y, off_x], order=order, mode="constant", cval=0
+    )
 
 
 def blur(img, rng, p=0.5, sigma=(0.5, 1.5)):

@@ -23,14 +23,16 @@ from .geometry import box_corners, geodesic_deg
 def pose_from_corners(corners_px, dims, K):
     """R, t from 8 corner projections [8, 2] (crop pixels) and box dims, by PnP."""
     import cv2
+
     obj = box_corners(np.clip(np.asarray(dims, float), 1e-3, None)).astype(np.float64)
     img = np.asarray(corners_px, np.float64).reshape(8, 1, 2)
     K = np.asarray(K, np.float64)
     ok, rvec, tvec = cv2.solvePnP(obj, img, K, None, flags=cv2.SOLVEPNP_EPNP)
     if not ok:
         return None, None
-    ok2, rvec2, tvec2 = cv2.solvePnP(obj, img, K, None, rvec, tvec, useExtrinsicGuess=True,
-                                     flags=cv2.SOLVEPNP_ITERATIVE)
+    ok2, rvec2, tvec2 = cv2.solvePnP(
+        obj, img, K, None, rvec, tvec, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE
+    )
     if ok2:
         rvec, tvec = rvec2, tvec2
     R, _ = cv2.Rodrigues(rvec)
@@ -39,9 +41,10 @@ def pose_from_corners(corners_px, dims, K):
 
 def run_pose_model(model_path, rgb, batch=64):
     from .export import run_onnx
+
     outs = []
     for i in range(0, len(rgb), batch):
-        outs.append(run_onnx(model_path, encode_rgb(rgb[i:i + batch]))["pose"])
+        outs.append(run_onnx(model_path, encode_rgb(rgb[i : i + batch]))["pose"])
     return np.concatenate(outs)
 
 
@@ -53,12 +56,17 @@ def summarize(errors, cats):
         for k, name in enumerate(CATEGORIES):
             e = err[cats == k]
             if len(e):
-                row[name] = {"MedErr": float(np.median(e)), "Acc_pi_6": float(np.mean(e < 30.0)),
-                             "n": int(len(e))}
+                row[name] = {
+                    "MedErr": float(np.median(e)),
+                    "Acc_pi_6": float(np.mean(e < 30.0)),
+                    "n": len(e),
+                }
         if row:
-            row["mean"] = {"MedErr": float(np.mean([v["MedErr"] for v in row.values()])),
-                           "Acc_pi_6": float(np.mean([v["Acc_pi_6"] for v in row.values()])),
-                           "n": int(sum(v["n"] for v in row.values()))}
+            row["mean"] = {
+                "MedErr": float(np.mean([v["MedErr"] for v in row.values()])),
+                "Acc_pi_6": float(np.mean([v["Acc_pi_6"] for v in row.values()])),
+                "n": int(sum(v["n"] for v in row.values())),
+            }
         res[head] = row
     return res
 
@@ -73,8 +81,11 @@ def markdown(res):
         for head in ("specific", "agnostic"):
             row = res.get(head, {})
             cells = [fmt.format(row[c][metric]) if c in row else "–" for c in cols]
-            lines.append(f"| {'category-specific' if head == 'specific' else 'agnostic'} | "
-                         + " | ".join(cells) + " |")
+            lines.append(
+                f"| {'category-specific' if head == 'specific' else 'agnostic'} | "
+                + " | ".join(cells)
+                + " |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -98,7 +109,7 @@ def evaluate(model_path, data, split="test"):
             else:
                 errors[head][n] = geodesic_deg(R_gt, R)
     res = summarize(errors, s.cat[idx])
-    res["samples"] = int(len(idx))
+    res["samples"] = len(idx)
     res["skipped_unknown_category"] = int((~known).sum())
     res["pnp_failures"] = failed
     res["model"] = os.path.abspath(model_path)
@@ -107,18 +118,24 @@ def evaluate(model_path, data, split="test"):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m tools.train.eval",
-                                 description="MedErr / Acc_pi/6 of an exported pose model")
+    ap = argparse.ArgumentParser(
+        prog="python -m tools.train.eval", description="MedErr / Acc_pi/6 of an exported pose model"
+    )
     ap.add_argument("--model", required=True, help="pose.onnx")
     ap.add_argument("--data", required=True, help="annotations folder or .jsonl")
-    ap.add_argument("--split", default="test",
-                    help="records of this split (records without a split always count)")
+    ap.add_argument(
+        "--split",
+        default="test",
+        help="records of this split (records without a split always count)",
+    )
     ap.add_argument("--json", help="write the results here")
     a = ap.parse_args(argv)
     res = evaluate(a.model, a.data, a.split)
     print(markdown(res))
-    print(f"{res['samples']} samples, {res['pnp_failures']} PnP failures, "
-          f"{res['skipped_unknown_category']} of unknown category skipped")
+    print(
+        f"{res['samples']} samples, {res['pnp_failures']} PnP failures, "
+        f"{res['skipped_unknown_category']} of unknown category skipped"
+    )
     if a.json:
         with open(a.json, "w") as f:
             json.dump(res, f, indent=2)

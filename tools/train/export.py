@@ -36,12 +36,21 @@ def export_onnx(net, path, channels, output_names):
     with warnings.catch_warnings():
         # the TorchScript exporter is deprecated but is the one that writes opset 17
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(net, (dummy,), path, dynamo=False, opset_version=17,
-                          input_names=["input"], output_names=output_names, dynamic_axes=axes)
+        torch.onnx.export(
+            net,
+            (dummy,),
+            path,
+            dynamo=False,
+            opset_version=17,
+            input_names=["input"],
+            output_names=output_names,
+            dynamic_axes=axes,
+        )
 
 
 def run_onnx(path, x, threads=2):
     import onnxruntime as ort
+
     so = ort.SessionOptions()
     so.intra_op_num_threads = threads
     so.inter_op_num_threads = 1
@@ -58,12 +67,17 @@ def write_golden(onnx_path, channels, size, torch_out):
     worst = 0.0
     for name, ref in torch_out.items():
         worst = max(worst, float(np.abs(outs[name] - ref).max()))
-    golden = {"model": os.path.basename(onnx_path), "input_name": "input",
-              "input_shape": list(x.shape), "input_formula": GOLDEN_FORMULA,
-              "input_first": x.reshape(-1)[:8].tolist(),
-              "outputs": {n: {"shape": list(v.shape), "data": v.reshape(-1).tolist()}
-                          for n, v in outs.items()},
-              "max_abs_diff_vs_pytorch": worst}
+    golden = {
+        "model": os.path.basename(onnx_path),
+        "input_name": "input",
+        "input_shape": list(x.shape),
+        "input_formula": GOLDEN_FORMULA,
+        "input_first": x.reshape(-1)[:8].tolist(),
+        "outputs": {
+            n: {"shape": list(v.shape), "data": v.reshape(-1).tolist()} for n, v in outs.items()
+        },
+        "max_abs_diff_vs_pytorch": worst,
+    }
     path = os.path.splitext(onnx_path)[0] + ".golden.json"
     with open(path, "w") as f:
         json.dump(golden, f)
@@ -93,12 +107,16 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
     val = {"pose_stage": _val_summary(pck.get("history"))}
     val.update((validation or {}).get("pose", {}))
     outputs = {
-        "pose": {"shape": ["batch", NUM_HEADS, HEAD_OUTPUTS],
-                 "heads": CATEGORIES + ["agnostic"],
-                 "values": "u0/S, v0/S, …, u7/S, v7/S (corner order of src/pose/mod.rs), "
-                           "dx, dy, dz (box dimensions, longest side 1)"},
-        "descriptor": {"shape": ["batch", D],
-                       "meaning": "pose net penultimate layer; compare by L2 with depth.onnx"},
+        "pose": {
+            "shape": ["batch", NUM_HEADS, HEAD_OUTPUTS],
+            "heads": CATEGORIES + ["agnostic"],
+            "values": "u0/S, v0/S, …, u7/S, v7/S (corner order of src/pose/mod.rs), "
+            "dx, dy, dz (box dimensions, longest side 1)",
+        },
+        "descriptor": {
+            "shape": ["batch", D],
+            "meaning": "pose net penultimate layer; compare by L2 with depth.onnx",
+        },
     }
     card = make_card("pose", S, D, outputs, training, val)
     card["training"]["golden_max_abs_diff_vs_pytorch"] = worst
@@ -113,14 +131,19 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
         with torch.no_grad():
             d = dnet(torch.from_numpy(golden_input((GOLDEN_BATCH, 1, S, S))))
         gpath, worst = write_golden(path, 1, S, {"descriptor": d.numpy()})
-        outputs = {"descriptor": {"shape": ["batch", D],
-                                  "meaning": "depth image descriptor; L2 to pose descriptor"}}
+        outputs = {
+            "descriptor": {
+                "shape": ["batch", D],
+                "meaning": "depth image descriptor; L2 to pose descriptor",
+            }
+        }
         training = dict(dinfo.get("training", {}))
         training["golden_max_abs_diff_vs_pytorch"] = worst
         val = {"descriptor_stage": _val_summary(dinfo.get("history"))}
         val.update((validation or {}).get("depth", {}))
-        write_card(os.path.join(out_dir, "depth.json"),
-                   make_card("depth", S, D, outputs, training, val))
+        write_card(
+            os.path.join(out_dir, "depth.json"), make_card("depth", S, D, outputs, training, val)
+        )
         written["depth"] = (path, gpath, worst)
     return written
 

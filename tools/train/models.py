@@ -38,8 +38,9 @@ class BasicBlock(nn.Module):
         self.relu = nn.ReLU(inplace=True)
         self.down = None
         if stride != 1 or cin != cout:
-            self.down = nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False),
-                                      nn.BatchNorm2d(cout))
+            self.down = nn.Sequential(
+                nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout)
+            )
 
     def forward(self, x):
         y = self.relu(self.bn1(self.conv1(x)))
@@ -61,15 +62,22 @@ class Backbone(nn.Module):
             raise ValueError(f"unsupported depth {cfg.depth}; choose one of {sorted(_STAGES)}")
         w = cfg.width
         if cfg.input_size <= 64:
-            stem = [nn.Conv2d(in_channels, w, 3, 2, 1, bias=False), nn.BatchNorm2d(w),
-                    nn.ReLU(inplace=True)]
+            stem = [
+                nn.Conv2d(in_channels, w, 3, 2, 1, bias=False),
+                nn.BatchNorm2d(w),
+                nn.ReLU(inplace=True),
+            ]
         else:
-            stem = [nn.Conv2d(in_channels, w, 7, 2, 3, bias=False), nn.BatchNorm2d(w),
-                    nn.ReLU(inplace=True), nn.MaxPool2d(3, 2, 1)]
+            stem = [
+                nn.Conv2d(in_channels, w, 7, 2, 3, bias=False),
+                nn.BatchNorm2d(w),
+                nn.ReLU(inplace=True),
+                nn.MaxPool2d(3, 2, 1),
+            ]
         layers = list(stem)
         cin = w
         for i, n in enumerate(_STAGES[cfg.depth]):
-            cout = w * (2 ** i)
+            cout = w * (2**i)
             for j in range(n):
                 layers.append(BasicBlock(cin, cout, 2 if (j == 0 and i > 0) else 1))
                 cin = cout

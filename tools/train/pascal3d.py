@@ -77,7 +77,7 @@ def read_off(path):
     rest = toks[1:] if toks[0] == "OFF" else [toks[0][3:]] + toks[1:]
     try:
         nv = int(rest[0])
-        v = np.array(rest[3:3 + 3 * nv], float).reshape(nv, 3)
+        v = np.array(rest[3 : 3 + 3 * nv], float).reshape(nv, 3)
     except (ValueError, IndexError) as e:
         raise PascalError(f"{path}: bad OFF header or vertex list: {e}") from e
     if nv == 0:
@@ -108,8 +108,10 @@ def crop(img, x0, y0, L, S):
         a = ndimage.gaussian_filter(a, (0.4 * k, 0.4 * k, 0))
     g = (np.arange(S) + 0.5) * k - 0.5
     yy, xx = np.meshgrid(y0 + g, x0 + g, indexing="ij")
-    out = np.stack([ndimage.map_coordinates(a[..., c], [yy, xx], order=1, mode="constant")
-                    for c in range(3)], -1)
+    out = np.stack(
+        [ndimage.map_coordinates(a[..., c], [yy, xx], order=1, mode="constant") for c in range(3)],
+        -1,
+    )
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
 
@@ -138,16 +140,34 @@ def convert_object(obj_vp, bbox, verts, image, S, rng=None, jitter=0.0):
     t_norm = (R @ centre + t) / scale
     corners = (full - [x0, y0]) * (S / L)
     box = [(bx0 - x0) * S / L, (by0 - y0) * S / L, (bx1 - x0) * S / L, (by1 - y0) * S / L]
-    rec = {"R": R.tolist(), "t": t_norm.tolist(), "K": K.tolist(), "image_size": S,
-           "box": box, "corners_2d": corners.tolist(), "dims": (ext / scale).tolist(),
-           "viewpoint": {k: float(vp[k]) for k in ("azimuth", "elevation", "theta", "distance")}}
+    rec = {
+        "R": R.tolist(),
+        "t": t_norm.tolist(),
+        "K": K.tolist(),
+        "image_size": S,
+        "box": box,
+        "corners_2d": corners.tolist(),
+        "dims": (ext / scale).tolist(),
+        "viewpoint": {k: float(vp[k]) for k in ("azimuth", "elevation", "theta", "distance")},
+    }
     return crop(image, x0, y0, L, S), rec
 
 
-def convert(root, out, size=64, classes=CATEGORIES, subsets=("pascal", "imagenet"),
-            split="train", jitter_copies=0, jitter=0.1, seed=0, skip_occluded=False):
+def convert(
+    root,
+    out,
+    size=64,
+    classes=CATEGORIES,
+    subsets=("pascal", "imagenet"),
+    split="train",
+    jitter_copies=0,
+    jitter=0.1,
+    seed=0,
+    skip_occluded=False,
+):
     """Converts a Pascal3D+ tree; returns counts."""
     from scipy.io import loadmat
+
     rng = np.random.default_rng(seed)
     os.makedirs(os.path.join(out, "images"), exist_ok=True)
     counts = {"objects": 0, "written": 0, "coarse_skipped": 0, "other_skipped": 0, "errors": 0}
@@ -177,14 +197,25 @@ def convert(root, out, size=64, classes=CATEGORIES, subsets=("pascal", "imagenet
                         if v is None:
                             counts["other_skipped"] += 1
                             continue
-                        vp = {n: float(_field(v, n, d)) for n, d in
-                              (("azimuth", 0.0), ("elevation", 0.0), ("theta", 0.0),
-                               ("distance", 0.0), ("focal", 1.0), ("px", 0.0), ("py", 0.0),
-                               ("viewport", 3000.0))}
+                        vp = {
+                            n: float(_field(v, n, d))
+                            for n, d in (
+                                ("azimuth", 0.0),
+                                ("elevation", 0.0),
+                                ("theta", 0.0),
+                                ("distance", 0.0),
+                                ("focal", 1.0),
+                                ("px", 0.0),
+                                ("py", 0.0),
+                                ("viewport", 3000.0),
+                            )
+                        }
                         if vp["distance"] == 0:
                             counts["coarse_skipped"] += 1
                             continue
-                        if skip_occluded and (_field(o, "occluded", 0) or _field(o, "truncated", 0)):
+                        if skip_occluded and (
+                            _field(o, "occluded", 0) or _field(o, "truncated", 0)
+                        ):
                             counts["other_skipped"] += 1
                             continue
                         try:
@@ -193,19 +224,32 @@ def convert(root, out, size=64, classes=CATEGORIES, subsets=("pascal", "imagenet
                             if cpath not in cad_cache:
                                 cad_cache[cpath] = read_off(cpath)
                             if image is None:
-                                ipath = os.path.join(root, "Images", f"{cls}_{sub}",
-                                                     str(_field(rec, "filename")))
+                                ipath = os.path.join(
+                                    root, "Images", f"{cls}_{sub}", str(_field(rec, "filename"))
+                                )
                                 image = np.asarray(Image.open(ipath).convert("RGB"))
                             for j in range(1 + jitter_copies):
-                                img, r = convert_object(vp, np.asarray(_field(o, "bbox"), float),
-                                                        cad_cache[cpath], image, size,
-                                                        rng, jitter if j > 0 else 0.0)
+                                img, r = convert_object(
+                                    vp,
+                                    np.asarray(_field(o, "bbox"), float),
+                                    cad_cache[cpath],
+                                    image,
+                                    size,
+                                    rng,
+                                    jitter if j > 0 else 0.0,
+                                )
                                 name = f"{cls}_{sub}_{os.path.splitext(fn)[0]}_{k}_{j}.png"
                                 Image.fromarray(img).save(os.path.join(out, "images", name))
-                                r.update({"image": f"images/{name}", "category": cls,
-                                          "model_id": f"{cls}_{cad:02d}",
-                                          "model_path": cpath, "split": split,
-                                          "source": mpath})
+                                r.update(
+                                    {
+                                        "image": f"images/{name}",
+                                        "category": cls,
+                                        "model_id": f"{cls}_{cad:02d}",
+                                        "model_path": cpath,
+                                        "split": split,
+                                        "source": mpath,
+                                    }
+                                )
                                 fo.write(json.dumps(r) + "\n")
                                 counts["written"] += 1
                         except (PascalError, OSError, TypeError, ValueError) as e:
@@ -215,21 +259,37 @@ def convert(root, out, size=64, classes=CATEGORIES, subsets=("pascal", "imagenet
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m tools.train pascal3d", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m tools.train pascal3d",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--root", required=True, help="PASCAL3D+_release1.1 folder")
     ap.add_argument("--out", required=True)
     ap.add_argument("--size", type=int, default=64)
     ap.add_argument("--split", default="train", help="split written into every record")
     ap.add_argument("--subsets", default="pascal,imagenet")
     ap.add_argument("--classes", default=",".join(CATEGORIES))
-    ap.add_argument("--jitter-copies", type=int, default=0,
-                    help="extra randomly jittered crops per object (training)")
+    ap.add_argument(
+        "--jitter-copies",
+        type=int,
+        default=0,
+        help="extra randomly jittered crops per object (training)",
+    )
     ap.add_argument("--skip-occluded", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    counts = convert(a.root, a.out, a.size, a.classes.split(","), a.subsets.split(","),
-                     a.split, a.jitter_copies, seed=a.seed, skip_occluded=a.skip_occluded)
+    counts = convert(
+        a.root,
+        a.out,
+        a.size,
+        a.classes.split(","),
+        a.subsets.split(","),
+        a.split,
+        a.jitter_copies,
+        seed=a.seed,
+        skip_occluded=a.skip_occluded,
+    )
     print(json.dumps(counts))
     return counts
 

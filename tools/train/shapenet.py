@@ -9,9 +9,18 @@ import json
 import os
 
 SYNSETS = {
-    "aeroplane": "02691156", "bicycle": "02834778", "boat": "02858304", "bottle": "02876657",
-    "bus": "02924116", "car": "02958343", "chair": "03001627", "diningtable": "04379243",
-    "motorbike": "03790512", "sofa": "04256520", "train": "04468005", "tvmonitor": "03211117",
+    "aeroplane": "02691156",
+    "bicycle": "02834778",
+    "boat": "02858304",
+    "bottle": "02876657",
+    "bus": "02924116",
+    "car": "02958343",
+    "chair": "03001627",
+    "diningtable": "04379243",
+    "motorbike": "03790512",
+    "sofa": "04256520",
+    "train": "04468005",
+    "tvmonitor": "03211117",
 }
 EXTRA_SYNSETS = {"boat": ["04530566"]}  # v2 has no 02858304; watercraft instead
 
@@ -29,8 +38,15 @@ def list_models(root, category=None):
                 for rel, layout in (("models/model_normalized.obj", "v2"), ("model.obj", "v1")):
                     p = os.path.join(d, mid, rel)
                     if os.path.isfile(p):
-                        out.append({"category": cat, "synset": syn, "model_id": mid,
-                                    "path": p, "layout": layout})
+                        out.append(
+                            {
+                                "category": cat,
+                                "synset": syn,
+                                "model_id": mid,
+                                "path": p,
+                                "layout": layout,
+                            }
+                        )
                         break
     return out
 

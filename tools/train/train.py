@@ -7,7 +7,6 @@ In stage 2 the pose network stays trainable and keeps its pose loss (weight
 space without its heads — which read that layer — drifting away.
 """
 
-import argparse
 import json
 import os
 import time
@@ -30,9 +29,11 @@ def pick_device(name="auto"):
 
 def _targets(s, idx, corners=None, device="cpu"):
     c = s.corners[idx] if corners is None else corners
-    return (torch.from_numpy((c / s.size).reshape(len(idx), 16).astype(np.float32)).to(device),
-            torch.from_numpy(s.dims[idx]).to(device),
-            torch.from_numpy(s.cat[idx]).to(device))
+    return (
+        torch.from_numpy((c / s.size).reshape(len(idx), 16).astype(np.float32)).to(device),
+        torch.from_numpy(s.dims[idx]).to(device),
+        torch.from_numpy(s.cat[idx]).to(device),
+    )
 
 
 def _rgb_tensor(rgb, device):
@@ -68,9 +69,11 @@ def evaluate_pose(net, s, device, batch=200):
         spec = p[np.arange(len(idx)), k, :16].reshape(-1, 8, 2) * s.size
         err_spec.append(np.linalg.norm(spec - gt, axis=2).mean(1))
     net.train()
-    return {"loss": float(np.sum(losses) / len(s)),
-            "corner_px_specific": float(np.concatenate(err_spec).mean()),
-            "corner_px_agnostic": float(np.concatenate(err_agn).mean())}
+    return {
+        "loss": float(np.sum(losses) / len(s)),
+        "corner_px_specific": float(np.concatenate(err_spec).mean()),
+        "corner_px_agnostic": float(np.concatenate(err_agn).mean()),
+    }
 
 
 def train_pose(args):
@@ -88,9 +91,14 @@ def train_pose(args):
         order = rng.permutation(len(tr))
         run = []
         for i in range(0, len(order), args.batch):
-            idx = order[i:i + args.batch]
-            img, cor = augment_pose_batch(tr.rgb[idx], tr.corners[idx], rng,
-                                          do_jitter=not args.no_jitter, do_blur=not args.no_blur)
+            idx = order[i : i + args.batch]
+            img, cor = augment_pose_batch(
+                tr.rgb[idx],
+                tr.corners[idx],
+                rng,
+                do_jitter=not args.no_jitter,
+                do_blur=not args.no_blur,
+            )
             c, d, cat = _targets(tr, idx, cor, device)
             pred, _ = net(_rgb_tensor(img, device))
             loss = pose_loss(pred, c, d, cat, alpha=args.alpha)
@@ -101,30 +109,48 @@ def train_pose(args):
             step += 1
             if args.max_steps and step >= args.max_steps:
                 break
-        h = {"epoch": epoch + 1, "steps": step, "train_loss": float(np.mean(run)),
-             "seconds": round(time.time() - t0, 1)}
+        h = {
+            "epoch": epoch + 1,
+            "steps": step,
+            "train_loss": float(np.mean(run)),
+            "seconds": round(time.time() - t0, 1),
+        }
         if va is not None:
             h["val"] = evaluate_pose(net, va, device)
         history.append(h)
         print(json.dumps(h), flush=True)
         if args.max_steps and step >= args.max_steps:
             break
-    info = {"data": os.path.abspath(args.data), "train_samples": len(tr),
-            "val_samples": 0 if va is None else len(va), "epochs": len(history), "steps": step,
-            "batch": args.batch, "lr": args.lr, "weight_decay": args.weight_decay,
-            "alpha": args.alpha, "jitter": not args.no_jitter, "blur": not args.no_blur,
-            "seconds": round(time.time() - t0, 1), "device": str(device),
-            "torch_threads": torch.get_num_threads(), "config": cfg.to_dict()}
+    info = {
+        "data": os.path.abspath(args.data),
+        "train_samples": len(tr),
+        "val_samples": 0 if va is None else len(va),
+        "epochs": len(history),
+        "steps": step,
+        "batch": args.batch,
+        "lr": args.lr,
+        "weight_decay": args.weight_decay,
+        "alpha": args.alpha,
+        "jitter": not args.no_jitter,
+        "blur": not args.no_blur,
+        "seconds": round(time.time() - t0, 1),
+        "device": str(device),
+        "torch_threads": torch.get_num_threads(),
+        "config": cfg.to_dict(),
+    }
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "pose.pt")
-    torch.save({"config": cfg.to_dict(), "state": net.state_dict(), "history": history,
-                "training": info}, path)
+    torch.save(
+        {"config": cfg.to_dict(), "state": net.state_dict(), "history": history, "training": info},
+        path,
+    )
     print(f"wrote {path} ({info['seconds']} s on {device})")
     return path
 
 
 def _maybe_split(path, split):
     from .data import DataError, read_jsonl
+
     _, recs = read_jsonl(path)
     if not any(r.get("split") == split for r in recs):
         return None
@@ -163,8 +189,10 @@ def evaluate_descriptor(pose, dnet, s, device, batch=200):
         ok.append(((a - p).norm(dim=1) < (a - n).norm(dim=1)).cpu().numpy())
     pose.train()
     dnet.train()
-    return {"triplet_loss": float(np.sum(losses) / len(s)),
-            "triplet_accuracy": float(np.concatenate(ok).mean())}
+    return {
+        "triplet_loss": float(np.sum(losses) / len(s)),
+        "triplet_accuracy": float(np.concatenate(ok).mean()),
+    }
 
 
 def train_descriptor(args):
@@ -174,13 +202,16 @@ def train_descriptor(args):
     pose, pck = load_pose(args.pose, device)
     tr = load_samples(args.data, split="train", need_depth=True)
     if tr.size != pose.cfg.input_size:
-        raise SystemExit(f"{args.data}: crops are {tr.size} px, pose net {args.pose} expects "
-                         f"{pose.cfg.input_size}")
+        raise SystemExit(
+            f"{args.data}: crops are {tr.size} px, pose net {args.pose} expects "
+            f"{pose.cfg.input_size}"
+        )
     va = None
     if args.val:
         va = load_samples(args.val, split="val", need_depth=True)
     else:
         from .data import read_jsonl
+
         if any(r.get("split") == "val" for r in read_jsonl(args.data)[1]):
             va = load_samples(args.data, split="val", need_depth=True)
     cfg = NetConfig(tr.size, args.width, args.depth, pose.cfg.descriptor_dim)
@@ -190,18 +221,21 @@ def train_descriptor(args):
         pose.requires_grad_(False)
     opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
     history, step, t0 = [], 0, time.time()
-    print(f"negatives: {tr.neg_from_file} of {len(tr)} from negative_depth, the rest from "
-          "another model of the same category", flush=True)
+    print(
+        f"negatives: {tr.neg_from_file} of {len(tr)} from negative_depth, the rest from "
+        "another model of the same category",
+        flush=True,
+    )
     for epoch in range(args.epochs):
         _schedule(opt, args.lr, epoch, args.epochs)
         order = rng.permutation(len(tr))
         run = []
         for i in range(0, len(order), args.batch):
-            idx = order[i:i + args.batch]
+            idx = order[i : i + args.batch]
             img = np.stack([blur(tr.rgb[j], rng) for j in idx]) if not args.no_blur else tr.rgb[idx]
             pred, a = pose(_rgb_tensor(img, device))
             both = dnet(_depth_tensor(np.concatenate([tr.depth[idx], tr.neg_depth[idx]]), device))
-            p, n = both[:len(idx)], both[len(idx):]
+            p, n = both[: len(idx)], both[len(idx) :]
             loss = triplet_loss(a, p, n, margin=args.margin)
             if not args.freeze_pose and args.pose_weight > 0:
                 c, d, cat = _targets(tr, idx, device=device)
@@ -213,8 +247,12 @@ def train_descriptor(args):
             step += 1
             if args.max_steps and step >= args.max_steps:
                 break
-        h = {"epoch": epoch + 1, "steps": step, "train_loss": float(np.mean(run)),
-             "seconds": round(time.time() - t0, 1)}
+        h = {
+            "epoch": epoch + 1,
+            "steps": step,
+            "train_loss": float(np.mean(run)),
+            "seconds": round(time.time() - t0, 1),
+        }
         if va is not None:
             h["val"] = evaluate_descriptor(pose, dnet, va, device)
             h["val"].update(evaluate_pose(pose, va, device))
@@ -222,17 +260,29 @@ def train_descriptor(args):
         print(json.dumps(h), flush=True)
         if args.max_steps and step >= args.max_steps:
             break
-    info = {"data": os.path.abspath(args.data), "train_samples": len(tr),
-            "val_samples": 0 if va is None else len(va), "epochs": len(history), "steps": step,
-            "batch": args.batch, "lr": args.lr, "weight_decay": args.weight_decay,
-            "margin": args.margin, "pose_weight": 0.0 if args.freeze_pose else args.pose_weight,
-            "negatives_from_file": tr.neg_from_file, "seconds": round(time.time() - t0, 1),
-            "device": str(device), "torch_threads": torch.get_num_threads(),
-            "config": cfg.to_dict()}
+    info = {
+        "data": os.path.abspath(args.data),
+        "train_samples": len(tr),
+        "val_samples": 0 if va is None else len(va),
+        "epochs": len(history),
+        "steps": step,
+        "batch": args.batch,
+        "lr": args.lr,
+        "weight_decay": args.weight_decay,
+        "margin": args.margin,
+        "pose_weight": 0.0 if args.freeze_pose else args.pose_weight,
+        "negatives_from_file": tr.neg_from_file,
+        "seconds": round(time.time() - t0, 1),
+        "device": str(device),
+        "torch_threads": torch.get_num_threads(),
+        "config": cfg.to_dict(),
+    }
     os.makedirs(args.out, exist_ok=True)
     dpath = os.path.join(args.out, "depth.pt")
-    torch.save({"config": cfg.to_dict(), "state": dnet.state_dict(), "history": history,
-                "training": info}, dpath)
+    torch.save(
+        {"config": cfg.to_dict(), "state": dnet.state_dict(), "history": history, "training": info},
+        dpath,
+    )
     if not args.freeze_pose:
         pck = dict(pck)
         pck["state"] = pose.state_dict()
@@ -269,7 +319,14 @@ def add_descriptor_args(p):
     add_common(p)
     p.add_argument("--pose", required=True, help="pose.pt from the pose stage")
     p.add_argument("--margin", type=float, default=1.0)
-    p.add_argument("--pose-weight", type=float, default=1.0,
-                   help="weight of the pose loss kept during the descriptor stage")
-    p.add_argument("--freeze-pose", action="store_true",
-                   help="train only the depth network (pose descriptor fixed)")
+    p.add_argument(
+        "--pose-weight",
+        type=float,
+        default=1.0,
+        help="weight of the pose loss kept during the descriptor stage",
+    )
+    p.add_argument(
+        "--freeze-pose",
+        action="store_true",
+        help="train only the depth network (pose descriptor fixed)",
+    )
