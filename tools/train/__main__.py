@@ -29,7 +29,13 @@ def main(argv=None):
     train.add_pose_args(p)
     p.add_argument("--desc-epochs", type=int, default=10)
     p.add_argument("--desc-width", type=int, default=None, help="depth net width (default --width)")
-    p.add_argument("--desc-depth", type=int, default=None, help="depth net depth (default --depth)")
+    p.add_argument(
+        "--desc-depth",
+        type=int,
+        default=10,
+        choices=[10, 18, 34],
+        help="depth net ResNet depth (10 meets >= 300 images/s)",
+    )
     p.add_argument("--test", help="annotations for eval (default: split 'test' of --data)")
     a = ap.parse_args(argv)
     if a.cmd == "pose":
@@ -50,7 +56,7 @@ def run_all(a):
     d.pose = os.path.join(a.out, "pose.pt")
     d.epochs = a.desc_epochs
     d.width = a.desc_width or a.width
-    d.depth = a.desc_depth or a.depth
+    d.depth = a.desc_depth
     d.margin, d.pose_weight, d.freeze_pose = 1.0, 1.0, False
     train.train_descriptor(d)
     export_all(a.out)

@@ -317,6 +317,8 @@ def add_pose_args(p):
 
 def add_descriptor_args(p):
     add_common(p)
+    # ResNet-10 at width 16 is the depth net that meets ≥ 300 images/s (bench_onnx.py)
+    p.set_defaults(depth=10)
     p.add_argument("--pose", required=True, help="pose.pt from the pose stage")
     p.add_argument("--margin", type=float, default=1.0)
     p.add_argument(
