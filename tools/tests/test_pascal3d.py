@@ -8,11 +8,21 @@ from PIL import Image
 from tools.train.geometry import box_corners, geodesic_deg, project, rot_z
 from tools.train.pascal3d import D_FLIP, convert, pascal_camera, pascal_K, project_toolkit
 
-VECTORS = "/work/shared/pascal3d-camera-vectors.json"
-if not os.path.exists(VECTORS):
-    VECTORS = os.path.join(
-        os.path.dirname(__file__), "..", "..", "..", "shared", "pascal3d-camera-vectors.json"
-    )
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_CANDIDATES = [
+    os.environ.get("VIEWDEX_SHARED", ""),
+    os.path.join(_HERE, "..", "..", "shared"),  # shared/ inside the checkout
+    os.path.join(_HERE, "..", "..", "..", "shared"),  # shared/ beside the checkout
+    "/work/shared",
+]
+VECTORS = next(
+    (
+        os.path.join(d, "pascal3d-camera-vectors.json")
+        for d in _CANDIDATES
+        if d and os.path.exists(os.path.join(d, "pascal3d-camera-vectors.json"))
+    ),
+    "/work/shared/pascal3d-camera-vectors.json",
+)
 
 
 @pytest.fixture(scope="module")
