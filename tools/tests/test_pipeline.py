@@ -108,6 +108,7 @@ def test_cards_and_goldens(trained):
         assert m.graph.input[0].type.tensor_type.shape.dim[0].dim_param == "batch"
     pose_card = _json(os.path.join(out, "pose.json"))
     assert pose_card["categories"][5] == "car" and len(pose_card["mean"]) == 3
+    assert "corner_px_agnostic" in pose_card["validation"]["after_descriptor_stage"]
     assert _json(os.path.join(out, "depth.json"))["depth"]["scale"] > 0
 
 
@@ -126,3 +127,14 @@ def test_eval_table(trained, synth_dir):
 def _json(path):
     with open(path) as f:
         return json.load(f)
+
+
+def test_cli_eval_writes_json(trained, synth_dir, tmp_path, capsys):
+    from tools.train.__main__ import main
+
+    out, _ = trained
+    path = str(tmp_path / "eval.json")
+    main(["eval", "--model", os.path.join(out, "pose.onnx"), "--data", synth_dir, "--json", path])
+    assert "| category-specific |" in capsys.readouterr().out
+    res = _json(path)
+    assert res["specific"]["car"]["n"] > 0 and res["samples"] > 0

@@ -105,6 +105,8 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
     if "descriptor_training" in pck:
         training["descriptor_stage"] = pck["descriptor_training"]
     val = {"pose_stage": _val_summary(pck.get("history"))}
+    if pck.get("descriptor_history"):
+        val["after_descriptor_stage"] = _val_summary(pck["descriptor_history"])
     val.update((validation or {}).get("pose", {}))
     outputs = {
         "pose": {

@@ -287,6 +287,7 @@ def train_descriptor(args):
         pck = dict(pck)
         pck["state"] = pose.state_dict()
         pck["descriptor_training"] = info
+        pck["descriptor_history"] = history
         torch.save(pck, os.path.join(args.out, "pose.pt"))
     print(f"wrote {dpath} ({info['seconds']} s on {device})")
     return dpath
