@@ -1,7 +1,7 @@
 """Training, export and evaluation of viewdex's two networks (Grabner et al. 2018).
 
 Run as ``python -m tools.train <command>`` from the repository root; see
-``notes/train.md``.
+``docs/training.md``.
 """
 
 CATEGORIES = [

@@ -3,7 +3,7 @@
 depth descriptor network.
 
 Width and depth are configurable because the depth network must embed
-≥ 300 images/s on a 2-core CPU (see bench_onnx.py and notes/train.md).
+≥ 300 images/s on a 2-core CPU (see bench_onnx.py and docs/training.md).
 """
 
 from dataclasses import asdict, dataclass
