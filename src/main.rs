@@ -13,8 +13,28 @@ fn main() {
     match cli::run() {
         Ok(code) => std::process::exit(code),
         Err(err) => {
-            eprintln!("viewdex: error: {err:#}");
+            eprintln!("viewdex: error: {}", chain(&err));
             std::process::exit(2);
         }
     }
+}
+
+/// The error and its causes joined by ": ", leaving out a cause whose text
+/// the previous message already contains (library errors often quote their
+/// source), so each fact is printed once.
+fn chain(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    let mut prev = String::new();
+    for cause in err.chain() {
+        let s = cause.to_string();
+        if !prev.is_empty() && prev.contains(&s) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&s);
+        prev = s;
+    }
+    out
 }

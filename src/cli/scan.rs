@@ -73,6 +73,13 @@ pub fn run(a: Args) -> Result<i32> {
     };
     let found = dataset::discover(&a.dataset, &dopts)
         .with_context(|| format!("scanning {}", a.dataset.display()))?;
+    if !a.categories.is_empty() && found.models.is_empty() {
+        anyhow::bail!(
+            "no models in {} match --categories {} (names like chair, car, aeroplane, or synset ids)",
+            a.dataset.display(),
+            a.categories.join(",")
+        );
+    }
     let opts = ScanOptions {
         load,
         threads: a.threads,
