@@ -378,3 +378,23 @@ fn mirroring_node_keeps_the_facing() {
     // Mirrored in x: the triangle is flipped back so it still faces +z.
     assert!(normal_z("[-1, 1, 1]") > 0.0);
 }
+
+#[test]
+fn latin1_and_utf16_obj_text_is_re_encoded_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "o caf\u{e9}\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n";
+    let latin1: Vec<u8> = text.chars().map(|c| c as u32 as u8).collect();
+    let p1 = dir.path().join("latin1.obj");
+    std::fs::write(&p1, &latin1).unwrap();
+    let mut utf16 = vec![0xFE, 0xFF];
+    for u in text.encode_utf16() {
+        utf16.extend_from_slice(&u.to_be_bytes());
+    }
+    let p2 = dir.path().join("utf16.obj");
+    std::fs::write(&p2, &utf16).unwrap();
+    for p in [p1, p2] {
+        let m = load(&p, &LoadOptions::default()).unwrap();
+        assert_eq!(m.mesh.triangles.len(), 2, "{}", p.display());
+        assert!(kinds(&m.warnings).contains(&ProblemKind::NonUtf8Text), "{}", p.display());
+    }
+}

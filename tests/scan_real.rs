@@ -123,6 +123,13 @@ fn assimp_test_models() {
         1368
     );
     assert_eq!(model(&r, "OBJ/WusonOBJ").triangles, 3732);
+    // Latin-1 (regr01: `usemtl Terraindæk`) and UTF-16 OBJs load, with a warning.
+    for (id, tris) in [("OBJ/regr01", 2706), ("OBJ/box_UTF16BE", 12)] {
+        let m = model(&r, id);
+        assert_eq!(m.status, ModelStatus::Warning, "{id}");
+        assert_eq!(m.triangles, tris, "{id}");
+        assert!(m.problems.iter().any(|p| p.kind == ProblemKind::NonUtf8Text), "{id}");
+    }
     // spider.obj references SpiderTex.jpg (present) and more.
     assert!(model(&r, "OBJ/spider").textures_found >= 1);
 

@@ -55,6 +55,23 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         }
     };
     let mut result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, loader);
+    let mut encoding_warning = None;
+    if matches!(result, Err(tobj::LoadError::ReadError)) {
+        // tobj reads UTF-8 only; real files come in UTF-16 (with a BOM) and
+        // Latin-1 (e.g. `usemtl Terraindæk`): re-encode and try again.
+        if let Some((text, what)) = reencode(data) {
+            mtl_warnings.borrow_mut().clear();
+            mtl_dirs.borrow_mut().clear();
+            result = tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &TOBJ_OPTS, loader);
+            if result.is_ok() {
+                encoding_warning = Some(Problem::new(
+                    ProblemKind::NonUtf8Text,
+                    path,
+                    format!("read as {what} (OBJ should be UTF-8)"),
+                ));
+            }
+        }
+    }
     if matches!(result, Err(tobj::LoadError::MaterialParseError)) {
         // tobj refuses `usemtl` without a name (Blender writes it for an
         // unnamed material): read it as "no material" instead.
@@ -69,6 +86,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         Err(e) => return Err(classify(path, data, e)),
     };
     let mut warnings = mtl_warnings.into_inner();
+    warnings.extend(encoding_warning);
     let mtl_dirs = mtl_dirs.into_inner();
     let tmats = materials.unwrap_or_default();
 
@@ -198,6 +216,26 @@ fn drop_empty_usemtl(data: &[u8]) -> Option<Vec<u8>> {
         out.extend_from_slice(line);
     }
     changed.then_some(out)
+}
+
+/// Text of a non-UTF-8 OBJ: UTF-16 when it starts with a byte-order mark,
+/// else Latin-1 (every byte is a character). `None` for valid UTF-8.
+fn reencode(data: &[u8]) -> Option<(String, &'static str)> {
+    if std::str::from_utf8(data).is_ok() {
+        return None;
+    }
+    let utf16 = |be: bool| -> Option<String> {
+        let units: Vec<u16> = data[2..]
+            .chunks_exact(2)
+            .map(|c| if be { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+            .collect();
+        String::from_utf16(&units).ok()
+    };
+    match data {
+        [0xFE, 0xFF, ..] => utf16(true).map(|s| (s, "UTF-16BE")),
+        [0xFF, 0xFE, ..] => utf16(false).map(|s| (s, "UTF-16LE")),
+        _ => Some((data.iter().map(|&b| b as char).collect(), "Latin-1")),
+    }
 }
 
 /// Names a `tobj` failure; a parse error on a last line without its newline

@@ -42,10 +42,12 @@ pub enum ProblemKind {
     DegenerateTrianglesDropped,
     UvOutOfRange,
     SkippedPrimitives,
+    /// OBJ text in UTF-16 or Latin-1, read after re-encoding.
+    NonUtf8Text,
 }
 
 impl ProblemKind {
-    pub const ALL: [ProblemKind; 21] = [
+    pub const ALL: [ProblemKind; 22] = [
         ProblemKind::NoTriangles,
         ProblemKind::NonFiniteVertices,
         ProblemKind::IndexOutOfRange,
@@ -67,6 +69,7 @@ impl ProblemKind {
         ProblemKind::DegenerateTrianglesDropped,
         ProblemKind::UvOutOfRange,
         ProblemKind::SkippedPrimitives,
+        ProblemKind::NonUtf8Text,
     ];
 
     /// Stable snake_case name (also the serde name).
@@ -93,6 +96,7 @@ impl ProblemKind {
             ProblemKind::DegenerateTrianglesDropped => "degenerate_triangles_dropped",
             ProblemKind::UvOutOfRange => "uv_out_of_range",
             ProblemKind::SkippedPrimitives => "skipped_primitives",
+            ProblemKind::NonUtf8Text => "non_utf8_text",
         }
     }
 
@@ -104,7 +108,8 @@ impl ProblemKind {
             | ProblemKind::UndecodableTexture
             | ProblemKind::DegenerateTrianglesDropped
             | ProblemKind::UvOutOfRange
-            | ProblemKind::SkippedPrimitives => Severity::Warning,
+            | ProblemKind::SkippedPrimitives
+            | ProblemKind::NonUtf8Text => Severity::Warning,
             _ => Severity::Error,
         }
     }
