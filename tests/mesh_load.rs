@@ -380,7 +380,7 @@ fn mirroring_node_keeps_the_facing() {
 }
 
 #[test]
-fn latin1_and_utf16_obj_text_is_re_encoded_with_a_warning() {
+fn latin1_and_utf16_obj_text_is_re_encoded_with_a_warning_kind_legacy_text_encoding() {
     let dir = tempfile::tempdir().unwrap();
     let text = "o caf\u{e9}\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n";
     let latin1: Vec<u8> = text.chars().map(|c| c as u32 as u8).collect();
@@ -395,6 +395,10 @@ fn latin1_and_utf16_obj_text_is_re_encoded_with_a_warning() {
     for p in [p1, p2] {
         let m = load(&p, &LoadOptions::default()).unwrap();
         assert_eq!(m.mesh.triangles.len(), 2, "{}", p.display());
-        assert!(kinds(&m.warnings).contains(&ProblemKind::NonUtf8Text), "{}", p.display());
+        assert!(
+            kinds(&m.warnings).contains(&ProblemKind::LegacyTextEncoding),
+            "{}",
+            p.display()
+        );
     }
 }

@@ -50,6 +50,8 @@ fn cpu_and_gpu_renderers_agree_on_fixture_models() {
     for synset in ["03001627", "02958343", "02691156", "02834778"] {
         let path = fixture(synset);
         let model = load(&path, &LoadOptions::default()).unwrap();
+        // Generated models are closed, so the CPU renderer's culling applies to them.
+        assert!(model.mesh.is_closed(), "{}", path.display());
         let cams: Vec<_> = (0..grid.len())
             .map(|i| framing::frame_viewpoint(&model.mesh, &grid.viewpoint(i), 128, 0.05).unwrap())
             .collect();

@@ -179,8 +179,13 @@ fn cube_from_a_corner_shows_three_faces() {
         .filter(|v| *v > 0.0)
         .fold(f32::INFINITY, f32::min);
     assert!((min as f64 - (4.0 - 3f64.sqrt() / 2.0)).abs() < 0.02);
-    // Three faces visible: with one face rendered at a time, exactly the
-    // +X, −Y and +Z faces (those facing the camera) cover any pixel.
+    // Three faces visible: with one face rendered at a time (an open mesh,
+    // so culling must be forced), exactly the +X, −Y and +Z faces (those
+    // facing the camera) cover any pixel.
+    let r = CpuRenderer {
+        cull_open_meshes: true,
+        ..CpuRenderer::default()
+    };
     let mut visible = vec![];
     for f in 0..6 {
         let mut one = m.clone();
@@ -364,4 +369,46 @@ fn bad_input_is_an_error_not_a_panic() {
         .data
         .iter()
         .all(|v| *v == 0.0));
+}
+
+#[test]
+fn benchmark_and_test_meshes_count_as_closed_so_culling_applies() {
+    for n in [1_000, 10_000, 100_000] {
+        assert!(sphere_with_triangles(n).is_closed(), "sphere {n}");
+    }
+    assert!(cube(0.5).is_closed());
+    assert!(marked_box().is_closed());
+}
+
+#[test]
+fn an_open_mesh_is_not_culled_even_when_culling_is_asked_for() {
+    // One quad, seen from the front and from behind: both sides are drawn.
+    let m = viewdex::mesh::Mesh::from_triangles(
+        vec![
+            [-0.5, 0.0, -0.5],
+            [0.5, 0.0, -0.5],
+            [0.5, 0.0, 0.5],
+            [-0.5, 0.0, 0.5],
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    );
+    assert!(!m.is_closed());
+    let r = CpuRenderer::default();
+    assert!(r.cull_backfaces);
+    for az in [0.0f64, 180.0] {
+        let v = viewdex::camera::Viewpoint {
+            azimuth: az.to_radians(),
+            elevation: 0.0,
+            theta: 0.0,
+            distance: 3.0,
+        };
+        let cam = viewdex::render::framing::frame_viewpoint(&m, &v, 32, 0.05);
+        // The quad is edge-on in no view here; framing works on its vertices.
+        let cam = cam.unwrap();
+        let d = r.depth(&m, &[cam]).unwrap();
+        assert!(
+            d[0].data.iter().filter(|&&z| z > 0.0).count() > 100,
+            "azimuth {az}"
+        );
+    }
 }

@@ -128,7 +128,12 @@ fn assimp_test_models() {
         let m = model(&r, id);
         assert_eq!(m.status, ModelStatus::Warning, "{id}");
         assert_eq!(m.triangles, tris, "{id}");
-        assert!(m.problems.iter().any(|p| p.kind == ProblemKind::NonUtf8Text), "{id}");
+        assert!(
+            m.problems
+                .iter()
+                .any(|p| p.kind == ProblemKind::LegacyTextEncoding),
+            "{id}"
+        );
     }
     // spider.obj references SpiderTex.jpg (present) and more.
     assert!(model(&r, "OBJ/spider").textures_found >= 1);

@@ -102,10 +102,9 @@ pub struct Flags {
 /// The renderer for a `--renderer` choice: the one place the GPU renderer
 /// is wired in. In this build only the CPU renderer exists.
 pub fn make_renderer(choice: RendererChoice, cull_backfaces: bool) -> Result<Box<dyn Renderer>> {
-    let gpu = GpuOptions {
-        cull_back_faces: cull_backfaces,
-        ..Default::default()
-    };
+    // The GPU pipelines fix their cull mode up front, so they cannot skip
+    // culling for open meshes as the CPU renderer does: leave it off there.
+    let gpu = GpuOptions::default();
     select_renderer(choice, gpu, || {
         Ok(Box::new(CpuRenderer {
             cull_backfaces,

@@ -136,6 +136,60 @@ impl Mesh {
         self.bounds().map(|b| b.size()).unwrap_or([0.0; 3])
     }
 
+    /// True when back faces can never be seen, so culling them is safe: every
+    /// directed edge a→b has its reverse b→a (vertices compared by position,
+    /// to 2⁻²⁰ of the box, so uv seams are no holes) and the signed volume is positive (outward
+    /// winding). Open, single-sided or inside-out meshes give false.
+    pub fn is_closed(&self) -> bool {
+        let Some(b) = self.bounds() else {
+            return false;
+        };
+        // Positions on a grid of 2^-20 of the box: seams whose copies differ
+        // by float noise (sin(2π) ≠ 0) still pair up.
+        let s = b.size();
+        let extent = s[0].max(s[1]).max(s[2]).max(f32::MIN_POSITIVE) as f64;
+        let q = |v: f32, k: usize| {
+            (((v - b.min[k]) as f64 / extent) * (1u64 << 20) as f64).round() as i64
+        };
+        let key = |i: u32| {
+            let p = self.positions[i as usize];
+            (q(p[0], 0), q(p[1], 1), q(p[2], 2))
+        };
+        let mut edges = Vec::with_capacity(self.triangles.len() * 3);
+        let mut volume = 0.0f64;
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (key(t[k]), key(t[(k + 1) % 3]));
+                match a.cmp(&b) {
+                    std::cmp::Ordering::Less => edges.push((a, b, 1i32)),
+                    std::cmp::Ordering::Greater => edges.push((b, a, -1i32)),
+                    std::cmp::Ordering::Equal => {}
+                }
+            }
+            let [a, b, c] = t.map(|i| self.positions[i as usize].map(|v| v as f64));
+            volume += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]);
+        }
+        if volume <= 0.0 {
+            return false;
+        }
+        edges.sort_unstable_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+        let mut i = 0;
+        while i < edges.len() {
+            let mut j = i;
+            let mut sum = 0;
+            while j < edges.len() && edges[j].0 == edges[i].0 && edges[j].1 == edges[i].1 {
+                sum += edges[j].2;
+                j += 1;
+            }
+            if sum != 0 {
+                return false;
+            }
+            i = j;
+        }
+        true
+    }
+
     /// Material of triangle `t` (the default material when there is none).
     pub fn material_of(&self, t: usize) -> Option<&Material> {
         let id = *self.material_ids.get(t)? as usize;
@@ -154,3 +208,48 @@ pub mod validate;
 pub use frame::{Axis, FrameSpec};
 pub use load::{load, Format, LoadOptions, LoadedModel, MeshError};
 pub use problem::{Problem, ProblemKind, Severity};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cube() -> Mesh {
+        let p = (0..8)
+            .map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32])
+            .collect();
+        // Outward CCW faces of the unit cube (x fastest corner order).
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Mesh::from_triangles(p, t)
+    }
+
+    #[test]
+    fn closedness_needs_paired_edges_and_outward_winding() {
+        let c = cube();
+        assert!(c.is_closed());
+        let mut open = c.clone();
+        open.triangles.pop();
+        assert!(!open.is_closed());
+        let mut inside_out = c.clone();
+        inside_out.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        assert!(!inside_out.is_closed());
+        // A uv seam duplicates positions: still closed.
+        let mut seam = c.clone();
+        seam.positions.push(seam.positions[0]);
+        seam.triangles[0][0] = 8;
+        assert!(seam.is_closed());
+        assert!(!Mesh::default().is_closed());
+    }
+}

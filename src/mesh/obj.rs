@@ -65,7 +65,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
             result = tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &TOBJ_OPTS, loader);
             if result.is_ok() {
                 encoding_warning = Some(Problem::new(
-                    ProblemKind::NonUtf8Text,
+                    ProblemKind::LegacyTextEncoding,
                     path,
                     format!("read as {what} (OBJ should be UTF-8)"),
                 ));
@@ -227,7 +227,13 @@ fn reencode(data: &[u8]) -> Option<(String, &'static str)> {
     let utf16 = |be: bool| -> Option<String> {
         let units: Vec<u16> = data[2..]
             .chunks_exact(2)
-            .map(|c| if be { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+            .map(|c| {
+                if be {
+                    u16::from_be_bytes([c[0], c[1]])
+                } else {
+                    u16::from_le_bytes([c[0], c[1]])
+                }
+            })
             .collect();
         String::from_utf16(&units).ok()
     };

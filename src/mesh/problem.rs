@@ -43,7 +43,7 @@ pub enum ProblemKind {
     UvOutOfRange,
     SkippedPrimitives,
     /// OBJ text in UTF-16 or Latin-1, read after re-encoding.
-    NonUtf8Text,
+    LegacyTextEncoding,
 }
 
 impl ProblemKind {
@@ -69,7 +69,7 @@ impl ProblemKind {
         ProblemKind::DegenerateTrianglesDropped,
         ProblemKind::UvOutOfRange,
         ProblemKind::SkippedPrimitives,
-        ProblemKind::NonUtf8Text,
+        ProblemKind::LegacyTextEncoding,
     ];
 
     /// Stable snake_case name (also the serde name).
@@ -96,7 +96,7 @@ impl ProblemKind {
             ProblemKind::DegenerateTrianglesDropped => "degenerate_triangles_dropped",
             ProblemKind::UvOutOfRange => "uv_out_of_range",
             ProblemKind::SkippedPrimitives => "skipped_primitives",
-            ProblemKind::NonUtf8Text => "non_utf8_text",
+            ProblemKind::LegacyTextEncoding => "legacy_text_encoding",
         }
     }
 
@@ -109,7 +109,7 @@ impl ProblemKind {
             | ProblemKind::DegenerateTrianglesDropped
             | ProblemKind::UvOutOfRange
             | ProblemKind::SkippedPrimitives
-            | ProblemKind::NonUtf8Text => Severity::Warning,
+            | ProblemKind::LegacyTextEncoding => Severity::Warning,
             _ => Severity::Error,
         }
     }

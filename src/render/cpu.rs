@@ -40,9 +40,11 @@ const MAX_SIDE: u32 = 16384;
 /// The CPU renderer.
 #[derive(Clone, Debug)]
 pub struct CpuRenderer {
-    /// Drop triangles facing away from the camera (correct for closed meshes,
-    /// about twice as fast).
+    /// Drop triangles facing away from the camera, about twice as fast; only
+    /// applied to meshes where that is invisible (`Mesh::is_closed`).
     pub cull_backfaces: bool,
+    /// Cull open meshes too (when their winding is known to be right).
+    pub cull_open_meshes: bool,
     /// Near clipping plane, camera z in object units.
     pub near: f32,
 }
@@ -51,6 +53,7 @@ impl Default for CpuRenderer {
     fn default() -> Self {
         CpuRenderer {
             cull_backfaces: true,
+            cull_open_meshes: false,
             near: 1e-3,
         }
     }
@@ -706,6 +709,14 @@ impl Renderer for CpuRenderer {
         cameras: &[PinholeCamera],
     ) -> Result<Vec<DepthImage>, RenderError> {
         check(mesh, cameras)?;
+        if self.cull_backfaces && !self.cull_open_meshes && !mesh.is_closed() {
+            // Back faces of an open mesh are visible: never cull those.
+            let all = CpuRenderer {
+                cull_backfaces: false,
+                ..self.clone()
+            };
+            return all.depth(mesh, cameras);
+        }
         Ok(cameras
             .par_iter()
             .map(|c| self.depth_view(mesh, c, bands_per_view(cameras.len(), c.height as usize)))
@@ -719,6 +730,13 @@ impl Renderer for CpuRenderer {
         shading: &Shading,
     ) -> Result<Vec<RgbImage>, RenderError> {
         check(mesh, cameras)?;
+        if self.cull_backfaces && !self.cull_open_meshes && !mesh.is_closed() {
+            let all = CpuRenderer {
+                cull_backfaces: false,
+                ..self.clone()
+            };
+            return all.rgb(mesh, cameras, shading);
+        }
         let shade = ShadeSetup::new(shading)?;
         Ok(cameras
             .par_iter()
