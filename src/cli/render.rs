@@ -36,7 +36,7 @@ pub struct Args {
     viewdex render chair.obj --azimuth 200 --elevation 10 --mode rgb --background 40,40,40 -o c.png\n  \
     viewdex render chair.obj --grid --grid-spec az=30,el=0:60:30 --depth-vis -o sheet.png")]
 pub struct Flags {
-    /// Model file (OBJ; glTF/GLB once the full loader lands).
+    /// Model file: OBJ (+MTL), glTF 2.0 or GLB.
     pub model: PathBuf,
     /// Azimuth in degrees (0 = the object's front).
     #[arg(long, allow_hyphen_values = true, required_unless_present = "grid")]
@@ -57,11 +57,13 @@ pub struct Flags {
     /// Margin on each side as a fraction of the size.
     #[arg(long, default_value_t = framing::DEFAULT_MARGIN)]
     pub margin: f64,
+    /// What to render: linear depth or shaded colour.
     #[arg(long, value_enum, default_value_t = Mode::Depth)]
     pub mode: Mode,
+    /// Which renderer: `auto` takes a hardware GPU, else the faster of wgpu (software) and the CPU rasterizer.
     #[arg(long, value_enum, default_value_t = RendererChoice::Auto)]
     pub renderer: RendererChoice,
-    /// Render every viewpoint of the grid into one contact sheet (rows = elevations).
+    /// Render every viewpoint of the grid into one contact sheet (one row per elevation, lowest at the top; azimuth grows to the right).
     #[arg(long)]
     pub grid: bool,
     /// Pose grid, e.g. `az=10,el=-20:60:10,theta=0,dist=3`.
@@ -100,7 +102,7 @@ pub struct Flags {
 }
 
 /// The renderer for a `--renderer` choice: the one place the GPU renderer
-/// is wired in. In this build only the CPU renderer exists.
+/// is chosen (`auto` probes both on machines without a hardware GPU).
 pub fn make_renderer(choice: RendererChoice, cull_backfaces: bool) -> Result<Box<dyn Renderer>> {
     // The GPU pipelines fix their cull mode up front, so they cannot skip
     // culling for open meshes as the CPU renderer does: leave it off there.
