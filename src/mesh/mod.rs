@@ -173,7 +173,7 @@ impl Mesh {
         if volume <= 0.0 {
             return false;
         }
-        edges.sort_unstable_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+        edges.sort_unstable_by_key(|e| (e.0, e.1));
         let mut i = 0;
         while i < edges.len() {
             let mut j = i;
