@@ -24,8 +24,10 @@ pub struct Args {
     /// HNSW beam widths to measure.
     #[arg(long, value_delimiter = ',', default_value = "16,32,64,128,256")]
     pub ef: Vec<usize>,
+    /// HNSW links per node (upper levels; level 0 gets 2·M).
     #[arg(long, default_value_t = 16)]
     pub m: u32,
+    /// HNSW candidate list size while building.
     #[arg(long, default_value_t = 200)]
     pub ef_construction: u32,
     /// Element types: f32, f16, i8 (per-row scale), i8-shard.
@@ -34,11 +36,13 @@ pub struct Args {
     /// Batch sizes for exact search (queries per call, one thread).
     #[arg(long, value_delimiter = ',', default_value = "8,64")]
     pub batch: Vec<usize>,
-    /// Gaussian mixture components and their spread.
+    /// Gaussian mixture components of the synthetic descriptors.
     #[arg(long, default_value_t = 100)]
     pub clusters: usize,
+    /// Spread (per coordinate) of each mixture component around its centre.
     #[arg(long, default_value_t = 0.6)]
     pub sigma: f32,
+    /// Seed of the synthetic data (same seed, same vectors).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Output directory (indexes, CSV, JSON, SVG, exported queries).
