@@ -220,3 +220,59 @@ pub fn full_pose_camera(
         height,
     }
 }
+
+/// Full-pose mode, the model side: the (normalised, centred) mesh stretched
+/// per axis so that its box has the given dimensions (the pose network's
+/// predicted box), ready to render under `full_pose_camera`. Axes of zero
+/// extent are left as they are.
+pub fn mesh_with_dims(mesh: &Mesh, dims: [f32; 3]) -> Mesh {
+    let mut out = mesh.clone();
+    let Some(b) = mesh.bounds() else { return out };
+    let (size, c) = (b.size(), b.center());
+    let s: [f32; 3] = std::array::from_fn(|k| {
+        if size[k] > 0.0 && dims[k].is_finite() && dims[k] > 0.0 {
+            dims[k] / size[k]
+        } else {
+            1.0
+        }
+    });
+    for p in &mut out.positions {
+        for k in 0..3 {
+            p[k] = c[k] + (p[k] - c[k]) * s[k];
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod full_pose_tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn full_pose_render_of_a_box_with_given_dims_projects_its_corners() {
+        // A unit cube stretched to dims (0.5, 1.0, 0.25), seen along +z from 4 units.
+        let mut m = Mesh::default();
+        for i in 0..8u32 {
+            m.positions.push([
+                if i & 1 != 0 { 0.5 } else { -0.5 },
+                if i & 2 != 0 { 0.5 } else { -0.5 },
+                if i & 4 != 0 { 0.5 } else { -0.5 },
+            ]);
+        }
+        m.triangles = vec![[0, 1, 2], [4, 5, 6]];
+        let d = mesh_with_dims(&m, [0.5, 1.0, 0.25]);
+        assert_eq!(d.dims(), [0.5, 1.0, 0.25]);
+        let pose = Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 4.0));
+        let cam = full_pose_camera(pose, 100.0, 100.0, 32.0, 24.0, 64, 48);
+        let p = cam.project(&Vector3::new(0.25, 0.5, 0.125)).unwrap();
+        let z = 4.125;
+        assert!((p[0] - (32.0 + 100.0 * 0.25 / z)).abs() < 1e-9);
+        assert!((p[1] - (24.0 + 100.0 * 0.5 / z)).abs() < 1e-9);
+        // Degenerate requests leave the axis alone.
+        assert_eq!(
+            mesh_with_dims(&m, [f32::NAN, 0.0, 2.0]).dims(),
+            [1.0, 1.0, 2.0]
+        );
+    }
+}
