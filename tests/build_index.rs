@@ -25,9 +25,10 @@ fn depth_model() -> PathBuf {
     root().join("tests/data/tiny_depth.onnx")
 }
 
-fn build(out: &Path, extra: &[&str]) -> std::process::Output {
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("build-index")
+/// `viewdex build-index` over three fixture categories on a small grid.
+fn build_cmd(out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_viewdex"));
+    c.arg("build-index")
         .arg(root().join("fixtures/shapenet"))
         .arg("-o")
         .arg(out)
@@ -42,11 +43,12 @@ fn build(out: &Path, extra: &[&str]) -> std::process::Output {
             "chair,car,aeroplane",
         ])
         .arg("--depth-model")
-        .arg(depth_model())
-        .args(extra)
-        .output()
-        .unwrap();
-    o
+        .arg(depth_model());
+    c
+}
+
+fn build(out: &Path, extra: &[&str]) -> std::process::Output {
+    build_cmd(out).args(extra).output().unwrap()
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -101,23 +103,7 @@ fn stop_resume_and_kill_resume_equal_a_one_go_build_and_gt_search_finds_the_mode
 
     // SIGKILL at some moment of the build, then resume.
     let killed = tmp.path().join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("build-index")
-        .arg(root().join("fixtures/shapenet"))
-        .arg("-o")
-        .arg(&killed)
-        .args([
-            "--grid",
-            GRID,
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-            "--categories",
-            "chair,car,aeroplane",
-        ])
-        .arg("--depth-model")
-        .arg(depth_model())
+    let mut child = build_cmd(&killed)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
