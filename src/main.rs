@@ -4,6 +4,11 @@
 mod cli;
 
 fn main() {
+    // Mesa's device-select layer warns about XDG_RUNTIME_DIR on headless
+    // machines at every wgpu probe; it has nothing to select here.
+    if std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
     env_logger::Builder::from_env(
         env_logger::Env::default().default_filter_or("info,wgpu_hal=off,wgpu_core=warn,naga=warn"),
     )

@@ -441,3 +441,23 @@ fn cli_writes_a_collection_and_rejects_bad_categories() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unicorn"));
 }
+
+#[test]
+fn cli_refuses_a_non_empty_folder_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("old.txt"), b"x").unwrap();
+    let run = |force: bool| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"));
+        c.arg("gen-models")
+            .arg(dir.path())
+            .args(["--per-category", "1", "--categories", "bottle"]);
+        if force {
+            c.arg("--force");
+        }
+        c.output().unwrap()
+    };
+    let o = run(false);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
+    assert!(run(true).status.success());
+}

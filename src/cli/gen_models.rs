@@ -19,6 +19,10 @@ pub struct Args {
     /// Comma-separated Pascal3D+ names or synset ids (default: all 12).
     #[arg(long, value_delimiter = ',')]
     pub categories: Vec<String>,
+    /// Write into a non-empty folder (models already there that this run
+    /// does not write are left as they are).
+    #[arg(long)]
+    pub force: bool,
 }
 
 pub fn run(args: Args) -> Result<i32> {
@@ -35,6 +39,13 @@ pub fn run(args: Args) -> Result<i32> {
     }
     if cats.is_empty() {
         cats = Category::ALL.to_vec();
+    }
+    let non_empty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
+    if non_empty && !args.force {
+        bail!(
+            "{} is not empty: old models would mix with the new collection (use another folder, or --force)",
+            args.out.display()
+        );
     }
     let written = procgen::write_collection(&args.out, &cats, args.per_category, args.seed)
         .with_context(|| format!("writing models to {}", args.out.display()))?;
