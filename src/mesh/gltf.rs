@@ -95,7 +95,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
     validate_json(path, &root)?;
     let doc = gltf::Document::from_json_without_validation(root);
     let dir = path.parent().unwrap_or(Path::new("."));
-    let buffers = load_buffers(path, dir, &doc, blob)?;
+    let buffers = load_buffers(path, dir, &doc, blob, opts.max_file_bytes)?;
     let mut b = Builder {
         path,
         dir,
@@ -305,6 +305,7 @@ fn load_buffers(
     dir: &Path,
     doc: &gltf::Document,
     blob: Option<&[u8]>,
+    max_bytes: u64,
 ) -> Result<Vec<Vec<u8>>, MeshError> {
     let mut out = Vec::new();
     for buf in doc.buffers() {
@@ -324,7 +325,7 @@ fn load_buffers(
                 })?,
                 None => {
                     let file = dir.join(percent_decode(uri));
-                    std::fs::read(&file)
+                    super::load::read_side_file(&file, max_bytes)
                         .map_err(|e| missing(uri, format!("{}: {e}", file.display())))?
                 }
             },
@@ -609,7 +610,7 @@ impl Builder<'_> {
                         self.textures_found.push(file.clone());
                     }
                     if self.opts.load_textures {
-                        std::fs::read(&file)
+                        super::load::read_side_file(&file, self.opts.max_file_bytes)
                             .map(Some)
                             .map_err(|e| format!("{}: {e}", file.display()))
                     } else {

@@ -192,6 +192,18 @@ fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T, MeshError>) -> Result<T
 }
 
 /// Reads a whole file after the size checks every format shares.
+/// Reads a file a model refers to (MTL, texture, glTF buffer or image) under
+/// the same size limit as model files, so no side file can exhaust memory.
+pub(crate) fn read_side_file(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
+    let len = std::fs::metadata(path)?.len();
+    if len > max_bytes {
+        return Err(std::io::Error::other(format!(
+            "{len} bytes is over the {max_bytes}-byte limit"
+        )));
+    }
+    std::fs::read(path)
+}
+
 pub(crate) fn read_checked(path: &Path, max_bytes: u64) -> Result<Vec<u8>, MeshError> {
     let io = |source| MeshError::Io {
         path: path.to_path_buf(),

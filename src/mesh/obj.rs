@@ -26,7 +26,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
     let mtl_dirs: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
     let loader = |mtl: &Path| {
         let full = dir.join(mtl);
-        match std::fs::read(&full) {
+        match super::load::read_side_file(&full, opts.max_file_bytes) {
             Err(e) => {
                 mtl_warnings.borrow_mut().push(Problem::new(
                     ProblemKind::MissingMtl,
@@ -137,7 +137,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
                         let tex = cache
                             .entry(found.clone())
                             .or_insert_with(|| {
-                                match std::fs::read(&found)
+                                match super::load::read_side_file(&found, opts.max_file_bytes)
                                     .map_err(|e| e.to_string())
                                     .and_then(|b| texture::decode(&b))
                                 {
