@@ -169,6 +169,24 @@ pub fn run(args: Args) -> Result<i32> {
     if args.size == 0 || args.size > 16384 {
         bail!("--size {} must be in 1..=16384", args.size);
     }
+    // The whole sheet is held in memory: refuse what cannot fit rather than abort.
+    let n_views = if args.grid { grid.len() } else { 1 };
+    let bytes = n_views as u128 * args.size as u128 * args.size as u128 * 4;
+    if bytes > 4 << 30 {
+        bail!(
+            "{n_views} views of {s}×{s} px need {:.1} GiB: use a coarser --grid-spec or a smaller --size",
+            bytes as f64 / (1u64 << 30) as f64,
+            s = args.size
+        );
+    }
+    for (name, v) in [("--ambient", args.ambient), ("--diffuse", args.diffuse)] {
+        if !(v.is_finite() && v >= 0.0) {
+            bail!("{name} {v} must be a finite number ≥ 0");
+        }
+    }
+    if !(args.margin.is_finite() && (0.0..0.5).contains(&args.margin)) {
+        bail!("--margin {} must be in [0, 0.5)", args.margin);
+    }
     let distance = args.distance.unwrap_or(grid.distance);
     if !(distance.is_finite() && distance > 0.0) {
         bail!("--distance {distance} must be positive");
