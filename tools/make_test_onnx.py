@@ -64,7 +64,59 @@ def main() -> int:
     }
     json.dump(golden, open(os.path.join(out, "tiny_cnn_golden.json"), "w"), indent=1)
     write_tiny_depth(out, rng)
+    write_tiny_pose(out, rng)
     return 0
+
+
+CATEGORIES = ["aeroplane", "bicycle", "boat", "bottle", "bus", "car", "chair",
+              "diningtable", "motorbike", "sofa", "train", "tvmonitor"]
+
+
+def write_tiny_pose(out, rng):
+    """An untrained pose network with the shipped models' I/O: input
+    [N,3,64,64] → "pose" [N,13,19] (sigmoid, so corners land inside the crop)
+    and "descriptor" [N,32], plus its model card. For CLI/pipeline tests."""
+    w1 = rng.normal(0, 0.3, (8, 3, 5, 5)).astype(np.float32)
+    b1 = rng.normal(0, 0.1, (8,)).astype(np.float32)
+    w2 = rng.normal(0, 0.05, (32, 8 * 16 * 16)).astype(np.float32)
+    b2 = rng.normal(0, 0.1, (32,)).astype(np.float32)
+    w3 = rng.normal(0, 0.3, (13 * 19, 32)).astype(np.float32)
+    b3 = rng.normal(0, 0.1, (13 * 19,)).astype(np.float32)
+    shape = np.array([-1, 13, 19], dtype=np.int64)
+    inits = [numpy_helper.from_array(a, n) for a, n in
+             [(w1, "w1"), (b1, "b1"), (w2, "w2"), (b2, "b2"), (w3, "w3"), (b3, "b3"),
+              (shape, "shape")]]
+    nodes = [
+        helper.make_node("Conv", ["input", "w1", "b1"], ["c1"], pads=[2, 2, 2, 2], strides=[2, 2]),
+        helper.make_node("Relu", ["c1"], ["r1"]),
+        helper.make_node("AveragePool", ["r1"], ["p"], kernel_shape=[2, 2], strides=[2, 2]),
+        helper.make_node("Flatten", ["p"], ["f"]),
+        helper.make_node("Gemm", ["f", "w2", "b2"], ["descriptor"], transB=1),
+        helper.make_node("Relu", ["descriptor"], ["d"]),
+        helper.make_node("Gemm", ["d", "w3", "b3"], ["h"], transB=1),
+        helper.make_node("Sigmoid", ["h"], ["hs"]),
+        helper.make_node("Reshape", ["hs", "shape"], ["pose"]),
+    ]
+    graph = helper.make_graph(
+        nodes, "tiny_pose",
+        [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", 3, 64, 64])],
+        [helper.make_tensor_value_info("pose", TensorProto.FLOAT, ["batch", 13, 19]),
+         helper.make_tensor_value_info("descriptor", TensorProto.FLOAT, ["batch", 32])],
+        inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, os.path.join(out, "tiny_pose.onnx"))
+    card = {
+        "kind": "pose", "input_size": 64, "channels": "rgb",
+        "mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225],
+        "descriptor_dim": 32, "categories": CATEGORIES,
+        "outputs": {"pose": "[N, 13, 19] (untrained: random weights, for CLI tests)",
+                    "descriptor": "[N, 32]"},
+        "training": {"note": "none: weights drawn from a fixed seed by tools/make_test_onnx.py"},
+        "validation": {},
+    }
+    json.dump(card, open(os.path.join(out, "tiny_pose.json"), "w"), indent=1)
 
 
 def write_tiny_depth(out, rng):

@@ -9,6 +9,7 @@ mod build_index;
 mod gen_models;
 mod gen_queries;
 mod info;
+mod pose;
 mod render;
 mod scan;
 mod verify;
@@ -34,6 +35,8 @@ pub enum Command {
     Render(render::Args),
     /// Build the per-viewpoint index of a collection: render, embed, write (resumable).
     BuildIndex(build_index::Args),
+    /// Estimate the 3D pose of objects in image crops (pose network + PnP).
+    Pose(pose::Args),
     /// Benchmark the index: latency, recall, build time, size and open time against index size.
     Bench(bench::Args),
     /// Print an index's manifest and sizes.
@@ -51,6 +54,7 @@ pub fn run() -> Result<i32> {
         Command::GenQueries(a) => gen_queries::run(a),
         Command::Render(a) => render::run(a),
         Command::BuildIndex(a) => build_index::run(a),
+        Command::Pose(a) => pose::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),

@@ -8,6 +8,7 @@
 //! `sx = +1 if i & 1 else −1`, `sy = +1 if i & 2 else −1`,
 //! `sz = +1 if i & 4 else −1` (x varies fastest). `tools/` uses the same order.
 
+pub mod estimate;
 pub mod pnp;
 
 use nalgebra::Vector3;

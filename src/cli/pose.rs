@@ -1,0 +1,143 @@
+//! `viewdex pose`: image crops in; rotation, translation, box dimensions and
+//! the Pascal3D+ viewpoint out.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use viewdex::embed::BackendChoice;
+use viewdex::pose::estimate::PoseNet;
+use viewdex::render::image_io;
+
+/// Flags of `viewdex pose`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// PNG images; each is one object's crop, or a photo with --bbox.
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
+    /// The object's box in the image, `x0,y0,x1,y1` pixels (default: the whole image).
+    #[arg(long, value_name = "BOX")]
+    pub bbox: Option<String>,
+    /// Use this category's head (default: the category-agnostic head).
+    #[arg(long)]
+    pub category: Option<String>,
+    /// Focal length of the image's camera in pixels (default: 1.2 × the longer image side).
+    #[arg(long, value_name = "PX")]
+    pub focal: Option<f64>,
+    /// Folder with the networks (`pose.onnx` and its model card `pose.json`).
+    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
+    pub model_dir: PathBuf,
+    /// The pose network itself (overrides --model-dir); its card is the .json beside it.
+    #[arg(long, value_name = "FILE")]
+    pub pose_model: Option<PathBuf>,
+    /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    /// One JSON document (an array, one object per image) instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_box(s: &str) -> Result<[f64; 4]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--bbox {s}: expected x0,y0,x1,y1"))?;
+    if v.len() != 4 || v.iter().any(|x| !x.is_finite()) || v[2] <= v[0] || v[3] <= v[1] {
+        bail!("--bbox {s}: expected four finite numbers x0,y0,x1,y1 with x1 > x0 and y1 > y0");
+    }
+    Ok([v[0], v[1], v[2], v[3]])
+}
+
+pub fn run(a: Args) -> Result<i32> {
+    let model = a
+        .pose_model
+        .clone()
+        .unwrap_or_else(|| a.model_dir.join("pose.onnx"));
+    if !model.is_file() {
+        bail!(
+            "no pose network at {} (pass --model-dir or --pose-model; trained networks are not shipped yet, see README \"Status\")",
+            model.display()
+        );
+    }
+    let bbox = a.bbox.as_deref().map(parse_box).transpose()?;
+    let net = PoseNet::load(
+        &model,
+        a.backend,
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
+    )
+    .with_context(|| format!("loading {}", model.display()))?;
+    net.head_of(a.category.as_deref()).context("--category")?;
+    let mut results = Vec::new();
+    for path in &a.images {
+        let img =
+            image_io::read_rgb_png(path).with_context(|| format!("reading {}", path.display()))?;
+        let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
+        let focal = a.focal.unwrap_or(1.2 * img.width.max(img.height) as f64);
+        if !(focal.is_finite() && focal > 0.0) {
+            bail!("--focal {focal} must be positive");
+        }
+        let est = net
+            .estimate(&img, b, focal, a.category.as_deref())
+            .with_context(|| format!("estimating the pose in {}", path.display()))?;
+        results.push((path.clone(), est));
+    }
+    if a.json {
+        let v: Vec<_> = results
+            .iter()
+            .map(|(p, e)| {
+                let norm = e.descriptor.iter().map(|x| x * x).sum::<f32>().sqrt();
+                serde_json::json!({
+                    "image": p,
+                    "head": e.head,
+                    "R": [e.pose.rotation.row(0).iter().collect::<Vec<_>>(), e.pose.rotation.row(1).iter().collect::<Vec<_>>(), e.pose.rotation.row(2).iter().collect::<Vec<_>>()],
+                    "t": e.pose.translation.iter().collect::<Vec<_>>(),
+                    "dims": e.dims,
+                    "viewpoint": {"azimuth": e.viewpoint_deg[0], "elevation": e.viewpoint_deg[1], "theta": e.viewpoint_deg[2], "distance": e.distance},
+                    "corners_px": e.corners_px,
+                    "reprojection_rms_px": e.reprojection_rms_px,
+                    "outlier_corner": e.outlier_corner,
+                    "descriptor_norm": norm,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        for (p, e) in &results {
+            let r = &e.pose.rotation;
+            let norm = e.descriptor.iter().map(|x| x * x).sum::<f32>().sqrt();
+            println!("{} (head {}):", p.display(), e.head);
+            println!(
+                "  viewpoint  azimuth {:.1}°  elevation {:.1}°  theta {:.1}°  distance {:.3}",
+                e.viewpoint_deg[0], e.viewpoint_deg[1], e.viewpoint_deg[2], e.distance
+            );
+            for i in 0..3 {
+                println!(
+                    "  R{}         [{:8.4} {:8.4} {:8.4}]{}",
+                    i,
+                    r[(i, 0)],
+                    r[(i, 1)],
+                    r[(i, 2)],
+                    if i == 0 {
+                        format!(
+                            "   t = [{:.4} {:.4} {:.4}]",
+                            e.pose.translation.x, e.pose.translation.y, e.pose.translation.z
+                        )
+                    } else {
+                        String::new()
+                    }
+                );
+            }
+            println!(
+                "  dims       {:.3} × {:.3} × {:.3}   reprojection {:.2} px{}   descriptor norm {:.3}",
+                e.dims[0],
+                e.dims[1],
+                e.dims[2],
+                e.reprojection_rms_px,
+                e.outlier_corner.map(|c| format!(" (corner {c} dropped)")).unwrap_or_default(),
+                norm
+            );
+        }
+    }
+    Ok(0)
+}

@@ -1,0 +1,303 @@
+//! One crop in, a 6-DoF pose out: crop the image to the detection box with
+//! the framing every render uses (`render::framing::fit_box`), run the pose
+//! network, decode the chosen head (category-specific or agnostic) into
+//! corner pixels and box dimensions, and solve PnP against the box of those
+//! dimensions in the crop's own intrinsics.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use super::box_corners;
+use super::pnp::{solve, Intrinsics, PnpError, PnpOptions};
+use crate::camera::{pascal, Pose, Viewpoint};
+use crate::embed::card::ModelCard;
+use crate::embed::{BackendChoice, EmbedError, OnnxModel};
+use crate::render::framing::{fit_box, Box2, CropFrame};
+use crate::render::RgbImage;
+
+/// Outputs per head: 8 corners × (u, v) normalised by the crop size, then 3 dims.
+pub const HEAD_OUTPUTS: usize = 19;
+
+/// Why a pose could not be estimated.
+#[derive(Debug, thiserror::Error)]
+pub enum PoseError {
+    #[error(transparent)]
+    Embed(#[from] EmbedError),
+    #[error("{0}")]
+    Input(String),
+    #[error("PnP failed: {0}")]
+    Pnp(#[from] PnpError),
+}
+
+/// What `viewdex pose` reports for one crop.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PoseEstimate {
+    /// The head used: a category name, or "agnostic".
+    pub head: String,
+    /// Predicted box-corner projections in *source image* pixels (corner order of `box_corners`).
+    pub corners_px: [[f64; 2]; 8],
+    /// Predicted box dimensions (canonical frame, longest side about 1).
+    pub dims: [f64; 3],
+    /// Object → camera of the source image (OpenCV convention).
+    pub pose: Pose,
+    /// The same rotation as a Pascal3D+ viewpoint (degrees) and the distance.
+    pub viewpoint_deg: [f64; 3],
+    pub distance: f64,
+    pub reprojection_rms_px: f64,
+    pub outlier_corner: Option<usize>,
+    /// The pose network's descriptor (its penultimate layer), for retrieval.
+    pub descriptor: Vec<f32>,
+}
+
+/// Decodes one sample's `pose` output ([heads × 19]) for `head` into crop
+/// pixels and dimensions.
+pub fn decode_head(pose: &[f32], head: usize, crop_size: u32) -> Option<([[f64; 2]; 8], [f64; 3])> {
+    let h = pose.get(head * HEAD_OUTPUTS..(head + 1) * HEAD_OUTPUTS)?;
+    let s = crop_size as f64;
+    let corners = std::array::from_fn(|i| [h[2 * i] as f64 * s, h[2 * i + 1] as f64 * s]);
+    let dims = [h[16] as f64, h[17] as f64, h[18] as f64];
+    Some((corners, dims))
+}
+
+/// PnP from crop-pixel corners and predicted dims, in the crop's intrinsics.
+pub fn solve_box(
+    corners_crop: &[[f64; 2]; 8],
+    dims: [f64; 3],
+    k_crop: &Intrinsics,
+) -> Result<(Pose, f64, Option<usize>), PoseError> {
+    // The network can predict ~0 for a thin side: keep the box solvable.
+    let dims = dims.map(|d| {
+        if d.is_finite() {
+            d.clamp(0.02, 2.0)
+        } else {
+            0.5
+        }
+    });
+    let world = box_corners(dims);
+    let sol = solve(&world, corners_crop, k_crop, &PnpOptions::default())?;
+    Ok((sol.pose, sol.rms_px, sol.outlier))
+}
+
+/// The square crop of `box_px` (source pixels, x0,y0,x1,y1) framed like the
+/// index renders, resampled bilinearly to `size`×`size`; outside the image
+/// the edge pixels repeat.
+pub fn crop(
+    image: &RgbImage,
+    box_px: [f64; 4],
+    size: u32,
+    margin: f64,
+) -> Result<(RgbImage, CropFrame), PoseError> {
+    let b = Box2 {
+        x0: box_px[0],
+        y0: box_px[1],
+        x1: box_px[2],
+        y1: box_px[3],
+    };
+    let frame = fit_box(&b, size, margin).map_err(|e| PoseError::Input(format!("--bbox: {e}")))?;
+    if image.width == 0 || image.height == 0 {
+        return Err(PoseError::Input("empty image".into()));
+    }
+    let (w, h) = (image.width as i64, image.height as i64);
+    let px = |x: i64, y: i64, c: usize| {
+        image.data[((y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) * 3) as usize + c] as f64
+    };
+    let mut data = vec![0u8; (size * size * 3) as usize];
+    for j in 0..size {
+        for i in 0..size {
+            let p = frame.invert([i as f64 + 0.5, j as f64 + 0.5]);
+            let (fx, fy) = (p[0] - 0.5, p[1] - 0.5);
+            let (x0, y0) = (fx.floor() as i64, fy.floor() as i64);
+            let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
+            for c in 0..3 {
+                let v = (1.0 - ay) * ((1.0 - ax) * px(x0, y0, c) + ax * px(x0 + 1, y0, c))
+                    + ay * ((1.0 - ax) * px(x0, y0 + 1, c) + ax * px(x0 + 1, y0 + 1, c));
+                data[((j * size + i) * 3) as usize + c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    Ok((
+        RgbImage {
+            width: size,
+            height: size,
+            data,
+        },
+        frame,
+    ))
+}
+
+/// The pose network with its model card.
+pub struct PoseNet {
+    pub model: OnnxModel,
+    pub card: ModelCard,
+}
+
+impl PoseNet {
+    /// Loads `path` and the model card beside it (`.json`).
+    pub fn load(path: &Path, backend: BackendChoice, threads: usize) -> Result<Self, PoseError> {
+        let card = ModelCard::load(&path.with_extension("json"))?;
+        if card.channels != "rgb" {
+            return Err(PoseError::Input(format!(
+                "{}: model card says channels {:?}, a pose network takes rgb",
+                path.display(),
+                card.channels
+            )));
+        }
+        Ok(PoseNet {
+            model: OnnxModel::load(path, backend, threads)?,
+            card,
+        })
+    }
+
+    /// Head index for a category name (`None` = the agnostic head, last).
+    pub fn head_of(&self, category: Option<&str>) -> Result<usize, PoseError> {
+        match category {
+            None => Ok(self.card.categories.len()),
+            Some(c) => self
+                .card
+                .categories
+                .iter()
+                .position(|n| n == c)
+                .ok_or_else(|| {
+                    PoseError::Input(format!(
+                        "unknown category {c:?}; the network knows: {}",
+                        self.card.categories.join(", ")
+                    ))
+                }),
+        }
+    }
+
+    /// Pose of the object in `box_px` of `image`, whose camera has focal
+    /// length `focal_px` and its principal point at the image centre.
+    pub fn estimate(
+        &self,
+        image: &RgbImage,
+        box_px: [f64; 4],
+        focal_px: f64,
+        category: Option<&str>,
+    ) -> Result<PoseEstimate, PoseError> {
+        let s = self.card.input_size;
+        let head = self.head_of(category)?;
+        let (crop_img, frame) = crop(image, box_px, s, 0.05)?;
+        let mut input = Vec::with_capacity((3 * s * s) as usize);
+        self.card.encode_rgb(&crop_img, &mut input);
+        let outs = self.model.run(&input, [1, 3, s as usize, s as usize])?;
+        let get = |name: &str| outs.iter().find(|o| o.name == name).map(|o| o.data.clone());
+        let pose_out = get("pose").ok_or_else(|| {
+            PoseError::Input(format!(
+                "{}: no output named \"pose\"",
+                self.model.path().display()
+            ))
+        })?;
+        let descriptor = get("descriptor").unwrap_or_default();
+        let (corners_crop, dims) = decode_head(&pose_out, head, s).ok_or_else(|| {
+            PoseError::Input(format!(
+                "pose output has {} values, head {head} needs {}",
+                pose_out.len(),
+                (head + 1) * HEAD_OUTPUTS
+            ))
+        })?;
+        // The crop's intrinsics follow from the source camera and the crop frame.
+        let (cx, cy) = (image.width as f64 / 2.0, image.height as f64 / 2.0);
+        let kc = Intrinsics {
+            fx: focal_px * frame.scale,
+            fy: focal_px * frame.scale,
+            cx: frame.scale * cx + frame.offset[0],
+            cy: frame.scale * cy + frame.offset[1],
+        };
+        let (pose, rms_crop, outlier) = solve_box(&corners_crop, dims, &kc)?;
+        let vp = pascal::viewpoint_from_pose(&pose, focal_px, focal_px)
+            .map(|(v, _)| v)
+            .unwrap_or(Viewpoint {
+                azimuth: 0.0,
+                elevation: 0.0,
+                theta: 0.0,
+                distance: pose.translation.norm(),
+            });
+        Ok(PoseEstimate {
+            head: category.unwrap_or("agnostic").to_string(),
+            corners_px: corners_crop.map(|q| frame.invert(q)),
+            dims,
+            pose,
+            viewpoint_deg: [
+                vp.azimuth.to_degrees(),
+                vp.elevation.to_degrees(),
+                vp.theta.to_degrees(),
+            ],
+            distance: Vector3::from(pose.translation).norm(),
+            reprojection_rms_px: rms_crop / frame.scale,
+            outlier_corner: outlier,
+            descriptor,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn ground_truth_corners_decode_and_solve_to_the_true_pose() {
+        let mut rng = Rng::new(5);
+        for _ in 0..50 {
+            let v = Viewpoint {
+                azimuth: rng.range(0.0, std::f64::consts::TAU),
+                elevation: rng.range(-0.3, 1.0),
+                theta: rng.range(-0.1, 0.1),
+                distance: rng.range(2.0, 5.0),
+            };
+            let truth = pascal::pose(&v);
+            let dims = [rng.range(0.3, 1.0), 1.0, rng.range(0.2, 0.8)];
+            let k = Intrinsics {
+                fx: 300.0,
+                fy: 300.0,
+                cx: 32.0,
+                cy: 32.0,
+            };
+            // A network output that is exactly right, normalised by S = 64.
+            let mut out = vec![0.0f32; 13 * HEAD_OUTPUTS];
+            for (i, c) in box_corners(dims).iter().enumerate() {
+                let p = truth.transform(c);
+                out[12 * HEAD_OUTPUTS + 2 * i] = ((k.fx * p.x / p.z + k.cx) / 64.0) as f32;
+                out[12 * HEAD_OUTPUTS + 2 * i + 1] = ((k.fy * p.y / p.z + k.cy) / 64.0) as f32;
+            }
+            for d in 0..3 {
+                out[12 * HEAD_OUTPUTS + 16 + d] = dims[d] as f32;
+            }
+            let (corners, got_dims) = decode_head(&out, 12, 64).unwrap();
+            let (pose, rms, outlier) = solve_box(&corners, got_dims, &k).unwrap();
+            let ang = crate::camera::geodesic(&pose.rotation, &truth.rotation);
+            assert!(ang < 1e-4, "rotation off by {ang} rad");
+            assert!((pose.translation - truth.translation).norm() < 1e-3);
+            assert!(rms < 1e-2 && outlier.is_none());
+        }
+        assert!(decode_head(&[0.0; 19], 1, 64).is_none());
+    }
+
+    #[test]
+    fn crop_of_a_box_frames_it_like_the_renders() {
+        // A white square on black; its box framed at 32 px fills 90 % of the crop.
+        let (w, h) = (100u32, 80u32);
+        let mut data = vec![0u8; (w * h * 3) as usize];
+        for y in 20..60 {
+            for x in 30..70 {
+                let i = ((y * w + x) * 3) as usize;
+                data[i..i + 3].copy_from_slice(&[255, 255, 255]);
+            }
+        }
+        let img = RgbImage {
+            width: w,
+            height: h,
+            data,
+        };
+        let (c, frame) = crop(&img, [30.0, 20.0, 70.0, 60.0], 32, 0.05).unwrap();
+        assert!((frame.scale - 32.0 * 0.9 / 40.0).abs() < 1e-12);
+        let at = |x: u32, y: u32| c.data[((y * 32 + x) * 3) as usize];
+        assert_eq!(at(16, 16), 255);
+        assert_eq!(at(0, 0), 0);
+        assert_eq!(at(31, 31), 0);
+        assert_eq!(at(3, 16), 255); // inside the 0.05 margin edge (1.6 px)
+        assert!(crop(&img, [1.0, 1.0, 1.0, 1.0], 32, 0.05).is_err());
+    }
+}

@@ -1,0 +1,112 @@
+//! `viewdex pose` end to end with a real (untrained, fixed-seed) ONNX pose
+//! network: the machinery (crop, inference, decoding, PnP, output) on a
+//! rendered crop of a fixture model. Pose *accuracy* needs trained networks.
+
+use std::path::Path;
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn viewdex() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_viewdex"))
+}
+
+#[test]
+fn pose_json_has_a_rotation_dims_and_viewpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let img = dir.path().join("car.png");
+    let car =
+        root().join("fixtures/shapenet/02958343/038d2cfa3249aab3/models/model_normalized.obj");
+    let o = viewdex()
+        .arg("render")
+        .arg(&car)
+        .args([
+            "--azimuth",
+            "30",
+            "--elevation",
+            "10",
+            "--mode",
+            "rgb",
+            "--size",
+            "96",
+            "--renderer",
+            "cpu",
+            "-o",
+        ])
+        .arg(&img)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = viewdex()
+        .arg("pose")
+        .arg(&img)
+        .arg(&img)
+        .args([
+            "--category",
+            "car",
+            "--bbox",
+            "8,8,88,88",
+            "--json",
+            "--backend",
+            "tract",
+            "--pose-model",
+        ])
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let arr = v.as_array().unwrap();
+    assert_eq!(arr.len(), 2);
+    assert_eq!(arr[0], arr[1], "same image, same answer");
+    let r: Vec<Vec<f64>> = (0..3)
+        .map(|i| {
+            (0..3)
+                .map(|j| arr[0]["R"][i][j].as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    for i in 0..3 {
+        for j in 0..3 {
+            let dot: f64 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+            assert!(
+                (dot - if i == j { 1.0 } else { 0.0 }).abs() < 1e-9,
+                "R not orthonormal"
+            );
+        }
+    }
+    assert_eq!(arr[0]["head"], "car");
+    assert_eq!(arr[0]["corners_px"].as_array().unwrap().len(), 8);
+    assert!(arr[0]["viewpoint"]["azimuth"].as_f64().unwrap().is_finite());
+    assert!(arr[0]["descriptor_norm"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn pose_errors_name_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let img = dir.path().join("x.png");
+    std::fs::write(&img, b"not a png").unwrap();
+    let model = root().join("tests/data/tiny_pose.onnx");
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--pose-model", "/nonexistent/pose.onnx"],
+            "/nonexistent/pose.onnx",
+        ),
+        (&["--bbox", "1,2,3"], "--bbox"),
+        (&["--category", "unicorn"], "unicorn"),
+        (&[], "x.png"),
+    ];
+    for (extra, want) in cases {
+        let mut c = viewdex();
+        c.arg("pose").arg(&img).args(["--backend", "tract"]);
+        if !extra.contains(&"--pose-model") {
+            c.arg("--pose-model").arg(&model);
+        }
+        let o = c.args(extra).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(err.contains(want), "{extra:?}: {err}");
+    }
+}
