@@ -17,6 +17,7 @@ pub mod mesh;
 pub mod pipeline;
 pub mod pose;
 pub mod procgen;
+pub mod query;
 pub mod render;
 pub mod rng;
 pub mod search;

@@ -10,6 +10,7 @@ mod gen_models;
 mod gen_queries;
 mod info;
 mod pose;
+mod query;
 mod render;
 mod scan;
 mod verify;
@@ -37,6 +38,8 @@ pub enum Command {
     BuildIndex(build_index::Args),
     /// Estimate the 3D pose of objects in image crops (pose network + PnP).
     Pose(pose::Args),
+    /// Retrieve the best-matching 3D models for image crops from an index.
+    Query(query::Args),
     /// Benchmark the index: latency, recall, build time, size and open time against index size.
     Bench(bench::Args),
     /// Print an index's manifest and sizes.
@@ -55,6 +58,7 @@ pub fn run() -> Result<i32> {
         Command::Render(a) => render::run(a),
         Command::BuildIndex(a) => build_index::run(a),
         Command::Pose(a) => pose::run(a),
+        Command::Query(a) => query::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),

@@ -37,6 +37,11 @@ pub struct Args {
     pub json: bool,
 }
 
+/// A rotation as three rows (JSON readers expect row-major).
+pub fn rows(r: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))
+}
+
 fn parse_box(s: &str) -> Result<[f64; 4]> {
     let v: Vec<f64> = s
         .split(',')
@@ -90,7 +95,7 @@ pub fn run(a: Args) -> Result<i32> {
                 serde_json::json!({
                     "image": p,
                     "head": e.head,
-                    "R": [e.pose.rotation.row(0).iter().collect::<Vec<_>>(), e.pose.rotation.row(1).iter().collect::<Vec<_>>(), e.pose.rotation.row(2).iter().collect::<Vec<_>>()],
+                    "R": rows(&e.pose.rotation),
                     "t": e.pose.translation.iter().collect::<Vec<_>>(),
                     "dims": e.dims,
                     "viewpoint": {"azimuth": e.viewpoint_deg[0], "elevation": e.viewpoint_deg[1], "theta": e.viewpoint_deg[2], "distance": e.distance},

@@ -1,0 +1,150 @@
+//! `query`: a crop in; its pose, the grid viewpoints nearest that pose, and
+//! the top-k models of the index searched in those viewpoints' shards
+//! (the paper's *Off* setting: offline renders, predicted pose).
+
+use std::time::Instant;
+
+use crate::camera::GridLookup;
+use crate::index::Index;
+use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
+use crate::render::RgbImage;
+use crate::search::multi::search_viewpoints;
+use crate::search::{Method, SearchError};
+
+/// Why a query failed.
+#[derive(Debug, thiserror::Error)]
+pub enum QueryError {
+    #[error(transparent)]
+    Pose(#[from] PoseError),
+    #[error(transparent)]
+    Search(#[from] SearchError),
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// How to search.
+#[derive(Clone, Debug)]
+pub struct QueryOptions {
+    pub k: usize,
+    /// How many nearest grid viewpoints to search (merged per model).
+    pub viewpoints: usize,
+    pub method: Method,
+    /// Restrict retrieval (and the pose head) to this category.
+    pub category: Option<String>,
+    pub focal_px: f64,
+}
+
+/// One retrieved model.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Retrieved {
+    pub rank: usize,
+    pub model_id: String,
+    pub category: String,
+    pub source_path: String,
+    pub distance: f32,
+    /// Grid viewpoint where the model matched best.
+    pub viewpoint: u32,
+}
+
+/// Milliseconds per stage.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Timings {
+    /// Crop, pose network and PnP.
+    pub pose_ms: f64,
+    pub lookup_ms: f64,
+    pub search_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The answer to one query.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct QueryResult {
+    pub estimate: PoseEstimate,
+    /// (viewpoint, geodesic distance in degrees) searched, nearest first.
+    pub viewpoints: Vec<(u32, f64)>,
+    pub results: Vec<Retrieved>,
+    pub timings: Timings,
+}
+
+/// Runs one query against an open index.
+pub fn query(
+    index: &Index,
+    lookup: &GridLookup,
+    net: &PoseNet,
+    image: &RgbImage,
+    box_px: [f64; 4],
+    opts: &QueryOptions,
+) -> Result<QueryResult, QueryError> {
+    let t0 = Instant::now();
+    let range = match &opts.category {
+        None => None,
+        Some(c) => Some(index.category_range(c).ok_or_else(|| {
+            QueryError::Mismatch(format!(
+                "{}: no category {c:?} in this index (it has: {})",
+                index.dir.display(),
+                index
+                    .manifest
+                    .categories
+                    .iter()
+                    .map(|c| c.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?),
+    };
+    let estimate = net.estimate(image, box_px, opts.focal_px, opts.category.as_deref())?;
+    let t1 = Instant::now();
+    let dim = index.manifest.params.dim as usize;
+    if estimate.descriptor.len() != dim {
+        return Err(QueryError::Mismatch(format!(
+            "the pose network's descriptor has {} values, the index {} holds {dim}: build the index with the matching depth network",
+            estimate.descriptor.len(),
+            index.dir.display()
+        )));
+    }
+    let near = lookup.nearest(&estimate.pose.rotation, opts.viewpoints.max(1));
+    let vps: Vec<u32> = near.iter().map(|&(v, _)| v as u32).collect();
+    let t2 = Instant::now();
+    let hits = search_viewpoints(
+        index,
+        &estimate.descriptor,
+        &vps,
+        opts.k,
+        opts.method,
+        range,
+    )?;
+    let t3 = Instant::now();
+    let mut results = Vec::with_capacity(hits.len());
+    for (rank, h) in hits.iter().enumerate() {
+        let m = index.models.get(h.row).map_err(SearchError::from)?;
+        let category = index
+            .manifest
+            .categories
+            .get(m.category as usize)
+            .map(|c| c.name.clone())
+            .unwrap_or_default();
+        results.push(Retrieved {
+            rank: rank + 1,
+            model_id: m.id.to_string(),
+            category,
+            source_path: m.source_path.to_string(),
+            distance: h.distance,
+            viewpoint: h.viewpoint,
+        });
+    }
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    Ok(QueryResult {
+        estimate,
+        viewpoints: near
+            .iter()
+            .map(|&(v, d)| (v as u32, d.to_degrees()))
+            .collect(),
+        results,
+        timings: Timings {
+            pose_ms: ms(t0, t1),
+            lookup_ms: ms(t1, t2),
+            search_ms: ms(t2, t3),
+            total_ms: ms(t0, t3),
+        },
+    })
+}

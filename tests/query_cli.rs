@@ -1,0 +1,102 @@
+//! `viewdex query` end to end: build an index of fixture models with the
+//! untrained test depth network, query it with a rendered crop through the
+//! untrained test pose network (both 32-d), check the answer's shape, the
+//! category filter and the errors. Retrieval *accuracy* needs trained networks.
+
+use std::path::Path;
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn query_returns_k_models_of_the_asked_category_with_timings() {
+    let dir = tempfile::tempdir().unwrap();
+    let idx = dir.path().join("idx");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("build-index")
+        .arg(root().join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(&idx)
+        .args([
+            "--grid",
+            "az=30,el=0:30:30",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+            "--categories",
+            "chair,car,sofa",
+            "--depth-model",
+        ])
+        .arg(root().join("tests/data/tiny_depth.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = dir.path().join("chair.png");
+    let chair =
+        root().join("fixtures/shapenet/03001627/2b9546f4582b6eab/models/model_normalized.obj");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("render")
+        .arg(&chair)
+        .args([
+            "--azimuth",
+            "30",
+            "--elevation",
+            "10",
+            "--mode",
+            "rgb",
+            "--size",
+            "64",
+            "--renderer",
+            "cpu",
+            "-o",
+        ])
+        .arg(&img)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let q = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+            .arg("query")
+            .arg("-i")
+            .arg(&idx)
+            .arg(&img)
+            .args(["--backend", "tract", "--json", "--pose-model"])
+            .arg(root().join("tests/data/tiny_pose.onnx"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = q(&["-k", "4", "--viewpoints", "2", "--category", "chair"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let res = v[0]["results"].as_array().unwrap();
+    assert_eq!(res.len(), 4);
+    assert!(res.iter().all(|r| r["category"] == "chair"));
+    let d: Vec<f64> = res
+        .iter()
+        .map(|r| r["distance"].as_f64().unwrap())
+        .collect();
+    assert!(
+        d.windows(2).all(|w| w[0] <= w[1]),
+        "sorted by distance: {d:?}"
+    );
+    assert_eq!(v[0]["grid_viewpoints"].as_array().unwrap().len(), 2);
+    assert!(v[0]["timings_ms"]["total_ms"].as_f64().unwrap() > 0.0);
+    // Without a category: all 18 models are candidates.
+    let o = q(&["-k", "18"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v[0]["results"].as_array().unwrap().len(), 18);
+    // A category the index lacks, and HNSW on an index without graphs: clear errors.
+    for (extra, want) in [
+        (&["--category", "bus"][..], "bus"),
+        (&["--search", "hnsw"][..], "HNSW"),
+    ] {
+        let o = q(extra);
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(want), "{err}");
+    }
+}
