@@ -12,6 +12,7 @@
 pub mod camera;
 pub mod dataset;
 pub mod embed;
+pub mod eval;
 pub mod index;
 pub mod mesh;
 pub mod pipeline;

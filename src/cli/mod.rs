@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod build_index;
+mod eval;
 mod gen_models;
 mod gen_queries;
 mod info;
@@ -40,6 +41,8 @@ pub enum Command {
     Pose(pose::Args),
     /// Retrieve the best-matching 3D models for image crops from an index.
     Query(query::Args),
+    /// Evaluate pose (MedErr, Acc_π/6) and retrieval (Top-1 per setup) on annotated queries.
+    Eval(eval::Args),
     /// Benchmark the index: latency, recall, build time, size and open time against index size.
     Bench(bench::Args),
     /// Print an index's manifest and sizes.
@@ -59,6 +62,7 @@ pub fn run() -> Result<i32> {
         Command::BuildIndex(a) => build_index::run(a),
         Command::Pose(a) => pose::run(a),
         Command::Query(a) => query::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),

@@ -176,6 +176,25 @@ impl PoseNet {
         focal_px: f64,
         category: Option<&str>,
     ) -> Result<PoseEstimate, PoseError> {
+        let k = Intrinsics {
+            fx: focal_px,
+            fy: focal_px,
+            cx: image.width as f64 / 2.0,
+            cy: image.height as f64 / 2.0,
+        };
+        self.estimate_with_intrinsics(image, box_px, &k, category)
+    }
+
+    /// As [`PoseNet::estimate`], with the source image's full intrinsics
+    /// (e.g. a synthetic crop whose principal point is off-centre).
+    pub fn estimate_with_intrinsics(
+        &self,
+        image: &RgbImage,
+        box_px: [f64; 4],
+        k: &Intrinsics,
+        category: Option<&str>,
+    ) -> Result<PoseEstimate, PoseError> {
+        let focal_px = k.fx;
         let s = self.card.input_size;
         let head = self.head_of(category)?;
         let (crop_img, frame) = crop(image, box_px, s, 0.05)?;
@@ -198,15 +217,15 @@ impl PoseNet {
             ))
         })?;
         // The crop's intrinsics follow from the source camera and the crop frame.
-        let (cx, cy) = (image.width as f64 / 2.0, image.height as f64 / 2.0);
+        let (cx, cy) = (k.cx, k.cy);
         let kc = Intrinsics {
-            fx: focal_px * frame.scale,
-            fy: focal_px * frame.scale,
+            fx: k.fx * frame.scale,
+            fy: k.fy * frame.scale,
             cx: frame.scale * cx + frame.offset[0],
             cy: frame.scale * cy + frame.offset[1],
         };
         let (pose, rms_crop, outlier) = solve_box(&corners_crop, dims, &kc)?;
-        let vp = pascal::viewpoint_from_pose(&pose, focal_px, focal_px)
+        let vp = pascal::viewpoint_from_pose(&pose, focal_px, k.fy)
             .map(|(v, _)| v)
             .unwrap_or(Viewpoint {
                 azimuth: 0.0,

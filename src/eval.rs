@@ -1,0 +1,320 @@
+//! `eval`: the paper's metrics on an annotated query set.
+//!
+//! * Pose: MedErr (median geodesic error, degrees) and Acc_π/6 (share under
+//!   30°), per category and their mean, for the category-specific heads and
+//!   the agnostic head (the paper's Table 2).
+//! * Retrieval: Top-1 (the query's own model ranked first) per category and
+//!   mean for the setups of the paper's Table 3 that use the offline index:
+//!   *GT* (shard of the ground-truth pose's nearest viewpoint), *Off*
+//!   (predicted pose), *Cano* (the canonical frontal viewpoint, azimuth 0,
+//!   elevation 0), *Rand* (a random viewpoint). *Pred* (online renders under
+//!   the predicted pose) is not built yet.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::Matrix3;
+use serde::Serialize;
+
+use crate::camera::{geodesic, pascal, GridLookup, Viewpoint};
+use crate::index::Index;
+use crate::pose::estimate::{PoseError, PoseNet};
+use crate::pose::pnp::Intrinsics;
+use crate::render::image_io;
+use crate::rng::Rng;
+use crate::search::multi::search_viewpoints;
+use crate::search::{Method, SearchError};
+
+/// A retrieval setup of the paper's Table 3.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, clap::ValueEnum)]
+pub enum Setup {
+    Gt,
+    Off,
+    Cano,
+    Rand,
+}
+
+impl Setup {
+    pub fn name(self) -> &'static str {
+        match self {
+            Setup::Gt => "GT",
+            Setup::Off => "Off",
+            Setup::Cano => "Cano",
+            Setup::Rand => "Rand",
+        }
+    }
+}
+
+/// Why an evaluation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("{path}: {message}")]
+    Annotations { path: PathBuf, message: String },
+    #[error(transparent)]
+    Pose(#[from] PoseError),
+    #[error(transparent)]
+    Search(#[from] SearchError),
+}
+
+/// MedErr and Acc_π/6 of one group.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct PoseScore {
+    pub n: usize,
+    pub med_err_deg: f64,
+    pub acc_pi_6: f64,
+}
+
+/// Everything `viewdex eval` reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    pub queries: usize,
+    pub categories: Vec<String>,
+    /// category → score, plus "mean" (mean over categories).
+    pub pose_specific: BTreeMap<String, PoseScore>,
+    pub pose_agnostic: BTreeMap<String, PoseScore>,
+    /// setup → category → Top-1, plus "mean".
+    pub top1: BTreeMap<String, BTreeMap<String, f64>>,
+    pub latency_ms_p50: f64,
+    pub latency_ms_p99: f64,
+}
+
+fn score(errs: &[f64]) -> PoseScore {
+    let mut e = errs.to_vec();
+    e.sort_by(f64::total_cmp);
+    let n = e.len();
+    let med = if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        e[n / 2]
+    } else {
+        0.5 * (e[n / 2 - 1] + e[n / 2])
+    };
+    PoseScore {
+        n,
+        med_err_deg: med,
+        acc_pi_6: e.iter().filter(|&&x| x < 30.0).count() as f64 / n.max(1) as f64,
+    }
+}
+
+fn with_mean(per: BTreeMap<String, Vec<f64>>) -> BTreeMap<String, PoseScore> {
+    let mut out: BTreeMap<String, PoseScore> =
+        per.iter().map(|(c, e)| (c.clone(), score(e))).collect();
+    let k = out.len().max(1) as f64;
+    let mean = PoseScore {
+        n: out.values().map(|s| s.n).sum(),
+        med_err_deg: out.values().map(|s| s.med_err_deg).sum::<f64>() / k,
+        acc_pi_6: out.values().map(|s| s.acc_pi_6).sum::<f64>() / k,
+    };
+    out.insert("mean".into(), mean);
+    out
+}
+
+fn mat(v: &serde_json::Value) -> Option<Matrix3<f64>> {
+    let r = v.as_array()?;
+    let mut m = Matrix3::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            m[(i, j)] = r.get(i)?.get(j)?.as_f64()?;
+        }
+    }
+    Some(m)
+}
+
+/// Evaluates `net` and `index` on the queries of `annotations` (a
+/// `gen-queries` JSONL); at most `limit` queries.
+pub fn evaluate(
+    index: &Index,
+    net: &PoseNet,
+    annotations: &Path,
+    setups: &[Setup],
+    method: Method,
+    limit: Option<usize>,
+    seed: u64,
+) -> Result<EvalReport, EvalError> {
+    let bad = |message: String| EvalError::Annotations {
+        path: annotations.to_path_buf(),
+        message,
+    };
+    let text =
+        std::fs::read_to_string(annotations).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let dir = annotations.parent().unwrap_or(Path::new("."));
+    let grid = index.manifest.params.grid;
+    let lookup = GridLookup::new(&grid, 1).map_err(|e| bad(format!("index grid: {e}")))?;
+    let cano = lookup.nearest(
+        &pascal::opencv_rotation(&Viewpoint {
+            azimuth: 0.0,
+            elevation: 0.0,
+            theta: 0.0,
+            distance: grid.distance,
+        }),
+        1,
+    )[0]
+    .0 as u32;
+    let mut rng = Rng::new(seed);
+    let (mut spec, mut agn): (BTreeMap<String, Vec<f64>>, BTreeMap<String, Vec<f64>>) =
+        Default::default();
+    let mut hits: BTreeMap<Setup, BTreeMap<String, (usize, usize)>> = BTreeMap::new();
+    let mut latency = Vec::new();
+    let mut n = 0;
+    for (lineno, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        if limit.is_some_and(|l| n >= l) {
+            break;
+        }
+        let a: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| bad(format!("line {}: {e}", lineno + 1)))?;
+        let field = |k: &str| {
+            a.get(k)
+                .ok_or_else(|| bad(format!("line {}: no field {k:?}", lineno + 1)))
+        };
+        let category = field("category")?.as_str().unwrap_or("").to_string();
+        let model_id = field("model_id")?.as_str().unwrap_or("").to_string();
+        let r_gt =
+            mat(field("R")?).ok_or_else(|| bad(format!("line {}: R is not 3×3", lineno + 1)))?;
+        let k =
+            mat(field("K")?).ok_or_else(|| bad(format!("line {}: K is not 3×3", lineno + 1)))?;
+        let img_path = dir.join(field("image")?.as_str().unwrap_or(""));
+        let img = image_io::read_rgb_png(&img_path)
+            .map_err(|e| bad(format!("line {}: {e}", lineno + 1)))?;
+        let kk = Intrinsics {
+            fx: k[(0, 0)],
+            fy: k[(1, 1)],
+            cx: k[(0, 2)],
+            cy: k[(1, 2)],
+        };
+        let whole = [0.0, 0.0, img.width as f64, img.height as f64];
+        let t = Instant::now();
+        let known = net.card.categories.iter().any(|c| c == &category);
+        // A PnP failure (wild corners) is a wrong answer, not a reason to stop.
+        let run = |cat: Option<&str>| match net.estimate_with_intrinsics(&img, whole, &kk, cat) {
+            Ok(e) => Ok(Some(e)),
+            Err(PoseError::Pnp(_)) => Ok(None),
+            Err(e) => Err(e),
+        };
+        let e = run(known.then_some(category.as_str()))?;
+        latency.push(t.elapsed().as_secs_f64() * 1e3);
+        let ea = if known { run(None)? } else { e.clone() };
+        let err = |e: &Option<crate::pose::estimate::PoseEstimate>| {
+            e.as_ref()
+                .map_or(180.0, |e| geodesic(&e.pose.rotation, &r_gt).to_degrees())
+        };
+        spec.entry(category.clone()).or_default().push(err(&e));
+        agn.entry(category.clone()).or_default().push(err(&ea));
+        let range = index.category_range(&category);
+        for &s in setups {
+            let c = hits
+                .entry(s)
+                .or_default()
+                .entry(category.clone())
+                .or_default();
+            c.1 += 1;
+            let Some(e) = &e else { continue };
+            let v = match s {
+                Setup::Gt => lookup.nearest(&r_gt, 1)[0].0 as u32,
+                Setup::Off => lookup.nearest(&e.pose.rotation, 1)[0].0 as u32,
+                Setup::Cano => cano,
+                Setup::Rand => rng.below(grid.len() as u64) as u32,
+            };
+            let top = search_viewpoints(index, &e.descriptor, &[v], 1, method, range)?;
+            let ok = match top.first() {
+                Some(h) => index.models.get(h.row).map_err(SearchError::from)?.id == model_id,
+                None => false,
+            };
+            if let Some(c) = hits.get_mut(&s).and_then(|m| m.get_mut(&category)) {
+                c.0 += ok as usize;
+            }
+        }
+        n += 1;
+    }
+    if n == 0 {
+        return Err(bad("no queries".into()));
+    }
+    let mut top1 = BTreeMap::new();
+    for (s, per) in hits {
+        let mut m: BTreeMap<String, f64> = per
+            .iter()
+            .map(|(c, (h, t))| (c.clone(), *h as f64 / *t as f64))
+            .collect();
+        let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
+        m.insert("mean".into(), mean);
+        top1.insert(s.name().to_string(), m);
+    }
+    latency.sort_by(f64::total_cmp);
+    let pct = |p: f64| latency[((latency.len() - 1) as f64 * p).round() as usize];
+    Ok(EvalReport {
+        queries: n,
+        categories: spec.keys().cloned().collect(),
+        pose_specific: with_mean(spec),
+        pose_agnostic: with_mean(agn),
+        top1,
+        latency_ms_p50: pct(0.5),
+        latency_ms_p99: pct(0.99),
+    })
+}
+
+/// The report as Markdown tables laid out like the paper's Tables 2 and 3.
+pub fn markdown(r: &EvalReport) -> String {
+    let mut cols = r.categories.clone();
+    cols.push("mean".into());
+    let head = format!(
+        "| | {} |\n|---|{}\n",
+        cols.join(" | "),
+        "---|".repeat(cols.len())
+    );
+    let mut s = format!(
+        "Pose ({} queries): MedErr (°) / Acc_π/6\n\n{head}",
+        r.queries
+    );
+    for (name, t) in [
+        ("category-specific", &r.pose_specific),
+        ("category-agnostic", &r.pose_agnostic),
+    ] {
+        let cells: Vec<String> = cols
+            .iter()
+            .map(|c| {
+                t.get(c).map_or("-".into(), |p| {
+                    format!("{:.1} / {:.2}", p.med_err_deg, p.acc_pi_6)
+                })
+            })
+            .collect();
+        s += &format!("| {name} | {} |\n", cells.join(" | "));
+    }
+    s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
+    for setup in ["GT", "Pred", "Off", "Cano", "Rand"] {
+        let Some(t) = r.top1.get(setup) else { continue };
+        let cells: Vec<String> = cols
+            .iter()
+            .map(|c| t.get(c).map_or("-".into(), |v| format!("{v:.2}")))
+            .collect();
+        s += &format!("| {setup} | {} |\n", cells.join(" | "));
+    }
+    s += &format!(
+        "\nPose network + PnP latency per query: p50 {:.1} ms, p99 {:.1} ms\n",
+        r.latency_ms_p50, r.latency_ms_p99
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_and_accuracy_by_hand() {
+        let s = score(&[5.0, 40.0, 10.0, 29.9]);
+        assert_eq!(s.n, 4);
+        assert!((s.med_err_deg - 19.95).abs() < 1e-12);
+        assert!((s.acc_pi_6 - 0.75).abs() < 1e-12);
+        let s = score(&[3.0, 1.0, 2.0]);
+        assert_eq!(s.med_err_deg, 2.0);
+        let mut per = BTreeMap::new();
+        per.insert("a".to_string(), vec![10.0]);
+        per.insert("b".to_string(), vec![50.0]);
+        let m = with_mean(per);
+        assert_eq!(m["mean"].med_err_deg, 30.0);
+        assert_eq!(m["mean"].acc_pi_6, 0.5);
+    }
+}

@@ -1,0 +1,104 @@
+//! `viewdex eval` end to end on generated queries of fixture models with the
+//! untrained test networks: the tables' shape and bounds, not accuracy.
+
+use std::path::Path;
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn viewdex() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_viewdex"))
+}
+
+#[test]
+fn eval_reports_pose_and_top1_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let idx = dir.path().join("idx");
+    let cats = "chair,car,sofa";
+    let o = viewdex()
+        .arg("build-index")
+        .arg(root().join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(&idx)
+        .args([
+            "--grid",
+            "az=30,el=0:30:30",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+            "--categories",
+            cats,
+            "--depth-model",
+        ])
+        .arg(root().join("tests/data/tiny_depth.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let q = dir.path().join("q");
+    let o = viewdex()
+        .arg("gen-queries")
+        .arg(root().join("fixtures/shapenet"))
+        .arg(&q)
+        .args([
+            "--count",
+            "12",
+            "--seed",
+            "3",
+            "--categories",
+            cats,
+            "--split",
+            "test",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = viewdex()
+        .arg("eval")
+        .arg("-i")
+        .arg(&idx)
+        .arg("--queries")
+        .arg(q.join("annotations.jsonl"))
+        .args(["--json", "--backend", "tract", "--pose-model"])
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["queries"], 12);
+    for t in ["pose_specific", "pose_agnostic"] {
+        for c in ["chair", "car", "sofa", "mean"] {
+            let e = r[t][c]["med_err_deg"].as_f64().unwrap();
+            let a = r[t][c]["acc_pi_6"].as_f64().unwrap();
+            assert!(
+                (0.0..=180.0).contains(&e) && (0.0..=1.0).contains(&a),
+                "{t} {c}: {e} {a}"
+            );
+        }
+    }
+    for s in ["GT", "Off", "Cano", "Rand"] {
+        let m = r["top1"][s]["mean"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&m), "{s}: {m}");
+    }
+    // Markdown tables by default.
+    let o = viewdex()
+        .arg("eval")
+        .arg("-i")
+        .arg(&idx)
+        .arg("--queries")
+        .arg(q.join("annotations.jsonl"))
+        .args(["--backend", "tract", "--setups", "gt,cano", "--pose-model"])
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("| category-specific |")
+            && text.contains("| GT |")
+            && text.contains("| Cano |"),
+        "{text}"
+    );
+    assert!(!text.contains("| Off |"));
+}
