@@ -188,15 +188,20 @@ pub fn evaluate(
         let whole = [0.0, 0.0, img.width as f64, img.height as f64];
         let t = Instant::now();
         let known = net.card.categories.iter().any(|c| c == &category);
-        // A PnP failure (wild corners) is a wrong answer, not a reason to stop.
-        let run = |cat: Option<&str>| match net.estimate_with_intrinsics(&img, whole, &kk, cat) {
-            Ok(e) => Ok(Some(e)),
-            Err(PoseError::Pnp(_)) => Ok(None),
-            Err(e) => Err(e),
-        };
-        let e = run(known.then_some(category.as_str()))?;
+        // One network run serves both heads. A PnP failure (wild corners)
+        // is a wrong answer, not a reason to stop.
+        let inf = net.infer(&img, whole)?;
+        let solve =
+            |cat: Option<&str>| -> Result<Option<crate::pose::estimate::PoseEstimate>, EvalError> {
+                match inf.solve(net.head_of(cat)?, cat, &kk) {
+                    Ok(e) => Ok(Some(e)),
+                    Err(PoseError::Pnp(_)) => Ok(None),
+                    Err(e) => Err(e.into()),
+                }
+            };
+        let e = solve(known.then_some(category.as_str()))?;
         latency.push(t.elapsed().as_secs_f64() * 1e3);
-        let ea = if known { run(None)? } else { e.clone() };
+        let ea = if known { solve(None)? } else { e.clone() };
         let err = |e: &Option<crate::pose::estimate::PoseEstimate>| {
             e.as_ref()
                 .map_or(180.0, |e| geodesic(&e.pose.rotation, &r_gt).to_degrees())

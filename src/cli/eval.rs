@@ -3,11 +3,11 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use viewdex::embed::BackendChoice;
 use viewdex::eval::{evaluate, markdown, Setup};
 use viewdex::index::Index;
-use viewdex::pose::estimate::PoseNet;
 use viewdex::search::Method;
+
+use super::network::PoseNetArgs;
 
 /// Flags of `viewdex eval`.
 #[derive(clap::Args, Debug)]
@@ -38,15 +38,8 @@ pub struct Args {
     /// Seed of the Rand setup's viewpoints.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Folder with the networks (`pose.onnx` and its card `pose.json`).
-    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
-    pub model_dir: PathBuf,
-    /// The pose network itself (overrides --model-dir).
-    #[arg(long, value_name = "FILE")]
-    pub pose_model: Option<PathBuf>,
-    /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub net: PoseNetArgs,
     /// Print the report as JSON instead of Markdown tables.
     #[arg(long)]
     pub json: bool,
@@ -58,24 +51,9 @@ pub fn run(a: Args) -> Result<i32> {
         "hnsw" => Method::Hnsw { ef: a.ef.max(1) },
         s => bail!("--search {s}: expected exact or hnsw"),
     };
-    let model = a
-        .pose_model
-        .clone()
-        .unwrap_or_else(|| a.model_dir.join("pose.onnx"));
-    if !model.is_file() {
-        bail!(
-            "no pose network at {} (pass --model-dir or --pose-model; trained networks are not shipped yet, see README \"Status\")",
-            model.display()
-        );
-    }
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
-    let net = PoseNet::load(
-        &model,
-        a.backend,
-        std::thread::available_parallelism().map_or(1, |n| n.get()),
-    )
-    .with_context(|| format!("loading {}", model.display()))?;
+    let net = a.net.load()?;
     let report = evaluate(&index, &net, &a.queries, &a.setups, method, a.limit, a.seed)
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;
     if a.json {

@@ -10,6 +10,7 @@ mod eval;
 mod gen_models;
 mod gen_queries;
 mod info;
+mod network;
 mod pose;
 mod query;
 mod render;

@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
-use viewdex::embed::BackendChoice;
-use viewdex::pose::estimate::PoseNet;
+use anyhow::{Context, Result};
 use viewdex::render::image_io;
+
+use super::network::{CropArgs, PoseNetArgs};
 
 /// Flags of `viewdex pose`.
 #[derive(clap::Args, Debug)]
@@ -14,24 +14,13 @@ pub struct Args {
     /// PNG images; each is one object's crop, or a photo with --bbox.
     #[arg(required = true)]
     pub images: Vec<PathBuf>,
-    /// The object's box in the image, `x0,y0,x1,y1` pixels (default: the whole image).
-    #[arg(long, value_name = "BOX")]
-    pub bbox: Option<String>,
+    #[command(flatten)]
+    pub crop: CropArgs,
     /// Use this category's head (default: the category-agnostic head).
     #[arg(long)]
     pub category: Option<String>,
-    /// Focal length of the image's camera in pixels (default: 1.2 × the longer image side).
-    #[arg(long, value_name = "PX")]
-    pub focal: Option<f64>,
-    /// Folder with the networks (`pose.onnx` and its model card `pose.json`).
-    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
-    pub model_dir: PathBuf,
-    /// The pose network itself (overrides --model-dir); its card is the .json beside it.
-    #[arg(long, value_name = "FILE")]
-    pub pose_model: Option<PathBuf>,
-    /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub net: PoseNetArgs,
     /// One JSON document (an array, one object per image) instead of text.
     #[arg(long)]
     pub json: bool,
@@ -42,46 +31,16 @@ pub fn rows(r: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
     std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))
 }
 
-fn parse_box(s: &str) -> Result<[f64; 4]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("--bbox {s}: expected x0,y0,x1,y1"))?;
-    if v.len() != 4 || v.iter().any(|x| !x.is_finite()) || v[2] <= v[0] || v[3] <= v[1] {
-        bail!("--bbox {s}: expected four finite numbers x0,y0,x1,y1 with x1 > x0 and y1 > y0");
-    }
-    Ok([v[0], v[1], v[2], v[3]])
-}
-
 pub fn run(a: Args) -> Result<i32> {
-    let model = a
-        .pose_model
-        .clone()
-        .unwrap_or_else(|| a.model_dir.join("pose.onnx"));
-    if !model.is_file() {
-        bail!(
-            "no pose network at {} (pass --model-dir or --pose-model; trained networks are not shipped yet, see README \"Status\")",
-            model.display()
-        );
-    }
-    let bbox = a.bbox.as_deref().map(parse_box).transpose()?;
-    let net = PoseNet::load(
-        &model,
-        a.backend,
-        std::thread::available_parallelism().map_or(1, |n| n.get()),
-    )
-    .with_context(|| format!("loading {}", model.display()))?;
+    let bbox = a.crop.bbox()?;
+    let net = a.net.load()?;
     net.head_of(a.category.as_deref()).context("--category")?;
     let mut results = Vec::new();
     for path in &a.images {
         let img =
             image_io::read_rgb_png(path).with_context(|| format!("reading {}", path.display()))?;
         let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
-        let focal = a.focal.unwrap_or(1.2 * img.width.max(img.height) as f64);
-        if !(focal.is_finite() && focal > 0.0) {
-            bail!("--focal {focal} must be positive");
-        }
+        let focal = a.crop.focal(img.width, img.height)?;
         let est = net
             .estimate(&img, b, focal, a.category.as_deref())
             .with_context(|| format!("estimating the pose in {}", path.display()))?;

@@ -5,12 +5,12 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use viewdex::camera::GridLookup;
-use viewdex::embed::BackendChoice;
 use viewdex::index::Index;
-use viewdex::pose::estimate::PoseNet;
 use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
 use viewdex::search::Method;
+
+use super::network::{CropArgs, PoseNetArgs};
 
 /// Flags of `viewdex query`.
 #[derive(clap::Args, Debug)]
@@ -21,9 +21,8 @@ pub struct Args {
     /// PNG images; each is one object's crop, or a photo with --bbox.
     #[arg(required = true)]
     pub images: Vec<PathBuf>,
-    /// The object's box in the image, `x0,y0,x1,y1` pixels (default: the whole image).
-    #[arg(long, value_name = "BOX")]
-    pub bbox: Option<String>,
+    #[command(flatten)]
+    pub crop: CropArgs,
     /// Restrict to this category (its pose head and its rows); default: all models, agnostic head.
     #[arg(long)]
     pub category: Option<String>,
@@ -39,18 +38,8 @@ pub struct Args {
     /// Search the shards of this many grid viewpoints nearest the predicted pose, merged per model.
     #[arg(long, default_value_t = 1)]
     pub viewpoints: usize,
-    /// Focal length of the image's camera in pixels (default: 1.2 × the longer image side).
-    #[arg(long, value_name = "PX")]
-    pub focal: Option<f64>,
-    /// Folder with the networks (`pose.onnx` and its card `pose.json`).
-    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
-    pub model_dir: PathBuf,
-    /// The pose network itself (overrides --model-dir).
-    #[arg(long, value_name = "FILE")]
-    pub pose_model: Option<PathBuf>,
-    /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub net: PoseNetArgs,
     /// One JSON document (an array, one object per image) instead of text.
     #[arg(long)]
     pub json: bool,
@@ -65,40 +54,12 @@ pub fn run(a: Args) -> Result<i32> {
     if a.k == 0 {
         bail!("-k must be at least 1");
     }
-    let model = a
-        .pose_model
-        .clone()
-        .unwrap_or_else(|| a.model_dir.join("pose.onnx"));
-    if !model.is_file() {
-        bail!(
-            "no pose network at {} (pass --model-dir or --pose-model; trained networks are not shipped yet, see README \"Status\")",
-            model.display()
-        );
-    }
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
-    let net = PoseNet::load(
-        &model,
-        a.backend,
-        std::thread::available_parallelism().map_or(1, |n| n.get()),
-    )
-    .with_context(|| format!("loading {}", model.display()))?;
+    let net = a.net.load()?;
     let lookup = GridLookup::new(&index.manifest.params.grid, a.viewpoints.max(1))
         .with_context(|| format!("{}: pose grid", a.index.display()))?;
-    let bbox = match a.bbox.as_deref() {
-        None => None,
-        Some(s) => {
-            let v: Vec<f64> = s
-                .split(',')
-                .map(|p| p.trim().parse::<f64>())
-                .collect::<Result<_, _>>()
-                .with_context(|| format!("--bbox {s}"))?;
-            if v.len() != 4 || v[2] <= v[0] || v[3] <= v[1] || v.iter().any(|x| !x.is_finite()) {
-                bail!("--bbox {s}: expected x0,y0,x1,y1 with x1 > x0 and y1 > y0");
-            }
-            Some([v[0], v[1], v[2], v[3]])
-        }
-    };
+    let bbox = a.crop.bbox()?;
     let mut out = Vec::new();
     for path in &a.images {
         let img =
@@ -108,7 +69,7 @@ pub fn run(a: Args) -> Result<i32> {
             viewpoints: a.viewpoints.max(1),
             method,
             category: a.category.clone(),
-            focal_px: a.focal.unwrap_or(1.2 * img.width.max(img.height) as f64),
+            focal_px: a.crop.focal(img.width, img.height)?,
         };
         let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
         let r = query(&index, &lookup, &net, &img, b, &opts)

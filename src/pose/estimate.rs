@@ -6,8 +6,6 @@
 
 use std::path::Path;
 
-use nalgebra::Vector3;
-
 use super::box_corners;
 use super::pnp::{solve, Intrinsics, PnpError, PnpOptions};
 use crate::camera::{pascal, Pose, Viewpoint};
@@ -194,44 +192,82 @@ impl PoseNet {
         k: &Intrinsics,
         category: Option<&str>,
     ) -> Result<PoseEstimate, PoseError> {
-        let focal_px = k.fx;
-        let s = self.card.input_size;
         let head = self.head_of(category)?;
+        self.infer(image, box_px)?.solve(head, category, k)
+    }
+
+    /// Runs the network once on the crop of `box_px`; every head can then be
+    /// solved from the same outputs ([`Inference::solve`]).
+    pub fn infer(&self, image: &RgbImage, box_px: [f64; 4]) -> Result<Inference, PoseError> {
+        let s = self.card.input_size;
         let (crop_img, frame) = crop(image, box_px, s, 0.05)?;
         let mut input = Vec::with_capacity((3 * s * s) as usize);
         self.card.encode_rgb(&crop_img, &mut input);
-        let outs = self.model.run(&input, [1, 3, s as usize, s as usize])?;
-        let get = |name: &str| outs.iter().find(|o| o.name == name).map(|o| o.data.clone());
-        let pose_out = get("pose").ok_or_else(|| {
+        let mut outs = self.model.run(&input, [1, 3, s as usize, s as usize])?;
+        let mut take = |name: &str| {
+            outs.iter()
+                .position(|o| o.name == name)
+                .map(|i| outs.swap_remove(i).data)
+        };
+        let pose = take("pose").ok_or_else(|| {
             PoseError::Input(format!(
                 "{}: no output named \"pose\"",
                 self.model.path().display()
             ))
         })?;
-        let descriptor = get("descriptor").unwrap_or_default();
-        let (corners_crop, dims) = decode_head(&pose_out, head, s).ok_or_else(|| {
-            PoseError::Input(format!(
-                "pose output has {} values, head {head} needs {}",
-                pose_out.len(),
-                (head + 1) * HEAD_OUTPUTS
-            ))
-        })?;
+        let descriptor = take("descriptor").unwrap_or_default();
+        Ok(Inference {
+            pose,
+            descriptor,
+            frame,
+            crop_size: s,
+        })
+    }
+}
+
+/// The pose network's outputs for one crop.
+pub struct Inference {
+    /// `[heads × 19]`.
+    pub pose: Vec<f32>,
+    pub descriptor: Vec<f32>,
+    pub frame: CropFrame,
+    pub crop_size: u32,
+}
+
+impl Inference {
+    /// Decodes `head` (named `category`, `None` = agnostic) and solves PnP in
+    /// the source image's intrinsics `k`.
+    pub fn solve(
+        &self,
+        head: usize,
+        category: Option<&str>,
+        k: &Intrinsics,
+    ) -> Result<PoseEstimate, PoseError> {
+        let frame = &self.frame;
+        let (corners_crop, dims) =
+            decode_head(&self.pose, head, self.crop_size).ok_or_else(|| {
+                PoseError::Input(format!(
+                    "pose output has {} values, head {head} needs {}",
+                    self.pose.len(),
+                    (head + 1) * HEAD_OUTPUTS
+                ))
+            })?;
         // The crop's intrinsics follow from the source camera and the crop frame.
-        let (cx, cy) = (k.cx, k.cy);
         let kc = Intrinsics {
             fx: k.fx * frame.scale,
             fy: k.fy * frame.scale,
-            cx: frame.scale * cx + frame.offset[0],
-            cy: frame.scale * cy + frame.offset[1],
+            cx: frame.scale * k.cx + frame.offset[0],
+            cy: frame.scale * k.cy + frame.offset[1],
         };
         let (pose, rms_crop, outlier) = solve_box(&corners_crop, dims, &kc)?;
-        let vp = pascal::viewpoint_from_pose(&pose, focal_px, k.fy)
+        let distance = pose.translation.norm();
+        let vp = pascal::viewpoint_from_pose(&pose, k.fx, k.fy)
             .map(|(v, _)| v)
             .unwrap_or(Viewpoint {
                 azimuth: 0.0,
                 elevation: 0.0,
                 theta: 0.0,
-                distance: pose.translation.norm(),
+                distance,
             });
         Ok(PoseEstimate {
             head: category.unwrap_or("agnostic").to_string(),
@@ -243,10 +279,10 @@ impl PoseNet {
                 vp.elevation.to_degrees(),
                 vp.theta.to_degrees(),
             ],
-            distance: Vector3::from(pose.translation).norm(),
+            distance,
             reprojection_rms_px: rms_crop / frame.scale,
             outlier_corner: outlier,
-            descriptor,
+            descriptor: self.descriptor.clone(),
         })
     }
 }

@@ -1,0 +1,79 @@
+//! Flags and loading shared by the subcommands that run the pose network
+//! (`pose`, `query`, `eval`).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use viewdex::embed::BackendChoice;
+use viewdex::pose::estimate::PoseNet;
+
+/// Which pose network to run, and on what.
+#[derive(clap::Args, Debug)]
+pub struct PoseNetArgs {
+    /// Folder with the networks (`pose.onnx` and its model card `pose.json`).
+    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
+    pub model_dir: PathBuf,
+    /// The pose network itself (overrides --model-dir); its card is the .json beside it.
+    #[arg(long, value_name = "FILE")]
+    pub pose_model: Option<PathBuf>,
+    /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+}
+
+impl PoseNetArgs {
+    /// Loads the network (all cores), or says where it was looked for.
+    pub fn load(&self) -> Result<PoseNet> {
+        let model = self
+            .pose_model
+            .clone()
+            .unwrap_or_else(|| self.model_dir.join("pose.onnx"));
+        if !model.is_file() {
+            bail!(
+                "no pose network at {} (pass --model-dir or --pose-model; trained networks are not shipped yet, see README \"Status\")",
+                model.display()
+            );
+        }
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        PoseNet::load(&model, self.backend, threads)
+            .with_context(|| format!("loading {}", model.display()))
+    }
+}
+
+/// Where the object is in each image, and the image's camera.
+#[derive(clap::Args, Debug)]
+pub struct CropArgs {
+    /// The object's box in the image, `x0,y0,x1,y1` pixels (default: the whole image).
+    #[arg(long, value_name = "BOX")]
+    pub bbox: Option<String>,
+    /// Focal length of the image's camera in pixels (default: 1.2 × the longer image side).
+    #[arg(long, value_name = "PX")]
+    pub focal: Option<f64>,
+}
+
+impl CropArgs {
+    /// The parsed `--bbox`, if given.
+    pub fn bbox(&self) -> Result<Option<[f64; 4]>> {
+        let Some(s) = self.bbox.as_deref() else {
+            return Ok(None);
+        };
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("--bbox {s}: expected x0,y0,x1,y1"))?;
+        if v.len() != 4 || v.iter().any(|x| !x.is_finite()) || v[2] <= v[0] || v[3] <= v[1] {
+            bail!("--bbox {s}: expected four finite numbers x0,y0,x1,y1 with x1 > x0 and y1 > y0");
+        }
+        Ok(Some([v[0], v[1], v[2], v[3]]))
+    }
+
+    /// The focal length for an image of `width` × `height`.
+    pub fn focal(&self, width: u32, height: u32) -> Result<f64> {
+        let f = self.focal.unwrap_or(1.2 * width.max(height) as f64);
+        if !(f.is_finite() && f > 0.0) {
+            bail!("--focal {f} must be positive");
+        }
+        Ok(f)
+    }
+}
