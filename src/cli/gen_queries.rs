@@ -35,6 +35,12 @@ pub struct Args {
     /// Also render a depth image of another model of the same category.
     #[arg(long)]
     pub negatives: bool,
+    /// Draw every azimuth for every model. By default a model that looks the
+    /// same turned about its up axis (found by rendering: order 2, 4 or a solid
+    /// of revolution) gets azimuths in its canonical range only, as Pascal3D+
+    /// annotators chose one azimuth for symmetric objects.
+    #[arg(long)]
+    pub no_canonical_symmetry: bool,
     /// Split name written into every annotation.
     #[arg(long, default_value = "train")]
     pub split: String,
@@ -72,6 +78,7 @@ pub fn run(args: Args) -> Result<i32> {
         occluder_prob: args.occluders,
         clutter_prob: args.clutter,
         negatives: args.negatives,
+        canonical_symmetry: !args.no_canonical_symmetry,
         split: args.split.clone(),
         ..QueryConfig::default()
     };

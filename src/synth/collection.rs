@@ -22,6 +22,8 @@ pub struct CollectionModel {
     pub mesh: Arc<Mesh>,
     /// Box dimensions of the normalised mesh (longest = 1).
     pub dims: [f32; 3],
+    /// Symmetry order about +Z (`symmetry::Order`; 1 = none).
+    pub symmetry: super::symmetry::Order,
 }
 
 /// A model that could not be used, and why.
@@ -67,11 +69,22 @@ impl Collection {
         let results: Vec<_> = found
             .models
             .par_iter()
-            .map(|e| (e, dataset::scan::load_entry(e, load)))
+            .map(|e| {
+                let r = dataset::scan::load_entry(e, load);
+                // A model whose test renders fail is treated as asymmetric;
+                // rendering it for real reports the failure.
+                let sym = match &r {
+                    Ok(m) if !m.mesh.triangles.is_empty() => {
+                        super::symmetry::detect(&m.mesh).unwrap_or(1)
+                    }
+                    _ => 1,
+                };
+                (e, r, sym)
+            })
             .collect();
         let mut models = Vec::new();
         let mut skipped = Vec::new();
-        for (e, r) in results {
+        for (e, r, symmetry) in results {
             match r {
                 Ok(m) if !m.mesh.triangles.is_empty() => models.push(CollectionModel {
                     id: e.id.clone(),
@@ -79,6 +92,7 @@ impl Collection {
                     path: e.path.clone(),
                     dims: m.dims,
                     mesh: Arc::new(m.mesh),
+                    symmetry,
                 }),
                 Ok(_) => skipped.push(SkippedModel {
                     id: e.id.clone(),

@@ -19,6 +19,7 @@ pub mod appearance;
 pub mod background;
 pub mod collection;
 pub mod image;
+pub mod symmetry;
 pub mod writer;
 
 use std::path::PathBuf;
@@ -177,6 +178,9 @@ pub struct QueryConfig {
     pub photo_prob: f64,
     /// Also render another model of the same category under the same camera.
     pub negatives: bool,
+    /// Draw the azimuth of a symmetric model in its canonical range
+    /// (`symmetry::canonical_azimuth_deg`), so that labels are unique.
+    pub canonical_symmetry: bool,
     pub split: String,
     /// False renders the sample without its object (everything else equal):
     /// only for checking masks.
@@ -206,6 +210,7 @@ impl Default for QueryConfig {
             noise_max: 0.025,
             photo_prob: 0.7,
             negatives: false,
+            canonical_symmetry: true,
             split: "train".into(),
             draw_object: true,
             backgrounds_dir: None,
@@ -309,6 +314,14 @@ pub struct Annotation {
     pub occlusion: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub negative_model_id: Option<String>,
+    /// The model's symmetry order about +Z (1 = none, 0 = continuous); with
+    /// `canonical_symmetry` the azimuth lies in that order's canonical range.
+    #[serde(default = "one")]
+    pub symmetry: u32,
+}
+
+fn one() -> u32 {
+    1
 }
 
 /// One generated sample, in memory.
@@ -419,7 +432,11 @@ pub fn sample(cfg: &QueryConfig, coll: &Collection, index: usize) -> Result<Samp
     for _ in 0..8 {
         let mi = members[st.pose.below(members.len() as u64) as usize];
         let m = &coll.models[mi];
-        let v = cfg.viewpoints.sample(&mut st.pose);
+        let mut v = cfg.viewpoints.sample(&mut st.pose);
+        if cfg.canonical_symmetry {
+            v.azimuth =
+                symmetry::canonical_azimuth_deg(v.azimuth.to_degrees(), m.symmetry).to_radians();
+        }
         match frame_query(&m.mesh, &v, cfg, &mut st.pose) {
             Ok((cam, _f, b)) => {
                 chosen = Some((mi, v, cam, b));
@@ -517,6 +534,7 @@ pub fn sample(cfg: &QueryConfig, coll: &Collection, index: usize) -> Result<Samp
         index,
         occlusion,
         negative_model_id: negative.as_ref().map(|n| n.1.clone()),
+        symmetry: model.symmetry,
     };
     Ok(Sample {
         rgb,

@@ -42,6 +42,8 @@ def trained(synth_dir, tmp_path_factory):
             "32",
             "--lr",
             "3e-3",
+            "--warmup-steps",
+            "2",
             "--no-jitter",
             "--no-blur",
         ]

@@ -44,11 +44,18 @@ def _depth_tensor(z, device):
     return torch.from_numpy(encode_depth(z)).to(device)
 
 
-def _schedule(opt, lr, epoch, epochs):
-    """The paper's steps (÷10 after 50 % and 90 % of the epochs)."""
-    f = 1.0 if epoch < 0.5 * epochs else (0.1 if epoch < 0.9 * epochs else 0.01)
+def _schedule(opt, args, step, total):
+    """Learning rate at `step` of `total`: ``step`` is the paper's (÷10 after 50 % and
+    90 %); ``cosine`` warms up linearly over ``--warmup-steps`` then decays to 0, which
+    learns faster from scratch within a CPU budget."""
+    t = step / max(total, 1)
+    if args.schedule == "step":
+        f = 1.0 if t < 0.5 else (0.1 if t < 0.9 else 0.01)
+    else:
+        w = max(args.warmup_steps, 1)
+        f = min(1.0, (step + 1) / w) * 0.5 * (1.0 + np.cos(np.pi * min(t, 1.0)))
     for g in opt.param_groups:
-        g["lr"] = lr * f
+        g["lr"] = args.lr * f
 
 
 @torch.no_grad()
@@ -86,11 +93,42 @@ def train_pose(args):
     net = PoseNet(cfg).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     history, step, t0 = [], 0, time.time()
+
+    def save():
+        info = {
+            "data": os.path.abspath(args.data),
+            "train_samples": len(tr),
+            "val_samples": 0 if va is None else len(va),
+            "epochs": len(history),
+            "steps": step,
+            "batch": args.batch,
+            "lr": args.lr,
+            "schedule": args.schedule,
+            "warmup_steps": args.warmup_steps,
+            "weight_decay": args.weight_decay,
+            "alpha": args.alpha,
+            "jitter": not args.no_jitter,
+            "blur": not args.no_blur,
+            "seconds": round(time.time() - t0, 1),
+            "device": str(device),
+            "torch_threads": torch.get_num_threads(),
+            "config": cfg.to_dict(),
+        }
+        os.makedirs(args.out, exist_ok=True)
+        path = os.path.join(args.out, "pose.pt")
+        ck = {"config": cfg.to_dict(), "state": net.state_dict(), "history": history}
+        ck["training"] = info
+        # Written after every epoch (atomically), so a killed run keeps its last epoch.
+        torch.save(ck, path + ".tmp")
+        os.replace(path + ".tmp", path)
+        return path, info
+
+    total = _total_steps(args, len(tr))
     for epoch in range(args.epochs):
-        _schedule(opt, args.lr, epoch, args.epochs)
         order = rng.permutation(len(tr))
         run = []
         for i in range(0, len(order), args.batch):
+            _schedule(opt, args, step, total)
             idx = order[i : i + args.batch]
             img, cor = augment_pose_batch(
                 tr.rgb[idx],
@@ -119,33 +157,18 @@ def train_pose(args):
             h["val"] = evaluate_pose(net, va, device)
         history.append(h)
         print(json.dumps(h), flush=True)
+        save()
         if args.max_steps and step >= args.max_steps:
             break
-    info = {
-        "data": os.path.abspath(args.data),
-        "train_samples": len(tr),
-        "val_samples": 0 if va is None else len(va),
-        "epochs": len(history),
-        "steps": step,
-        "batch": args.batch,
-        "lr": args.lr,
-        "weight_decay": args.weight_decay,
-        "alpha": args.alpha,
-        "jitter": not args.no_jitter,
-        "blur": not args.no_blur,
-        "seconds": round(time.time() - t0, 1),
-        "device": str(device),
-        "torch_threads": torch.get_num_threads(),
-        "config": cfg.to_dict(),
-    }
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "pose.pt")
-    torch.save(
-        {"config": cfg.to_dict(), "state": net.state_dict(), "history": history, "training": info},
-        path,
-    )
+    path, info = save()
     print(f"wrote {path} ({info['seconds']} s on {device})")
     return path
+
+
+def _total_steps(args, n):
+    per_epoch = (n + args.batch - 1) // args.batch
+    total = per_epoch * args.epochs
+    return min(total, args.max_steps) if args.max_steps else total
 
 
 def _maybe_split(path, split):
@@ -226,11 +249,12 @@ def train_descriptor(args):
         "another model of the same category",
         flush=True,
     )
+    total = _total_steps(args, len(tr))
     for epoch in range(args.epochs):
-        _schedule(opt, args.lr, epoch, args.epochs)
         order = rng.permutation(len(tr))
         run = []
         for i in range(0, len(order), args.batch):
+            _schedule(opt, args, step, total)
             idx = order[i : i + args.batch]
             img = np.stack([blur(tr.rgb[j], rng) for j in idx]) if not args.no_blur else tr.rgb[idx]
             pred, a = pose(_rgb_tensor(img, device))
@@ -268,6 +292,8 @@ def train_descriptor(args):
         "steps": step,
         "batch": args.batch,
         "lr": args.lr,
+        "schedule": args.schedule,
+        "warmup_steps": args.warmup_steps,
         "weight_decay": args.weight_decay,
         "margin": args.margin,
         "pose_weight": 0.0 if args.freeze_pose else args.pose_weight,
@@ -299,7 +325,9 @@ def add_common(p):
     p.add_argument("--out", required=True, help="output folder for checkpoints")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--batch", type=int, default=50)
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate")
+    p.add_argument("--schedule", default="cosine", choices=["cosine", "step"])
+    p.add_argument("--warmup-steps", type=int, default=200, help="cosine: linear warm-up")
     p.add_argument("--weight-decay", type=float, default=1e-5)
     p.add_argument("--max-steps", type=int, default=0, help="stop after N steps (0: no limit)")
     p.add_argument("--seed", type=int, default=0)
