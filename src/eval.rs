@@ -7,8 +7,10 @@
 //!   mean for the setups of the paper's Table 3 that use the offline index:
 //!   *GT* (shard of the ground-truth pose's nearest viewpoint), *Off*
 //!   (predicted pose), *Cano* (the canonical frontal viewpoint, azimuth 0,
-//!   elevation 0), *Rand* (a random viewpoint). *Pred* (online renders under
-//!   the predicted pose) is not built yet.
+//!   elevation 0), *Rand* (a random viewpoint), and *Pred*: the candidates
+//!   rendered online under the predicted pose and embedded with the depth
+//!   network (`crate::rerank`), which needs no index vectors at all.
+//! * Latency per stage (network, PnP, Off search, Pred re-rendering), p50/p99.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,6 +24,7 @@ use crate::index::Index;
 use crate::pose::estimate::{PoseError, PoseNet};
 use crate::pose::pnp::Intrinsics;
 use crate::render::image_io;
+use crate::rerank::{RerankError, Reranker};
 use crate::rng::Rng;
 use crate::search::multi::search_viewpoints;
 use crate::search::{Method, SearchError};
@@ -30,6 +33,7 @@ use crate::search::{Method, SearchError};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, clap::ValueEnum)]
 pub enum Setup {
     Gt,
+    Pred,
     Off,
     Cano,
     Rand,
@@ -39,6 +43,7 @@ impl Setup {
     pub fn name(self) -> &'static str {
         match self {
             Setup::Gt => "GT",
+            Setup::Pred => "Pred",
             Setup::Off => "Off",
             Setup::Cano => "Cano",
             Setup::Rand => "Rand",
@@ -55,6 +60,10 @@ pub enum EvalError {
     Pose(#[from] PoseError),
     #[error(transparent)]
     Search(#[from] SearchError),
+    #[error(transparent)]
+    Rerank(#[from] RerankError),
+    #[error("the Pred setup needs the depth network (online renders); pass it or drop pred from the setups")]
+    NoReranker,
 }
 
 /// MedErr and Acc_π/6 of one group.
@@ -75,8 +84,30 @@ pub struct EvalReport {
     pub pose_agnostic: BTreeMap<String, PoseScore>,
     /// setup → category → Top-1, plus "mean".
     pub top1: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Pose network + PnP per query.
     pub latency_ms_p50: f64,
     pub latency_ms_p99: f64,
+    /// stage → [p50, p99] ms: network, pnp, search (Off), pred (re-render + embed).
+    pub stage_latency_ms: BTreeMap<String, [f64; 2]>,
+    /// Candidates per Pred query (0 when Pred was not run).
+    pub pred_candidates_mean: f64,
+}
+
+/// How the Pred setup picks its candidates.
+#[derive(Clone, Copy, Debug)]
+pub struct PredOptions {
+    /// Re-render every model of the searched range when it holds at most
+    /// this many, else the best this many of the Off search (0 = always all).
+    pub max_candidates: usize,
+}
+
+fn percentiles(v: &mut [f64]) -> [f64; 2] {
+    if v.is_empty() {
+        return [f64::NAN; 2];
+    }
+    v.sort_by(f64::total_cmp);
+    let pct = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    [pct(0.5), pct(0.99)]
 }
 
 fn score(errs: &[f64]) -> PoseScore {
@@ -121,17 +152,37 @@ fn mat(v: &serde_json::Value) -> Option<Matrix3<f64>> {
     Some(m)
 }
 
+/// What to evaluate and how.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    pub setups: Vec<Setup>,
+    pub method: Method,
+    /// Evaluate at most this many queries.
+    pub limit: Option<usize>,
+    /// Seed of the Rand setup's viewpoints.
+    pub seed: u64,
+    pub pred: PredOptions,
+}
+
 /// Evaluates `net` and `index` on the queries of `annotations` (a
-/// `gen-queries` JSONL); at most `limit` queries.
+/// `gen-queries` JSONL); `reranker` serves the Pred setup.
 pub fn evaluate(
     index: &Index,
     net: &PoseNet,
     annotations: &Path,
-    setups: &[Setup],
-    method: Method,
-    limit: Option<usize>,
-    seed: u64,
+    opts: &EvalOptions,
+    reranker: Option<&Reranker>,
 ) -> Result<EvalReport, EvalError> {
+    let (setups, method, limit, seed, pred) = (
+        &opts.setups[..],
+        opts.method,
+        opts.limit,
+        opts.seed,
+        opts.pred,
+    );
+    if setups.contains(&Setup::Pred) && reranker.is_none() {
+        return Err(EvalError::NoReranker);
+    }
     let bad = |message: String| EvalError::Annotations {
         path: annotations.to_path_buf(),
         message,
@@ -156,6 +207,9 @@ pub fn evaluate(
         Default::default();
     let mut hits: BTreeMap<Setup, BTreeMap<String, (usize, usize)>> = BTreeMap::new();
     let mut latency = Vec::new();
+    let (mut t_net, mut t_pnp, mut t_search, mut t_pred) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut pred_cands = 0usize;
     let mut n = 0;
     for (lineno, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -191,6 +245,7 @@ pub fn evaluate(
         // One network run serves both heads. A PnP failure (wild corners)
         // is a wrong answer, not a reason to stop.
         let inf = net.infer(&img, whole)?;
+        let t_inf = t.elapsed().as_secs_f64() * 1e3;
         let solve =
             |cat: Option<&str>| -> Result<Option<crate::pose::estimate::PoseEstimate>, EvalError> {
                 match inf.solve(net.head_of(cat)?, cat, &kk) {
@@ -200,7 +255,10 @@ pub fn evaluate(
                 }
             };
         let e = solve(known.then_some(category.as_str()))?;
-        latency.push(t.elapsed().as_secs_f64() * 1e3);
+        let total = t.elapsed().as_secs_f64() * 1e3;
+        latency.push(total);
+        t_net.push(t_inf);
+        t_pnp.push(total - t_inf);
         let ea = if known { solve(None)? } else { e.clone() };
         let err = |e: &Option<crate::pose::estimate::PoseEstimate>| {
             e.as_ref()
@@ -217,15 +275,48 @@ pub fn evaluate(
                 .or_default();
             c.1 += 1;
             let Some(e) = &e else { continue };
-            let v = match s {
-                Setup::Gt => lookup.nearest(&r_gt, 1)[0].0 as u32,
-                Setup::Off => lookup.nearest(&e.pose.rotation, 1)[0].0 as u32,
-                Setup::Cano => cano,
-                Setup::Rand => rng.below(grid.len() as u64) as u32,
+            let off = lookup.nearest(&e.pose.rotation, 1)[0].0 as u32;
+            let best = if s == Setup::Pred {
+                let r = reranker.ok_or(EvalError::NoReranker)?;
+                let tp = Instant::now();
+                let (a, b) = range.unwrap_or((0, index.manifest.n_models));
+                let rows: Vec<u64> =
+                    if pred.max_candidates == 0 || (b - a) as usize <= pred.max_candidates {
+                        (a..b).collect()
+                    } else {
+                        search_viewpoints(
+                            index,
+                            &e.descriptor,
+                            &[off],
+                            pred.max_candidates,
+                            method,
+                            range,
+                        )?
+                        .iter()
+                        .map(|h| h.row)
+                        .collect()
+                    };
+                pred_cands += rows.len();
+                let ranked = r.rank(index, &rows, e)?;
+                t_pred.push(tp.elapsed().as_secs_f64() * 1e3);
+                ranked.first().map(|x| x.row)
+            } else {
+                let v = match s {
+                    Setup::Gt => lookup.nearest(&r_gt, 1)[0].0 as u32,
+                    Setup::Off => off,
+                    Setup::Cano => cano,
+                    Setup::Rand => rng.below(grid.len() as u64) as u32,
+                    Setup::Pred => unreachable!("handled above"),
+                };
+                let ts = Instant::now();
+                let top = search_viewpoints(index, &e.descriptor, &[v], 1, method, range)?;
+                if s == Setup::Off {
+                    t_search.push(ts.elapsed().as_secs_f64() * 1e3);
+                }
+                top.first().map(|h| h.row)
             };
-            let top = search_viewpoints(index, &e.descriptor, &[v], 1, method, range)?;
-            let ok = match top.first() {
-                Some(h) => index.models.get(h.row).map_err(SearchError::from)?.id == model_id,
+            let ok = match best {
+                Some(row) => index.models.get(row).map_err(SearchError::from)?.id == model_id,
                 None => false,
             };
             if let Some(c) = hits.get_mut(&s).and_then(|m| m.get_mut(&category)) {
@@ -247,16 +338,32 @@ pub fn evaluate(
         m.insert("mean".into(), mean);
         top1.insert(s.name().to_string(), m);
     }
-    latency.sort_by(f64::total_cmp);
-    let pct = |p: f64| latency[((latency.len() - 1) as f64 * p).round() as usize];
+    let [p50, p99] = percentiles(&mut latency);
+    let mut stage_latency_ms = BTreeMap::new();
+    for (name, v) in [
+        ("network", &mut t_net),
+        ("pnp", &mut t_pnp),
+        ("search", &mut t_search),
+        ("pred", &mut t_pred),
+    ] {
+        if !v.is_empty() {
+            stage_latency_ms.insert(name.to_string(), percentiles(v));
+        }
+    }
     Ok(EvalReport {
         queries: n,
         categories: spec.keys().cloned().collect(),
         pose_specific: with_mean(spec),
         pose_agnostic: with_mean(agn),
         top1,
-        latency_ms_p50: pct(0.5),
-        latency_ms_p99: pct(0.99),
+        latency_ms_p50: p50,
+        latency_ms_p99: p99,
+        stage_latency_ms,
+        pred_candidates_mean: if t_pred.is_empty() {
+            0.0
+        } else {
+            pred_cands as f64 / t_pred.len() as f64
+        },
     })
 }
 
@@ -300,6 +407,20 @@ pub fn markdown(r: &EvalReport) -> String {
         "\nPose network + PnP latency per query: p50 {:.1} ms, p99 {:.1} ms\n",
         r.latency_ms_p50, r.latency_ms_p99
     );
+    let stages: Vec<String> = r
+        .stage_latency_ms
+        .iter()
+        .map(|(k, [a, b])| format!("{k} {a:.2} / {b:.2}"))
+        .collect();
+    if !stages.is_empty() {
+        s += &format!("Per stage, p50 / p99 ms: {}\n", stages.join(", "));
+    }
+    if r.pred_candidates_mean > 0.0 {
+        s += &format!(
+            "Pred re-rendered {:.1} candidates per query\n",
+            r.pred_candidates_mean
+        );
+    }
     s
 }
 

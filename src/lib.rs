@@ -20,6 +20,7 @@ pub mod pose;
 pub mod procgen;
 pub mod query;
 pub mod render;
+pub mod rerank;
 pub mod rng;
 pub mod search;
 pub mod synth;

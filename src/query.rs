@@ -1,6 +1,8 @@
 //! `query`: a crop in; its pose, the grid viewpoints nearest that pose, and
 //! the top-k models of the index searched in those viewpoints' shards
-//! (the paper's *Off* setting: offline renders, predicted pose).
+//! (the paper's *Off* setting: offline renders, predicted pose). With a
+//! [`Reranker`] the best `rerank` of those are rendered again under the exact
+//! predicted pose and reordered (the *Pred* setting, `crate::rerank`).
 
 use std::time::Instant;
 
@@ -8,6 +10,7 @@ use crate::camera::GridLookup;
 use crate::index::Index;
 use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
 use crate::render::RgbImage;
+use crate::rerank::{RerankError, Reranker};
 use crate::search::multi::search_viewpoints;
 use crate::search::{Method, SearchError};
 
@@ -18,6 +21,8 @@ pub enum QueryError {
     Pose(#[from] PoseError),
     #[error(transparent)]
     Search(#[from] SearchError),
+    #[error(transparent)]
+    Rerank(#[from] RerankError),
     #[error("{0}")]
     Mismatch(String),
 }
@@ -32,6 +37,9 @@ pub struct QueryOptions {
     /// Restrict retrieval (and the pose head) to this category.
     pub category: Option<String>,
     pub focal_px: f64,
+    /// Re-render and reorder this many of the best offline candidates
+    /// (needs a [`Reranker`]; 0 = off).
+    pub rerank: usize,
 }
 
 /// One retrieved model.
@@ -42,8 +50,11 @@ pub struct Retrieved {
     pub category: String,
     pub source_path: String,
     pub distance: f32,
-    /// Grid viewpoint where the model matched best.
+    /// Grid viewpoint where the model matched best offline.
     pub viewpoint: u32,
+    /// Distance of the online render under the predicted pose (with `rerank`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rerank_distance: Option<f32>,
 }
 
 /// Milliseconds per stage.
@@ -53,6 +64,8 @@ pub struct Timings {
     pub pose_ms: f64,
     pub lookup_ms: f64,
     pub search_ms: f64,
+    /// Online renders + depth network of the re-ranked candidates.
+    pub rerank_ms: f64,
     pub total_ms: f64,
 }
 
@@ -74,6 +87,7 @@ pub fn query(
     image: &RgbImage,
     box_px: [f64; 4],
     opts: &QueryOptions,
+    reranker: Option<&Reranker>,
 ) -> Result<QueryResult, QueryError> {
     let t0 = Instant::now();
     let range = match &opts.category {
@@ -105,15 +119,32 @@ pub fn query(
     let near = lookup.nearest(&estimate.pose.rotation, opts.viewpoints.max(1));
     let vps: Vec<u32> = near.iter().map(|&(v, _)| v as u32).collect();
     let t2 = Instant::now();
-    let hits = search_viewpoints(
+    let rerank = if reranker.is_some() { opts.rerank } else { 0 };
+    let mut hits = search_viewpoints(
         index,
         &estimate.descriptor,
         &vps,
-        opts.k,
+        opts.k.max(rerank),
         opts.method,
         range,
     )?;
     let t3 = Instant::now();
+    let mut online = Vec::new();
+    if let (Some(r), true) = (reranker, rerank > 0) {
+        let n = rerank.min(hits.len());
+        let rows: Vec<u64> = hits[..n].iter().map(|h| h.row).collect();
+        let ranked = r.rank(index, &rows, &estimate)?;
+        let mut head = Vec::with_capacity(n);
+        for x in &ranked {
+            if let Some(h) = hits[..n].iter().find(|h| h.row == x.row) {
+                head.push(*h);
+            }
+        }
+        hits.splice(..n, head);
+        online = ranked;
+    }
+    hits.truncate(opts.k);
+    let t4 = Instant::now();
     let mut results = Vec::with_capacity(hits.len());
     for (rank, h) in hits.iter().enumerate() {
         let m = index.models.get(h.row).map_err(SearchError::from)?;
@@ -130,6 +161,7 @@ pub fn query(
             source_path: m.source_path.to_string(),
             distance: h.distance,
             viewpoint: h.viewpoint,
+            rerank_distance: online.iter().find(|x| x.row == h.row).map(|x| x.distance),
         });
     }
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -144,7 +176,8 @@ pub fn query(
             pose_ms: ms(t0, t1),
             lookup_ms: ms(t1, t2),
             search_ms: ms(t2, t3),
-            total_ms: ms(t0, t3),
+            rerank_ms: ms(t3, t4),
+            total_ms: ms(t0, t4),
         },
     })
 }

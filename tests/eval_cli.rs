@@ -63,6 +63,8 @@ fn eval_reports_pose_and_top1_tables() {
         .arg(q.join("annotations.jsonl"))
         .args(["--json", "--backend", "tract", "--pose-model"])
         .arg(root().join("tests/data/tiny_pose.onnx"))
+        .arg("--depth-model")
+        .arg(root().join("tests/data/tiny_depth.onnx"))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -78,9 +80,15 @@ fn eval_reports_pose_and_top1_tables() {
             );
         }
     }
-    for s in ["GT", "Off", "Cano", "Rand"] {
+    for s in ["GT", "Pred", "Off", "Cano", "Rand"] {
         let m = r["top1"][s]["mean"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&m), "{s}: {m}");
+    }
+    // Pred re-rendered every model of the query's category (six per category).
+    assert_eq!(r["pred_candidates_mean"].as_f64().unwrap(), 6.0);
+    for stage in ["network", "pnp", "search", "pred"] {
+        let [p50, p99] = [0, 1].map(|i| r["stage_latency_ms"][stage][i].as_f64().unwrap());
+        assert!(p50 >= 0.0 && p99 >= p50, "{stage}: {p50} {p99}");
     }
     // Markdown tables by default.
     let o = viewdex()
@@ -101,4 +109,18 @@ fn eval_reports_pose_and_top1_tables() {
         "{text}"
     );
     assert!(!text.contains("| Off |"));
+    // Pred without a depth network says what is missing.
+    let o = viewdex()
+        .arg("eval")
+        .arg("-i")
+        .arg(&idx)
+        .arg("--queries")
+        .arg(q.join("annotations.jsonl"))
+        .args(["--backend", "tract", "--setups", "pred", "--pose-model"])
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .args(["--depth-model", "/nonexistent/depth.onnx"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/depth.onnx"));
 }

@@ -3,11 +3,11 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use viewdex::eval::{evaluate, markdown, Setup};
+use viewdex::eval::{evaluate, markdown, EvalOptions, PredOptions, Setup};
 use viewdex::index::Index;
 use viewdex::search::Method;
 
-use super::network::PoseNetArgs;
+use super::network::{DepthNetArgs, PoseNetArgs};
 
 /// Flags of `viewdex eval`.
 #[derive(clap::Args, Debug)]
@@ -18,14 +18,19 @@ pub struct Args {
     /// Annotated queries (`annotations.jsonl` of `viewdex gen-queries`).
     #[arg(long, value_name = "ANNOTATIONS.jsonl")]
     pub queries: PathBuf,
-    /// Retrieval setups (the paper's Table 3; `pred` is not built yet).
+    /// Retrieval setups (the paper's Table 3); `pred` renders candidates online
+    /// under the predicted pose with the depth network.
     #[arg(
         long,
         value_enum,
         value_delimiter = ',',
-        default_value = "gt,off,cano,rand"
+        default_value = "gt,pred,off,cano,rand"
     )]
     pub setups: Vec<Setup>,
+    /// Pred: re-render every model of the category when it has at most N, else
+    /// the N best of the Off search (0: always every model).
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    pub pred_candidates: usize,
     /// Evaluate at most N queries.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
@@ -40,6 +45,8 @@ pub struct Args {
     pub seed: u64,
     #[command(flatten)]
     pub net: PoseNetArgs,
+    #[command(flatten)]
+    pub depth: DepthNetArgs,
     /// Print the report as JSON instead of Markdown tables.
     #[arg(long)]
     pub json: bool,
@@ -54,7 +61,21 @@ pub fn run(a: Args) -> Result<i32> {
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let net = a.net.load()?;
-    let report = evaluate(&index, &net, &a.queries, &a.setups, method, a.limit, a.seed)
+    let reranker = if a.setups.contains(&Setup::Pred) {
+        Some(a.depth.load(&a.net)?)
+    } else {
+        None
+    };
+    let opts = EvalOptions {
+        setups: a.setups.clone(),
+        method,
+        limit: a.limit,
+        seed: a.seed,
+        pred: PredOptions {
+            max_candidates: a.pred_candidates,
+        },
+    };
+    let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -77,3 +77,30 @@ impl CropArgs {
         Ok(f)
     }
 }
+
+/// The depth network for online re-rendering (`--rerank`, the *Pred* setup).
+#[derive(clap::Args, Debug)]
+pub struct DepthNetArgs {
+    /// The depth network used to embed online renders (default: `depth.onnx` in --model-dir).
+    #[arg(long, value_name = "FILE")]
+    pub depth_model: Option<PathBuf>,
+}
+
+impl DepthNetArgs {
+    /// Loads the re-ranker next to the pose network of `net`.
+    pub fn load(&self, net: &PoseNetArgs) -> Result<viewdex::rerank::Reranker> {
+        let model = self
+            .depth_model
+            .clone()
+            .unwrap_or_else(|| net.model_dir.join("depth.onnx"));
+        if !model.is_file() {
+            bail!(
+                "no depth network at {} (pass --model-dir or --depth-model)",
+                model.display()
+            );
+        }
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        viewdex::rerank::Reranker::load(&model, net.backend, threads)
+            .with_context(|| format!("loading {}", model.display()))
+    }
+}

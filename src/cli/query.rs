@@ -10,7 +10,7 @@ use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
 use viewdex::search::Method;
 
-use super::network::{CropArgs, PoseNetArgs};
+use super::network::{CropArgs, DepthNetArgs, PoseNetArgs};
 
 /// Flags of `viewdex query`.
 #[derive(clap::Args, Debug)]
@@ -38,8 +38,14 @@ pub struct Args {
     /// Search the shards of this many grid viewpoints nearest the predicted pose, merged per model.
     #[arg(long, default_value_t = 1)]
     pub viewpoints: usize,
+    /// Render the N best offline candidates again under the exact predicted pose,
+    /// embed them with the depth network and reorder them (the paper's *Pred*).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub rerank: usize,
     #[command(flatten)]
     pub net: PoseNetArgs,
+    #[command(flatten)]
+    pub depth: DepthNetArgs,
     /// One JSON document (an array, one object per image) instead of text.
     #[arg(long)]
     pub json: bool,
@@ -57,6 +63,11 @@ pub fn run(a: Args) -> Result<i32> {
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let net = a.net.load()?;
+    let reranker = if a.rerank > 0 {
+        Some(a.depth.load(&a.net)?)
+    } else {
+        None
+    };
     let lookup = GridLookup::new(&index.manifest.params.grid, a.viewpoints.max(1))
         .with_context(|| format!("{}: pose grid", a.index.display()))?;
     let bbox = a.crop.bbox()?;
@@ -70,9 +81,10 @@ pub fn run(a: Args) -> Result<i32> {
             method,
             category: a.category.clone(),
             focal_px: a.crop.focal(img.width, img.height)?,
+            rerank: a.rerank,
         };
         let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
-        let r = query(&index, &lookup, &net, &img, b, &opts)
+        let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
             .with_context(|| format!("querying with {}", path.display()))?;
         out.push((path.clone(), r));
     }
@@ -108,14 +120,18 @@ pub fn run(a: Args) -> Result<i32> {
                 r.viewpoints.iter().map(|v| v.0).collect::<Vec<_>>()
             );
             for h in &r.results {
+                let online = h
+                    .rerank_distance
+                    .map_or(String::new(), |d| format!(", online render {d:.4}"));
                 println!(
-                    "  {:>2}. {:<12} {:<20} distance {:.4} (viewpoint {})",
+                    "  {:>2}. {:<12} {:<20} distance {:.4} (viewpoint {}{online})",
                     h.rank, h.category, h.model_id, h.distance, h.viewpoint
                 );
             }
+            let t = &r.timings;
             println!(
-                "  timings: pose {:.1} ms, lookup {:.3} ms, search {:.3} ms, total {:.1} ms",
-                r.timings.pose_ms, r.timings.lookup_ms, r.timings.search_ms, r.timings.total_ms
+                "  timings: pose {:.1} ms, lookup {:.3} ms, search {:.3} ms, rerank {:.1} ms, total {:.1} ms",
+                t.pose_ms, t.lookup_ms, t.search_ms, t.rerank_ms, t.total_ms
             );
         }
     }

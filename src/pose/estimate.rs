@@ -46,6 +46,13 @@ pub struct PoseEstimate {
     pub outlier_corner: Option<usize>,
     /// The pose network's descriptor (its penultimate layer), for retrieval.
     pub descriptor: Vec<f32>,
+    /// Intrinsics of the network's crop (source camera composed with the crop
+    /// frame) and its side: the camera under which renders match the crop
+    /// (online re-rendering, the paper's *Pred* setting).
+    #[serde(skip)]
+    pub crop_k: Intrinsics,
+    #[serde(skip)]
+    pub crop_size: u32,
 }
 
 /// Decodes one sample's `pose` output ([heads × 19]) for `head` into crop
@@ -283,6 +290,8 @@ impl Inference {
             reprojection_rms_px: rms_crop / frame.scale,
             outlier_corner: outlier,
             descriptor: self.descriptor.clone(),
+            crop_k: kc,
+            crop_size: self.crop_size,
         })
     }
 }

@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4, Ve
 use crate::camera::Pose;
 
 /// Pinhole intrinsics of the image the 2D points live in (pixels).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Intrinsics {
     pub fx: f64,
     pub fy: f64,

@@ -1,0 +1,208 @@
+//! Online re-rendering: the paper's *Pred* setting.
+//!
+//! The offline index holds renders on a 10° grid, so a query is compared with
+//! views up to ~5° (plus the pose error) away from its own. Here the candidate
+//! models are rendered again under the *exact* predicted pose, in the crop's
+//! own camera (so the depth image is framed as the RGB crop is), embedded with
+//! the depth network the index was built with, and ranked by their distance
+//! to the crop's descriptor.
+//!
+//! ```text
+//!  PoseEstimate ──(R, t, crop K, S)──► CpuRenderer::depth ──► ModelCard::encode_depth
+//!        │                                   ▲                      │
+//!        │ descriptor          candidate meshes (source_path,       ▼
+//!        └──────────────► distance ◄──────── loaded once, cached)  OnnxModel::run
+//! ```
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+
+use crate::camera::PinholeCamera;
+use crate::embed::card::ModelCard;
+use crate::embed::{BackendChoice, EmbedError, OnnxModel};
+use crate::index::{Index, Metric};
+use crate::mesh::{LoadOptions, Mesh};
+use crate::pose::estimate::PoseEstimate;
+use crate::render::{CpuRenderer, Renderer};
+use crate::search::kernels;
+
+/// Meshes kept in memory between queries (a few MB each at most).
+const CACHE_MODELS: usize = 4096;
+
+/// Why candidates could not be re-ranked.
+#[derive(Debug, thiserror::Error)]
+pub enum RerankError {
+    #[error(transparent)]
+    Embed(#[from] EmbedError),
+    #[error("{path}: {message}")]
+    Model { path: PathBuf, message: String },
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// One candidate after re-ranking.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Reranked {
+    pub row: u64,
+    /// Distance between the crop's descriptor and the online render's, in
+    /// the index's metric (squared L2, or 1 − cosine).
+    pub distance: f32,
+}
+
+/// The depth network plus a mesh cache, ready to re-render candidates.
+pub struct Reranker {
+    net: OnnxModel,
+    card: ModelCard,
+    renderer: CpuRenderer,
+    load: LoadOptions,
+    cache: Mutex<HashMap<u64, Arc<Mesh>>>,
+}
+
+impl Reranker {
+    /// Loads the depth network at `path` (its card is the `.json` beside it).
+    pub fn load(path: &Path, backend: BackendChoice, threads: usize) -> Result<Self, RerankError> {
+        let card = ModelCard::load(&path.with_extension("json"))?;
+        let net = OnnxModel::load(path, backend, threads)?;
+        Ok(Reranker {
+            net,
+            card,
+            renderer: CpuRenderer::default(),
+            load: LoadOptions::default(),
+            cache: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// Checks that this network's descriptors live in `index`'s space.
+    pub fn check_index(&self, index: &Index) -> Result<(), RerankError> {
+        let dim = index.manifest.params.dim as usize;
+        if self.card.descriptor_dim != dim {
+            return Err(RerankError::Mismatch(format!(
+                "{}: descriptor dimension {} but the index {} holds {dim}",
+                self.net.path().display(),
+                self.card.descriptor_dim,
+                index.dir.display()
+            )));
+        }
+        Ok(())
+    }
+
+    fn mesh(&self, index: &Index, row: u64) -> Result<Arc<Mesh>, RerankError> {
+        if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&row).cloned()) {
+            return Ok(m);
+        }
+        let info = index.models.get(row).map_err(|e| RerankError::Model {
+            path: index.dir.clone(),
+            message: e.to_string(),
+        })?;
+        let path = PathBuf::from(info.source_path.to_string());
+        let loaded = crate::mesh::load(&path, &self.load).map_err(|e| RerankError::Model {
+            path: path.clone(),
+            message: format!("cannot load the model for re-rendering: {e}"),
+        })?;
+        let m = Arc::new(loaded.mesh);
+        if let Ok(mut c) = self.cache.lock() {
+            if c.len() >= CACHE_MODELS {
+                c.clear();
+            }
+            c.insert(row, m.clone());
+        }
+        Ok(m)
+    }
+
+    /// The camera of the network's crop under the predicted pose, at the
+    /// depth network's input size.
+    pub fn camera(&self, e: &PoseEstimate) -> PinholeCamera {
+        let s = self.card.input_size;
+        let f = s as f64 / e.crop_size.max(1) as f64;
+        PinholeCamera {
+            pose: e.pose,
+            fx: e.crop_k.fx * f,
+            fy: e.crop_k.fy * f,
+            cx: e.crop_k.cx * f,
+            cy: e.crop_k.cy * f,
+            width: s,
+            height: s,
+        }
+    }
+
+    /// Renders each of `rows` under `e`'s pose, embeds the renders and returns
+    /// them nearest first.
+    pub fn rank(
+        &self,
+        index: &Index,
+        rows: &[u64],
+        e: &PoseEstimate,
+    ) -> Result<Vec<Reranked>, RerankError> {
+        self.check_index(index)?;
+        if e.descriptor.len() != self.card.descriptor_dim {
+            return Err(RerankError::Mismatch(format!(
+                "the pose network's descriptor has {} values, the depth network {} gives {}",
+                e.descriptor.len(),
+                self.net.path().display(),
+                self.card.descriptor_dim
+            )));
+        }
+        let cam = self.camera(e);
+        let s = self.card.input_size as usize;
+        let renders: Vec<Vec<f32>> = rows
+            .par_iter()
+            .map(|&row| {
+                let mesh = self.mesh(index, row)?;
+                let d = self
+                    .renderer
+                    .depth(&mesh, std::slice::from_ref(&cam))
+                    .map_err(|err| RerankError::Model {
+                        path: PathBuf::from(
+                            index
+                                .models
+                                .get(row)
+                                .map(|m| m.source_path.to_string())
+                                .unwrap_or_default(),
+                        ),
+                        message: format!("render: {err}"),
+                    })?
+                    .remove(0);
+                let mut input = Vec::with_capacity(s * s);
+                self.card.encode_depth(&d, &mut input);
+                Ok(input)
+            })
+            .collect::<Result<_, RerankError>>()?;
+        let dim = self.card.descriptor_dim;
+        let metric = index.manifest.params.metric;
+        let mut q = e.descriptor.clone();
+        if metric == Metric::Cosine {
+            kernels::normalize(&mut q);
+        }
+        let mut out = Vec::with_capacity(rows.len());
+        for (chunk_rows, chunk) in rows.chunks(64).zip(renders.chunks(64)) {
+            let input: Vec<f32> = chunk.concat();
+            let o = self
+                .net
+                .run_named(&input, [chunk.len(), 1, s, s], "descriptor")?;
+            if o.data.len() != chunk.len() * dim {
+                return Err(RerankError::Mismatch(format!(
+                    "{}: {} values for {} renders of dimension {dim}",
+                    self.net.path().display(),
+                    o.data.len(),
+                    chunk.len()
+                )));
+            }
+            for (&row, d) in chunk_rows.iter().zip(o.data.chunks(dim)) {
+                let distance = match metric {
+                    Metric::L2 => kernels::l2_sq(&q, d),
+                    Metric::Cosine => {
+                        let mut d = d.to_vec();
+                        kernels::normalize(&mut d);
+                        1.0 - kernels::dot(&q, &d)
+                    }
+                };
+                out.push(Reranked { row, distance });
+            }
+        }
+        out.sort_by(|a, b| a.distance.total_cmp(&b.distance).then(a.row.cmp(&b.row)));
+        Ok(out)
+    }
+}

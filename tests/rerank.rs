@@ -1,0 +1,124 @@
+//! Online re-rendering (the *Pred* setting) against `gen-queries`' own depth
+//! renders: under the ground-truth pose and the crop's camera, the re-render
+//! of the query's model must be the image `gen-queries` wrote for it, so its
+//! embedding sits at distance ~0 and ranks first among its category.
+
+use std::path::Path;
+use std::process::Command;
+
+use nalgebra::{Matrix3, Vector3};
+use viewdex::camera::Pose;
+use viewdex::embed::card::ModelCard;
+use viewdex::embed::{BackendChoice, OnnxModel};
+use viewdex::index::Index;
+use viewdex::pose::estimate::PoseEstimate;
+use viewdex::pose::pnp::Intrinsics;
+use viewdex::render::image_io;
+use viewdex::rerank::Reranker;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn viewdex() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_viewdex"))
+}
+
+fn m3(v: &serde_json::Value) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| v[i][j].as_f64().unwrap())
+}
+
+#[test]
+fn rerender_under_the_true_pose_reproduces_the_query_depth_and_ranks_its_model_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let idx = dir.path().join("idx");
+    let depth_net = root().join("tests/data/tiny_depth.onnx");
+    let o = viewdex()
+        .arg("build-index")
+        .arg(root().join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(&idx)
+        .args([
+            "--grid",
+            "az=90,el=0:30:30",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+            "--categories",
+            "chair,car",
+            "--depth-model",
+        ])
+        .arg(&depth_net)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let q = dir.path().join("q");
+    let o = viewdex()
+        .arg("gen-queries")
+        .arg(root().join("fixtures/shapenet"))
+        .arg(&q)
+        .args(["--count", "6", "--seed", "9", "--categories", "chair,car"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let index = Index::open(&idx).unwrap();
+    let r = Reranker::load(&depth_net, BackendChoice::Tract, 1).unwrap();
+    let net = OnnxModel::load(&depth_net, BackendChoice::Tract, 1).unwrap();
+    let card = ModelCard::load(&depth_net.with_extension("json")).unwrap();
+    let text = std::fs::read_to_string(q.join("annotations.jsonl")).unwrap();
+    for line in text.lines() {
+        let a: serde_json::Value = serde_json::from_str(line).unwrap();
+        // The query's descriptor: the depth network on gen-queries' own depth render.
+        let (d, _) = image_io::read_depth_png(&q.join(a["depth"].as_str().unwrap())).unwrap();
+        let mut input = Vec::new();
+        card.encode_depth(&d, &mut input);
+        let s = card.input_size as usize;
+        let desc = net
+            .run_named(&input, [1, 1, s, s], "descriptor")
+            .unwrap()
+            .data;
+        let k = m3(&a["K"]);
+        let t = &a["t"];
+        let e = PoseEstimate {
+            head: "test".into(),
+            corners_px: [[0.0; 2]; 8],
+            dims: [1.0; 3],
+            pose: Pose::new(
+                m3(&a["R"]),
+                Vector3::new(
+                    t[0].as_f64().unwrap(),
+                    t[1].as_f64().unwrap(),
+                    t[2].as_f64().unwrap(),
+                ),
+            ),
+            viewpoint_deg: [0.0; 3],
+            distance: 0.0,
+            reprojection_rms_px: 0.0,
+            outlier_corner: None,
+            descriptor: desc,
+            crop_k: Intrinsics {
+                fx: k[(0, 0)],
+                fy: k[(1, 1)],
+                cx: k[(0, 2)],
+                cy: k[(1, 2)],
+            },
+            crop_size: a["image_size"].as_u64().unwrap() as u32,
+        };
+        let cat = a["category"].as_str().unwrap();
+        let (lo, hi) = index.category_range(cat).unwrap();
+        let rows: Vec<u64> = (lo..hi).collect();
+        let ranked = r.rank(&index, &rows, &e).unwrap();
+        assert_eq!(ranked.len(), rows.len());
+        let best = index.models.get(ranked[0].row).unwrap();
+        assert_eq!(
+            best.id.to_string(),
+            a["model_id"].as_str().unwrap(),
+            "{line}"
+        );
+        // Same image up to the depth PNG's 1e-4 quantisation.
+        assert!(ranked[0].distance < 1e-3, "distance {}", ranked[0].distance);
+        assert!(ranked[1].distance > ranked[0].distance);
+    }
+}
