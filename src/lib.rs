@@ -15,6 +15,7 @@ pub mod embed;
 pub mod eval;
 pub mod index;
 pub mod mesh;
+pub mod overlay;
 pub mod pipeline;
 pub mod pose;
 pub mod procgen;
