@@ -9,6 +9,7 @@ use std::time::Instant;
 use crate::camera::GridLookup;
 use crate::index::Index;
 use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
+use crate::pose::pnp::Intrinsics;
 use crate::render::RgbImage;
 use crate::rerank::{RerankError, Reranker};
 use crate::search::multi::search_viewpoints;
@@ -62,6 +63,9 @@ pub struct Retrieved {
 pub struct Timings {
     /// Crop, pose network and PnP.
     pub pose_ms: f64,
+    /// Of which crop + network, and PnP.
+    pub network_ms: f64,
+    pub pnp_ms: f64,
     pub lookup_ms: f64,
     pub search_ms: f64,
     /// Online renders + depth network of the re-ranked candidates.
@@ -106,7 +110,16 @@ pub fn query(
             ))
         })?),
     };
-    let estimate = net.estimate(image, box_px, opts.focal_px, opts.category.as_deref())?;
+    let k = Intrinsics {
+        fx: opts.focal_px,
+        fy: opts.focal_px,
+        cx: image.width as f64 / 2.0,
+        cy: image.height as f64 / 2.0,
+    };
+    let head = net.head_of(opts.category.as_deref())?;
+    let inference = net.infer(image, box_px)?;
+    let t_net = Instant::now();
+    let estimate = inference.solve(head, opts.category.as_deref(), &k)?;
     let t1 = Instant::now();
     let dim = index.manifest.params.dim as usize;
     if estimate.descriptor.len() != dim {
@@ -174,6 +187,8 @@ pub fn query(
         results,
         timings: Timings {
             pose_ms: ms(t0, t1),
+            network_ms: ms(t0, t_net),
+            pnp_ms: ms(t_net, t1),
             lookup_ms: ms(t1, t2),
             search_ms: ms(t2, t3),
             rerank_ms: ms(t3, t4),

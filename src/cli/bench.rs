@@ -63,9 +63,34 @@ pub struct Args {
     /// Only merge these CSVs (comma-separated) and re-plot into --out.
     #[arg(long, value_delimiter = ',')]
     pub plot_only: Vec<PathBuf>,
+    /// End to end instead: for each --sizes N, a generated collection of N models,
+    /// its index built with the shipped depth network, and --queries crops run
+    /// through the whole query path (pose network, PnP, lookup, search); latency per stage.
+    #[arg(long)]
+    pub e2e: bool,
+    /// --e2e: the networks.
+    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
+    pub model_dir: PathBuf,
+    /// --e2e: also build HNSW graphs and time HNSW search (at the first --ef).
+    #[arg(long)]
+    pub hnsw: bool,
 }
 
 pub fn run(a: Args) -> Result<i32> {
+    if a.e2e {
+        if a.sizes.contains(&0) || a.queries == 0 {
+            bail!("--sizes and --queries must be positive");
+        }
+        return super::bench_e2e::run(&super::bench_e2e::E2eConfig {
+            sizes: a.sizes,
+            queries: a.queries,
+            model_dir: a.model_dir,
+            out: a.out,
+            hnsw: a.hnsw,
+            ef: a.ef.first().copied().unwrap_or(64),
+            seed: a.seed,
+        });
+    }
     if !a.plot_only.is_empty() {
         let rows = bench::read_csvs(&a.plot_only).context("reading bench CSVs")?;
         std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;

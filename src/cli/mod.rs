@@ -5,7 +5,9 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_e2e;
 mod build_index;
+mod demo;
 mod eval;
 mod gen_models;
 mod gen_queries;
@@ -50,12 +52,18 @@ pub enum Command {
     Info(info::Args),
     /// Check every checksum of an index.
     Verify(verify::Args),
+    /// The quickstart: index the bundled fixture models with the shipped networks, then query and evaluate the bundled crops.
+    Demo(demo::Args),
 }
 
 /// Runs the parsed command; returns the process exit code.
 pub fn run() -> Result<i32> {
-    let cli = Cli::parse();
-    match cli.command {
+    dispatch(Cli::parse().command)
+}
+
+/// Runs one subcommand (also used by `demo` to run its steps).
+pub(crate) fn dispatch(command: Command) -> Result<i32> {
+    match command {
         Command::Scan(a) => scan::run(a),
         Command::GenModels(a) => gen_models::run(a),
         Command::GenQueries(a) => gen_queries::run(a),
@@ -67,5 +75,6 @@ pub fn run() -> Result<i32> {
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),
+        Command::Demo(a) => demo::run(a),
     }
 }

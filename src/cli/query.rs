@@ -46,6 +46,11 @@ pub struct Args {
     pub net: PoseNetArgs,
     #[command(flatten)]
     pub depth: DepthNetArgs,
+    /// Write the input with the top-1 model rendered over it under the predicted
+    /// 6-DoF pose and box dimensions, plus the predicted 3D box (front face in red).
+    /// With several images, one file per image: OUT-<image name>.png.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<PathBuf>,
     /// One JSON document (an array, one object per image) instead of text.
     #[arg(long)]
     pub json: bool,
@@ -86,6 +91,16 @@ pub fn run(a: Args) -> Result<i32> {
         let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
             .with_context(|| format!("querying with {}", path.display()))?;
+        if let Some(o) = &a.overlay {
+            let dest = if a.images.len() == 1 {
+                o.clone()
+            } else {
+                let stem = o.file_stem().unwrap_or_default().to_string_lossy();
+                let name = path.file_stem().unwrap_or_default().to_string_lossy();
+                o.with_file_name(format!("{stem}-{name}.png"))
+            };
+            write_overlay(&dest, &img, opts.focal_px, &r)?;
+        }
         out.push((path.clone(), r));
     }
     if a.json {
@@ -136,4 +151,42 @@ pub fn run(a: Args) -> Result<i32> {
         }
     }
     Ok(0)
+}
+
+/// Draws the top-1 model and the predicted box over `img` into `dest`.
+fn write_overlay(
+    dest: &std::path::Path,
+    img: &viewdex::render::RgbImage,
+    focal_px: f64,
+    r: &viewdex::query::QueryResult,
+) -> Result<()> {
+    let k = viewdex::pose::pnp::Intrinsics {
+        fx: focal_px,
+        fy: focal_px,
+        cx: img.width as f64 / 2.0,
+        cy: img.height as f64 / 2.0,
+    };
+    // The top-1 model, loaded from where the index found it; without it the
+    // box alone is drawn (and the reason logged).
+    let mesh = r.results.first().and_then(|h| {
+        viewdex::mesh::load(
+            std::path::Path::new(&h.source_path),
+            &viewdex::mesh::LoadOptions::default(),
+        )
+        .map_err(|e| log::warn!("overlay: box only: {e}"))
+        .ok()
+    });
+    let renderer = viewdex::render::CpuRenderer::default();
+    let out = viewdex::overlay::draw(
+        img,
+        &k,
+        &r.estimate,
+        mesh.as_ref().map(|m| &m.mesh),
+        &renderer,
+        &viewdex::overlay::OverlayStyle::default(),
+    )
+    .with_context(|| format!("drawing the overlay {}", dest.display()))?;
+    image_io::write_rgb_png(dest, &out).with_context(|| format!("writing {}", dest.display()))?;
+    eprintln!("wrote {}", dest.display());
+    Ok(())
 }

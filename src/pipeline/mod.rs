@@ -114,6 +114,9 @@ pub struct BuildReport {
     pub backend: String,
     pub threads: usize,
     pub peak_rss_mb: f64,
+    /// (models done this run, resident MB) about every 5 % of the run: flat
+    /// when memory does not grow with the collection.
+    pub rss_trace_mb: Vec<(usize, f64)>,
     pub bytes_on_disk: u64,
     /// False when the run stopped early (`stop_after`): resume it.
     pub complete: bool,
@@ -123,10 +126,19 @@ pub struct BuildReport {
 pub type Progress<'a> = &'a (dyn Fn(usize, usize, f64) + Sync);
 
 fn peak_rss_mb() -> f64 {
+    proc_status_mb("VmHWM:")
+}
+
+fn rss_mb() -> f64 {
+    proc_status_mb("VmRSS:")
+}
+
+/// A `/proc/self/status` field in MB (0 where there is no procfs).
+fn proc_status_mb(key: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
                 l.split_whitespace()
                     .nth(1)
                     .and_then(|v| v.parse::<f64>().ok())
@@ -306,6 +318,8 @@ pub fn build_index(
     let mut write_busy = Duration::ZERO;
     let mut this_run = 0usize;
     let mut views_done = 0u64;
+    let mut rss_trace = vec![(0usize, rss_mb())];
+    let trace_every = (todo.len() / 20).max(1);
     let result: Result<(), BuildError> = std::thread::scope(|s| {
         let todo = &todo;
         let models = &models;
@@ -429,6 +443,9 @@ pub fn build_index(
             }
             write_busy += t.elapsed();
             this_run += 1;
+            if this_run % trace_every == 0 || this_run == todo.len() {
+                rss_trace.push((this_run, rss_mb()));
+            }
             let secs = run_started.elapsed().as_secs_f64().max(1e-9);
             progress(this_run, todo.len(), views_done as f64 / secs);
         }
@@ -473,6 +490,7 @@ pub fn build_index(
         backend: net.backend().to_string(),
         threads: opts.threads,
         peak_rss_mb: peak_rss_mb(),
+        rss_trace_mb: rss_trace,
         bytes_on_disk: bytes,
         complete,
     };

@@ -1,0 +1,239 @@
+//! `viewdex bench --e2e`: query latency per stage against index size, end to
+//! end. For each size N it generates a collection of N models (`gen-models`),
+//! builds its index with the shipped depth network (`build-index`), writes
+//! query crops of it (`gen-queries`), and runs every crop through the real
+//! query path (`viewdex::query::query`: crop + pose network, PnP, grid
+//! lookup, shard search) with the category given. Collections, indexes and
+//! crops are kept under `--out` and reused by later runs.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use viewdex::camera::GridLookup;
+use viewdex::embed::BackendChoice;
+use viewdex::index::Index;
+use viewdex::pose::estimate::PoseNet;
+use viewdex::query::{query, QueryOptions};
+use viewdex::render::image_io;
+use viewdex::search::Method;
+
+use super::{dispatch, Cli};
+
+/// What `bench --e2e` measures.
+pub struct E2eConfig {
+    pub sizes: Vec<usize>,
+    pub queries: usize,
+    pub model_dir: PathBuf,
+    pub out: PathBuf,
+    pub hnsw: bool,
+    pub ef: usize,
+    pub seed: u64,
+}
+
+fn step(args: &[String]) -> Result<()> {
+    eprintln!("$ viewdex {}", args.join(" "));
+    let cli = Cli::try_parse_from(std::iter::once("viewdex".to_string()).chain(args.to_vec()))
+        .with_context(|| format!("`viewdex {}`", args.join(" ")))?;
+    let rc = dispatch(cli.command)?;
+    if rc != 0 {
+        bail!("`viewdex {}` exited with status {rc}", args.join(" "));
+    }
+    Ok(())
+}
+
+fn p(x: &Path) -> String {
+    x.to_string_lossy().into_owned()
+}
+
+fn pct(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// One row of the table.
+#[derive(serde::Serialize)]
+struct Row {
+    models: u64,
+    viewpoints: u32,
+    vectors: u64,
+    method: String,
+    queries: usize,
+    network_p50_ms: f64,
+    pnp_p50_ms: f64,
+    lookup_p50_ms: f64,
+    search_p50_ms: f64,
+    search_p99_ms: f64,
+    total_p50_ms: f64,
+    total_p99_ms: f64,
+    top1_off: f64,
+}
+
+pub fn run(c: &E2eConfig) -> Result<i32> {
+    std::fs::create_dir_all(&c.out).with_context(|| format!("creating {}", c.out.display()))?;
+    let pose_model = c.model_dir.join("pose.onnx");
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let net = PoseNet::load(&pose_model, BackendChoice::Auto, threads)
+        .with_context(|| format!("loading {}", pose_model.display()))?;
+    let mut rows = Vec::new();
+    for &n in &c.sizes {
+        let per = n.div_ceil(12).max(1);
+        let models = c.out.join(format!("models-{per}"));
+        let index = c
+            .out
+            .join(format!("index-{per}{}", if c.hnsw { "-hnsw" } else { "" }));
+        let crops = c.out.join(format!("queries-{per}"));
+        if !models.join("taxonomy.json").is_file() && !models.exists() {
+            step(&[
+                "gen-models".into(),
+                p(&models),
+                "--per-category".into(),
+                per.to_string(),
+                "--seed".into(),
+                c.seed.to_string(),
+            ])?;
+        }
+        if !index.join("MANIFEST.vdx").is_file() {
+            let mut b = vec![
+                "build-index".into(),
+                p(&models),
+                "-o".into(),
+                p(&index),
+                "--model-dir".into(),
+                p(&c.model_dir),
+            ];
+            if index.exists() {
+                b.push("--resume".into());
+            }
+            if c.hnsw {
+                b.push("--hnsw".into());
+            }
+            step(&b)?;
+        }
+        if !crops.join("annotations.jsonl").is_file() {
+            step(&[
+                "gen-queries".into(),
+                p(&models),
+                p(&crops),
+                "--count".into(),
+                c.queries.to_string(),
+                "--seed".into(),
+                (c.seed + 1).to_string(),
+                "--split".into(),
+                "test".into(),
+            ])?;
+        }
+        let idx = Index::open(&index).with_context(|| format!("opening {}", index.display()))?;
+        let lookup = GridLookup::new(&idx.manifest.params.grid, 1)
+            .with_context(|| format!("{}: grid", index.display()))?;
+        let ann = crops.join("annotations.jsonl");
+        let text =
+            std::fs::read_to_string(&ann).with_context(|| format!("reading {}", ann.display()))?;
+        let methods: Vec<Method> = if c.hnsw {
+            vec![Method::Exact, Method::Hnsw { ef: c.ef }]
+        } else {
+            vec![Method::Exact]
+        };
+        for method in methods {
+            let (mut net_ms, mut pnp, mut look, mut search, mut total) =
+                (vec![], vec![], vec![], vec![], vec![]);
+            let mut hits = 0usize;
+            let mut count = 0usize;
+            for line in text
+                .lines()
+                .filter(|l| !l.trim().is_empty())
+                .take(c.queries)
+            {
+                let a: serde_json::Value = serde_json::from_str(line)
+                    .with_context(|| format!("{}: bad line", ann.display()))?;
+                let img_path = crops.join(a["image"].as_str().unwrap_or_default());
+                let img = image_io::read_rgb_png(&img_path)
+                    .with_context(|| format!("reading {}", img_path.display()))?;
+                // The crop's own focal length, so that PnP sees the true camera.
+                let f = a["K"][0][0].as_f64().unwrap_or(1.2 * img.width as f64);
+                let opts = QueryOptions {
+                    k: 1,
+                    viewpoints: 1,
+                    method,
+                    category: a["category"].as_str().map(str::to_string),
+                    focal_px: f,
+                    rerank: 0,
+                };
+                let whole = [0.0, 0.0, img.width as f64, img.height as f64];
+                let r = match query(&idx, &lookup, &net, &img, whole, &opts, None) {
+                    Ok(r) => r,
+                    // A PnP failure is a wrong answer here, not a reason to stop.
+                    Err(viewdex::query::QueryError::Pose(
+                        viewdex::pose::estimate::PoseError::Pnp(_),
+                    )) => {
+                        count += 1;
+                        continue;
+                    }
+                    Err(e) => return Err(e).context(format!("querying {}", img_path.display())),
+                };
+                count += 1;
+                hits += r
+                    .results
+                    .first()
+                    .is_some_and(|h| Some(h.model_id.as_str()) == a["model_id"].as_str())
+                    as usize;
+                let t = &r.timings;
+                net_ms.push(t.network_ms);
+                pnp.push(t.pnp_ms);
+                look.push(t.lookup_ms);
+                search.push(t.search_ms);
+                total.push(t.total_ms);
+            }
+            if total.is_empty() {
+                bail!("{}: no query could be answered", ann.display());
+            }
+            rows.push(Row {
+                models: idx.manifest.n_models,
+                viewpoints: idx.manifest.n_viewpoints,
+                vectors: idx.manifest.n_models * idx.manifest.n_viewpoints as u64,
+                method: match method {
+                    Method::Exact => "exact".into(),
+                    Method::Hnsw { ef } => format!("hnsw ef={ef}"),
+                },
+                queries: count,
+                network_p50_ms: pct(&mut net_ms, 0.5),
+                pnp_p50_ms: pct(&mut pnp, 0.5),
+                lookup_p50_ms: pct(&mut look, 0.5),
+                search_p50_ms: pct(&mut search, 0.5),
+                search_p99_ms: pct(&mut search, 0.99),
+                total_p50_ms: pct(&mut total, 0.5),
+                total_p99_ms: pct(&mut total, 0.99),
+                top1_off: hits as f64 / count.max(1) as f64,
+            });
+        }
+    }
+    let mut md = String::from(
+        "| models | vectors | search | network p50 | PnP p50 | lookup p50 | search p50 / p99 | total p50 / p99 | Top-1 Off |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in &rows {
+        md += &format!(
+            "| {} | {} | {} | {:.2} ms | {:.2} ms | {:.3} ms | {:.3} / {:.3} ms | {:.1} / {:.1} ms | {:.2} |\n",
+            r.models,
+            r.vectors,
+            r.method,
+            r.network_p50_ms,
+            r.pnp_p50_ms,
+            r.lookup_p50_ms,
+            r.search_p50_ms,
+            r.search_p99_ms,
+            r.total_p50_ms,
+            r.total_p99_ms,
+            r.top1_off
+        );
+    }
+    print!("{md}");
+    let json = c.out.join("e2e.json");
+    std::fs::File::create(&json)
+        .and_then(|mut f| f.write_all(serde_json::to_string_pretty(&rows)?.as_bytes()))
+        .with_context(|| format!("writing {}", json.display()))?;
+    std::fs::write(c.out.join("e2e.md"), &md)
+        .with_context(|| format!("writing {}", c.out.join("e2e.md").display()))?;
+    eprintln!("wrote {} and e2e.md", json.display());
+    Ok(0)
+}

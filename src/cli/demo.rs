@@ -1,0 +1,111 @@
+//! `viewdex demo`: the README's quickstart. Runs the real subcommands in
+//! order, printing each command line first so that users can run them
+//! themselves: build (or resume) an index over the bundled fixture models with
+//! the shipped networks, query three bundled crops (with re-ranking and
+//! overlays), and evaluate every bundled crop (the paper's Tables 2 and 3).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+
+use super::{dispatch, Cli};
+
+/// Flags of `viewdex demo`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Where the index and the overlays are written.
+    #[arg(long, value_name = "DIR", default_value = "target/viewdex-demo")]
+    pub out: PathBuf,
+    /// The model collection to index.
+    #[arg(long, value_name = "DIR", default_value = "fixtures/shapenet")]
+    pub dataset: PathBuf,
+    /// Annotated query crops (a `gen-queries` folder).
+    #[arg(long, value_name = "DIR", default_value = "fixtures/queries")]
+    pub queries: PathBuf,
+    /// The networks (`pose.onnx`, `depth.onnx` and their cards).
+    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
+    pub model_dir: PathBuf,
+}
+
+fn step(args: Vec<String>) -> Result<()> {
+    eprintln!("\n$ viewdex {}", args.join(" "));
+    let cli = Cli::try_parse_from(std::iter::once("viewdex".to_string()).chain(args.clone()))
+        .with_context(|| format!("demo step `viewdex {}`", args.join(" ")))?;
+    let rc = dispatch(cli.command)?;
+    if rc != 0 {
+        bail!("`viewdex {}` exited with status {rc}", args.join(" "));
+    }
+    Ok(())
+}
+
+fn s(p: &std::path::Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+pub fn run(a: Args) -> Result<i32> {
+    let ann = a.queries.join("annotations.jsonl");
+    let text = std::fs::read_to_string(&ann)
+        .with_context(|| format!("reading the demo queries {}", ann.display()))?;
+    // Three crops of different categories for `query`.
+    let mut picks: Vec<(String, String)> = Vec::new();
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let v: serde_json::Value =
+            serde_json::from_str(line).with_context(|| format!("{}: bad line", ann.display()))?;
+        let (Some(img), Some(cat)) = (v["image"].as_str(), v["category"].as_str()) else {
+            bail!("{}: a line without image or category", ann.display());
+        };
+        if picks.len() < 3 && !picks.iter().any(|(_, c)| c == cat) {
+            picks.push((img.to_string(), cat.to_string()));
+        }
+    }
+    let index = a.out.join("index");
+    let mut build = vec![
+        "build-index".into(),
+        s(&a.dataset),
+        "-o".into(),
+        s(&index),
+        "--model-dir".into(),
+        s(&a.model_dir),
+    ];
+    if index.join("MANIFEST.vdx").is_file() {
+        eprintln!(
+            "\n(the index {} exists from an earlier run: reused; delete it to rebuild)",
+            index.display()
+        );
+    } else {
+        if index.exists() {
+            // A build that was interrupted: carry on where it stopped.
+            build.push("--resume".into());
+        }
+        step(build)?;
+    }
+    for (i, (img, cat)) in picks.iter().enumerate() {
+        step(vec![
+            "query".into(),
+            "-i".into(),
+            s(&index),
+            s(&a.queries.join(img)),
+            "--category".into(),
+            cat.clone(),
+            "-k".into(),
+            "3".into(),
+            "--rerank".into(),
+            "6".into(),
+            "--model-dir".into(),
+            s(&a.model_dir),
+            "--overlay".into(),
+            s(&a.out.join(format!("overlay-{i}.png"))),
+        ])?;
+    }
+    step(vec![
+        "eval".into(),
+        "-i".into(),
+        s(&index),
+        "--queries".into(),
+        s(&ann),
+        "--model-dir".into(),
+        s(&a.model_dir),
+    ])?;
+    Ok(0)
+}
