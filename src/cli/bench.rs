@@ -68,7 +68,10 @@ pub struct Args {
     /// through the whole query path (pose network, PnP, lookup, search); latency per stage.
     #[arg(long)]
     pub e2e: bool,
-    /// --e2e: the networks.
+    /// Throughput of the networks in --model-dir instead (depth net in batches, pose net per crop).
+    #[arg(long)]
+    pub networks: bool,
+    /// --e2e / --networks: the networks.
     #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
     pub model_dir: PathBuf,
     /// --e2e: also build HNSW graphs and time HNSW search (at the first --ef).
@@ -77,6 +80,9 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<i32> {
+    if a.networks {
+        return super::bench_net::run(&a.model_dir, &a.out);
+    }
     if a.e2e {
         if a.sizes.contains(&0) || a.queries == 0 {
             bail!("--sizes and --queries must be positive");

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_e2e;
+mod bench_net;
 mod build_index;
 mod demo;
 mod eval;
