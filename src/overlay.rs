@@ -439,6 +439,8 @@ mod tests {
             reprojection_rms_px: 0.0,
             outlier_corner: None,
             descriptor: Vec::new(),
+            crop_k: Default::default(),
+            crop_size: 0,
         }
     }
 

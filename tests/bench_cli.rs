@@ -57,9 +57,17 @@ fn e2e_bench_builds_indexes_of_each_size_and_times_every_stage() {
             n * r["viewpoints"].as_u64().unwrap()
         );
         assert_eq!(r["queries"].as_u64().unwrap(), 6);
-        for k in ["network_p50_ms", "pnp_p50_ms", "lookup_p50_ms", "search_p50_ms"] {
+        for k in [
+            "network_p50_ms",
+            "pnp_p50_ms",
+            "lookup_p50_ms",
+            "search_p50_ms",
+        ] {
             let v = r[k].as_f64().unwrap();
-            assert!(v >= 0.0 && v <= r["total_p50_ms"].as_f64().unwrap() * 10.0, "{k} {v}");
+            assert!(
+                v >= 0.0 && v <= r["total_p50_ms"].as_f64().unwrap() * 10.0,
+                "{k} {v}"
+            );
         }
         let t = r["top1_off"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&t));
@@ -84,8 +92,7 @@ fn network_bench_measures_the_depth_net_in_batches_and_the_pose_net() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("networks.json")).unwrap())
-            .unwrap();
+        serde_json::from_slice(&std::fs::read(dir.path().join("networks.json")).unwrap()).unwrap();
     let rows = rows.as_array().unwrap();
     let depth: Vec<_> = rows.iter().filter(|r| r["network"] == "depth").collect();
     let pose: Vec<_> = rows.iter().filter(|r| r["network"] == "pose").collect();

@@ -443,7 +443,7 @@ pub fn build_index(
             }
             write_busy += t.elapsed();
             this_run += 1;
-            if this_run % trace_every == 0 || this_run == todo.len() {
+            if this_run.is_multiple_of(trace_every) || this_run == todo.len() {
                 rss_trace.push((this_run, rss_mb()));
             }
             let secs = run_started.elapsed().as_secs_f64().max(1e-9);

@@ -1,0 +1,58 @@
+//! The README's quickstart, `viewdex demo`, with the shipped networks in
+//! `fixtures/models`: it builds the fixture index, queries three bundled
+//! crops (re-ranked, with overlays) and prints the evaluation tables. A
+//! second run reuses the index.
+
+use std::path::Path;
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn quickstart_demo_indexes_queries_and_evaluates_the_fixtures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = || {
+        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+            .current_dir(root())
+            .arg("demo")
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = run();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{err}\n{text}");
+    assert!(
+        err.contains("$ viewdex build-index fixtures/shapenet"),
+        "{err}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("index/build-report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["models_indexed"], 72);
+    assert_eq!(report["skipped"].as_array().unwrap().len(), 0);
+    for i in 0..3 {
+        let p = out.join(format!("overlay-{i}.png"));
+        let img = viewdex::render::image_io::read_rgb_png(&p).unwrap();
+        assert_eq!((img.width, img.height), (64, 64));
+    }
+    for row in [
+        "| category-specific |",
+        "| GT |",
+        "| Pred |",
+        "| Off |",
+        "| Cano |",
+        "| Rand |",
+    ] {
+        assert!(text.contains(row), "{row} missing from\n{text}");
+    }
+    assert!(text.contains("online render"), "{text}");
+    let o = run();
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("reused"));
+}

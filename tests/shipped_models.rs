@@ -1,0 +1,94 @@
+//! The shipped networks (`fixtures/models`): Rust inference (tract, and ONNX
+//! Runtime when its library is found) reproduces the onnxruntime-in-Python
+//! outputs written at export (`*.golden.json`, input
+//! x[k] = float32(2·sin(0.013·k + 0.5))), the cards match the files, and the
+//! two networks fit the 20 MB budget together.
+
+use std::path::{Path, PathBuf};
+
+use viewdex::embed::card::ModelCard;
+use viewdex::embed::{find_onnxruntime, BackendChoice, OnnxModel};
+
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models")
+}
+
+fn check(name: &str, backend: BackendChoice, tol: f32) {
+    let dir = models();
+    let onnx = dir.join(format!("{name}.onnx"));
+    let g: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join(format!("{name}.golden.json"))).unwrap())
+            .unwrap();
+    let shape: Vec<usize> = g["input_shape"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    let n: usize = shape.iter().product();
+    let input: Vec<f32> = (0..n)
+        .map(|k| (2.0 * (0.013 * k as f64 + 0.5).sin()) as f32)
+        .collect();
+    for (i, v) in g["input_first"].as_array().unwrap().iter().enumerate() {
+        assert!((input[i] - v.as_f64().unwrap() as f32).abs() < 1e-6);
+    }
+    let model = OnnxModel::load(&onnx, backend, 2).unwrap();
+    let outs = model
+        .run(&input, [shape[0], shape[1], shape[2], shape[3]])
+        .unwrap();
+    for (oname, want) in g["outputs"].as_object().unwrap() {
+        let got = outs
+            .iter()
+            .find(|o| &o.name == oname)
+            .unwrap_or_else(|| panic!("{name}: no output {oname}"));
+        let want: Vec<f32> = want["data"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap() as f32)
+            .collect();
+        assert_eq!(got.data.len(), want.len(), "{name}/{oname}");
+        let worst = got
+            .data
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs() / (1.0 + b.abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst < tol, "{name}/{oname} on {backend:?}: worst {worst}");
+    }
+}
+
+#[test]
+fn shipped_networks_match_their_golden_outputs_under_tract() {
+    check("pose", BackendChoice::Tract, 1e-4);
+    check("depth", BackendChoice::Tract, 1e-4);
+}
+
+#[test]
+fn shipped_networks_match_their_golden_outputs_under_onnxruntime() {
+    if find_onnxruntime().is_none() {
+        assert!(
+            std::env::var("VIEWDEX_REQUIRE_REAL_DATA").map_or(true, |v| v != "1"),
+            "ONNX Runtime library not found (set ORT_DYLIB_PATH or VIEWDEX_PYTHON)"
+        );
+        eprintln!("SKIP: libonnxruntime not found");
+        return;
+    }
+    check("pose", BackendChoice::Onnxruntime, 1e-5);
+    check("depth", BackendChoice::Onnxruntime, 1e-5);
+}
+
+#[test]
+fn shipped_cards_describe_the_networks_and_fit_the_budget() {
+    let dir = models();
+    let pose = ModelCard::load(&dir.join("pose.json")).unwrap();
+    let depth = ModelCard::load(&dir.join("depth.json")).unwrap();
+    assert_eq!(pose.descriptor_dim, depth.descriptor_dim);
+    assert_eq!(pose.categories.len(), 12);
+    assert_eq!(pose.input_size, depth.input_size);
+    let total: u64 = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    assert!(total <= 20 << 20, "fixtures/models is {total} bytes");
+}
