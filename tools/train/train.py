@@ -91,6 +91,12 @@ def train_pose(args):
     va = load_samples(args.val, split="val") if args.val else _maybe_split(args.data, "val")
     cfg = NetConfig(tr.size, args.width, args.depth, args.dim)
     net = PoseNet(cfg).to(device)
+    if getattr(args, "init", None):
+        # Continue from an earlier checkpoint (its architecture wins over the flags).
+        net, _ = load_pose(args.init, device)
+        cfg = net.cfg
+        if cfg.input_size != tr.size:
+            raise SystemExit(f"{args.init}: expects {cfg.input_size} px crops, data has {tr.size}")
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     history, step, t0 = [], 0, time.time()
 
@@ -113,6 +119,7 @@ def train_pose(args):
             "device": str(device),
             "torch_threads": torch.get_num_threads(),
             "config": cfg.to_dict(),
+            "init": os.path.abspath(args.init) if getattr(args, "init", None) else None,
         }
         os.makedirs(args.out, exist_ok=True)
         path = os.path.join(args.out, "pose.pt")
@@ -342,6 +349,7 @@ def add_pose_args(p):
     p.add_argument("--dim", type=int, default=128, help="descriptor dimension D")
     p.add_argument("--alpha", type=float, default=1.0, help="weight of the dimension loss")
     p.add_argument("--no-jitter", action="store_true")
+    p.add_argument("--init", help="start from this pose.pt (continue training) instead of random")
 
 
 def add_descriptor_args(p):

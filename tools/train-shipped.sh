@@ -1,0 +1,44 @@
+#!/bin/bash
+# Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
+# generated collections, the FlightGear real models, gen-queries crops, training,
+# export. ~80 minutes on a 2-core CPU (PyTorch uses CUDA when there is one).
+#
+#   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
+#
+# Needs: `cargo build` done, tools/.venv with tools/requirements-train.txt,
+# `assimp` (Debian assimp-utils) and apt access for the FlightGear packages
+# (or FLIGHTGEAR_ROOT=…/usr/share/games/flightgear of unpacked packages).
+set -euo pipefail
+W="${1:-/var/tmp/viewdex-train}"
+B="${VIEWDEX_BIN:-target/debug/viewdex}"
+PY="${VIEWDEX_TRAIN_PYTHON:-tools/.venv/bin/python}"
+mkdir -p "$W"
+[ -x "$B" ] || cargo build
+# Generated models: training collection and held-out test collection (other seed).
+[ -d "$W/coll-train" ] || "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000
+[ -d "$W/coll-test" ] || "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000
+# Real models: FlightGear AI aircraft + trains/bus (AC3D → OBJ), 1 in 4 held out.
+if [ -z "${FLIGHTGEAR_ROOT:-}" ]; then
+  if [ ! -d "$W/fg/x" ]; then
+    mkdir -p "$W/fg" && (cd "$W/fg" && apt-get download flightgear-data-ai flightgear-data-models)
+    for f in "$W"/fg/*.deb; do dpkg -x "$f" "$W/fg/x"; done
+  fi
+  FLIGHTGEAR_ROOT="$W/fg/x/usr/share/games/flightgear"
+fi
+[ -d "$W/real" ] || python3 tools/flightgear_collection.py "$FLIGHTGEAR_ROOT" "$W/real"
+# Crops (the one-bus collection is left out of training: a third of the real crops would be one model).
+q() { [ -f "$2/annotations.jsonl" ] || "$B" gen-queries "$@" --quiet; }
+q "$W/coll-train" "$W/q-gen-train" --count 24000 --seed 11 --negatives --occluders 0.1 --split train
+q "$W/coll-train" "$W/q-gen-train2" --count 24000 --seed 12 --negatives --occluders 0.1 --split train
+q "$W/real/train" "$W/q-real-train" --count 4000 --seed 13 --negatives --occluders 0.1 --split train --categories aeroplane,train
+q "$W/coll-test" "$W/q-val" --count 600 --seed 21 --negatives --split val
+q "$W/coll-test" "$W/q-test" --count 1200 --seed 22 --negatives --split test
+q "$W/real/test" "$W/q-real-test" --count 600 --seed 23 --negatives --split test
+python3 tools/merge_queries.py "$W/q-train" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train"
+"$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
+  --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
+mkdir -p fixtures/models
+for f in pose.onnx pose.json pose.golden.json depth.onnx depth.json depth.golden.json; do
+  cp "$W/models/$f" fixtures/models/
+done
+echo "fixtures/models updated from $W/models"
