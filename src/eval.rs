@@ -239,7 +239,8 @@ pub fn evaluate(
             cx: k[(0, 2)],
             cy: k[(1, 2)],
         };
-        let whole = [0.0, 0.0, img.width as f64, img.height as f64];
+        // gen-queries crops are framed like the network's input already.
+        let whole = crate::pose::estimate::framed_box(img.width, img.height);
         let t = Instant::now();
         let known = net.card.categories.iter().any(|c| c == &category);
         // One network run serves both heads. A PnP failure (wild corners)

@@ -29,6 +29,19 @@ use crate::pose::estimate::PoseEstimate;
 use crate::render::{CpuRenderer, Renderer};
 use crate::search::kernels;
 
+/// How an online render is framed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Framing {
+    /// Each candidate's own projected box under the predicted rotation, fitted
+    /// with the crop margin (as the index's renders and the crops themselves are
+    /// framed): insensitive to errors of the predicted distance and offset.
+    #[default]
+    Fit,
+    /// The crop's camera and the full predicted pose, R and t (exact when t is
+    /// right; a wrong distance changes the object's size in the render).
+    Crop,
+}
+
 /// Meshes kept in memory between queries (a few MB each at most).
 const CACHE_MODELS: usize = 4096;
 
@@ -59,6 +72,8 @@ pub struct Reranker {
     renderer: CpuRenderer,
     load: LoadOptions,
     cache: Mutex<HashMap<u64, Arc<Mesh>>>,
+    /// How renders are framed ([`Framing::Fit`] by default).
+    pub framing: Framing,
 }
 
 impl Reranker {
@@ -72,6 +87,7 @@ impl Reranker {
             renderer: CpuRenderer::default(),
             load: LoadOptions::default(),
             cache: Mutex::new(HashMap::new()),
+            framing: Framing::default(),
         })
     }
 
@@ -145,12 +161,37 @@ impl Reranker {
                 self.card.descriptor_dim
             )));
         }
-        let cam = self.camera(e);
+        let crop_cam = self.camera(e);
+        // Fit: the predicted rotation seen from the predicted distance on the
+        // optical axis, each model framed by its own box.
+        let centred = crate::camera::Pose::new(
+            e.pose.rotation,
+            nalgebra::Vector3::new(0.0, 0.0, e.distance.max(1.5)),
+        );
         let s = self.card.input_size as usize;
         let renders: Vec<Vec<f32>> = rows
             .par_iter()
             .map(|&row| {
                 let mesh = self.mesh(index, row)?;
+                let cam = match self.framing {
+                    Framing::Crop => crop_cam,
+                    Framing::Fit => crate::render::framing::frame_pose(
+                        &mesh,
+                        &centred,
+                        self.card.input_size,
+                        crate::pose::estimate::CROP_MARGIN,
+                    )
+                    .map_err(|err| RerankError::Model {
+                        path: PathBuf::from(
+                            index
+                                .models
+                                .get(row)
+                                .map(|m| m.source_path.to_string())
+                                .unwrap_or_default(),
+                        ),
+                        message: format!("framing: {err}"),
+                    })?,
+                };
                 let d = self
                     .renderer
                     .depth(&mesh, std::slice::from_ref(&cam))

@@ -14,7 +14,7 @@ use viewdex::index::Index;
 use viewdex::pose::estimate::PoseEstimate;
 use viewdex::pose::pnp::Intrinsics;
 use viewdex::render::image_io;
-use viewdex::rerank::Reranker;
+use viewdex::rerank::{Framing, Reranker};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -64,7 +64,9 @@ fn rerender_under_the_true_pose_reproduces_the_query_depth_and_ranks_its_model_f
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let index = Index::open(&idx).unwrap();
-    let r = Reranker::load(&depth_net, BackendChoice::Tract, 1).unwrap();
+    let mut r = Reranker::load(&depth_net, BackendChoice::Tract, 1).unwrap();
+    // The crop's own camera: the re-render is gen-queries' depth image itself.
+    r.framing = Framing::Crop;
     let net = OnnxModel::load(&depth_net, BackendChoice::Tract, 1).unwrap();
     let card = ModelCard::load(&depth_net.with_extension("json")).unwrap();
     let text = std::fs::read_to_string(q.join("annotations.jsonl")).unwrap();

@@ -160,7 +160,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                     focal_px: f,
                     rerank: 0,
                 };
-                let whole = [0.0, 0.0, img.width as f64, img.height as f64];
+                let whole = viewdex::pose::estimate::framed_box(img.width, img.height);
                 let r = match query(&idx, &lookup, &net, &img, whole, &opts, None) {
                     Ok(r) => r,
                     // A PnP failure is a wrong answer here, not a reason to stop.

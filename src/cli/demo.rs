@@ -86,6 +86,7 @@ pub fn run(a: Args) -> Result<i32> {
             "-i".into(),
             s(&index),
             s(&a.queries.join(img)),
+            "--framed".into(),
             "--category".into(),
             cat.clone(),
             "-k".into(),

@@ -31,6 +31,10 @@ pub struct Args {
     /// the N best of the Off search (0: always every model).
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub pred_candidates: usize,
+    /// Pred: frame each online render by the model's own box (fit) or use the
+    /// crop's camera with the full predicted translation (crop).
+    #[arg(long, value_enum, default_value_t = viewdex::rerank::Framing::Fit)]
+    pub pred_framing: viewdex::rerank::Framing,
     /// Evaluate at most N queries.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
@@ -62,7 +66,9 @@ pub fn run(a: Args) -> Result<i32> {
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let net = a.net.load()?;
     let reranker = if a.setups.contains(&Setup::Pred) {
-        Some(a.depth.load(&a.net)?)
+        let mut r = a.depth.load(&a.net)?;
+        r.framing = a.pred_framing;
+        Some(r)
     } else {
         None
     };

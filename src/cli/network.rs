@@ -49,6 +49,11 @@ pub struct CropArgs {
     /// Focal length of the image's camera in pixels (default: 1.2 × the longer image side).
     #[arg(long, value_name = "PX")]
     pub focal: Option<f64>,
+    /// The image is already framed like the network's crops, with the 5 % margin
+    /// around the object (as `gen-queries` writes them): use it as it is. Without
+    /// it (and without --bbox) the whole image is taken as the object's box.
+    #[arg(long, conflicts_with = "bbox")]
+    pub framed: bool,
 }
 
 impl CropArgs {
@@ -66,6 +71,15 @@ impl CropArgs {
             bail!("--bbox {s}: expected four finite numbers x0,y0,x1,y1 with x1 > x0 and y1 > y0");
         }
         Ok(Some([v[0], v[1], v[2], v[3]]))
+    }
+
+    /// The box to crop for an image of `width` × `height`.
+    pub fn box_for(&self, bbox: Option<[f64; 4]>, width: u32, height: u32) -> [f64; 4] {
+        match bbox {
+            Some(b) => b,
+            None if self.framed => viewdex::pose::estimate::framed_box(width, height),
+            None => [0.0, 0.0, width as f64, height as f64],
+        }
     }
 
     /// The focal length for an image of `width` × `height`.

@@ -39,7 +39,7 @@ pub fn run(a: Args) -> Result<i32> {
     for path in &a.images {
         let img =
             image_io::read_rgb_png(path).with_context(|| format!("reading {}", path.display()))?;
-        let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
+        let b = a.crop.box_for(bbox, img.width, img.height);
         let focal = a.crop.focal(img.width, img.height)?;
         let est = net
             .estimate(&img, b, focal, a.category.as_deref())

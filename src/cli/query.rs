@@ -88,7 +88,7 @@ pub fn run(a: Args) -> Result<i32> {
             focal_px: a.crop.focal(img.width, img.height)?,
             rerank: a.rerank,
         };
-        let b = bbox.unwrap_or([0.0, 0.0, img.width as f64, img.height as f64]);
+        let b = a.crop.box_for(bbox, img.width, img.height);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
             .with_context(|| format!("querying with {}", path.display()))?;
         if let Some(o) = &a.overlay {

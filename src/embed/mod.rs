@@ -246,7 +246,14 @@ impl OnnxModel {
                 message: format!("{e:#}"),
             })?
             .iter()
-            .map(|o| model.node(o.node).name.clone())
+            // The ONNX output's tensor name (an outlet label); the node's own
+            // name differs for exporters that name nodes by op ("/descriptor/Gemm").
+            .map(|o| {
+                model
+                    .outlet_label(*o)
+                    .map(str::to_string)
+                    .unwrap_or_else(|| model.node(o.node).name.clone())
+            })
             .collect();
         let executor = if threads > 1 {
             tract_linalg::multithread::Executor::multithread(threads)

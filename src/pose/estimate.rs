@@ -17,6 +17,19 @@ use crate::render::RgbImage;
 /// Outputs per head: 8 corners × (u, v) normalised by the crop size, then 3 dims.
 pub const HEAD_OUTPUTS: usize = 19;
 
+/// Margin around the object's box in the network's crop (as the index renders
+/// and `gen-queries` crops are framed: `render::framing::fit_box`).
+pub const CROP_MARGIN: f64 = 0.05;
+
+/// The box to pass for an image that is *already* framed like the network's
+/// crops (a `gen-queries` crop): the inner box that [`crop`] maps back onto
+/// the whole image, so no second margin shrinks the object.
+pub fn framed_box(width: u32, height: u32) -> [f64; 4] {
+    let (w, h) = (width as f64, height as f64);
+    let m = CROP_MARGIN;
+    [m * w, m * h, (1.0 - m) * w, (1.0 - m) * h]
+}
+
 /// Why a pose could not be estimated.
 #[derive(Debug, thiserror::Error)]
 pub enum PoseError {
@@ -207,7 +220,7 @@ impl PoseNet {
     /// solved from the same outputs ([`Inference::solve`]).
     pub fn infer(&self, image: &RgbImage, box_px: [f64; 4]) -> Result<Inference, PoseError> {
         let s = self.card.input_size;
-        let (crop_img, frame) = crop(image, box_px, s, 0.05)?;
+        let (crop_img, frame) = crop(image, box_px, s, CROP_MARGIN)?;
         let mut input = Vec::with_capacity((3 * s * s) as usize);
         self.card.encode_rgb(&crop_img, &mut input);
         let mut outs = self.model.run(&input, [1, 3, s as usize, s as usize])?;
@@ -363,5 +376,20 @@ mod tests {
         assert_eq!(at(31, 31), 0);
         assert_eq!(at(3, 16), 255); // inside the 0.05 margin edge (1.6 px)
         assert!(crop(&img, [1.0, 1.0, 1.0, 1.0], 32, 0.05).is_err());
+    }
+
+    #[test]
+    fn a_framed_crop_passes_through_unchanged() {
+        let (w, h) = (64u32, 64u32);
+        let data: Vec<u8> = (0..w * h * 3).map(|i| (i * 7 % 251) as u8).collect();
+        let img = RgbImage {
+            width: w,
+            height: h,
+            data,
+        };
+        let (c, frame) = crop(&img, framed_box(w, h), 64, CROP_MARGIN).unwrap();
+        assert!((frame.scale - 1.0).abs() < 1e-12);
+        assert!(frame.offset[0].abs() < 1e-9 && frame.offset[1].abs() < 1e-9);
+        assert_eq!(c.data, img.data);
     }
 }
