@@ -121,7 +121,7 @@ pub fn run(a: Args) -> Result<i32> {
         .unwrap_or_else(|| a.model_dir.join("depth.onnx"));
     if !depth_model.is_file() {
         bail!(
-            "no depth network at {} (pass --model-dir or --depth-model; trained networks are not shipped yet, see README \"Status\")",
+            "no depth network at {} (pass --model-dir or --depth-model; the shipped networks are in fixtures/models of the repository, relative to where viewdex runs)",
             depth_model.display()
         );
     }

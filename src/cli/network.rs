@@ -30,7 +30,7 @@ impl PoseNetArgs {
             .unwrap_or_else(|| self.model_dir.join("pose.onnx"));
         if !model.is_file() {
             bail!(
-                "no pose network at {} (pass --model-dir or --pose-model; trained networks are not shipped yet, see README \"Status\")",
+                "no pose network at {} (pass --model-dir or --pose-model; the shipped networks are in fixtures/models of the repository, relative to where viewdex runs)",
                 model.display()
             );
         }
