@@ -37,7 +37,8 @@ pub struct QueryOptions {
     pub method: Method,
     /// Restrict retrieval (and the pose head) to this category.
     pub category: Option<String>,
-    pub focal_px: f64,
+    /// The source image's camera (focal length and principal point, pixels).
+    pub intrinsics: Intrinsics,
     /// Re-render and reorder this many of the best offline candidates
     /// (needs a [`Reranker`]; 0 = off).
     pub rerank: usize,
@@ -110,12 +111,7 @@ pub fn query(
             ))
         })?),
     };
-    let k = Intrinsics {
-        fx: opts.focal_px,
-        fy: opts.focal_px,
-        cx: image.width as f64 / 2.0,
-        cy: image.height as f64 / 2.0,
-    };
+    let k = opts.intrinsics;
     let head = net.head_of(opts.category.as_deref())?;
     let inference = net.infer(image, box_px)?;
     let t_net = Instant::now();

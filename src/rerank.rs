@@ -71,7 +71,8 @@ pub struct Reranker {
     card: ModelCard,
     renderer: CpuRenderer,
     load: LoadOptions,
-    cache: Mutex<HashMap<u64, Arc<Mesh>>>,
+    /// Keyed by (index folder, row): one re-ranker can serve several indexes.
+    cache: Mutex<HashMap<(PathBuf, u64), Arc<Mesh>>>,
     /// How renders are framed ([`Framing::Fit`] by default).
     pub framing: Framing,
 }
@@ -106,7 +107,8 @@ impl Reranker {
     }
 
     fn mesh(&self, index: &Index, row: u64) -> Result<Arc<Mesh>, RerankError> {
-        if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&row).cloned()) {
+        let key = (index.dir.clone(), row);
+        if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Ok(m);
         }
         let info = index.models.get(row).map_err(|e| RerankError::Model {
@@ -123,7 +125,7 @@ impl Reranker {
             if c.len() >= CACHE_MODELS {
                 c.clear();
             }
-            c.insert(row, m.clone());
+            c.insert(key, m.clone());
         }
         Ok(m)
     }
@@ -179,7 +181,7 @@ impl Reranker {
                         &mesh,
                         &centred,
                         self.card.input_size,
-                        crate::pose::estimate::CROP_MARGIN,
+                        index.manifest.params.framing_margin as f64,
                     )
                     .map_err(|err| RerankError::Model {
                         path: PathBuf::from(

@@ -37,7 +37,7 @@ def sources(root):
     """(category, name, path) of every model to convert, sorted."""
     out = []
     air = os.path.join(root, "AI", "Aircraft")
-    for name in sorted(os.listdir(air)):
+    for name in sorted(os.listdir(air)) if os.path.isdir(air) else []:
         models = os.path.join(air, name, "Models")
         if not os.path.isdir(models):
             continue
@@ -46,7 +46,7 @@ def sources(root):
             # Several files are liveries or levels of detail: keep the largest.
             out.append(("aeroplane", name, max(acs, key=os.path.getsize)))
     transport = os.path.join(root, "Models", "Transport")
-    for f in sorted(os.listdir(transport)):
+    for f in sorted(os.listdir(transport)) if os.path.isdir(transport) else []:
         if f.endswith(".ac"):
             cat = "bus" if "bus" in f.lower() else "train"
             out.append((cat, f[:-3], os.path.join(transport, f)))
@@ -90,9 +90,11 @@ def main(argv=None):
     p.add_argument("out")
     p.add_argument("--test-every", type=int, default=4, help="hold out every N-th model")
     a = p.parse_args(argv)
+    if a.test_every < 1:
+        sys.exit(f"--test-every {a.test_every}: must be at least 1")
     todo = sources(a.root)
     if not todo:
-        sys.exit(f"{a.root}: no AI/Aircraft or Models/Maritime|Transport .ac files found")
+        sys.exit(f"{a.root}: no AI/Aircraft/*/Models/*.ac or Models/Transport/*.ac files found")
     manifest, failed, count = [], [], {}
     for cat, name, src in todo:
         k = count.get(cat, 0)

@@ -15,6 +15,9 @@ def main(argv=None):
     if len(argv) < 2:
         sys.exit(__doc__)
     out, srcs = argv[0], argv[1:]
+    for s in srcs:
+        if os.path.abspath(s) == os.path.abspath(out):
+            sys.exit(f"{out}: the output folder is also a source; pick another OUT")
     os.makedirs(out, exist_ok=True)
     n = 0
     with open(os.path.join(out, "annotations.jsonl"), "w") as g:

@@ -9,25 +9,32 @@
 # `assimp` (Debian assimp-utils) and apt access for the FlightGear packages
 # (or FLIGHTGEAR_ROOT=…/usr/share/games/flightgear of unpacked packages).
 set -euo pipefail
-W="${1:-/var/tmp/viewdex-train}"
+W="$(realpath -m "${1:-/var/tmp/viewdex-train}")"
+cd "$(dirname "$0")/.."   # the repository root: relative paths below start here
 B="${VIEWDEX_BIN:-target/debug/viewdex}"
 PY="${VIEWDEX_TRAIN_PYTHON:-tools/.venv/bin/python}"
 mkdir -p "$W"
-[ -x "$B" ] || cargo build
+[ -n "${VIEWDEX_BIN:-}" ] || cargo build
+[ -x "$B" ] || { echo "no viewdex binary at $B" >&2; exit 2; }
+# A step's marker is written when it succeeded; a killed step is redone from scratch
+# (gen-queries resumes by itself, so it always runs).
+once() { local mark="$W/.done-$1"; shift; if [ ! -f "$mark" ]; then "$@"; touch "$mark"; fi; }
 # Generated models: training collection and held-out test collection (other seed).
-[ -d "$W/coll-train" ] || "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000
-[ -d "$W/coll-test" ] || "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000
+once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force
+once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
 # Real models: FlightGear AI aircraft + trains/bus (AC3D → OBJ), 1 in 4 held out.
 if [ -z "${FLIGHTGEAR_ROOT:-}" ]; then
-  if [ ! -d "$W/fg/x" ]; then
-    mkdir -p "$W/fg" && (cd "$W/fg" && apt-get download flightgear-data-ai flightgear-data-models)
+  if [ ! -f "$W/.done-fg" ]; then
+    rm -rf "$W/fg" && mkdir -p "$W/fg"
+    (cd "$W/fg" && apt-get download flightgear-data-ai flightgear-data-models)
     for f in "$W"/fg/*.deb; do dpkg -x "$f" "$W/fg/x"; done
+    touch "$W/.done-fg"
   fi
   FLIGHTGEAR_ROOT="$W/fg/x/usr/share/games/flightgear"
 fi
-[ -d "$W/real" ] || python3 tools/flightgear_collection.py "$FLIGHTGEAR_ROOT" "$W/real"
+[ -f "$W/.done-real" ] || { rm -rf "$W/real"; python3 tools/flightgear_collection.py "$FLIGHTGEAR_ROOT" "$W/real"; touch "$W/.done-real"; }
 # Crops (the one-bus collection is left out of training: a third of the real crops would be one model).
-q() { [ -f "$2/annotations.jsonl" ] || "$B" gen-queries "$@" --quiet; }
+q() { "$B" gen-queries "$@" --quiet; }
 q "$W/coll-train" "$W/q-gen-train" --count 24000 --seed 11 --negatives --occluders 0.1 --split train
 q "$W/coll-train" "$W/q-gen-train2" --count 24000 --seed 12 --negatives --occluders 0.1 --split train
 q "$W/real/train" "$W/q-real-train" --count 4000 --seed 13 --negatives --occluders 0.1 --split train --categories aeroplane,train

@@ -9,9 +9,10 @@ use viewdex::index::Dtype;
 /// Flags of `viewdex bench`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Models per shard to benchmark.
-    #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000")]
-    pub sizes: Vec<usize>,
+    /// Models per shard to benchmark (default 1000,10000,100000); with --e2e,
+    /// models per generated collection (default 120,1008).
+    #[arg(long, value_delimiter = ',')]
+    pub sizes: Option<Vec<usize>>,
     /// Descriptor dimension.
     #[arg(long, default_value_t = 128)]
     pub dim: usize,
@@ -83,12 +84,19 @@ pub fn run(a: Args) -> Result<i32> {
     if a.networks {
         return super::bench_net::run(&a.model_dir, &a.out);
     }
+    let sizes = a.sizes.clone().unwrap_or_else(|| {
+        if a.e2e {
+            vec![120, 1008]
+        } else {
+            vec![1000, 10000, 100000]
+        }
+    });
     if a.e2e {
-        if a.sizes.contains(&0) || a.queries == 0 {
+        if sizes.contains(&0) || a.queries == 0 {
             bail!("--sizes and --queries must be positive");
         }
         return super::bench_e2e::run(&super::bench_e2e::E2eConfig {
-            sizes: a.sizes,
+            sizes,
             queries: a.queries,
             model_dir: a.model_dir,
             out: a.out,
@@ -113,7 +121,7 @@ pub fn run(a: Args) -> Result<i32> {
             None => bail!("--dtype {d}: expected f32, f16, i8, i8-row or i8-shard"),
         }
     }
-    if a.dim == 0 || a.queries == 0 || a.sizes.contains(&0) || a.batch.contains(&0) {
+    if a.dim == 0 || a.queries == 0 || sizes.contains(&0) || a.batch.contains(&0) {
         bail!("--dim, --queries, --sizes and --batch must be positive");
     }
     let clock = match a.clock.as_str() {
@@ -124,7 +132,7 @@ pub fn run(a: Args) -> Result<i32> {
     let cfg = BenchConfig {
         clock,
         open_viewpoints: a.open_viewpoints,
-        sizes: a.sizes,
+        sizes,
         dim: a.dim,
         queries: a.queries,
         hnsw_max_size: a.hnsw_max_size,

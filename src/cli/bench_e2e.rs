@@ -84,7 +84,14 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
             .out
             .join(format!("index-{per}{}", if c.hnsw { "-hnsw" } else { "" }));
         let crops = c.out.join(format!("queries-{per}"));
-        if !models.join("taxonomy.json").is_file() && !models.exists() {
+        // A marker written after gen-models succeeded: a half-written
+        // collection from a killed run is generated again, not reused.
+        let done = models.join(".viewdex-bench-complete");
+        if !done.is_file() {
+            if models.exists() {
+                std::fs::remove_dir_all(&models)
+                    .with_context(|| format!("removing the partial {}", models.display()))?;
+            }
             step(&[
                 "gen-models".into(),
                 p(&models),
@@ -93,6 +100,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                 "--seed".into(),
                 c.seed.to_string(),
             ])?;
+            std::fs::write(&done, b"").with_context(|| format!("writing {}", done.display()))?;
         }
         if !index.join("MANIFEST.vdx").is_file() {
             let mut b = vec![
@@ -111,7 +119,8 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
             }
             step(&b)?;
         }
-        if !crops.join("annotations.jsonl").is_file() {
+        {
+            // gen-queries resumes a killed run and refuses changed settings itself.
             step(&[
                 "gen-queries".into(),
                 p(&models),
@@ -122,6 +131,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                 (c.seed + 1).to_string(),
                 "--split".into(),
                 "test".into(),
+                "--quiet".into(),
             ])?;
         }
         let idx = Index::open(&index).with_context(|| format!("opening {}", index.display()))?;
@@ -140,24 +150,30 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                 (vec![], vec![], vec![], vec![], vec![]);
             let mut hits = 0usize;
             let mut count = 0usize;
-            for line in text
+            for (n, line) in text
                 .lines()
-                .filter(|l| !l.trim().is_empty())
+                .enumerate()
+                .filter(|(_, l)| !l.trim().is_empty())
                 .take(c.queries)
             {
                 let a: serde_json::Value = serde_json::from_str(line)
-                    .with_context(|| format!("{}: bad line", ann.display()))?;
+                    .with_context(|| format!("{}:{}: not JSON", ann.display(), n + 1))?;
                 let img_path = crops.join(a["image"].as_str().unwrap_or_default());
                 let img = image_io::read_rgb_png(&img_path)
                     .with_context(|| format!("reading {}", img_path.display()))?;
-                // The crop's own focal length, so that PnP sees the true camera.
-                let f = a["K"][0][0].as_f64().unwrap_or(1.2 * img.width as f64);
+                // The crop's own camera, so that PnP sees the true one.
+                let kk = |i: usize, j: usize| a["K"][i][j].as_f64();
+                let (Some(fx), Some(fy), Some(cx), Some(cy)) =
+                    (kk(0, 0), kk(1, 1), kk(0, 2), kk(1, 2))
+                else {
+                    bail!("{}: a record without a 3×3 K", ann.display());
+                };
                 let opts = QueryOptions {
                     k: 1,
                     viewpoints: 1,
                     method,
                     category: a["category"].as_str().map(str::to_string),
-                    focal_px: f,
+                    intrinsics: viewdex::pose::pnp::Intrinsics { fx, fy, cx, cy },
                     rerank: 0,
                 };
                 let whole = viewdex::pose::estimate::framed_box(img.width, img.height);

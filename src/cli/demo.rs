@@ -48,15 +48,27 @@ pub fn run(a: Args) -> Result<i32> {
     let text = std::fs::read_to_string(&ann)
         .with_context(|| format!("reading the demo queries {}", ann.display()))?;
     // Three crops of different categories for `query`.
-    let mut picks: Vec<(String, String)> = Vec::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let v: serde_json::Value =
-            serde_json::from_str(line).with_context(|| format!("{}: bad line", ann.display()))?;
-        let (Some(img), Some(cat)) = (v["image"].as_str(), v["category"].as_str()) else {
-            bail!("{}: a line without image or category", ann.display());
+    // (image, category, focal, principal point) of each pick.
+    let mut picks: Vec<(String, String, f64, [f64; 2])> = Vec::new();
+    for (n, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{}:{}: not JSON", ann.display(), n + 1))?;
+        let k = |i: usize, j: usize| v["K"][i][j].as_f64();
+        let (Some(img), Some(cat), Some(f), Some(cx), Some(cy)) = (
+            v["image"].as_str(),
+            v["category"].as_str(),
+            k(0, 0),
+            k(0, 2),
+            k(1, 2),
+        ) else {
+            bail!("{}:{}: no image, category or K", ann.display(), n + 1);
         };
-        if picks.len() < 3 && !picks.iter().any(|(_, c)| c == cat) {
-            picks.push((img.to_string(), cat.to_string()));
+        if picks.len() < 3 && !picks.iter().any(|p| p.1 == cat) {
+            picks.push((img.to_string(), cat.to_string(), f, [cx, cy]));
         }
     }
     let index = a.out.join("index");
@@ -80,13 +92,17 @@ pub fn run(a: Args) -> Result<i32> {
         }
         step(build)?;
     }
-    for (i, (img, cat)) in picks.iter().enumerate() {
+    for (i, (img, cat, f, [cx, cy])) in picks.iter().enumerate() {
         step(vec![
             "query".into(),
             "-i".into(),
             s(&index),
             s(&a.queries.join(img)),
             "--framed".into(),
+            "--focal".into(),
+            format!("{f:.3}"),
+            "--principal".into(),
+            format!("{cx:.3},{cy:.3}"),
             "--category".into(),
             cat.clone(),
             "-k".into(),

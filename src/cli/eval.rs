@@ -15,7 +15,8 @@ pub struct Args {
     /// The index holding the queries' models.
     #[arg(short = 'i', long, value_name = "INDEX")]
     pub index: PathBuf,
-    /// Annotated queries (`annotations.jsonl` of `viewdex gen-queries`).
+    /// Annotated queries (`annotations.jsonl` of `viewdex gen-queries`): crops framed
+    /// as gen-queries writes them (the object's box plus a 5 % margin), used as they are.
     #[arg(long, value_name = "ANNOTATIONS.jsonl")]
     pub queries: PathBuf,
     /// Retrieval setups (the paper's Table 3); `pred` renders candidates online

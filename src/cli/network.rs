@@ -54,6 +54,9 @@ pub struct CropArgs {
     /// it (and without --bbox) the whole image is taken as the object's box.
     #[arg(long, conflicts_with = "bbox")]
     pub framed: bool,
+    /// Principal point of the image's camera, `cx,cy` pixels (default: the image centre).
+    #[arg(long, value_name = "CX,CY")]
+    pub principal: Option<String>,
 }
 
 impl CropArgs {
@@ -80,6 +83,31 @@ impl CropArgs {
             None if self.framed => viewdex::pose::estimate::framed_box(width, height),
             None => [0.0, 0.0, width as f64, height as f64],
         }
+    }
+
+    /// The camera of an image of `width` × `height`: --focal and --principal or their defaults.
+    pub fn intrinsics(&self, width: u32, height: u32) -> Result<viewdex::pose::pnp::Intrinsics> {
+        let f = self.focal(width, height)?;
+        let (cx, cy) = match self.principal.as_deref() {
+            None => (width as f64 / 2.0, height as f64 / 2.0),
+            Some(s) => {
+                let v: Vec<f64> = s
+                    .split(',')
+                    .map(|p| p.trim().parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .with_context(|| format!("--principal {s}: expected cx,cy"))?;
+                if v.len() != 2 || v.iter().any(|x| !x.is_finite()) {
+                    bail!("--principal {s}: expected two finite numbers cx,cy");
+                }
+                (v[0], v[1])
+            }
+        };
+        Ok(viewdex::pose::pnp::Intrinsics {
+            fx: f,
+            fy: f,
+            cx,
+            cy,
+        })
     }
 
     /// The focal length for an image of `width` × `height`.
@@ -109,7 +137,7 @@ impl DepthNetArgs {
             .unwrap_or_else(|| net.model_dir.join("depth.onnx"));
         if !model.is_file() {
             bail!(
-                "no depth network at {} (pass --model-dir or --depth-model)",
+                "no depth network at {} (pass --model-dir or --depth-model; eval without the Pred setup needs none: --setups gt,off,cano,rand)",
                 model.display()
             );
         }

@@ -85,7 +85,7 @@ pub fn run(a: Args) -> Result<i32> {
             viewpoints: a.viewpoints.max(1),
             method,
             category: a.category.clone(),
-            focal_px: a.crop.focal(img.width, img.height)?,
+            intrinsics: a.crop.intrinsics(img.width, img.height)?,
             rerank: a.rerank,
         };
         let b = a.crop.box_for(bbox, img.width, img.height);
@@ -99,7 +99,7 @@ pub fn run(a: Args) -> Result<i32> {
                 let name = path.file_stem().unwrap_or_default().to_string_lossy();
                 o.with_file_name(format!("{stem}-{name}.png"))
             };
-            write_overlay(&dest, &img, opts.focal_px, &r)?;
+            write_overlay(&dest, &img, &opts.intrinsics, &r)?;
         }
         out.push((path.clone(), r));
     }
@@ -157,15 +157,9 @@ pub fn run(a: Args) -> Result<i32> {
 fn write_overlay(
     dest: &std::path::Path,
     img: &viewdex::render::RgbImage,
-    focal_px: f64,
+    k: &viewdex::pose::pnp::Intrinsics,
     r: &viewdex::query::QueryResult,
 ) -> Result<()> {
-    let k = viewdex::pose::pnp::Intrinsics {
-        fx: focal_px,
-        fy: focal_px,
-        cx: img.width as f64 / 2.0,
-        cy: img.height as f64 / 2.0,
-    };
     // The top-1 model, loaded from where the index found it; without it the
     // box alone is drawn (and the reason logged).
     let mesh = r.results.first().and_then(|h| {
@@ -179,7 +173,7 @@ fn write_overlay(
     let renderer = viewdex::render::CpuRenderer::default();
     let out = viewdex::overlay::draw(
         img,
-        &k,
+        k,
         &r.estimate,
         mesh.as_ref().map(|m| &m.mesh),
         &renderer,
