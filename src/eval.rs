@@ -268,6 +268,9 @@ pub fn evaluate(
         spec.entry(category.clone()).or_default().push(err(&e));
         agn.entry(category.clone()).or_default().push(err(&ea));
         let range = index.category_range(&category);
+        let off = e
+            .as_ref()
+            .map(|e| lookup.nearest(&e.pose.rotation, 1)[0].0 as u32);
         for &s in setups {
             let c = hits
                 .entry(s)
@@ -275,8 +278,9 @@ pub fn evaluate(
                 .entry(category.clone())
                 .or_default();
             c.1 += 1;
-            let Some(e) = &e else { continue };
-            let off = lookup.nearest(&e.pose.rotation, 1)[0].0 as u32;
+            let (Some(e), Some(off)) = (&e, off) else {
+                continue;
+            };
             let best = if s == Setup::Pred {
                 let r = reranker.ok_or(EvalError::NoReranker)?;
                 let tp = Instant::now();

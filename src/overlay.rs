@@ -380,27 +380,7 @@ mod tests {
 
     /// The centred unit cube, outward winding, corner order of `box_corners`.
     fn unit_cube() -> Mesh {
-        let p = (0..8)
-            .map(|i| {
-                let s = |bit: usize| if i & bit != 0 { 0.5 } else { -0.5 };
-                [s(1), s(2), s(4)]
-            })
-            .collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        Mesh::from_triangles(p, t)
+        Mesh::cuboid([1.0; 3])
     }
 
     fn k() -> Intrinsics {

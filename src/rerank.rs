@@ -171,6 +171,17 @@ impl Reranker {
             nalgebra::Vector3::new(0.0, 0.0, e.distance.max(1.5)),
         );
         let s = self.card.input_size as usize;
+        // Errors name the model's file, as the index recorded it.
+        let model_err = |row: u64, message: String| RerankError::Model {
+            path: PathBuf::from(
+                index
+                    .models
+                    .get(row)
+                    .map(|m| m.source_path.to_string())
+                    .unwrap_or_default(),
+            ),
+            message,
+        };
         let renders: Vec<Vec<f32>> = rows
             .par_iter()
             .map(|&row| {
@@ -183,30 +194,12 @@ impl Reranker {
                         self.card.input_size,
                         index.manifest.params.framing_margin as f64,
                     )
-                    .map_err(|err| RerankError::Model {
-                        path: PathBuf::from(
-                            index
-                                .models
-                                .get(row)
-                                .map(|m| m.source_path.to_string())
-                                .unwrap_or_default(),
-                        ),
-                        message: format!("framing: {err}"),
-                    })?,
+                    .map_err(|err| model_err(row, format!("framing: {err}")))?,
                 };
                 let d = self
                     .renderer
                     .depth(&mesh, std::slice::from_ref(&cam))
-                    .map_err(|err| RerankError::Model {
-                        path: PathBuf::from(
-                            index
-                                .models
-                                .get(row)
-                                .map(|m| m.source_path.to_string())
-                                .unwrap_or_default(),
-                        ),
-                        message: format!("render: {err}"),
-                    })?
+                    .map_err(|err| model_err(row, format!("render: {err}")))?
                     .remove(0);
                 let mut input = Vec::with_capacity(s * s);
                 self.card.encode_depth(&d, &mut input);

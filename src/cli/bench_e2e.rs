@@ -7,10 +7,9 @@
 //! crops are kept under `--out` and reused by later runs.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use clap::Parser;
 use viewdex::camera::GridLookup;
 use viewdex::embed::BackendChoice;
 use viewdex::index::Index;
@@ -19,7 +18,7 @@ use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
 use viewdex::search::Method;
 
-use super::{dispatch, Cli};
+use super::{arg as p, run_step as step};
 
 /// What `bench --e2e` measures.
 pub struct E2eConfig {
@@ -30,21 +29,6 @@ pub struct E2eConfig {
     pub hnsw: bool,
     pub ef: usize,
     pub seed: u64,
-}
-
-fn step(args: &[String]) -> Result<()> {
-    eprintln!("$ viewdex {}", args.join(" "));
-    let cli = Cli::try_parse_from(std::iter::once("viewdex".to_string()).chain(args.to_vec()))
-        .with_context(|| format!("`viewdex {}`", args.join(" ")))?;
-    let rc = dispatch(cli.command)?;
-    if rc != 0 {
-        bail!("`viewdex {}` exited with status {rc}", args.join(" "));
-    }
-    Ok(())
-}
-
-fn p(x: &Path) -> String {
-    x.to_string_lossy().into_owned()
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {

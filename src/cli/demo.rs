@@ -6,10 +6,8 @@
 
 use std::path::PathBuf;
 
+use super::{arg as s, run_step};
 use anyhow::{bail, Context, Result};
-use clap::Parser;
-
-use super::{dispatch, Cli};
 
 /// Flags of `viewdex demo`.
 #[derive(clap::Args, Debug)]
@@ -26,21 +24,6 @@ pub struct Args {
     /// The networks (`pose.onnx`, `depth.onnx` and their cards).
     #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
     pub model_dir: PathBuf,
-}
-
-fn step(args: Vec<String>) -> Result<()> {
-    eprintln!("\n$ viewdex {}", args.join(" "));
-    let cli = Cli::try_parse_from(std::iter::once("viewdex".to_string()).chain(args.clone()))
-        .with_context(|| format!("demo step `viewdex {}`", args.join(" ")))?;
-    let rc = dispatch(cli.command)?;
-    if rc != 0 {
-        bail!("`viewdex {}` exited with status {rc}", args.join(" "));
-    }
-    Ok(())
-}
-
-fn s(p: &std::path::Path) -> String {
-    p.to_string_lossy().into_owned()
 }
 
 pub fn run(a: Args) -> Result<i32> {
@@ -90,10 +73,10 @@ pub fn run(a: Args) -> Result<i32> {
             // A build that was interrupted: carry on where it stopped.
             build.push("--resume".into());
         }
-        step(build)?;
+        run_step(&build)?;
     }
     for (i, (img, cat, f, [cx, cy])) in picks.iter().enumerate() {
-        step(vec![
+        run_step(&[
             "query".into(),
             "-i".into(),
             s(&index),
@@ -115,7 +98,7 @@ pub fn run(a: Args) -> Result<i32> {
             s(&a.out.join(format!("overlay-{i}.png"))),
         ])?;
     }
-    step(vec![
+    run_step(&[
         "eval".into(),
         "-i".into(),
         s(&index),

@@ -1,7 +1,7 @@
 //! Command-line interface: one file per subcommand. Each parses its flags,
 //! calls the library and formats the answer; none of them computes.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 mod bench;
@@ -62,7 +62,25 @@ pub fn run() -> Result<i32> {
     dispatch(Cli::parse().command)
 }
 
-/// Runs one subcommand (also used by `demo` to run its steps).
+/// Runs `viewdex ARGS…` in this process, printing the command line first
+/// (the steps of `demo` and `bench --e2e`, which users can rerun by hand).
+pub(crate) fn run_step(args: &[String]) -> Result<()> {
+    eprintln!("\n$ viewdex {}", args.join(" "));
+    let cli = Cli::try_parse_from(std::iter::once("viewdex".to_string()).chain(args.to_vec()))
+        .with_context(|| format!("`viewdex {}`", args.join(" ")))?;
+    let rc = dispatch(cli.command)?;
+    if rc != 0 {
+        anyhow::bail!("`viewdex {}` exited with status {rc}", args.join(" "));
+    }
+    Ok(())
+}
+
+/// A path as a command-line argument.
+pub(crate) fn arg(p: &std::path::Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+/// Runs one subcommand (also used by `run_step`).
 pub(crate) fn dispatch(command: Command) -> Result<i32> {
     match command {
         Command::Scan(a) => scan::run(a),

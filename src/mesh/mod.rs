@@ -100,6 +100,33 @@ impl Aabb {
 }
 
 impl Mesh {
+    /// The centred box of dimensions `dims`: 8 corners in the box-corner order
+    /// of `pose::box_corners` (x sign from bit 1, y from bit 2, z from bit 4),
+    /// 12 outward (counter-clockwise) triangles; closed.
+    pub fn cuboid(dims: [f32; 3]) -> Self {
+        let positions = (0..8)
+            .map(|i| {
+                let s = |bit: usize, d: f32| if i & bit != 0 { 0.5 * d } else { -0.5 * d };
+                [s(1, dims[0]), s(2, dims[1]), s(4, dims[2])]
+            })
+            .collect();
+        let triangles = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Mesh::from_triangles(positions, triangles)
+    }
+
     /// A single-material mesh from positions and triangles.
     pub fn from_triangles(positions: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Self {
         Mesh {
@@ -213,31 +240,9 @@ pub use problem::{Problem, ProblemKind, Severity};
 mod tests {
     use super::*;
 
-    fn cube() -> Mesh {
-        let p = (0..8)
-            .map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32])
-            .collect();
-        // Outward CCW faces of the unit cube (x fastest corner order).
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        Mesh::from_triangles(p, t)
-    }
-
     #[test]
     fn closedness_needs_paired_edges_and_outward_winding() {
-        let c = cube();
+        let c = Mesh::cuboid([1.0; 3]);
         assert!(c.is_closed());
         let mut open = c.clone();
         open.triangles.pop();

@@ -115,38 +115,19 @@ mod tests {
 
     fn boxy(dx: f32, dy: f32, notch: bool) -> Mesh {
         // An axis-aligned box, optionally with a wedge on +X (breaks the half turn).
-        let mut p = Vec::new();
-        for i in 0..8 {
-            p.push([
-                if i & 1 != 0 { dx / 2.0 } else { -dx / 2.0 },
-                if i & 2 != 0 { dy / 2.0 } else { -dy / 2.0 },
-                if i & 4 != 0 { 0.25 } else { -0.25 },
-            ]);
-        }
-        let f = [
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        let mut tris: Vec<[u32; 3]> = f.to_vec();
+        let mut m = Mesh::cuboid([dx, dy, 0.5]);
         if notch {
-            let b = p.len() as u32;
-            p.push([dx / 2.0, -0.1, 0.25]);
-            p.push([dx / 2.0, 0.1, 0.25]);
-            p.push([dx / 2.0 + 0.3, 0.0, 0.25]);
-            p.push([dx / 2.0, 0.0, -0.25]);
-            tris.extend([[b, b + 1, b + 2], [b, b + 2, b + 3], [b + 1, b + 3, b + 2]]);
+            let b = m.positions.len() as u32;
+            m.positions.extend([
+                [dx / 2.0, -0.1, 0.25],
+                [dx / 2.0, 0.1, 0.25],
+                [dx / 2.0 + 0.3, 0.0, 0.25],
+                [dx / 2.0, 0.0, -0.25],
+            ]);
+            m.triangles
+                .extend([[b, b + 1, b + 2], [b, b + 2, b + 3], [b + 1, b + 3, b + 2]]);
         }
-        Mesh::from_triangles(p, tris)
+        m
     }
 
     fn cylinder() -> Mesh {

@@ -101,26 +101,13 @@ def train_pose(args):
     history, step, t0 = [], 0, time.time()
 
     def save():
-        info = {
-            "data": os.path.abspath(args.data),
-            "train_samples": len(tr),
-            "val_samples": 0 if va is None else len(va),
-            "epochs": len(history),
-            "steps": step,
-            "batch": args.batch,
-            "lr": args.lr,
-            "schedule": args.schedule,
-            "warmup_steps": args.warmup_steps,
-            "weight_decay": args.weight_decay,
-            "alpha": args.alpha,
-            "jitter": not args.no_jitter,
-            "blur": not args.no_blur,
-            "seconds": round(time.time() - t0, 1),
-            "device": str(device),
-            "torch_threads": torch.get_num_threads(),
-            "config": cfg.to_dict(),
-            "init": os.path.abspath(args.init) if getattr(args, "init", None) else None,
-        }
+        info = _run_info(args, tr, va, history, step, t0, device, cfg)
+        info.update(
+            alpha=args.alpha,
+            jitter=not args.no_jitter,
+            blur=not args.no_blur,
+            init=os.path.abspath(args.init) if getattr(args, "init", None) else None,
+        )
         os.makedirs(args.out, exist_ok=True)
         path = os.path.join(args.out, "pose.pt")
         ck = {"config": cfg.to_dict(), "state": net.state_dict(), "history": history}
@@ -170,6 +157,26 @@ def train_pose(args):
     path, info = save()
     print(f"wrote {path} ({info['seconds']} s on {device})")
     return path
+
+
+def _run_info(args, tr, va, history, step, t0, device, cfg):
+    """What both stages record about a run (model cards' `training`)."""
+    return {
+        "data": os.path.abspath(args.data),
+        "train_samples": len(tr),
+        "val_samples": 0 if va is None else len(va),
+        "epochs": len(history),
+        "steps": step,
+        "batch": args.batch,
+        "lr": args.lr,
+        "schedule": args.schedule,
+        "warmup_steps": args.warmup_steps,
+        "weight_decay": args.weight_decay,
+        "seconds": round(time.time() - t0, 1),
+        "device": str(device),
+        "torch_threads": torch.get_num_threads(),
+        "config": cfg.to_dict(),
+    }
 
 
 def _total_steps(args, n):
@@ -291,25 +298,12 @@ def train_descriptor(args):
         print(json.dumps(h), flush=True)
         if args.max_steps and step >= args.max_steps:
             break
-    info = {
-        "data": os.path.abspath(args.data),
-        "train_samples": len(tr),
-        "val_samples": 0 if va is None else len(va),
-        "epochs": len(history),
-        "steps": step,
-        "batch": args.batch,
-        "lr": args.lr,
-        "schedule": args.schedule,
-        "warmup_steps": args.warmup_steps,
-        "weight_decay": args.weight_decay,
-        "margin": args.margin,
-        "pose_weight": 0.0 if args.freeze_pose else args.pose_weight,
-        "negatives_from_file": tr.neg_from_file,
-        "seconds": round(time.time() - t0, 1),
-        "device": str(device),
-        "torch_threads": torch.get_num_threads(),
-        "config": cfg.to_dict(),
-    }
+    info = _run_info(args, tr, va, history, step, t0, device, cfg)
+    info.update(
+        margin=args.margin,
+        pose_weight=0.0 if args.freeze_pose else args.pose_weight,
+        negatives_from_file=tr.neg_from_file,
+    )
     os.makedirs(args.out, exist_ok=True)
     dpath = os.path.join(args.out, "depth.pt")
     torch.save(
