@@ -136,6 +136,16 @@ fn absolute_orientation(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Pose {
 
 /// The EPnP closed-form solution (best of N = 1…4 after Gauss–Newton).
 pub fn epnp(world: &[Vector3<f64>], image: &[[f64; 2]], k: &Intrinsics) -> Result<Pose, PnpError> {
+    let mut c = epnp_candidates(world, image, k)?;
+    Ok(c.swap_remove(0).1)
+}
+
+/// Every EPnP solution (N = 1…4), with its RMS reprojection error, best first.
+fn epnp_candidates(
+    world: &[Vector3<f64>],
+    image: &[[f64; 2]],
+    k: &Intrinsics,
+) -> Result<Vec<(f64, Pose)>, PnpError> {
     check(world, image, 4)?;
     let n = world.len();
     // Control points: centroid plus the principal axes scaled by their spread.
@@ -247,7 +257,7 @@ pub fn epnp(world: &[Vector3<f64>], image: &[[f64; 2]], k: &Intrinsics) -> Resul
         candidates.push(Vector4::new(b1, x[1] / d, x[2] / d, x[3] / d) * s);
     }
 
-    let mut best: Option<(f64, Pose)> = None;
+    let mut out: Vec<(f64, Pose)> = Vec::with_capacity(candidates.len());
     for beta in candidates {
         let beta = gauss_newton_betas(beta, &q, &rho);
         let x: SVector<f64, 12> = v[0] * beta[0] + v[1] * beta[1] + v[2] * beta[2] + v[3] * beta[3];
@@ -262,11 +272,15 @@ pub fn epnp(world: &[Vector3<f64>], image: &[[f64; 2]], k: &Intrinsics) -> Resul
         }
         let pose = absolute_orientation(world, &pc);
         let err = rms(&residuals(world, image, k, &pose));
-        if err.is_finite() && best.as_ref().is_none_or(|(e, _)| err < *e) {
-            best = Some((err, pose));
+        if err.is_finite() {
+            out.push((err, pose));
         }
     }
-    best.map(|(_, p)| p).ok_or(PnpError::Degenerate)
+    if out.is_empty() {
+        return Err(PnpError::Degenerate);
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
 }
 
 /// Gauss–Newton on the 4 null-space coefficients: minimise Σ (βᵀQβ − ρ)².
@@ -387,12 +401,35 @@ fn fit(
     k: &Intrinsics,
     refine: bool,
 ) -> Result<Pose, PnpError> {
-    let p = epnp(world, image, k)?;
-    Ok(if refine {
-        refine_lm(world, image, k, &p)
-    } else {
-        p
-    })
+    let starts = epnp_candidates(world, image, k)?;
+    if !refine {
+        return Ok(starts[0].1);
+    }
+    // Noisy corners (a network's) leave several local minima, and the best EPnP
+    // start is not always in the basin of the lowest one: on the shipped pose
+    // net's aeroplane boxes (flat) it was not for a fifth of the crops. So LM runs
+    // from every EPnP solution and from the best one turned half a turn about each
+    // object axis, and the lowest reprojection error wins.
+    let best = starts[0].1;
+    let flips = [
+        Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)),
+        Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, -1.0)),
+        Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)),
+    ];
+    let all = starts.iter().map(|(_, p)| *p).chain(
+        flips
+            .iter()
+            .map(|f| Pose::new(best.rotation * f, best.translation)),
+    );
+    let mut out: Option<(f64, Pose)> = None;
+    for start in all {
+        let p = refine_lm(world, image, k, &start);
+        let e = rms(&residuals(world, image, k, &p));
+        if e.is_finite() && out.as_ref().is_none_or(|(b, _)| e < *b - 1e-12) {
+            out = Some((e, p));
+        }
+    }
+    out.map(|(_, p)| p).ok_or(PnpError::Degenerate)
 }
 
 /// EPnP + Levenberg–Marquardt, optionally robust to one outlier.

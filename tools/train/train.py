@@ -16,7 +16,7 @@ import torch
 
 from . import CATEGORIES
 from .card import encode_depth, encode_rgb
-from .data import augment_pose_batch, blur, load_samples
+from .data import augment_pose_batch, load_samples
 from .losses import pose_loss, triplet_loss
 from .models import DepthNet, NetConfig, PoseNet
 
@@ -37,11 +37,27 @@ def _targets(s, idx, corners=None, device="cpu"):
 
 
 def _rgb_tensor(rgb, device):
-    return torch.from_numpy(encode_rgb(rgb)).to(device)
+    return _fmt(torch.from_numpy(encode_rgb(rgb)).to(device))
 
 
 def _depth_tensor(z, device):
-    return torch.from_numpy(encode_depth(z)).to(device)
+    return _fmt(torch.from_numpy(encode_depth(z)).to(device))
+
+
+def _fmt(x):
+    """NHWC on the CPU: ~20 % faster convolutions there (measured on this 2-core VM)."""
+    return x.contiguous(memory_format=torch.channels_last) if x.device.type == "cpu" else x
+
+
+def _prep(net, device):
+    net = net.to(device)
+    return net.to(memory_format=torch.channels_last) if device.type == "cpu" else net
+
+
+def _save_atomic(obj, path):
+    """Written after every epoch (atomically), so a killed run keeps its last epoch."""
+    torch.save(obj, path + ".tmp")
+    os.replace(path + ".tmp", path)
 
 
 def _schedule(opt, args, step, total):
@@ -97,6 +113,7 @@ def train_pose(args):
         cfg = net.cfg
         if cfg.input_size != tr.size:
             raise SystemExit(f"{args.init}: expects {cfg.input_size} px crops, data has {tr.size}")
+    net = _prep(net, device)
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     history, step, t0 = [], 0, time.time()
 
@@ -112,9 +129,7 @@ def train_pose(args):
         path = os.path.join(args.out, "pose.pt")
         ck = {"config": cfg.to_dict(), "state": net.state_dict(), "history": history}
         ck["training"] = info
-        # Written after every epoch (atomically), so a killed run keeps its last epoch.
-        torch.save(ck, path + ".tmp")
-        os.replace(path + ".tmp", path)
+        _save_atomic(ck, path)
         return path, info
 
     total = _total_steps(args, len(tr))
@@ -237,6 +252,7 @@ def train_descriptor(args):
     rng = np.random.default_rng(args.seed + 1)
     device = pick_device(args.device)
     pose, pck = load_pose(args.pose, device)
+    pose = _prep(pose, device)
     tr = load_samples(args.data, split="train", need_depth=True)
     if tr.size != pose.cfg.input_size:
         raise SystemExit(
@@ -253,6 +269,16 @@ def train_descriptor(args):
             va = load_samples(args.data, split="val", need_depth=True)
     cfg = NetConfig(tr.size, args.width, args.depth, pose.cfg.descriptor_dim)
     dnet = DepthNet(cfg).to(device)
+    if getattr(args, "init_depth", None):
+        # Continue from an earlier depth net (its architecture wins over the flags).
+        dnet, _ = load_depth_net(args.init_depth, device)
+        cfg = dnet.cfg
+        if cfg.descriptor_dim != pose.cfg.descriptor_dim or cfg.input_size != tr.size:
+            raise SystemExit(
+                f"{args.init_depth}: descriptor {cfg.descriptor_dim}, {cfg.input_size} px; "
+                f"pose net has {pose.cfg.descriptor_dim}, data {tr.size} px"
+            )
+    dnet = _prep(dnet, device)
     params = list(dnet.parameters()) + ([] if args.freeze_pose else list(pose.parameters()))
     if args.freeze_pose:
         pose.requires_grad_(False)
@@ -263,6 +289,30 @@ def train_descriptor(args):
         "another model of the same category",
         flush=True,
     )
+    def save():
+        info = _run_info(args, tr, va, history, step, t0, device, cfg)
+        info.update(
+            margin=args.margin,
+            pose_weight=0.0 if args.freeze_pose else args.pose_weight,
+            negatives_from_file=tr.neg_from_file,
+            jitter=not getattr(args, "no_jitter", False),
+            init_depth=os.path.abspath(args.init_depth)
+            if getattr(args, "init_depth", None)
+            else None,
+        )
+        os.makedirs(args.out, exist_ok=True)
+        dpath = os.path.join(args.out, "depth.pt")
+        dck = {"config": cfg.to_dict(), "state": dnet.state_dict(), "history": history}
+        dck["training"] = info
+        _save_atomic(dck, dpath)
+        if not args.freeze_pose:
+            ck = dict(pck)
+            ck["state"] = pose.state_dict()
+            ck["descriptor_training"] = info
+            ck["descriptor_history"] = history
+            _save_atomic(ck, os.path.join(args.out, "pose.pt"))
+        return dpath, info
+
     total = _total_steps(args, len(tr))
     for epoch in range(args.epochs):
         order = rng.permutation(len(tr))
@@ -270,13 +320,21 @@ def train_descriptor(args):
         for i in range(0, len(order), args.batch):
             _schedule(opt, args, step, total)
             idx = order[i : i + args.batch]
-            img = np.stack([blur(tr.rgb[j], rng) for j in idx]) if not args.no_blur else tr.rgb[idx]
+            # The anchor gets the pose stage's augmentation (box jitter, blur): query crops
+            # come from detectors, the depth images from the index's exact framing.
+            img, cor = augment_pose_batch(
+                tr.rgb[idx],
+                tr.corners[idx],
+                rng,
+                do_jitter=not getattr(args, "no_jitter", False),
+                do_blur=not args.no_blur,
+            )
             pred, a = pose(_rgb_tensor(img, device))
             both = dnet(_depth_tensor(np.concatenate([tr.depth[idx], tr.neg_depth[idx]]), device))
             p, n = both[: len(idx)], both[len(idx) :]
             loss = triplet_loss(a, p, n, margin=args.margin)
             if not args.freeze_pose and args.pose_weight > 0:
-                c, d, cat = _targets(tr, idx, device=device)
+                c, d, cat = _targets(tr, idx, cor, device)
                 loss = loss + args.pose_weight * pose_loss(pred, c, d, cat)
             opt.zero_grad()
             loss.backward()
@@ -296,26 +354,10 @@ def train_descriptor(args):
             h["val"].update(evaluate_pose(pose, va, device))
         history.append(h)
         print(json.dumps(h), flush=True)
+        save()
         if args.max_steps and step >= args.max_steps:
             break
-    info = _run_info(args, tr, va, history, step, t0, device, cfg)
-    info.update(
-        margin=args.margin,
-        pose_weight=0.0 if args.freeze_pose else args.pose_weight,
-        negatives_from_file=tr.neg_from_file,
-    )
-    os.makedirs(args.out, exist_ok=True)
-    dpath = os.path.join(args.out, "depth.pt")
-    torch.save(
-        {"config": cfg.to_dict(), "state": dnet.state_dict(), "history": history, "training": info},
-        dpath,
-    )
-    if not args.freeze_pose:
-        pck = dict(pck)
-        pck["state"] = pose.state_dict()
-        pck["descriptor_training"] = info
-        pck["descriptor_history"] = history
-        torch.save(pck, os.path.join(args.out, "pose.pt"))
+    dpath, info = save()
     print(f"wrote {dpath} ({info['seconds']} s on {device})")
     return dpath
 
@@ -352,6 +394,8 @@ def add_descriptor_args(p):
     p.set_defaults(depth=10)
     p.add_argument("--pose", required=True, help="pose.pt from the pose stage")
     p.add_argument("--margin", type=float, default=1.0)
+    p.add_argument("--init-depth", help="start from this depth.pt instead of a fresh depth net")
+    p.add_argument("--no-jitter", action="store_true", help="no box jitter on the RGB anchor")
     p.add_argument(
         "--pose-weight",
         type=float,
