@@ -100,6 +100,11 @@ fn stop_resume_and_kill_resume_equal_a_one_go_build_and_gt_search_finds_the_mode
         files(&part),
         "resumed index differs from a one-go build"
     );
+    // Resuming a finished build is a no-op that succeeds and touches nothing.
+    let o = build(&part, &["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("nothing to resume"));
+    assert_eq!(files(&one), files(&part));
 
     // SIGKILL at some moment of the build, then resume.
     let killed = tmp.path().join("killed");

@@ -125,6 +125,22 @@ pub fn run(a: Args) -> Result<i32> {
             depth_model.display()
         );
     }
+    if a.resume
+        && a.output.join(viewdex::index::manifest::MANIFEST_FILE).is_file()
+        && !a.output.join(viewdex::index::writer::BUILD_DIR).exists()
+    {
+        // Re-running a finished job's resume command is a no-op, not an error (a
+        // batch script that resumes until done can always end with a success).
+        let index = viewdex::index::Index::open(&a.output)
+            .with_context(|| format!("--resume: reading {}", a.output.display()))?;
+        println!(
+            "nothing to resume: {} already holds a complete index ({} models, {} viewpoints); remove it to rebuild",
+            a.output.display(),
+            index.manifest.n_models,
+            index.manifest.n_viewpoints
+        );
+        return Ok(0);
+    }
     let renderer = super::render::make_renderer(a.renderer, true)?;
     let opts = BuildOptions {
         dataset: a.dataset.clone(),
