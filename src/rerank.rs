@@ -116,7 +116,11 @@ impl Reranker {
             message: e.to_string(),
         })?;
         let path = PathBuf::from(info.source_path.to_string());
-        let loaded = crate::mesh::load(&path, &self.load).map_err(|e| RerankError::Model {
+        let load = LoadOptions {
+            frame: index.manifest.params.frame(),
+            ..self.load.clone()
+        };
+        let loaded = crate::mesh::load(&path, &load).map_err(|e| RerankError::Model {
             path: path.clone(),
             message: format!("cannot load the model for re-rendering: {e}"),
         })?;

@@ -50,6 +50,7 @@ fn params() -> IndexParams {
         dim: DIM as u32,
         dtype: Dtype::F32,
         metric: Metric::L2,
+        source_frame: None,
     }
 }
 

@@ -30,14 +30,66 @@ fn m3(v: &serde_json::Value) -> Matrix3<f64> {
 
 #[test]
 fn rerender_under_the_true_pose_reproduces_the_query_depth_and_ranks_its_model_first() {
+    rerender_check(&root().join("fixtures/shapenet"), &[]);
+}
+
+/// The same on a copy of the collection with other source axes (+z up, +y front):
+/// the re-ranker must reload the models with the axes the index recorded.
+#[test]
+fn rerender_reloads_models_with_the_index_source_axes() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = root().join("fixtures/shapenet");
+    for e in walk(&src) {
+        let rel = e.strip_prefix(&src).unwrap();
+        let dest = dir.path().join(rel);
+        std::fs::create_dir_all(dest.parent().unwrap()).unwrap();
+        if e.extension().is_some_and(|x| x == "obj") {
+            // ShapeNet (+y up, −z front) → (+z up, +y front): (x, y, z) ↦ (x, −z, y).
+            let text = std::fs::read_to_string(&e).unwrap();
+            let out: Vec<String> = text
+                .lines()
+                .map(|l| {
+                    let f: Vec<&str> = l.split_whitespace().collect();
+                    match f.as_slice() {
+                        [k @ ("v" | "vn"), x, y, z, ..] => {
+                            let n = |s: &str| s.parse::<f64>().unwrap();
+                            format!("{k} {} {} {}", n(x), -n(z), n(y))
+                        }
+                        _ => l.to_string(),
+                    }
+                })
+                .collect();
+            std::fs::write(&dest, out.join("\n")).unwrap();
+        } else {
+            std::fs::copy(&e, &dest).unwrap();
+        }
+    }
+    rerender_check(dir.path(), &["--up", "+z", "--front", "+y"]);
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+fn rerender_check(collection: &Path, axes: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let idx = dir.path().join("idx");
     let depth_net = root().join("tests/data/tiny_depth.onnx");
     let o = viewdex()
         .arg("build-index")
-        .arg(root().join("fixtures/shapenet"))
+        .arg(collection)
         .arg("-o")
         .arg(&idx)
+        .args(axes)
         .args([
             "--grid",
             "az=90,el=0:30:30",
@@ -56,14 +108,20 @@ fn rerender_under_the_true_pose_reproduces_the_query_depth_and_ranks_its_model_f
     let q = dir.path().join("q");
     let o = viewdex()
         .arg("gen-queries")
-        .arg(root().join("fixtures/shapenet"))
+        .arg(collection)
         .arg(&q)
+        .args(axes)
         .args(["--count", "6", "--seed", "9", "--categories", "chair,car"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let index = Index::open(&idx).unwrap();
+    assert_eq!(
+        index.manifest.params.source_frame.is_some(),
+        !axes.is_empty(),
+        "the index records non-ShapeNet source axes"
+    );
     let mut r = Reranker::load(&depth_net, BackendChoice::Tract, 1).unwrap();
     // The crop's own camera: the re-render is gen-queries' depth image itself.
     r.framing = Framing::Crop;

@@ -126,7 +126,9 @@ pub fn run(a: Args) -> Result<i32> {
         );
     }
     if a.resume
-        && a.output.join(viewdex::index::manifest::MANIFEST_FILE).is_file()
+        && a.output
+            .join(viewdex::index::manifest::MANIFEST_FILE)
+            .is_file()
         && !a.output.join(viewdex::index::writer::BUILD_DIR).exists()
     {
         // Re-running a finished job's resume command is a no-op, not an error (a

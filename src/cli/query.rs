@@ -99,7 +99,8 @@ pub fn run(a: Args) -> Result<i32> {
                 let name = path.file_stem().unwrap_or_default().to_string_lossy();
                 o.with_file_name(format!("{stem}-{name}.png"))
             };
-            write_overlay(&dest, &img, &opts.intrinsics, &r)?;
+            let frame = index.manifest.params.frame();
+            write_overlay(&dest, &img, &opts.intrinsics, &r, frame)?;
         }
         out.push((path.clone(), r));
     }
@@ -159,13 +160,17 @@ fn write_overlay(
     img: &viewdex::render::RgbImage,
     k: &viewdex::pose::pnp::Intrinsics,
     r: &viewdex::query::QueryResult,
+    frame: viewdex::mesh::FrameSpec,
 ) -> Result<()> {
     // The top-1 model, loaded from where the index found it; without it the
     // box alone is drawn (and the reason logged).
     let mesh = r.results.first().and_then(|h| {
         viewdex::mesh::load(
             std::path::Path::new(&h.source_path),
-            &viewdex::mesh::LoadOptions::default(),
+            &viewdex::mesh::LoadOptions {
+                frame,
+                ..Default::default()
+            },
         )
         .map_err(|e| log::warn!("overlay: box only: {e}"))
         .ok()

@@ -91,6 +91,7 @@ pub fn synthetic_params(
         dim: dim as u32,
         dtype,
         metric,
+        source_frame: None,
     }
 }
 

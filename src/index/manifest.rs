@@ -32,6 +32,20 @@ pub struct IndexParams {
     /// Stored element type (the writer takes f32 and quantises at finish).
     pub dtype: Dtype,
     pub metric: Metric,
+    /// The source axes the models were read with (`build-index --up/--front`),
+    /// so that whoever reloads a model (re-ranking, overlays) turns it the same
+    /// way. Absent for ShapeNet's own axes and in indexes written before it was
+    /// recorded (both read as ShapeNet's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_frame: Option<crate::mesh::FrameSpec>,
+}
+
+impl IndexParams {
+    /// The source axes to reload this index's models with.
+    pub fn frame(&self) -> crate::mesh::FrameSpec {
+        self.source_frame
+            .unwrap_or(crate::mesh::FrameSpec::SHAPENET)
+    }
 }
 
 /// One model as the caller describes it.

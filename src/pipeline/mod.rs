@@ -220,6 +220,8 @@ pub fn build_index(
         dim: card.descriptor_dim as u32,
         dtype: opts.dtype,
         metric: opts.metric,
+        source_frame: (opts.load.frame != crate::mesh::FrameSpec::SHAPENET)
+            .then_some(opts.load.frame),
     };
 
     // The writer: resumed, or created after a pre-pass that learns box dimensions.
@@ -233,11 +235,12 @@ pub fn build_index(
             || had.render_size != params.render_size
             || had.dim != params.dim
             || had.embedding != params.embedding
+            || had.frame() != params.frame()
         {
             return Err(BuildError::Config {
                 path: opts.out.clone(),
                 message:
-                    "--resume with different grid, size or depth network than the interrupted build"
+                    "--resume with different grid, size, source axes or depth network than the interrupted build"
                         .into(),
             });
         }
