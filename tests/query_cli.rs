@@ -99,4 +99,23 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(want), "{err}");
     }
+    // The shipped pose network's partner is not the depth network that embedded
+    // this index: refused, naming both, instead of answering with noise.
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(root())
+        .arg("query")
+        .arg("-i")
+        .arg(&idx)
+        .arg(&img)
+        .args(["--backend", "tract", "--model-dir", "fixtures/models"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("another depth network"), "{err}");
+    assert!(err.contains("fixtures/models/depth.onnx"), "{err}");
+    // Naming the index's own network as the partner passes the check.
+    let tiny = root().join("tests/data/tiny_depth.onnx");
+    let o = q(&["--depth-model", tiny.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

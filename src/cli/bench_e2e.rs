@@ -86,7 +86,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
             ])?;
             std::fs::write(&done, b"").with_context(|| format!("writing {}", done.display()))?;
         }
-        if !index.join("MANIFEST.vdx").is_file() {
+        if !super::reusable_index(&index, &c.model_dir.join("depth.onnx"))? {
             let mut b = vec![
                 "build-index".into(),
                 p(&models),

@@ -63,7 +63,7 @@ pub fn run(a: Args) -> Result<i32> {
         "--model-dir".into(),
         s(&a.model_dir),
     ];
-    if index.join("MANIFEST.vdx").is_file() {
+    if super::reusable_index(&index, &a.model_dir.join("depth.onnx"))? {
         eprintln!(
             "\n(the index {} exists from an earlier run: reused; delete it to rebuild)",
             index.display()

@@ -76,6 +76,29 @@ pub(crate) fn run_step(args: &[String]) -> Result<()> {
 }
 
 /// A path as a command-line argument.
+/// Whether the finished index in `dir` can be reused with `depth_model`: it
+/// exists and its descriptors come from that network. A stale one (built
+/// before the networks changed) is removed, so that the caller rebuilds it.
+pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Path) -> Result<bool> {
+    if !dir.join("MANIFEST.vdx").is_file() {
+        return Ok(false);
+    }
+    let index = viewdex::index::Index::open(dir)
+        .with_context(|| format!("opening the earlier index {}", dir.display()))?;
+    let want = viewdex::pipeline::file_checksum(depth_model)?;
+    if index.manifest.params.embedding.checksum == want {
+        return Ok(true);
+    }
+    drop(index);
+    eprintln!(
+        "\n(the index {} was built with another depth network than {}: rebuilding it)",
+        dir.display(),
+        depth_model.display()
+    );
+    std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
+    Ok(false)
+}
+
 pub(crate) fn arg(p: &std::path::Path) -> String {
     p.to_string_lossy().into_owned()
 }

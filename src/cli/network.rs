@@ -129,12 +129,50 @@ pub struct DepthNetArgs {
 }
 
 impl DepthNetArgs {
+    /// The pose network's partner: the depth network its descriptor layer was
+    /// trained to meet (`--depth-model`, else `depth.onnx` beside `--pose-model`,
+    /// else in `--model-dir`).
+    pub fn partner(&self, net: &PoseNetArgs) -> PathBuf {
+        if let Some(d) = &self.depth_model {
+            return d.clone();
+        }
+        match &net.pose_model {
+            Some(p) => p.with_file_name("depth.onnx"),
+            None => net.model_dir.join("depth.onnx"),
+        }
+    }
+
+    /// Refuses an index embedded by another depth network than the pose
+    /// network's partner: the crop's descriptors and the index's would live in
+    /// different spaces and every retrieval would be noise. Without the partner
+    /// file there is nothing to compare with, and that is logged.
+    pub fn check_index(&self, net: &PoseNetArgs, index: &viewdex::index::Index) -> Result<()> {
+        let partner = self.partner(net);
+        if !partner.is_file() {
+            log::warn!(
+                "no depth network at {}: cannot check that {} was embedded by the pose network's partner",
+                partner.display(),
+                index.dir.display()
+            );
+            return Ok(());
+        }
+        let have = viewdex::pipeline::file_checksum(&partner)?;
+        let e = &index.manifest.params.embedding;
+        if have != e.checksum {
+            bail!(
+                "{} was embedded by another depth network ({}, {}) than the pose network's partner {} ({have}): their descriptors are not comparable. Rebuild the index with this network, or pass the --model-dir (or --depth-model) it was built with",
+                index.dir.display(),
+                e.name,
+                e.checksum,
+                partner.display()
+            );
+        }
+        Ok(())
+    }
+
     /// Loads the re-ranker next to the pose network of `net`.
     pub fn load(&self, net: &PoseNetArgs) -> Result<viewdex::rerank::Reranker> {
-        let model = self
-            .depth_model
-            .clone()
-            .unwrap_or_else(|| net.model_dir.join("depth.onnx"));
+        let model = self.partner(net);
         if !model.is_file() {
             bail!(
                 "no depth network at {} (pass --model-dir or --depth-model; eval without the Pred setup needs none: --setups gt,off,cano,rand)",

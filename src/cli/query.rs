@@ -67,6 +67,7 @@ pub fn run(a: Args) -> Result<i32> {
     }
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
+    a.depth.check_index(&a.net, &index)?;
     let net = a.net.load()?;
     let reranker = if a.rerank > 0 {
         Some(a.depth.load(&a.net)?)

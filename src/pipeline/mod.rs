@@ -148,7 +148,8 @@ fn proc_status_mb(key: &str) -> f64 {
         .unwrap_or(0.0)
 }
 
-fn file_checksum(path: &Path) -> Result<String, BuildError> {
+/// The depth network's identity as an index records it (`params.embedding.checksum`).
+pub fn file_checksum(path: &Path) -> Result<String, BuildError> {
     let bytes = std::fs::read(path).map_err(|e| BuildError::Config {
         path: path.to_path_buf(),
         message: format!("cannot read depth network: {e}"),
