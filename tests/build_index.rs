@@ -105,6 +105,18 @@ fn stop_resume_and_kill_resume_equal_a_one_go_build_and_gt_search_finds_the_mode
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("nothing to resume"));
     assert_eq!(files(&one), files(&part));
+    // …unless the settings differ from the finished build's: refused, index kept.
+    let o = build(
+        &part,
+        &["--resume", "--margin", "0.1", "--up", "+z", "--front", "+y"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("source axes") && err.contains("margin"),
+        "{err}"
+    );
+    assert_eq!(files(&one), files(&part));
 
     // SIGKILL at some moment of the build, then resume.
     let killed = tmp.path().join("killed");

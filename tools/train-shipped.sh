@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps took ~70 minutes on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~2 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -18,7 +18,15 @@ mkdir -p "$W"
 [ -x "$B" ] || { echo "no viewdex binary at $B" >&2; exit 2; }
 # A step's marker is written when it succeeded; a killed step is redone from scratch
 # (gen-queries resumes by itself, so it always runs).
-once() { local mark="$W/.done-$1"; shift; if [ ! -f "$mark" ]; then "$@"; touch "$mark"; fi; }
+# A step is also redone when the step before it was redone after it (its marker is newer).
+PREV=""
+once() {
+  local mark="$W/.done-$1"; shift
+  if [ ! -f "$mark" ] || { [ -n "$PREV" ] && [ "$PREV" -nt "$mark" ]; }; then
+    "$@"; touch "$mark"
+  fi
+  PREV="$mark"
+}
 # Generated models: training collection and held-out test collection (other seed).
 once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force
 once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
@@ -42,10 +50,23 @@ q "$W/coll-test" "$W/q-val" --count 600 --seed 21 --negatives --split val
 q "$W/coll-test" "$W/q-test" --count 1200 --seed 22 --negatives --split test
 q "$W/real/test" "$W/q-real-test" --count 600 --seed 23 --negatives --split test
 python3 tools/merge_queries.py "$W/q-train" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train"
-"$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
+# Training, in three stages (each keeps its checkpoint; a finished stage is not redone):
+# 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
+once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
+# 2. 4 more pose epochs from them;
+once train-2 "$PY" -m tools.train pose --init "$W/models/pose.pt" --data "$W/q-train" \
+  --val "$W/q-val" --out "$W/cont" --epochs 4 --lr 1e-3
+# 3. 4 more joint epochs (pose loss + triplet loss), both networks from their last checkpoints.
+once train-3 "$PY" -m tools.train descriptor --pose "$W/cont/pose.pt" --init-depth "$W/models/depth.pt" \
+  --data "$W/q-train" --val "$W/q-val" --out "$W/joint" --epochs 4 --lr 5e-4
+"$PY" -m tools.train export --ckpt "$W/joint"
+once eval "$PY" -m tools.train eval --model "$W/joint/pose.onnx" --data "$W/q-test" --split test \
+  --json "$W/joint/eval.json"
+# Again, so that the pose card carries the test figures.
+"$PY" -m tools.train export --ckpt "$W/joint" --test-json "$W/joint/eval.json"
 mkdir -p fixtures/models
 for f in pose.onnx pose.json pose.golden.json depth.onnx depth.json depth.golden.json; do
-  cp "$W/models/$f" fixtures/models/
+  cp "$W/joint/$f" fixtures/models/
 done
-echo "fixtures/models updated from $W/models"
+echo "fixtures/models updated from $W/joint"

@@ -102,6 +102,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                 b.push("--hnsw".into());
             }
             step(&b)?;
+            super::mark_own_index(&index)?;
         }
         {
             // gen-queries resumes a killed run and refuses changed settings itself.

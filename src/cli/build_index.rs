@@ -135,6 +135,30 @@ pub fn run(a: Args) -> Result<i32> {
         // batch script that resumes until done can always end with a success).
         let index = viewdex::index::Index::open(&a.output)
             .with_context(|| format!("--resume: reading {}", a.output.display()))?;
+        let p = &index.manifest.params;
+        let mut differs = Vec::new();
+        if p.embedding.checksum != viewdex::pipeline::file_checksum(&depth_model)? {
+            differs.push(format!("depth network (not {})", depth_model.display()));
+        }
+        if p.grid != grid {
+            differs.push("grid".to_string());
+        }
+        if a.size.is_some_and(|s| s != p.render_size) {
+            differs.push(format!("size ({} px)", p.render_size));
+        }
+        if p.frame() != frame {
+            differs.push("source axes (--up/--front)".to_string());
+        }
+        if (p.framing_margin as f64 - a.margin).abs() > 1e-6 {
+            differs.push(format!("margin ({})", p.framing_margin));
+        }
+        if !differs.is_empty() {
+            bail!(
+                "--resume: {} is a finished index built with another {}; remove it to rebuild",
+                a.output.display(),
+                differs.join(", ")
+            );
+        }
         println!(
             "nothing to resume: {} already holds a complete index ({} models, {} viewpoints); remove it to rebuild",
             a.output.display(),

@@ -74,6 +74,7 @@ pub fn run(a: Args) -> Result<i32> {
             build.push("--resume".into());
         }
         run_step(&build)?;
+        super::mark_own_index(&index)?;
     }
     for (i, (img, cat, f, [cx, cy])) in picks.iter().enumerate() {
         run_step(&[

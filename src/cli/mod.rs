@@ -75,10 +75,14 @@ pub(crate) fn run_step(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// A path as a command-line argument.
+/// Written into the indexes `demo` and `bench --e2e` build, so that only
+/// those are ever removed as stale.
+pub(crate) const OWN_INDEX_MARKER: &str = ".viewdex-demo-index";
+
 /// Whether the finished index in `dir` can be reused with `depth_model`: it
 /// exists and its descriptors come from that network. A stale one (built
-/// before the networks changed) is removed, so that the caller rebuilds it.
+/// before the networks changed) is removed so that the caller rebuilds it, if
+/// the caller built it (`OWN_INDEX_MARKER`); anyone else's is refused.
 pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Path) -> Result<bool> {
     if !dir.join("MANIFEST.vdx").is_file() {
         return Ok(false);
@@ -90,6 +94,13 @@ pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Pat
         return Ok(true);
     }
     drop(index);
+    if !dir.join(OWN_INDEX_MARKER).is_file() {
+        anyhow::bail!(
+            "{} holds an index embedded by another depth network than {}, and not one this command built: remove it or choose another --out",
+            dir.display(),
+            depth_model.display()
+        );
+    }
     eprintln!(
         "\n(the index {} was built with another depth network than {}: rebuilding it)",
         dir.display(),
@@ -99,6 +110,13 @@ pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Pat
     Ok(false)
 }
 
+/// Marks `dir` (a finished index) as built by `demo` / `bench --e2e`.
+pub(crate) fn mark_own_index(dir: &std::path::Path) -> Result<()> {
+    let m = dir.join(OWN_INDEX_MARKER);
+    std::fs::write(&m, b"").with_context(|| format!("writing {}", m.display()))
+}
+
+/// A path as a command-line argument.
 pub(crate) fn arg(p: &std::path::Path) -> String {
     p.to_string_lossy().into_owned()
 }

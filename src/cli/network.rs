@@ -123,48 +123,68 @@ impl CropArgs {
 /// The depth network for online re-rendering (`--rerank`, the *Pred* setup).
 #[derive(clap::Args, Debug)]
 pub struct DepthNetArgs {
-    /// The depth network used to embed online renders (default: `depth.onnx` in --model-dir).
+    /// The depth network used to embed online renders (default: `depth.onnx` beside
+    /// --pose-model, else in --model-dir).
     #[arg(long, value_name = "FILE")]
     pub depth_model: Option<PathBuf>,
 }
 
 impl DepthNetArgs {
-    /// The pose network's partner: the depth network its descriptor layer was
-    /// trained to meet (`--depth-model`, else `depth.onnx` beside `--pose-model`,
-    /// else in `--model-dir`).
-    pub fn partner(&self, net: &PoseNetArgs) -> PathBuf {
+    /// The depth network for re-ranking: `--depth-model`, else `depth.onnx`
+    /// beside `--pose-model` when there is one, else in `--model-dir`.
+    pub fn path(&self, net: &PoseNetArgs) -> PathBuf {
         if let Some(d) = &self.depth_model {
             return d.clone();
         }
-        match &net.pose_model {
-            Some(p) => p.with_file_name("depth.onnx"),
-            None => net.model_dir.join("depth.onnx"),
+        if let Some(p) = &net.pose_model {
+            let beside = p.with_file_name("depth.onnx");
+            if beside.is_file() {
+                return beside;
+            }
         }
+        net.model_dir.join("depth.onnx")
     }
 
     /// Refuses an index embedded by another depth network than the pose
     /// network's partner: the crop's descriptors and the index's would live in
-    /// different spaces and every retrieval would be noise. Without the partner
-    /// file there is nothing to compare with, and that is logged.
-    pub fn check_index(&self, net: &PoseNetArgs, index: &viewdex::index::Index) -> Result<()> {
-        let partner = self.partner(net);
-        if !partner.is_file() {
-            log::warn!(
-                "no depth network at {}: cannot check that {} was embedded by the pose network's partner",
-                partner.display(),
-                index.dir.display()
-            );
-            return Ok(());
-        }
-        let have = viewdex::pipeline::file_checksum(&partner)?;
+    /// different spaces and every retrieval would be noise. The partner is the
+    /// one the pose card names (`paired_depth`, written at export); a card
+    /// without it (older exports) is checked against the depth network
+    /// [`path`](Self::path) finds, and without that file only a warning is logged.
+    pub fn check_index(
+        &self,
+        net: &PoseNetArgs,
+        pose: &PoseNet,
+        index: &viewdex::index::Index,
+    ) -> Result<()> {
         let e = &index.manifest.params.embedding;
-        if have != e.checksum {
+        let (partner, want) = match &pose.card.paired_depth {
+            Some(p) => (
+                format!("{} (named by the pose model card)", p.file),
+                p.checksum.clone(),
+            ),
+            None => {
+                let path = self.path(net);
+                if !path.is_file() {
+                    log::warn!(
+                        "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",
+                        path.display(),
+                        index.dir.display()
+                    );
+                    return Ok(());
+                }
+                (
+                    path.display().to_string(),
+                    viewdex::pipeline::file_checksum(&path)?,
+                )
+            }
+        };
+        if want != e.checksum {
             bail!(
-                "{} was embedded by another depth network ({}, {}) than the pose network's partner {} ({have}): their descriptors are not comparable. Rebuild the index with this network, or pass the --model-dir (or --depth-model) it was built with",
+                "{} was embedded by another depth network ({}, {}) than the pose network's partner {partner} ({want}): their descriptors are not comparable. Rebuild the index with the partner, or pass the --model-dir (or --pose-model) of the networks it was built with",
                 index.dir.display(),
                 e.name,
                 e.checksum,
-                partner.display()
             );
         }
         Ok(())
@@ -172,10 +192,10 @@ impl DepthNetArgs {
 
     /// Loads the re-ranker next to the pose network of `net`.
     pub fn load(&self, net: &PoseNetArgs) -> Result<viewdex::rerank::Reranker> {
-        let model = self.partner(net);
+        let model = self.path(net);
         if !model.is_file() {
             bail!(
-                "no depth network at {} (pass --model-dir or --depth-model; eval without the Pred setup needs none: --setups gt,off,cano,rand)",
+                "no depth network at {} (pass --depth-model, or --model-dir; eval without the Pred setup needs none: --setups gt,off,cano,rand)",
                 model.display()
             );
         }

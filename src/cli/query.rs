@@ -67,8 +67,8 @@ pub fn run(a: Args) -> Result<i32> {
     }
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
-    a.depth.check_index(&a.net, &index)?;
     let net = a.net.load()?;
+    a.depth.check_index(&a.net, &net, &index)?;
     let reranker = if a.rerank > 0 {
         Some(a.depth.load(&a.net)?)
     } else {

@@ -45,6 +45,18 @@ pub struct ModelCard {
     pub training: serde_json::Value,
     #[serde(default)]
     pub validation: serde_json::Value,
+    /// Pose model: the depth network exported with it, whose descriptors its
+    /// descriptor layer was trained to meet; an index must have been embedded
+    /// by exactly that network (`build-index` records the same checksum).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paired_depth: Option<PairedNet>,
+}
+
+/// A network file named by its checksum (`crc32:<hex>:<bytes>`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairedNet {
+    pub file: String,
+    pub checksum: String,
 }
 
 impl ModelCard {

@@ -112,8 +112,13 @@ impl Manifest {
 
     pub fn read(path: &Path) -> Result<Self> {
         let json = read_json_file(path, MAGIC_MANIFEST, "manifest")?;
-        serde_json::from_slice(&json)
-            .map_err(|e| IndexError::inconsistent(path, format!("manifest JSON: {e}")))
+        let m: Manifest = serde_json::from_slice(&json)
+            .map_err(|e| IndexError::inconsistent(path, format!("manifest JSON: {e}")))?;
+        if let Some(f) = m.params.source_frame {
+            crate::mesh::FrameSpec::new(f.up, f.front)
+                .map_err(|e| IndexError::inconsistent(path, format!("params.source_frame: {e}")))?;
+        }
+        Ok(m)
     }
 }
 

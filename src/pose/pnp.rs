@@ -6,8 +6,11 @@
 //! null space of a 2n×12 system, and the null-space coefficients (N = 1…4)
 //! come from matching the control points' pairwise distances, polished by
 //! Gauss–Newton. Levenberg–Marquardt then minimises the reprojection error
-//! over the 6-DoF pose. With `robust`, each leave-one-out fit is tried too,
-//! so one badly predicted box corner does not drag the pose away.
+//! over the 6-DoF pose, from several starts (every EPnP solution, and the best
+//! one turned half a turn about each of the points' principal axes): with a
+//! network's noisy corners the surface has several minima, and the lowest one
+//! wins. With `robust`, each leave-one-out fit is tried too, so one badly
+//! predicted box corner does not drag the pose away.
 
 use nalgebra::{DMatrix, Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4, Vector6};
 
@@ -408,22 +411,36 @@ fn fit(
     // Noisy corners (a network's) leave several local minima, and the best EPnP
     // start is not always in the basin of the lowest one: on the shipped pose
     // net's aeroplane boxes (flat) it was not for a fifth of the crops. So LM runs
-    // from every EPnP solution and from the best one turned half a turn about each
-    // object axis, and the lowest reprojection error wins.
+    // from every EPnP solution and from the best one turned half a turn about
+    // each object axis through the points' centroid, and the lowest error wins.
     let best = starts[0].1;
+    let c = world.iter().sum::<Vector3<f64>>() / world.len() as f64;
     let flips = [
-        Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)),
-        Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, -1.0)),
-        Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)),
-    ];
-    let all = starts.iter().map(|(_, p)| *p).chain(
-        flips
-            .iter()
-            .map(|f| Pose::new(best.rotation * f, best.translation)),
-    );
+        Vector3::new(1.0, -1.0, -1.0),
+        Vector3::new(-1.0, 1.0, -1.0),
+        Vector3::new(-1.0, -1.0, 1.0),
+    ]
+    .map(|d| {
+        // x ↦ R·(F·(x − c) + c) + t: the same centroid in the camera frame.
+        let f = Matrix3::from_diagonal(&d);
+        let r = best.rotation * f;
+        Pose::new(r, best.translation + best.rotation * c - r * c)
+    });
+    let all: Vec<Pose> = starts.iter().map(|(_, p)| *p).chain(flips).collect();
+    lowest(world, image, k, &all)
+}
+
+/// LM from each start; the result with the lowest reprojection error (the
+/// first of equals).
+fn lowest(
+    world: &[Vector3<f64>],
+    image: &[[f64; 2]],
+    k: &Intrinsics,
+    starts: &[Pose],
+) -> Result<Pose, PnpError> {
     let mut out: Option<(f64, Pose)> = None;
-    for start in all {
-        let p = refine_lm(world, image, k, &start);
+    for start in starts {
+        let p = refine_lm(world, image, k, start);
         let e = rms(&residuals(world, image, k, &p));
         if e.is_finite() && out.as_ref().is_none_or(|(b, _)| e < *b - 1e-12) {
             out = Some((e, p));
@@ -441,6 +458,7 @@ pub fn solve(
 ) -> Result<PnpSolution, PnpError> {
     check(world, image, 4)?;
     let pose = fit(world, image, k, opts.refine)?;
+    let best_all = pose;
     let r_all = residuals(world, image, k, &pose);
     let mut best = PnpSolution {
         pose,
@@ -460,7 +478,18 @@ pub fn solve(
             .filter(|&i| i != drop)
             .map(|i| image[i])
             .collect();
-        let Ok(p) = fit(&w, &im, k, opts.refine) else {
+        // Leave-one-out: LM from the all-points pose and from this subset's own
+        // EPnP start (the multi-start above already explored the minima).
+        let p = if opts.refine {
+            let mut starts = vec![best_all];
+            if let Ok(e) = epnp(&w, &im, k) {
+                starts.push(e);
+            }
+            lowest(&w, &im, k, &starts)
+        } else {
+            epnp(&w, &im, k)
+        };
+        let Ok(p) = p else {
             continue;
         };
         let r = residuals(world, image, k, &p);

@@ -140,3 +140,52 @@ def test_cli_eval_writes_json(trained, synth_dir, tmp_path, capsys):
     assert "| category-specific |" in capsys.readouterr().out
     res = _json(path)
     assert res["specific"]["car"]["n"] > 0 and res["samples"] > 0
+
+
+def test_descriptor_stage_continues_from_init_depth(trained, synth_dir, tmp_path):
+    out, _ = trained
+    before = torch.load(os.path.join(out, "depth.pt"), weights_only=False)
+    d = _args(
+        train.add_descriptor_args,
+        [
+            "--data",
+            synth_dir,
+            "--out",
+            str(tmp_path),
+            "--epochs",
+            "1",
+            "--max-steps",
+            "1",
+            "--lr",
+            "1e-6",
+            "--pose",
+            os.path.join(out, "pose.pt"),
+            "--init-depth",
+            os.path.join(out, "depth.pt"),
+        ]
+        + TINY,
+    )
+    train.train_descriptor(d)
+    after = torch.load(os.path.join(str(tmp_path), "depth.pt"), weights_only=False)
+    assert after["training"]["init_depth"] == os.path.abspath(os.path.join(out, "depth.pt"))
+    assert after["config"] == before["config"]
+    # One step at a tiny learning rate: the weights are the earlier net's, barely moved.
+    w0, w1 = before["state"], after["state"]
+    weights = [k for k in w0 if w0[k].is_floating_point() and "running" not in k]
+    moved = max(float((w0[k] - w1[k]).abs().max()) for k in weights)
+    assert 0 < moved < 1e-2
+
+
+def test_pose_card_names_its_depth_network(trained):
+    import zlib
+
+    out, _ = trained
+    with open(os.path.join(out, "pose.json")) as f:
+        card = json.load(f)
+    with open(os.path.join(out, "depth.onnx"), "rb") as f:
+        b = f.read()
+    # The format viewdex build-index records (pipeline::file_checksum).
+    assert card["paired_depth"] == {
+        "file": "depth.onnx",
+        "checksum": f"crc32:{zlib.crc32(b):08x}:{len(b)}",
+    }

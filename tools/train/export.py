@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import warnings
+import zlib
 
 import numpy as np
 import torch
@@ -122,7 +123,8 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
     }
     card = make_card("pose", S, D, outputs, training, val)
     card["training"]["golden_max_abs_diff_vs_pytorch"] = worst
-    write_card(os.path.join(out_dir, "pose.json"), card)
+    pose_card = (os.path.join(out_dir, "pose.json"), card)
+    write_card(*pose_card)
     written["pose"] = (path, gpath, worst)
     dck = os.path.join(ckpt_dir, "depth.pt")
     if os.path.exists(dck):
@@ -147,15 +149,38 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
             os.path.join(out_dir, "depth.json"), make_card("depth", S, D, outputs, training, val)
         )
         written["depth"] = (path, gpath, worst)
+        # The pair: viewdex refuses an index embedded by any other depth network.
+        pose_card[1]["paired_depth"] = {"file": "depth.onnx", "checksum": file_checksum(path)}
+        write_card(*pose_card)
     return written
+
+
+def file_checksum(path):
+    """The checksum `viewdex build-index` records for a network (`crc32:<hex>:<bytes>`)."""
+    with open(path, "rb") as f:
+        b = f.read()
+    return f"crc32:{zlib.crc32(b) & 0xFFFFFFFF:08x}:{len(b)}"
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m tools.train export", description=__doc__)
     ap.add_argument("--ckpt", required=True, help="folder with pose.pt (and depth.pt)")
     ap.add_argument("--out", help="output folder (default: --ckpt)")
+    ap.add_argument(
+        "--test-json",
+        help="results of `python -m tools.train eval --json` to record in the pose card",
+    )
     a = ap.parse_args(argv)
-    for kind, (path, gpath, worst) in export_all(a.ckpt, a.out).items():
+    validation = None
+    if a.test_json:
+        try:
+            with open(a.test_json) as f:
+                res = json.load(f)
+            test = {k: res[k] for k in ("specific", "agnostic", "samples")}
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise SystemExit(f"{a.test_json}: not the JSON of `tools.train eval --json`: {e!r}")
+        validation = {"pose": {"test": test}}
+    for kind, (path, gpath, worst) in export_all(a.ckpt, a.out, validation).items():
         print(f"{kind}: {path}, golden {gpath}, max |onnxruntime − pytorch| = {worst:.2e}")
 
 

@@ -295,7 +295,7 @@ def train_descriptor(args):
             margin=args.margin,
             pose_weight=0.0 if args.freeze_pose else args.pose_weight,
             negatives_from_file=tr.neg_from_file,
-            jitter=not getattr(args, "no_jitter", False),
+            jitter=getattr(args, "jitter", False),
             init_depth=os.path.abspath(args.init_depth)
             if getattr(args, "init_depth", None)
             else None,
@@ -320,13 +320,13 @@ def train_descriptor(args):
         for i in range(0, len(order), args.batch):
             _schedule(opt, args, step, total)
             idx = order[i : i + args.batch]
-            # The anchor gets the pose stage's augmentation (box jitter, blur): query crops
-            # come from detectors, the depth images from the index's exact framing.
+            # Blur on the anchor; box jitter only with --jitter (it cost triplet accuracy
+            # in a first try: 0.77 against 0.81 after one epoch, docs/training.md).
             img, cor = augment_pose_batch(
                 tr.rgb[idx],
                 tr.corners[idx],
                 rng,
-                do_jitter=not getattr(args, "no_jitter", False),
+                do_jitter=getattr(args, "jitter", False),
                 do_blur=not args.no_blur,
             )
             pred, a = pose(_rgb_tensor(img, device))
@@ -395,7 +395,7 @@ def add_descriptor_args(p):
     p.add_argument("--pose", required=True, help="pose.pt from the pose stage")
     p.add_argument("--margin", type=float, default=1.0)
     p.add_argument("--init-depth", help="start from this depth.pt instead of a fresh depth net")
-    p.add_argument("--no-jitter", action="store_true", help="no box jitter on the RGB anchor")
+    p.add_argument("--jitter", action="store_true", help="box jitter on the RGB anchor too")
     p.add_argument(
         "--pose-weight",
         type=float,
