@@ -91,6 +91,8 @@ pub struct EvalReport {
     pub stage_latency_ms: BTreeMap<String, [f64; 2]>,
     /// Candidates per Pred query (0 when Pred was not run).
     pub pred_candidates_mean: f64,
+    /// Grid viewpoints the Off setup searched per query.
+    pub off_viewpoints: usize,
 }
 
 /// How the Pred setup picks its candidates.
@@ -162,6 +164,9 @@ pub struct EvalOptions {
     /// Seed of the Rand setup's viewpoints.
     pub seed: u64,
     pub pred: PredOptions,
+    /// Off (and Pred's candidate search): search the K grid viewpoints nearest
+    /// the predicted pose, a model scoring its best (the paper: 1).
+    pub off_viewpoints: usize,
 }
 
 /// Evaluates `net` and `index` on the queries of `annotations` (a
@@ -191,7 +196,8 @@ pub fn evaluate(
         std::fs::read_to_string(annotations).map_err(|e| bad(format!("cannot read: {e}")))?;
     let dir = annotations.parent().unwrap_or(Path::new("."));
     let grid = index.manifest.params.grid;
-    let lookup = GridLookup::new(&grid, 1).map_err(|e| bad(format!("index grid: {e}")))?;
+    let k_off = opts.off_viewpoints.max(1);
+    let lookup = GridLookup::new(&grid, k_off).map_err(|e| bad(format!("index grid: {e}")))?;
     let cano = lookup.nearest(
         &pascal::opencv_rotation(&Viewpoint {
             azimuth: 0.0,
@@ -268,9 +274,13 @@ pub fn evaluate(
         spec.entry(category.clone()).or_default().push(err(&e));
         agn.entry(category.clone()).or_default().push(err(&ea));
         let range = index.category_range(&category);
-        let off = e
-            .as_ref()
-            .map(|e| lookup.nearest(&e.pose.rotation, 1)[0].0 as u32);
+        let off: Option<Vec<u32>> = e.as_ref().map(|e| {
+            lookup
+                .nearest(&e.pose.rotation, k_off)
+                .iter()
+                .map(|v| v.0 as u32)
+                .collect()
+        });
         for &s in setups {
             let c = hits
                 .entry(s)
@@ -278,7 +288,7 @@ pub fn evaluate(
                 .entry(category.clone())
                 .or_default();
             c.1 += 1;
-            let (Some(e), Some(off)) = (&e, off) else {
+            let (Some(e), Some(off)) = (&e, &off) else {
                 continue;
             };
             let best = if s == Setup::Pred {
@@ -292,7 +302,7 @@ pub fn evaluate(
                         search_viewpoints(
                             index,
                             &e.descriptor,
-                            &[off],
+                            off,
                             pred.max_candidates,
                             method,
                             range,
@@ -307,14 +317,14 @@ pub fn evaluate(
                 ranked.first().map(|x| x.row)
             } else {
                 let v = match s {
-                    Setup::Gt => lookup.nearest(&r_gt, 1)[0].0 as u32,
-                    Setup::Off => off,
-                    Setup::Cano => cano,
-                    Setup::Rand => rng.below(grid.len() as u64) as u32,
+                    Setup::Gt => vec![lookup.nearest(&r_gt, 1)[0].0 as u32],
+                    Setup::Off => off.clone(),
+                    Setup::Cano => vec![cano],
+                    Setup::Rand => vec![rng.below(grid.len() as u64) as u32],
                     Setup::Pred => unreachable!("handled above"),
                 };
                 let ts = Instant::now();
-                let top = search_viewpoints(index, &e.descriptor, &[v], 1, method, range)?;
+                let top = search_viewpoints(index, &e.descriptor, &v, 1, method, range)?;
                 if s == Setup::Off {
                     t_search.push(ts.elapsed().as_secs_f64() * 1e3);
                 }
@@ -369,6 +379,7 @@ pub fn evaluate(
         } else {
             pred_cands as f64 / t_pred.len() as f64
         },
+        off_viewpoints: k_off,
     })
 }
 
@@ -424,6 +435,12 @@ pub fn markdown(r: &EvalReport) -> String {
         s += &format!(
             "Pred re-rendered {:.1} candidates per query\n",
             r.pred_candidates_mean
+        );
+    }
+    if r.off_viewpoints > 1 {
+        s += &format!(
+            "Off searched the {} grid viewpoints nearest the predicted pose\n",
+            r.off_viewpoints
         );
     }
     s

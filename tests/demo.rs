@@ -52,6 +52,21 @@ fn quickstart_demo_indexes_queries_and_evaluates_the_fixtures() {
         assert!(text.contains(row), "{row} missing from\n{text}");
     }
     assert!(text.contains("online render"), "{text}");
+    // The shipped pose network on the 48 bundled crops (4 per category, so noisy):
+    // 37° / 0.60 when it was shipped. Floors far above a broken pipeline's (a
+    // random rotation is within 30° of the truth about 2 % of the time) catch a
+    // bad export, preprocessing or PnP end to end.
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("| category-specific |"))
+        .unwrap();
+    let mean = row.trim_end_matches('|').rsplit('|').next().unwrap().trim();
+    let (med, acc) = mean.split_once(" / ").unwrap();
+    let (med, acc): (f64, f64) = (med.parse().unwrap(), acc.parse().unwrap());
+    assert!(
+        med < 60.0 && acc >= 0.4,
+        "shipped pose net on fixtures/queries: {mean}"
+    );
     let o = run();
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("reused"));

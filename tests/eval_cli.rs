@@ -90,6 +90,30 @@ fn eval_reports_pose_and_top1_tables() {
         let [p50, p99] = [0, 1].map(|i| r["stage_latency_ms"][stage][i].as_f64().unwrap());
         assert!(p50 >= 0.0 && p99 >= p50, "{stage}: {p50} {p99}");
     }
+    assert_eq!(r["off_viewpoints"], 1, "the paper's Off: one viewpoint");
+    let o = viewdex()
+        .arg("eval")
+        .arg("-i")
+        .arg(&idx)
+        .arg("--queries")
+        .arg(q.join("annotations.jsonl"))
+        .args([
+            "--json",
+            "--backend",
+            "tract",
+            "--setups",
+            "off",
+            "--viewpoints",
+            "3",
+        ])
+        .arg("--pose-model")
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["off_viewpoints"], 3);
+    assert!(r["top1"]["Off"]["mean"].as_f64().is_some());
     // Markdown tables by default.
     let o = viewdex()
         .arg("eval")

@@ -39,6 +39,10 @@ pub struct Args {
     /// Evaluate at most N queries.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
+    /// Off (and Pred's candidate search): search the K grid viewpoints nearest the
+    /// predicted pose, each model scoring its best (the paper's Off: 1).
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub viewpoints: usize,
     /// Search method: exact or hnsw.
     #[arg(long, default_value = "exact")]
     pub search: String,
@@ -82,6 +86,7 @@ pub fn run(a: Args) -> Result<i32> {
         pred: PredOptions {
             max_candidates: a.pred_candidates,
         },
+        off_viewpoints: a.viewpoints,
     };
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;

@@ -149,8 +149,9 @@ impl DepthNetArgs {
     /// network's partner: the crop's descriptors and the index's would live in
     /// different spaces and every retrieval would be noise. The partner is the
     /// one the pose card names (`paired_depth`, written at export); a card
-    /// without it (older exports) is checked against the depth network
-    /// [`path`](Self::path) finds, and without that file only a warning is logged.
+    /// without it (older exports) is checked against `--depth-model`, else the
+    /// `depth.onnx` beside `--pose-model` or, without `--pose-model`, in
+    /// `--model-dir`; where that file is missing only a warning is logged.
     pub fn check_index(
         &self,
         net: &PoseNetArgs,
@@ -160,11 +161,19 @@ impl DepthNetArgs {
         let e = &index.manifest.params.embedding;
         let (partner, want) = match &pose.card.paired_depth {
             Some(p) => (
-                format!("{} (named by the pose model card)", p.file),
+                format!(
+                    "{} (paired in {})",
+                    pose.model.path().with_file_name(&p.file).display(),
+                    pose.model.path().with_extension("json").display()
+                ),
                 p.checksum.clone(),
             ),
             None => {
-                let path = self.path(net);
+                let path = match (&self.depth_model, &net.pose_model) {
+                    (Some(d), _) => d.clone(),
+                    (None, Some(p)) => p.with_file_name("depth.onnx"),
+                    (None, None) => net.model_dir.join("depth.onnx"),
+                };
                 if !path.is_file() {
                     log::warn!(
                         "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",

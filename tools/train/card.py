@@ -57,6 +57,8 @@ def make_card(kind, input_size, descriptor_dim, outputs, training, validation) -
         "outputs": outputs,
         "training": training,
         "validation": validation,
+        # Pose cards: the depth network exported with it (set by export.export_all).
+        "paired_depth": None,
     }
 
 
