@@ -55,18 +55,22 @@ fn eval_reports_pose_and_top1_tables() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = viewdex()
-        .arg("eval")
-        .arg("-i")
-        .arg(&idx)
-        .arg("--queries")
-        .arg(q.join("annotations.jsonl"))
-        .args(["--json", "--backend", "tract", "--pose-model"])
-        .arg(root().join("tests/data/tiny_pose.onnx"))
-        .arg("--depth-model")
-        .arg(root().join("tests/data/tiny_depth.onnx"))
-        .output()
-        .unwrap();
+    // `viewdex eval` of the tiny pose network on the 12 crops, plus `extra`.
+    let eval = |extra: &[&str]| {
+        viewdex()
+            .arg("eval")
+            .arg("-i")
+            .arg(&idx)
+            .arg("--queries")
+            .arg(q.join("annotations.jsonl"))
+            .args(["--backend", "tract", "--pose-model"])
+            .arg(root().join("tests/data/tiny_pose.onnx"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let tiny_depth = root().join("tests/data/tiny_depth.onnx");
+    let o = eval(&["--json", "--depth-model", tiny_depth.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["queries"], 12);
@@ -91,40 +95,13 @@ fn eval_reports_pose_and_top1_tables() {
         assert!(p50 >= 0.0 && p99 >= p50, "{stage}: {p50} {p99}");
     }
     assert_eq!(r["off_viewpoints"], 1, "the paper's Off: one viewpoint");
-    let o = viewdex()
-        .arg("eval")
-        .arg("-i")
-        .arg(&idx)
-        .arg("--queries")
-        .arg(q.join("annotations.jsonl"))
-        .args([
-            "--json",
-            "--backend",
-            "tract",
-            "--setups",
-            "off",
-            "--viewpoints",
-            "3",
-        ])
-        .arg("--pose-model")
-        .arg(root().join("tests/data/tiny_pose.onnx"))
-        .output()
-        .unwrap();
+    let o = eval(&["--json", "--setups", "off", "--viewpoints", "3"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["off_viewpoints"], 3);
     assert!(r["top1"]["Off"]["mean"].as_f64().is_some());
     // Markdown tables by default.
-    let o = viewdex()
-        .arg("eval")
-        .arg("-i")
-        .arg(&idx)
-        .arg("--queries")
-        .arg(q.join("annotations.jsonl"))
-        .args(["--backend", "tract", "--setups", "gt,cano", "--pose-model"])
-        .arg(root().join("tests/data/tiny_pose.onnx"))
-        .output()
-        .unwrap();
+    let o = eval(&["--setups", "gt,cano"]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
         text.contains("| category-specific |")
@@ -134,17 +111,12 @@ fn eval_reports_pose_and_top1_tables() {
     );
     assert!(!text.contains("| Off |"));
     // Pred without a depth network says what is missing.
-    let o = viewdex()
-        .arg("eval")
-        .arg("-i")
-        .arg(&idx)
-        .arg("--queries")
-        .arg(q.join("annotations.jsonl"))
-        .args(["--backend", "tract", "--setups", "pred", "--pose-model"])
-        .arg(root().join("tests/data/tiny_pose.onnx"))
-        .args(["--depth-model", "/nonexistent/depth.onnx"])
-        .output()
-        .unwrap();
+    let o = eval(&[
+        "--setups",
+        "pred",
+        "--depth-model",
+        "/nonexistent/depth.onnx",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/depth.onnx"));
 }

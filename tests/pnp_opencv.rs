@@ -85,6 +85,32 @@ fn opencv(cases: &[Case]) -> (String, Vec<Pose>) {
     (out["opencv_version"].to_string(), poses)
 }
 
+/// A box of `dims` under a random rotation at `t`, its corners projected by `k`
+/// with Gaussian pixel noise of `sigma`: (corners, noisy projections, true pose).
+fn noisy_box(
+    rng: &mut Rng,
+    k: &Intrinsics,
+    dims: [f64; 3],
+    t: Vector3<f64>,
+    sigma: f64,
+) -> (Vec<Vector3<f64>>, Vec<[f64; 2]>, Pose) {
+    let world = box_corners(dims).to_vec();
+    let w =
+        Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize() * rng.range(0.0, 3.1);
+    let truth = Pose::new(so3_exp(&w), t);
+    let image = world
+        .iter()
+        .map(|p| {
+            let c = truth.transform(p);
+            [
+                k.fx * c.x / c.z + k.cx + sigma * rng.normal(),
+                k.fy * c.y / c.z + k.cy + sigma * rng.normal(),
+            ]
+        })
+        .collect();
+    (world, image, truth)
+}
+
 fn rms_px(world: &[Vector3<f64>], image: &[[f64; 2]], k: &Intrinsics, p: &Pose) -> f64 {
     let r = residuals(world, image, k, p);
     (r.iter().map(|e| e * e).sum::<f64>() / r.len() as f64).sqrt()
@@ -115,20 +141,8 @@ fn pnp_finds_opencv_minimum_on_flat_boxes_with_network_noise() {
             rng.range(0.15, 0.3),
             rng.range(0.8, 1.0),
         ];
-        let world = box_corners(dims).to_vec();
-        let w = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize()
-            * rng.range(0.0, 3.1);
-        let truth = Pose::new(so3_exp(&w), Vector3::new(0.0, 0.0, rng.range(2.5, 3.5)));
-        let image: Vec<[f64; 2]> = world
-            .iter()
-            .map(|p| {
-                let c = truth.transform(p);
-                [
-                    k.fx * c.x / c.z + k.cx + 4.0 * rng.normal(),
-                    k.fy * c.y / c.z + k.cy + 4.0 * rng.normal(),
-                ]
-            })
-            .collect();
+        let t = Vector3::new(0.0, 0.0, rng.range(2.5, 3.5));
+        let (world, image, _) = noisy_box(&mut rng, &k, dims, t, 4.0);
         cases.push((world, image, k));
     }
     let (version, cv_poses) = opencv(&cases);
@@ -180,27 +194,12 @@ fn pnp_matches_opencv_on_noisy_box_corners() {
             rng.range(0.3, 1.0),
             rng.range(0.3, 1.0),
         ];
-        let world = box_corners(dims).to_vec();
-        let w = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize()
-            * rng.range(0.0, 3.1);
-        let truth = Pose::new(
-            so3_exp(&w),
-            Vector3::new(
-                rng.range(-0.5, 0.5),
-                rng.range(-0.4, 0.4),
-                rng.range(2.5, 8.0),
-            ),
+        let t = Vector3::new(
+            rng.range(-0.5, 0.5),
+            rng.range(-0.4, 0.4),
+            rng.range(2.5, 8.0),
         );
-        let image: Vec<[f64; 2]> = world
-            .iter()
-            .map(|p| {
-                let c = truth.transform(p);
-                [
-                    k.fx * c.x / c.z + k.cx + 2.0 * rng.normal(),
-                    k.fy * c.y / c.z + k.cy + 2.0 * rng.normal(),
-                ]
-            })
-            .collect();
+        let (world, image, truth) = noisy_box(&mut rng, &k, dims, t, 2.0);
         cases.push((world, image, k));
         truths.push(truth);
     }
