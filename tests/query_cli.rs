@@ -118,4 +118,47 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     let tiny = root().join("tests/data/tiny_depth.onnx");
     let o = q(&["--depth-model", tiny.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // An index of the shipped depth network: the shipped pose network queries it,
+    // re-ranking with its paired depth network, but not with another one.
+    let shipped = dir.path().join("shipped");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(root())
+        .arg("build-index")
+        .arg("fixtures/shapenet")
+        .arg("-o")
+        .arg(&shipped)
+        .args([
+            "--grid",
+            "az=90,el=0:30:30",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+        ])
+        .args(["--categories", "chair", "--model-dir", "fixtures/models"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rerank = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+            .current_dir(root())
+            .arg("query")
+            .arg("-i")
+            .arg(&shipped)
+            .arg(&img)
+            .args(["--backend", "tract", "--category", "chair", "--rerank", "2"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = rerank(&[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = rerank(&["--depth-model", tiny.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("is not the depth network paired with"),
+        "{err}"
+    );
 }

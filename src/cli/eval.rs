@@ -72,7 +72,7 @@ pub fn run(a: Args) -> Result<i32> {
     let net = a.net.load()?;
     a.depth.check_index(&a.net, &net, &index)?;
     let reranker = if a.setups.contains(&Setup::Pred) {
-        let mut r = a.depth.load(&a.net)?;
+        let mut r = a.depth.load(&a.net, &net)?;
         r.framing = a.pred_framing;
         Some(r)
     } else {

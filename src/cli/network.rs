@@ -199,9 +199,23 @@ impl DepthNetArgs {
         Ok(())
     }
 
-    /// Loads the re-ranker next to the pose network of `net`.
-    pub fn load(&self, net: &PoseNetArgs) -> Result<viewdex::rerank::Reranker> {
+    /// Loads the re-ranker next to the pose network of `net`. When the pose
+    /// card names its paired depth network, the re-ranker must be that one: its
+    /// renders' descriptors are compared with the pose network's.
+    pub fn load(&self, net: &PoseNetArgs, pose: &PoseNet) -> Result<viewdex::rerank::Reranker> {
         let model = self.path(net);
+        if let (Some(p), true) = (&pose.card.paired_depth, model.is_file()) {
+            let have = viewdex::pipeline::file_checksum(&model)?;
+            if have != p.checksum {
+                bail!(
+                    "{} ({have}) is not the depth network paired with {} ({}, {}): re-ranked distances would compare descriptors of different spaces",
+                    model.display(),
+                    pose.model.path().display(),
+                    p.file,
+                    p.checksum
+                );
+            }
+        }
         if !model.is_file() {
             bail!(
                 "no depth network at {} (pass --depth-model, or --model-dir; eval without the Pred setup needs none: --setups gt,off,cano,rand)",

@@ -70,7 +70,7 @@ pub fn run(a: Args) -> Result<i32> {
     let net = a.net.load()?;
     a.depth.check_index(&a.net, &net, &index)?;
     let reranker = if a.rerank > 0 {
-        Some(a.depth.load(&a.net)?)
+        Some(a.depth.load(&a.net, &net)?)
     } else {
         None
     };
