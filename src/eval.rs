@@ -316,15 +316,22 @@ pub fn evaluate(
                 t_pred.push(tp.elapsed().as_secs_f64() * 1e3);
                 ranked.first().map(|x| x.row)
             } else {
-                let v = match s {
-                    Setup::Gt => vec![lookup.nearest(&r_gt, 1)[0].0 as u32],
-                    Setup::Off => off.clone(),
-                    Setup::Cano => vec![cano],
-                    Setup::Rand => vec![rng.below(grid.len() as u64) as u32],
+                let one: [u32; 1];
+                let v: &[u32] = match s {
+                    Setup::Gt => {
+                        one = [lookup.nearest(&r_gt, 1)[0].0 as u32];
+                        &one
+                    }
+                    Setup::Off => off,
+                    Setup::Cano => std::slice::from_ref(&cano),
+                    Setup::Rand => {
+                        one = [rng.below(grid.len() as u64) as u32];
+                        &one
+                    }
                     Setup::Pred => unreachable!("handled above"),
                 };
                 let ts = Instant::now();
-                let top = search_viewpoints(index, &e.descriptor, &v, 1, method, range)?;
+                let top = search_viewpoints(index, &e.descriptor, v, 1, method, range)?;
                 if s == Setup::Off {
                     t_search.push(ts.elapsed().as_secs_f64() * 1e3);
                 }

@@ -125,49 +125,6 @@ pub fn run(a: Args) -> Result<i32> {
             depth_model.display()
         );
     }
-    if a.resume
-        && a.output
-            .join(viewdex::index::manifest::MANIFEST_FILE)
-            .is_file()
-        && !a.output.join(viewdex::index::writer::BUILD_DIR).exists()
-    {
-        // Re-running a finished job's resume command is a no-op, not an error (a
-        // batch script that resumes until done can always end with a success).
-        let index = viewdex::index::Index::open(&a.output)
-            .with_context(|| format!("--resume: reading {}", a.output.display()))?;
-        let p = &index.manifest.params;
-        let mut differs = Vec::new();
-        if p.embedding.checksum != viewdex::pipeline::file_checksum(&depth_model)? {
-            differs.push(format!("depth network (not {})", depth_model.display()));
-        }
-        if p.grid != grid {
-            differs.push("grid".to_string());
-        }
-        if a.size.is_some_and(|s| s != p.render_size) {
-            differs.push(format!("size ({} px)", p.render_size));
-        }
-        if p.frame() != frame {
-            differs.push("source axes (--up/--front)".to_string());
-        }
-        if (p.framing_margin as f64 - a.margin).abs() > 1e-6 {
-            differs.push(format!("margin ({})", p.framing_margin));
-        }
-        if !differs.is_empty() {
-            bail!(
-                "--resume: {} is a finished index built with another {}; remove it to rebuild",
-                a.output.display(),
-                differs.join(", ")
-            );
-        }
-        println!(
-            "nothing to resume: {} already holds a complete index ({} models, {} viewpoints); remove it to rebuild",
-            a.output.display(),
-            index.manifest.n_models,
-            index.manifest.n_viewpoints
-        );
-        return Ok(0);
-    }
-    let renderer = super::render::make_renderer(a.renderer, true)?;
     let opts = BuildOptions {
         dataset: a.dataset.clone(),
         out: a.output.clone(),
@@ -196,6 +153,16 @@ pub fn run(a: Args) -> Result<i32> {
         metric,
         stop_after: a.stop_after,
     };
+    // Re-running a finished job's resume command is a no-op, not an error (a
+    // batch script that resumes until done can always end with a success).
+    if let Some((models, viewpoints)) = viewdex::pipeline::finished_index(&opts)? {
+        println!(
+            "nothing to resume: {} already holds a complete index ({models} models, {viewpoints} viewpoints); remove it to rebuild",
+            a.output.display()
+        );
+        return Ok(0);
+    }
+    let renderer = super::render::make_renderer(a.renderer, true)?;
     let tty = std::io::stderr().is_terminal();
     let bar = indicatif::ProgressBar::hidden();
     if tty {

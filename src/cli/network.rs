@@ -130,28 +130,32 @@ pub struct DepthNetArgs {
 }
 
 impl DepthNetArgs {
-    /// The depth network for re-ranking: `--depth-model`, else `depth.onnx`
-    /// beside `--pose-model` when there is one, else in `--model-dir`.
+    /// The depth network the flags name: `--depth-model`, else `depth.onnx`
+    /// beside `--pose-model`, else in `--model-dir`.
+    fn named(&self, net: &PoseNetArgs) -> PathBuf {
+        match (&self.depth_model, &net.pose_model) {
+            (Some(d), _) => d.clone(),
+            (None, Some(p)) => p.with_file_name("depth.onnx"),
+            (None, None) => net.model_dir.join("depth.onnx"),
+        }
+    }
+
+    /// The depth network for re-ranking: the one [`named`](Self::named), or
+    /// the one in `--model-dir` when `--pose-model` has none beside it.
     pub fn path(&self, net: &PoseNetArgs) -> PathBuf {
-        if let Some(d) = &self.depth_model {
-            return d.clone();
+        let named = self.named(net);
+        if self.depth_model.is_none() && net.pose_model.is_some() && !named.is_file() {
+            return net.model_dir.join("depth.onnx");
         }
-        if let Some(p) = &net.pose_model {
-            let beside = p.with_file_name("depth.onnx");
-            if beside.is_file() {
-                return beside;
-            }
-        }
-        net.model_dir.join("depth.onnx")
+        named
     }
 
     /// Refuses an index embedded by another depth network than the pose
     /// network's partner: the crop's descriptors and the index's would live in
     /// different spaces and every retrieval would be noise. The partner is the
     /// one the pose card names (`paired_depth`, written at export); a card
-    /// without it (older exports) is checked against `--depth-model`, else the
-    /// `depth.onnx` beside `--pose-model` or, without `--pose-model`, in
-    /// `--model-dir`; where that file is missing only a warning is logged.
+    /// without it (older exports) is checked against the network the flags
+    /// [`named`](Self::named), and where that file is missing only a warning is logged.
     pub fn check_index(
         &self,
         net: &PoseNetArgs,
@@ -169,11 +173,7 @@ impl DepthNetArgs {
                 p.checksum.clone(),
             ),
             None => {
-                let path = match (&self.depth_model, &net.pose_model) {
-                    (Some(d), _) => d.clone(),
-                    (None, Some(p)) => p.with_file_name("depth.onnx"),
-                    (None, None) => net.model_dir.join("depth.onnx"),
-                };
+                let path = self.named(net);
                 if !path.is_file() {
                     log::warn!(
                         "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",

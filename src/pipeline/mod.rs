@@ -176,14 +176,9 @@ enum Embedded {
     Failed { row: u32, reason: String },
 }
 
-/// Runs a whole build (or the rest of one, with `resume`).
-pub fn build_index(
-    opts: &BuildOptions,
-    renderer: &dyn Renderer,
-    progress: Progress<'_>,
-) -> Result<BuildReport, BuildError> {
-    let started = Instant::now();
-    let mut stages = StageSeconds::default();
+/// The parameters a build with `opts` writes (and its depth network's card),
+/// after checking the card against the options.
+fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildError> {
     let card_file = card_path(&opts.depth_model);
     let card = ModelCard::load(&card_file)?;
     if card.channels != "depth" {
@@ -205,7 +200,6 @@ pub fn build_index(
             ),
         });
     }
-    let net = OnnxModel::load(&opts.depth_model, opts.backend, opts.threads)?;
     let params = IndexParams {
         grid: opts.grid,
         render_size: size,
@@ -225,24 +219,85 @@ pub fn build_index(
             .then_some(opts.load.frame),
     };
 
+    Ok((card, params))
+}
+
+/// What of `want` differs from the parameters `had` an index was built with;
+/// a resume (of an interrupted or a finished build) must change none of it.
+fn differences(had: &IndexParams, want: &IndexParams) -> Vec<&'static str> {
+    [
+        (had.grid != want.grid, "grid"),
+        (had.render_size != want.render_size, "size"),
+        (
+            had.dim != want.dim || had.embedding != want.embedding,
+            "depth network",
+        ),
+        (had.frame() != want.frame(), "source axes (--up/--front)"),
+        (
+            (had.framing_margin - want.framing_margin).abs() > 1e-6,
+            "margin",
+        ),
+    ]
+    .into_iter()
+    .filter_map(|(d, what)| d.then_some(what))
+    .collect()
+}
+
+/// With `resume`, an index in `opts.out` that is already finished: its model
+/// and viewpoint counts if `opts` would have built it the same way (nothing to
+/// do), an error naming what differs if not; `None` when there is no finished
+/// index there (build or resume as usual).
+pub fn finished_index(opts: &BuildOptions) -> Result<Option<(u64, u32)>, BuildError> {
+    if !opts.resume
+        || !opts
+            .out
+            .join(crate::index::manifest::MANIFEST_FILE)
+            .is_file()
+        || opts.out.join(crate::index::writer::BUILD_DIR).exists()
+    {
+        return Ok(None);
+    }
+    let index = crate::index::Index::open(&opts.out)?;
+    let (_, want) = index_params(opts)?;
+    let differs = differences(&index.manifest.params, &want);
+    if !differs.is_empty() {
+        return Err(BuildError::Config {
+            path: opts.out.clone(),
+            message: format!(
+                "--resume: a finished index built with another {}; remove it to rebuild",
+                differs.join(", ")
+            ),
+        });
+    }
+    Ok(Some((index.manifest.n_models, index.manifest.n_viewpoints)))
+}
+
+/// Runs a whole build (or the rest of one, with `resume`).
+pub fn build_index(
+    opts: &BuildOptions,
+    renderer: &dyn Renderer,
+    progress: Progress<'_>,
+) -> Result<BuildReport, BuildError> {
+    let started = Instant::now();
+    let mut stages = StageSeconds::default();
+    let (card, params) = index_params(opts)?;
+    let size = params.render_size;
+    let net = OnnxModel::load(&opts.depth_model, opts.backend, opts.threads)?;
+
     // The writer: resumed, or created after a pre-pass that learns box dimensions.
     let t = Instant::now();
     let resuming = opts.resume && opts.out.join(crate::index::writer::BUILD_DIR).exists();
     let mut skipped = Vec::new();
     let mut writer = if resuming {
         let w = IndexWriter::resume(&opts.out)?;
-        let had = w.params();
-        if had.grid != params.grid
-            || had.render_size != params.render_size
-            || had.dim != params.dim
-            || had.embedding != params.embedding
-            || had.frame() != params.frame()
-        {
+        let differs = differences(w.params(), &params);
+        if !differs.is_empty() {
             return Err(BuildError::Config {
                 path: opts.out.clone(),
-                message:
-                    "--resume with different grid, size, source axes or depth network than the interrupted build"
-                        .into(),
+                message: format!(
+                    "--resume with another {} than the interrupted build",
+                    differs.join(", ")
+                ),
             });
         }
         stages.discover = t.elapsed().as_secs_f64();
