@@ -62,6 +62,8 @@ pub enum EvalError {
     Search(#[from] SearchError),
     #[error(transparent)]
     Rerank(#[from] RerankError),
+    #[error(transparent)]
+    NotPaired(#[from] Box<crate::query::NotPaired>),
     #[error("the Pred setup needs the depth network (online renders); pass it or drop pred from the setups")]
     NoReranker,
 }
@@ -188,6 +190,7 @@ pub fn evaluate(
     if setups.contains(&Setup::Pred) && reranker.is_none() {
         return Err(EvalError::NoReranker);
     }
+    crate::query::check_pairing(net, index)?;
     let bad = |message: String| EvalError::Annotations {
         path: annotations.to_path_buf(),
         message,

@@ -4,6 +4,7 @@
 //! [`Reranker`] the best `rerank` of those are rendered again under the exact
 //! predicted pose and reordered (the *Pred* setting, `crate::rerank`).
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::camera::GridLookup;
@@ -24,8 +25,46 @@ pub enum QueryError {
     Search(#[from] SearchError),
     #[error(transparent)]
     Rerank(#[from] RerankError),
+    #[error(transparent)]
+    NotPaired(#[from] Box<NotPaired>),
     #[error("{0}")]
     Mismatch(String),
+}
+
+/// An index embedded by another depth network than the pose network's
+/// partner: the crop's descriptors and the index's live in different spaces,
+/// and every retrieval would be noise.
+#[derive(Debug, thiserror::Error)]
+#[error("{index} was embedded by another depth network ({name}, {found}) than the pose network's partner {partner} (paired in {card}, {want}): their descriptors are not comparable. Rebuild the index with the partner, or query it with the networks it was built with")]
+pub struct NotPaired {
+    pub index: PathBuf,
+    pub name: String,
+    pub found: String,
+    pub partner: PathBuf,
+    pub card: PathBuf,
+    pub want: String,
+}
+
+/// Refuses `index` unless the depth network that embedded it is the one the
+/// pose card pairs with `net` (`paired_depth`, the checksum `build-index`
+/// records). A card without `paired_depth` (older exports) passes here; the
+/// CLI checks those against the depth network its flags name.
+pub fn check_pairing(net: &PoseNet, index: &Index) -> Result<(), Box<NotPaired>> {
+    let Some(p) = &net.card.paired_depth else {
+        return Ok(());
+    };
+    let e = &index.manifest.params.embedding;
+    if p.checksum == e.checksum {
+        return Ok(());
+    }
+    Err(Box::new(NotPaired {
+        index: index.dir.clone(),
+        name: e.name.clone(),
+        found: e.checksum.clone(),
+        partner: net.model.path().with_file_name(&p.file),
+        card: net.model.path().with_extension("json"),
+        want: p.checksum.clone(),
+    }))
 }
 
 /// How to search.
@@ -95,6 +134,7 @@ pub fn query(
     reranker: Option<&Reranker>,
 ) -> Result<QueryResult, QueryError> {
     let t0 = Instant::now();
+    check_pairing(net, index)?;
     let range = match &opts.category {
         None => None,
         Some(c) => Some(index.category_range(c).ok_or_else(|| {

@@ -154,6 +154,20 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     };
     let o = rerank(&[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The library refuses the same pairing, not only the CLI: the shipped pose
+    // network against the tiny network's index, then against its own.
+    let pose = viewdex::pose::estimate::PoseNet::load(
+        &root().join("fixtures/models/pose.onnx"),
+        viewdex::embed::BackendChoice::Tract,
+        1,
+    )
+    .unwrap();
+    let open = |p: &Path| viewdex::index::Index::open(p).unwrap();
+    let err = viewdex::query::check_pairing(&pose, &open(&idx)).unwrap_err();
+    assert_eq!(err.index, idx);
+    assert!(err.partner.ends_with("fixtures/models/depth.onnx"), "{err}");
+    assert!(err.to_string().contains("another depth network"), "{err}");
+    viewdex::query::check_pairing(&pose, &open(&shipped)).unwrap();
     let o = rerank(&["--depth-model", tiny.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);

@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~2 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~3 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -50,7 +50,7 @@ q "$W/coll-test" "$W/q-val" --count 600 --seed 21 --negatives --split val
 q "$W/coll-test" "$W/q-test" --count 1200 --seed 22 --negatives --split test
 q "$W/real/test" "$W/q-real-test" --count 600 --seed 23 --negatives --split test
 python3 tools/merge_queries.py "$W/q-train" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train"
-# Training, in three stages (each keeps its checkpoint; a finished stage is not redone):
+# Training, in four stages (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
@@ -60,13 +60,18 @@ once train-2 "$PY" -m tools.train pose --init "$W/models/pose.pt" --data "$W/q-t
 # 3. 4 more joint epochs (pose loss + triplet loss), both networks from their last checkpoints.
 once train-3 "$PY" -m tools.train descriptor --pose "$W/cont/pose.pt" --init-depth "$W/models/depth.pt" \
   --data "$W/q-train" --val "$W/q-val" --out "$W/joint" --epochs 4 --lr 5e-4
-"$PY" -m tools.train export --ckpt "$W/joint"
-once eval "$PY" -m tools.train eval --model "$W/joint/pose.onnx" --data "$W/q-test" --split test \
-  --json "$W/joint/eval.json"
+# 4. 8 more joint epochs, the triplet loss also against the batch's other models of the
+#    crop's category (--batch-negatives).
+once train-4 "$PY" -m tools.train descriptor --pose "$W/joint/pose.pt" --init-depth "$W/joint/depth.pt" \
+  --data "$W/q-train" --val "$W/q-val" --out "$W/joint2" --epochs 8 --lr 5e-4 --batch-negatives 1
+F="$W/joint2"
+"$PY" -m tools.train export --ckpt "$F"
+once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \
+  --json "$F/eval.json"
 # Again, so that the pose card carries the test figures.
-"$PY" -m tools.train export --ckpt "$W/joint" --test-json "$W/joint/eval.json"
+"$PY" -m tools.train export --ckpt "$F" --test-json "$F/eval.json"
 mkdir -p fixtures/models
 for f in pose.onnx pose.json pose.golden.json depth.onnx depth.json depth.golden.json; do
-  cp "$W/joint/$f" fixtures/models/
+  cp "$F/$f" fixtures/models/
 done
-echo "fixtures/models updated from $W/joint"
+echo "fixtures/models updated from $F"

@@ -162,32 +162,22 @@ impl DepthNetArgs {
         pose: &PoseNet,
         index: &viewdex::index::Index,
     ) -> Result<()> {
+        viewdex::query::check_pairing(pose, index)?;
+        if pose.card.paired_depth.is_some() {
+            return Ok(());
+        }
         let e = &index.manifest.params.embedding;
-        let (partner, want) = match &pose.card.paired_depth {
-            Some(p) => (
-                format!(
-                    "{} (paired in {})",
-                    pose.model.path().with_file_name(&p.file).display(),
-                    pose.model.path().with_extension("json").display()
-                ),
-                p.checksum.clone(),
-            ),
-            None => {
-                let path = self.named(net);
-                if !path.is_file() {
-                    log::warn!(
-                        "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",
-                        path.display(),
-                        index.dir.display()
-                    );
-                    return Ok(());
-                }
-                (
-                    path.display().to_string(),
-                    viewdex::pipeline::file_checksum(&path)?,
-                )
-            }
-        };
+        let path = self.named(net);
+        if !path.is_file() {
+            log::warn!(
+                "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",
+                path.display(),
+                index.dir.display()
+            );
+            return Ok(());
+        }
+        let partner = path.display().to_string();
+        let want = viewdex::pipeline::file_checksum(&path)?;
         if want != e.checksum {
             bail!(
                 "{} was embedded by another depth network ({}, {}) than the pose network's partner {partner} ({want}): their descriptors are not comparable. Rebuild the index with the partner, or pass the --model-dir (or --pose-model) of the networks it was built with",

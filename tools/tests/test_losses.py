@@ -1,7 +1,7 @@
 import torch
 
 from tools.train import AGNOSTIC
-from tools.train.losses import pose_loss, triplet_loss
+from tools.train.losses import batch_triplet_loss, pose_loss, triplet_loss
 
 
 def huber(x, d=0.01):
@@ -44,3 +44,14 @@ def test_triplet_loss_matches_hand_computation():
     # max(0, 5 − 2 + 1) = 4, max(0, 1 − 3 + 1) = 0 → mean 2
     assert abs(triplet_loss(a, p, n).item() - 2.0) < 1e-6
     assert abs(triplet_loss(a, p, n, margin=3.0).item() - (6 + 1) / 2) < 1e-6
+
+
+def test_batch_triplet_loss_counts_only_allowed_pairs():
+    a = torch.tensor([[0.0, 0.0], [0.0, 0.0]])
+    p = torch.tensor([[1.0, 0.0], [0.0, 2.0]])  # s+ = 1, 2
+    d = torch.tensor([[0.0, 1.5], [3.0, 0.0], [0.0, 0.5]])  # s− = 1.5, 3, 0.5 for both
+    same = torch.tensor([[True, True, False], [False, True, True]])
+    # anchor 0: max(0, 1 − 1.5 + 1) = 0.5, max(0, 1 − 3 + 1) = 0
+    # anchor 1: max(0, 2 − 3 + 1) = 0, max(0, 2 − 0.5 + 1) = 2.5 → (0.5 + 2.5) / 4
+    assert abs(batch_triplet_loss(a, p, d, same.float()).item() - 0.75) < 1e-6
+    assert batch_triplet_loss(a, p, d, torch.zeros(2, 3)).item() == 0.0

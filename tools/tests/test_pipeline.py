@@ -162,12 +162,15 @@ def test_descriptor_stage_continues_from_init_depth(trained, synth_dir, tmp_path
             os.path.join(out, "pose.pt"),
             "--init-depth",
             os.path.join(out, "depth.pt"),
+            "--batch-negatives",
+            "1",
         ]
         + TINY,
     )
     train.train_descriptor(d)
     after = torch.load(os.path.join(str(tmp_path), "depth.pt"), weights_only=False)
     assert after["training"]["init_depth"] == os.path.abspath(os.path.join(out, "depth.pt"))
+    assert after["training"]["batch_negatives"] == 1.0
     assert after["config"] == before["config"]
     # One step at a tiny learning rate: the weights are the earlier net's, barely moved.
     w0, w1 = before["state"], after["state"]

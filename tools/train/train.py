@@ -17,7 +17,7 @@ import torch
 from . import CATEGORIES
 from .card import encode_depth, encode_rgb
 from .data import augment_pose_batch, load_samples
-from .losses import pose_loss, triplet_loss
+from .losses import batch_triplet_loss, pose_loss, triplet_loss
 from .models import DepthNet, NetConfig, PoseNet
 
 
@@ -289,10 +289,12 @@ def train_descriptor(args):
         "another model of the same category",
         flush=True,
     )
+
     def save():
         info = _run_info(args, tr, va, history, step, t0, device, cfg)
         info.update(
             margin=args.margin,
+            batch_negatives=args.batch_negatives,
             pose_weight=0.0 if args.freeze_pose else args.pose_weight,
             negatives_from_file=tr.neg_from_file,
             jitter=getattr(args, "jitter", False),
@@ -313,6 +315,17 @@ def train_descriptor(args):
             _save_atomic(ck, os.path.join(args.out, "pose.pt"))
         return dpath, info
 
+    # Model ids as integers, for the in-batch negatives (--batch-negatives).
+    ids = {}
+    pos_model = np.array(
+        [ids.setdefault(_model_key(r, j), len(ids)) for j, r in enumerate(tr.records)]
+    )
+    neg_model = np.array(
+        [
+            ids.setdefault(r.get("negative_model_id", f"neg:{j}"), len(ids))
+            for j, r in enumerate(tr.records)
+        ]
+    )
     total = _total_steps(args, len(tr))
     for epoch in range(args.epochs):
         order = rng.permutation(len(tr))
@@ -333,6 +346,16 @@ def train_descriptor(args):
             both = dnet(_depth_tensor(np.concatenate([tr.depth[idx], tr.neg_depth[idx]]), device))
             p, n = both[: len(idx)], both[len(idx) :]
             loss = triplet_loss(a, p, n, margin=args.margin)
+            if args.batch_negatives > 0:
+                cat = np.concatenate([tr.cat[idx], tr.cat[idx]])
+                model = np.concatenate([pos_model[idx], neg_model[idx]])
+                same = (tr.cat[idx][:, None] == cat[None, :]) & (
+                    pos_model[idx][:, None] != model[None, :]
+                )
+                same = torch.from_numpy(same.astype(np.float32)).to(device)
+                loss = loss + args.batch_negatives * batch_triplet_loss(
+                    a, p, both, same, margin=args.margin
+                )
             if not args.freeze_pose and args.pose_weight > 0:
                 c, d, cat = _targets(tr, idx, cor, device)
                 loss = loss + args.pose_weight * pose_loss(pred, c, d, cat)
@@ -360,6 +383,10 @@ def train_descriptor(args):
     dpath, info = save()
     print(f"wrote {dpath} ({info['seconds']} s on {device})")
     return dpath
+
+
+def _model_key(r, j):
+    return r.get("model_id", r.get("model_path", f"pos:{j}"))
 
 
 def add_common(p):
@@ -396,6 +423,12 @@ def add_descriptor_args(p):
     p.add_argument("--margin", type=float, default=1.0)
     p.add_argument("--init-depth", help="start from this depth.pt instead of a fresh depth net")
     p.add_argument("--jitter", action="store_true", help="box jitter on the RGB anchor too")
+    p.add_argument(
+        "--batch-negatives",
+        type=float,
+        default=0.0,
+        help="weight of the triplet loss against the batch's other same-category models",
+    )
     p.add_argument(
         "--pose-weight",
         type=float,
