@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~3 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~4 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -50,7 +50,13 @@ q "$W/coll-test" "$W/q-val" --count 600 --seed 21 --negatives --split val
 q "$W/coll-test" "$W/q-test" --count 1200 --seed 22 --negatives --split test
 q "$W/real/test" "$W/q-real-test" --count 600 --seed 23 --negatives --split test
 python3 tools/merge_queries.py "$W/q-train" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train"
-# Training, in four stages (each keeps its checkpoint; a finished stage is not redone):
+# Fresh crops of the same training models (other seeds) for the last stage: twice the data.
+q "$W/coll-train" "$W/q-gen-train3" --count 24000 --seed 31 --negatives --occluders 0.1 --split train
+q "$W/coll-train" "$W/q-gen-train4" --count 24000 --seed 32 --negatives --occluders 0.1 --split train
+q "$W/real/train" "$W/q-real-train2" --count 4000 --seed 33 --negatives --occluders 0.1 --split train --categories aeroplane,train
+python3 tools/merge_queries.py "$W/q-train-b" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train" \
+  "$W/q-gen-train3" "$W/q-gen-train4" "$W/q-real-train2"
+# Training, in five stages (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
@@ -64,7 +70,10 @@ once train-3 "$PY" -m tools.train descriptor --pose "$W/cont/pose.pt" --init-dep
 #    crop's category (--batch-negatives).
 once train-4 "$PY" -m tools.train descriptor --pose "$W/joint/pose.pt" --init-depth "$W/joint/depth.pt" \
   --data "$W/q-train" --val "$W/q-val" --out "$W/joint2" --epochs 8 --lr 5e-4 --batch-negatives 1
-F="$W/joint2"
+# 5. 2 more joint epochs over the old and the fresh crops (104,000).
+once train-5 "$PY" -m tools.train descriptor --pose "$W/joint2/pose.pt" --init-depth "$W/joint2/depth.pt" \
+  --data "$W/q-train-b" --val "$W/q-val" --out "$W/joint3" --epochs 2 --lr 3e-4 --batch-negatives 1
+F="$W/joint3"
 "$PY" -m tools.train export --ckpt "$F"
 once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \
   --json "$F/eval.json"
