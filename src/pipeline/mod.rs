@@ -222,10 +222,16 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
     Ok((card, params))
 }
 
-/// What of `want` differs from the parameters `had` an index was built with;
-/// a resume (of an interrupted or a finished build) must change none of it.
-fn differences(had: &IndexParams, want: &IndexParams) -> Vec<&'static str> {
-    [
+/// Refuses a resume (of an interrupted or a finished build) whose settings
+/// `want` differ from the parameters `had` the index was built with; the error
+/// is `message` of the differing settings' names.
+fn refuse_differences(
+    opts: &BuildOptions,
+    had: &IndexParams,
+    want: &IndexParams,
+    message: impl FnOnce(String) -> String,
+) -> Result<(), BuildError> {
+    let differs: Vec<&str> = [
         (had.grid != want.grid, "grid"),
         (had.render_size != want.render_size, "size"),
         (
@@ -240,7 +246,14 @@ fn differences(had: &IndexParams, want: &IndexParams) -> Vec<&'static str> {
     ]
     .into_iter()
     .filter_map(|(d, what)| d.then_some(what))
-    .collect()
+    .collect();
+    if differs.is_empty() {
+        return Ok(());
+    }
+    Err(BuildError::Config {
+        path: opts.out.clone(),
+        message: message(differs.join(", ")),
+    })
 }
 
 /// With `resume`, an index in `opts.out` that is already finished: its model
@@ -259,16 +272,9 @@ pub fn finished_index(opts: &BuildOptions) -> Result<Option<(u64, u32)>, BuildEr
     }
     let index = crate::index::Index::open(&opts.out)?;
     let (_, want) = index_params(opts)?;
-    let differs = differences(&index.manifest.params, &want);
-    if !differs.is_empty() {
-        return Err(BuildError::Config {
-            path: opts.out.clone(),
-            message: format!(
-                "--resume: a finished index built with another {}; remove it to rebuild",
-                differs.join(", ")
-            ),
-        });
-    }
+    refuse_differences(opts, &index.manifest.params, &want, |d| {
+        format!("--resume: a finished index built with another {d}; remove it to rebuild")
+    })?;
     Ok(Some((index.manifest.n_models, index.manifest.n_viewpoints)))
 }
 
@@ -290,16 +296,9 @@ pub fn build_index(
     let mut skipped = Vec::new();
     let mut writer = if resuming {
         let w = IndexWriter::resume(&opts.out)?;
-        let differs = differences(w.params(), &params);
-        if !differs.is_empty() {
-            return Err(BuildError::Config {
-                path: opts.out.clone(),
-                message: format!(
-                    "--resume with another {} than the interrupted build",
-                    differs.join(", ")
-                ),
-            });
-        }
+        refuse_differences(opts, w.params(), &params, |d| {
+            format!("--resume with another {d} than the interrupted build")
+        })?;
         stages.discover = t.elapsed().as_secs_f64();
         w
     } else {
