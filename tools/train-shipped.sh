@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~4 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~6.5 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -30,6 +30,12 @@ once() {
 # Generated models: training collection and held-out test collection (other seed).
 once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force
 once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
+# Two more training collections of 600 new models each for stages 6 and 7 (other seeds).
+# (Not chained to the steps before them: adding them must not redo stages 1-5 of a work folder.)
+for c in 2:3000 3:5000; do
+  [ -f "$W/.done-coll-train${c%:*}" ] || { "$B" gen-models "$W/coll-train${c%:*}" --per-category 50 \
+    --seed "${c#*:}" --force && touch "$W/.done-coll-train${c%:*}"; }
+done
 # Real models: FlightGear AI aircraft + trains/bus (AC3D → OBJ), 1 in 4 held out.
 if [ -z "${FLIGHTGEAR_ROOT:-}" ]; then
   if [ ! -f "$W/.done-fg" ]; then
@@ -56,7 +62,19 @@ q "$W/coll-train" "$W/q-gen-train4" --count 24000 --seed 32 --negatives --occlud
 q "$W/real/train" "$W/q-real-train2" --count 4000 --seed 33 --negatives --occluders 0.1 --split train --categories aeroplane,train
 python3 tools/merge_queries.py "$W/q-train-b" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train" \
   "$W/q-gen-train3" "$W/q-gen-train4" "$W/q-real-train2"
-# Training, in five stages (each keeps its checkpoint; a finished stage is not redone):
+# Fresh crops of the 600 new models (and of the real ones) for stage 6: 156,000 crops in all.
+q "$W/coll-train2" "$W/q-gen-train5" --count 24000 --seed 41 --negatives --occluders 0.1 --split train
+q "$W/coll-train2" "$W/q-gen-train6" --count 24000 --seed 42 --negatives --occluders 0.1 --split train
+q "$W/real/train" "$W/q-real-train3" --count 4000 --seed 43 --negatives --occluders 0.1 --split train --categories aeroplane,train
+python3 tools/merge_queries.py "$W/q-train-c" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train" \
+  "$W/q-gen-train3" "$W/q-gen-train4" "$W/q-real-train2" "$W/q-gen-train5" "$W/q-gen-train6" "$W/q-real-train3"
+# Fresh crops of the third collection for stage 7, merged with stage 6's new crops: 104,000.
+q "$W/coll-train3" "$W/q-gen-train7" --count 24000 --seed 51 --negatives --occluders 0.1 --split train
+q "$W/coll-train3" "$W/q-gen-train8" --count 24000 --seed 52 --negatives --occluders 0.1 --split train
+q "$W/real/train" "$W/q-real-train4" --count 4000 --seed 53 --negatives --occluders 0.1 --split train --categories aeroplane,train
+python3 tools/merge_queries.py "$W/q-train-d" "$W/q-gen-train5" "$W/q-gen-train6" "$W/q-real-train3" \
+  "$W/q-gen-train7" "$W/q-gen-train8" "$W/q-real-train4"
+# Training, in seven stages (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
@@ -73,7 +91,13 @@ once train-4 "$PY" -m tools.train descriptor --pose "$W/joint/pose.pt" --init-de
 # 5. 2 more joint epochs over the old and the fresh crops (104,000).
 once train-5 "$PY" -m tools.train descriptor --pose "$W/joint2/pose.pt" --init-depth "$W/joint2/depth.pt" \
   --data "$W/q-train-b" --val "$W/q-val" --out "$W/joint3" --epochs 2 --lr 3e-4 --batch-negatives 1
-F="$W/joint3"
+# 6. 3 more joint epochs over all 156,000 crops, a third of them of the 600 new models.
+once train-6 "$PY" -m tools.train descriptor --pose "$W/joint3/pose.pt" --init-depth "$W/joint3/depth.pt" \
+  --data "$W/q-train-c" --val "$W/q-val" --out "$W/joint4" --epochs 3 --lr 3e-4 --batch-negatives 1
+# 7. 1 more joint epoch over the newest 104,000 crops (collections 2 and 3, real).
+once train-7 "$PY" -m tools.train descriptor --pose "$W/joint4/pose.pt" --init-depth "$W/joint4/depth.pt" \
+  --data "$W/q-train-d" --val "$W/q-val" --out "$W/joint5" --epochs 1 --lr 2e-4 --batch-negatives 1
+F="$W/joint5"
 "$PY" -m tools.train export --ckpt "$F"
 once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \
   --json "$F/eval.json"
