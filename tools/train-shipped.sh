@@ -49,29 +49,28 @@ fi
 [ -f "$W/.done-real" ] || { rm -rf "$W/real"; python3 tools/flightgear_collection.py "$FLIGHTGEAR_ROOT" "$W/real"; touch "$W/.done-real"; }
 # Crops (the one-bus collection is left out of training: a third of the real crops would be one model).
 q() { "$B" gen-queries "$@" --quiet; }
-q "$W/coll-train" "$W/q-gen-train" --count 24000 --seed 11 --negatives --occluders 0.1 --split train
-q "$W/coll-train" "$W/q-gen-train2" --count 24000 --seed 12 --negatives --occluders 0.1 --split train
-q "$W/real/train" "$W/q-real-train" --count 4000 --seed 13 --negatives --occluders 0.1 --split train --categories aeroplane,train
+# Training crops: two sets of 24,000 of a generated collection and 4,000 real ones, a seed each.
+train_crops() {  # COLLECTION GEN_A SEED_A GEN_B SEED_B REAL SEED_REAL
+  q "$W/$1" "$W/$2" --count 24000 --seed "$3" --negatives --occluders 0.1 --split train
+  q "$W/$1" "$W/$4" --count 24000 --seed "$5" --negatives --occluders 0.1 --split train
+  q "$W/real/train" "$W/$6" --count 4000 --seed "$7" --negatives --occluders 0.1 --split train \
+    --categories aeroplane,train
+}
+train_crops coll-train q-gen-train 11 q-gen-train2 12 q-real-train 13
 q "$W/coll-test" "$W/q-val" --count 600 --seed 21 --negatives --split val
 q "$W/coll-test" "$W/q-test" --count 1200 --seed 22 --negatives --split test
 q "$W/real/test" "$W/q-real-test" --count 600 --seed 23 --negatives --split test
 python3 tools/merge_queries.py "$W/q-train" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train"
 # Fresh crops of the same training models (other seeds) for the last stage: twice the data.
-q "$W/coll-train" "$W/q-gen-train3" --count 24000 --seed 31 --negatives --occluders 0.1 --split train
-q "$W/coll-train" "$W/q-gen-train4" --count 24000 --seed 32 --negatives --occluders 0.1 --split train
-q "$W/real/train" "$W/q-real-train2" --count 4000 --seed 33 --negatives --occluders 0.1 --split train --categories aeroplane,train
+train_crops coll-train q-gen-train3 31 q-gen-train4 32 q-real-train2 33
 python3 tools/merge_queries.py "$W/q-train-b" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train" \
   "$W/q-gen-train3" "$W/q-gen-train4" "$W/q-real-train2"
 # Fresh crops of the 600 new models (and of the real ones) for stage 6: 156,000 crops in all.
-q "$W/coll-train2" "$W/q-gen-train5" --count 24000 --seed 41 --negatives --occluders 0.1 --split train
-q "$W/coll-train2" "$W/q-gen-train6" --count 24000 --seed 42 --negatives --occluders 0.1 --split train
-q "$W/real/train" "$W/q-real-train3" --count 4000 --seed 43 --negatives --occluders 0.1 --split train --categories aeroplane,train
+train_crops coll-train2 q-gen-train5 41 q-gen-train6 42 q-real-train3 43
 python3 tools/merge_queries.py "$W/q-train-c" "$W/q-gen-train" "$W/q-gen-train2" "$W/q-real-train" \
   "$W/q-gen-train3" "$W/q-gen-train4" "$W/q-real-train2" "$W/q-gen-train5" "$W/q-gen-train6" "$W/q-real-train3"
 # Fresh crops of the third collection for stage 7, merged with stage 6's new crops: 104,000.
-q "$W/coll-train3" "$W/q-gen-train7" --count 24000 --seed 51 --negatives --occluders 0.1 --split train
-q "$W/coll-train3" "$W/q-gen-train8" --count 24000 --seed 52 --negatives --occluders 0.1 --split train
-q "$W/real/train" "$W/q-real-train4" --count 4000 --seed 53 --negatives --occluders 0.1 --split train --categories aeroplane,train
+train_crops coll-train3 q-gen-train7 51 q-gen-train8 52 q-real-train4 53
 python3 tools/merge_queries.py "$W/q-train-d" "$W/q-gen-train5" "$W/q-gen-train6" "$W/q-real-train3" \
   "$W/q-gen-train7" "$W/q-gen-train8" "$W/q-real-train4"
 # Training, in seven stages (each keeps its checkpoint; a finished stage is not redone):

@@ -39,15 +39,15 @@ def triplet_loss(anchor, positive, negative, margin=1.0):
     return torch.clamp(sp - sn + margin, min=0).mean()
 
 
-def batch_triplet_loss(anchor, positive, depth, same, margin=1.0):
+def batch_triplet_loss(anchor, positive, depth, allowed, margin=1.0):
     """The triplet loss against every depth descriptor of the batch that may serve as a
-    negative (``same[i, j]``: depth j shows another model of anchor i's category), the
+    negative (``allowed[i, j]``: depth j shows another model of anchor i's category), the
     mean over those pairs. One fixed negative per crop is seen again every epoch; the
     batch adds other models, and other poses, at no extra network cost.
 
-    anchor, positive [B, D]; depth [M, D]; same [B, M] bool.
+    anchor, positive [B, D]; depth [M, D]; allowed [B, M] 0/1.
     """
     sp = (anchor - positive).norm(dim=1, keepdim=True)
     sn = torch.cdist(anchor, depth)
-    h = torch.clamp(sp - sn + margin, min=0) * same
-    return h.sum() / same.sum().clamp(min=1)
+    h = torch.clamp(sp - sn + margin, min=0) * allowed
+    return h.sum() / allowed.sum().clamp(min=1)

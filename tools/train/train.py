@@ -347,14 +347,15 @@ def train_descriptor(args):
             p, n = both[: len(idx)], both[len(idx) :]
             loss = triplet_loss(a, p, n, margin=args.margin)
             if args.batch_negatives > 0:
-                cat = np.concatenate([tr.cat[idx], tr.cat[idx]])
-                model = np.concatenate([pos_model[idx], neg_model[idx]])
-                same = (tr.cat[idx][:, None] == cat[None, :]) & (
-                    pos_model[idx][:, None] != model[None, :]
+                # `both` holds the positives then the negatives: their categories and models.
+                cats = np.concatenate([tr.cat[idx], tr.cat[idx]])
+                models = np.concatenate([pos_model[idx], neg_model[idx]])
+                allowed = (tr.cat[idx][:, None] == cats[None, :]) & (
+                    pos_model[idx][:, None] != models[None, :]
                 )
-                same = torch.from_numpy(same.astype(np.float32)).to(device)
+                allowed = torch.from_numpy(allowed.astype(np.float32)).to(device)
                 loss = loss + args.batch_negatives * batch_triplet_loss(
-                    a, p, both, same, margin=args.margin
+                    a, p, both, allowed, margin=args.margin
                 )
             if not args.freeze_pose and args.pose_weight > 0:
                 c, d, cat = _targets(tr, idx, cor, device)
