@@ -154,6 +154,22 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     };
     let o = rerank(&[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // --rerank-framing reaches the re-ranker: the crop's camera and the model's
+    // own box frame the online renders differently, so their distances differ.
+    let online = |framing: &str| -> Vec<f64> {
+        let o = rerank(&["--json", "--rerank-framing", framing]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v[0]["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|h| h["rerank_distance"].as_f64())
+            .collect()
+    };
+    let (fit, crop) = (online("fit"), online("crop"));
+    assert_eq!((fit.len(), crop.len()), (2, 2)); // --rerank 2
+    assert_ne!(fit, crop);
     // The library refuses the same pairing, not only the CLI: the shipped pose
     // network against the tiny network's index, then against its own.
     let pose = viewdex::pose::estimate::PoseNet::load(

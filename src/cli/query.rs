@@ -42,6 +42,10 @@ pub struct Args {
     /// embed them with the depth network and reorder them (the paper's *Pred*).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub rerank: usize,
+    /// With --rerank: frame each online render by the model's own box (fit) or use
+    /// the crop's camera with the full predicted translation (crop), as `eval --pred-framing`.
+    #[arg(long, value_enum, default_value_t = viewdex::rerank::Framing::Fit)]
+    pub rerank_framing: viewdex::rerank::Framing,
     #[command(flatten)]
     pub net: PoseNetArgs,
     #[command(flatten)]
@@ -70,7 +74,9 @@ pub fn run(a: Args) -> Result<i32> {
     let net = a.net.load()?;
     a.depth.check_index(&a.net, &net, &index)?;
     let reranker = if a.rerank > 0 {
-        Some(a.depth.load(&a.net, &net)?)
+        let mut r = a.depth.load(&a.net, &net)?;
+        r.framing = a.rerank_framing;
+        Some(r)
     } else {
         None
     };
