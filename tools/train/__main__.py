@@ -1,4 +1,4 @@
-"""python -m tools.train {pose,descriptor,export,eval,bench,pascal3d,all} …"""
+"""python -m tools.train {pose,descriptor,average,export,eval,bench,pascal3d,shapenet,all} …"""
 
 import argparse
 import json
@@ -8,8 +8,9 @@ import sys
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in ("export", "eval", "bench", "pascal3d", "shapenet"):
+    if argv and argv[0] in ("average", "export", "eval", "bench", "pascal3d", "shapenet"):
         mod = {
+            "average": "average",
             "export": "export",
             "eval": "eval",
             "bench": "bench_onnx",
@@ -73,4 +74,4 @@ def run_all(a):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -108,6 +108,10 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
     val = {"pose_stage": _val_summary(pck.get("history"))}
     if pck.get("descriptor_history"):
         val["after_descriptor_stage"] = _val_summary(pck["descriptor_history"])
+    if pck.get("averaged_from"):
+        # The stage figures above are of the last averaged checkpoint; these of the mean.
+        training["averaged_from"] = pck["averaged_from"]
+        val["averaged_weights"] = pck.get("averaged_val", {})
     val.update((validation or {}).get("pose", {}))
     outputs = {
         "pose": {
@@ -144,6 +148,9 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
         training = dict(dinfo.get("training", {}))
         training["golden_max_abs_diff_vs_pytorch"] = worst
         val = {"descriptor_stage": _val_summary(dinfo.get("history"))}
+        if dinfo.get("averaged_from"):
+            training["averaged_from"] = dinfo["averaged_from"]
+            val["averaged_weights"] = dinfo.get("averaged_val", {})
         val.update((validation or {}).get("depth", {}))
         write_card(
             os.path.join(out_dir, "depth.json"), make_card("depth", S, D, outputs, training, val)
