@@ -5,6 +5,7 @@ import os
 
 import torch
 
+from tools.train.__main__ import main as cli
 from tools.train.average import main
 from tools.train.export import export_all
 from tools.train.models import DepthNet, NetConfig, PoseNet
@@ -70,3 +71,5 @@ def test_missing_checkpoint_is_named(tmp_path, capsys):
     _save(b, 2, 1)
     assert main([a, b, "--out", str(tmp_path / "avg")]) == 2
     assert os.path.join(a, "depth.pt") in capsys.readouterr().err
+    # The same through `python -m tools.train`, whose status is the command's.
+    assert cli(["average", a, b, "--out", str(tmp_path / "avg")]) == 2

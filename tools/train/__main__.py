@@ -19,7 +19,9 @@ def main(argv=None):
         }[argv[0]]
         import importlib
 
-        return importlib.import_module(f"tools.train.{mod}").main(argv[1:])
+        rc = importlib.import_module(f"tools.train.{mod}").main(argv[1:])
+        # Some mains return their results: only an int is an exit status.
+        return rc if isinstance(rc, int) else 0
     from . import train
 
     ap = argparse.ArgumentParser(prog="python -m tools.train", description=__doc__)
