@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~6.5 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~7 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -30,9 +30,9 @@ once() {
 # Generated models: training collection and held-out test collection (other seed).
 once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force
 once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
-# Two more training collections of 600 new models each for stages 6 and 7 (other seeds).
-# (Not chained to the steps before them: adding them must not redo stages 1-5 of a work folder.)
-for c in 2:3000 3:5000; do
+# Six more training collections of 600 new models each for stages 6 to 9 (other seeds).
+# (Not chained to the steps before them: adding them must not redo earlier stages of a work folder.)
+for c in 2:3000 3:5000 4:7000 5:9000 6:11000 7:13000; do
   [ -f "$W/.done-coll-train${c%:*}" ] || { "$B" gen-models "$W/coll-train${c%:*}" --per-category 50 \
     --seed "${c#*:}" --force && touch "$W/.done-coll-train${c%:*}"; }
 done
@@ -73,7 +73,17 @@ python3 tools/merge_queries.py "$W/q-train-c" "$W/q-gen-train" "$W/q-gen-train2"
 train_crops coll-train3 q-gen-train7 51 q-gen-train8 52 q-real-train4 53
 python3 tools/merge_queries.py "$W/q-train-d" "$W/q-gen-train5" "$W/q-gen-train6" "$W/q-real-train3" \
   "$W/q-gen-train7" "$W/q-gen-train8" "$W/q-real-train4"
-# Training, in seven stages (each keeps its checkpoint; a finished stage is not redone):
+# Fresh crops of the fourth and fifth collections for stage 8: 104,000, all of models not seen yet.
+train_crops coll-train4 q-gen-train9 61 q-gen-train11 62 q-real-train5 63
+train_crops coll-train5 q-gen-train10 71 q-gen-train12 72 q-real-train6 73
+python3 tools/merge_queries.py "$W/q-train-e" "$W/q-gen-train9" "$W/q-gen-train11" "$W/q-real-train5" \
+  "$W/q-gen-train10" "$W/q-gen-train12" "$W/q-real-train6"
+# And of the sixth and seventh for stage 9.
+train_crops coll-train6 q-gen-train13 81 q-gen-train15 82 q-real-train7 83
+train_crops coll-train7 q-gen-train14 91 q-gen-train16 92 q-real-train8 93
+python3 tools/merge_queries.py "$W/q-train-f" "$W/q-gen-train13" "$W/q-gen-train15" "$W/q-real-train7" \
+  "$W/q-gen-train14" "$W/q-gen-train16" "$W/q-real-train8"
+# Training, in nine stages (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
@@ -96,7 +106,13 @@ once train-6 "$PY" -m tools.train descriptor --pose "$W/joint3/pose.pt" --init-d
 # 7. 1 more joint epoch over the newest 104,000 crops (collections 2 and 3, real).
 once train-7 "$PY" -m tools.train descriptor --pose "$W/joint4/pose.pt" --init-depth "$W/joint4/depth.pt" \
   --data "$W/q-train-d" --val "$W/q-val" --out "$W/joint5" --epochs 1 --lr 2e-4 --batch-negatives 1
-F="$W/joint5"
+# 8. 2 more joint epochs over the 104,000 crops of collections 4 and 5 (and real).
+once train-8 "$PY" -m tools.train descriptor --pose "$W/joint5/pose.pt" --init-depth "$W/joint5/depth.pt" \
+  --data "$W/q-train-e" --val "$W/q-val" --out "$W/joint6" --epochs 2 --lr 3e-4 --batch-negatives 1
+# 9. The same over the 104,000 crops of collections 6 and 7.
+once train-9 "$PY" -m tools.train descriptor --pose "$W/joint6/pose.pt" --init-depth "$W/joint6/depth.pt" \
+  --data "$W/q-train-f" --val "$W/q-val" --out "$W/joint7" --epochs 2 --lr 3e-4 --batch-negatives 1
+F="$W/joint7"
 "$PY" -m tools.train export --ckpt "$F"
 once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \
   --json "$F/eval.json"
