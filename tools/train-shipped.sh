@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~7 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~6.5 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -93,25 +93,24 @@ once train-2 "$PY" -m tools.train pose --init "$W/models/pose.pt" --data "$W/q-t
 # 3. 4 more joint epochs (pose loss + triplet loss), both networks from their last checkpoints.
 once train-3 "$PY" -m tools.train descriptor --pose "$W/cont/pose.pt" --init-depth "$W/models/depth.pt" \
   --data "$W/q-train" --val "$W/q-val" --out "$W/joint" --epochs 4 --lr 5e-4
-# 4. 8 more joint epochs, the triplet loss also against the batch's other models of the
-#    crop's category (--batch-negatives).
-once train-4 "$PY" -m tools.train descriptor --pose "$W/joint/pose.pt" --init-depth "$W/joint/depth.pt" \
-  --data "$W/q-train" --val "$W/q-val" --out "$W/joint2" --epochs 8 --lr 5e-4 --batch-negatives 1
+# Stages 4-9 continue both networks from the stage before (pose loss + triplet loss, the
+# triplet loss also against the batch's other models of the crop's category).
+joint() {  # STEP FROM OUT DATA EPOCHS LR
+  once "$1" "$PY" -m tools.train descriptor --pose "$W/$2/pose.pt" --init-depth "$W/$2/depth.pt" \
+    --data "$W/$4" --val "$W/q-val" --out "$W/$3" --epochs "$5" --lr "$6" --batch-negatives 1
+}
+# 4. 8 more joint epochs (--batch-negatives from here on).
+joint train-4 joint joint2 q-train 8 5e-4
 # 5. 2 more joint epochs over the old and the fresh crops (104,000).
-once train-5 "$PY" -m tools.train descriptor --pose "$W/joint2/pose.pt" --init-depth "$W/joint2/depth.pt" \
-  --data "$W/q-train-b" --val "$W/q-val" --out "$W/joint3" --epochs 2 --lr 3e-4 --batch-negatives 1
+joint train-5 joint2 joint3 q-train-b 2 3e-4
 # 6. 3 more joint epochs over all 156,000 crops, a third of them of the 600 new models.
-once train-6 "$PY" -m tools.train descriptor --pose "$W/joint3/pose.pt" --init-depth "$W/joint3/depth.pt" \
-  --data "$W/q-train-c" --val "$W/q-val" --out "$W/joint4" --epochs 3 --lr 3e-4 --batch-negatives 1
+joint train-6 joint3 joint4 q-train-c 3 3e-4
 # 7. 1 more joint epoch over the newest 104,000 crops (collections 2 and 3, real).
-once train-7 "$PY" -m tools.train descriptor --pose "$W/joint4/pose.pt" --init-depth "$W/joint4/depth.pt" \
-  --data "$W/q-train-d" --val "$W/q-val" --out "$W/joint5" --epochs 1 --lr 2e-4 --batch-negatives 1
+joint train-7 joint4 joint5 q-train-d 1 2e-4
 # 8. 2 more joint epochs over the 104,000 crops of collections 4 and 5 (and real).
-once train-8 "$PY" -m tools.train descriptor --pose "$W/joint5/pose.pt" --init-depth "$W/joint5/depth.pt" \
-  --data "$W/q-train-e" --val "$W/q-val" --out "$W/joint6" --epochs 2 --lr 3e-4 --batch-negatives 1
+joint train-8 joint5 joint6 q-train-e 2 3e-4
 # 9. The same over the 104,000 crops of collections 6 and 7.
-once train-9 "$PY" -m tools.train descriptor --pose "$W/joint6/pose.pt" --init-depth "$W/joint6/depth.pt" \
-  --data "$W/q-train-f" --val "$W/q-val" --out "$W/joint7" --epochs 2 --lr 3e-4 --batch-negatives 1
+joint train-9 joint6 joint7 q-train-f 2 3e-4
 F="$W/joint7"
 "$PY" -m tools.train export --ckpt "$F"
 once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \

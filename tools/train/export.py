@@ -89,6 +89,14 @@ def _val_summary(history):
     return history[-1].get("val", {}) if history else {}
 
 
+def _note_averaging(ck, training, val):
+    """For a `tools.train average` checkpoint: what was averaged, and the mean's own
+    validation (the stage figures in ``val`` are of the last averaged checkpoint)."""
+    if ck.get("averaged_from"):
+        training["averaged_from"] = ck["averaged_from"]
+        val["averaged_weights"] = ck.get("averaged_val", {})
+
+
 def export_all(ckpt_dir, out_dir=None, validation=None):
     """Exports pose.pt and (if present) depth.pt from ``ckpt_dir`` into ``out_dir``."""
     out_dir = out_dir or ckpt_dir
@@ -108,10 +116,7 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
     val = {"pose_stage": _val_summary(pck.get("history"))}
     if pck.get("descriptor_history"):
         val["after_descriptor_stage"] = _val_summary(pck["descriptor_history"])
-    if pck.get("averaged_from"):
-        # The stage figures above are of the last averaged checkpoint; these of the mean.
-        training["averaged_from"] = pck["averaged_from"]
-        val["averaged_weights"] = pck.get("averaged_val", {})
+    _note_averaging(pck, training, val)
     val.update((validation or {}).get("pose", {}))
     outputs = {
         "pose": {
@@ -148,9 +153,7 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
         training = dict(dinfo.get("training", {}))
         training["golden_max_abs_diff_vs_pytorch"] = worst
         val = {"descriptor_stage": _val_summary(dinfo.get("history"))}
-        if dinfo.get("averaged_from"):
-            training["averaged_from"] = dinfo["averaged_from"]
-            val["averaged_weights"] = dinfo.get("averaged_val", {})
+        _note_averaging(dinfo, training, val)
         val.update((validation or {}).get("depth", {}))
         write_card(
             os.path.join(out_dir, "depth.json"), make_card("depth", S, D, outputs, training, val)
