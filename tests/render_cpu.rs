@@ -412,3 +412,56 @@ fn an_open_mesh_is_not_culled_even_when_culling_is_asked_for() {
         );
     }
 }
+
+/// Every depth lies between the triangle's nearest and farthest vertex (1/z
+/// is affine over a triangle). Sub-pixel triangles over a pixel centre
+/// once broke this: the top-left bias of the edge functions is a large part
+/// of their area, and normalising by the area instead of the weights' sum
+/// stored a real aeroplane's pixel at 7.8 units behind a model spanning
+/// 4.9–5.4 (then refused by the 16-bit depth PNG).
+#[test]
+fn depth_of_tiny_and_sliver_triangles_stays_within_their_vertices() {
+    let r = CpuRenderer::default();
+    let (f, size) = (440.0, 64u32);
+    let cam = cam_identity(f, size);
+    let c = size as f64 / 2.0;
+    let mut rng = viewdex::rng::Rng::new(7);
+    let mut worst = 0.0f64;
+    let mut covered_px = 0;
+    for i in 0..20000 {
+        // Screen-space vertices near a pixel centre (tiny) or across the
+        // image (slivers), lifted to random depths.
+        let (u0, v0) = (
+            rng.below(size as u64) as f64 + 0.5,
+            rng.below(size as u64) as f64 + 0.5,
+        );
+        let s = if i % 2 == 0 {
+            10f64.powf(rng.range(-2.5, -0.5))
+        } else {
+            40.0
+        };
+        let mut vert = || {
+            let z = rng.range(4.0, 6.0);
+            let (u, v) = (u0 + rng.range(-s, s), v0 + rng.range(-s, s));
+            [(u - c) / f * z, (v - c) / f * z, z]
+        };
+        let (a, b, cc) = (vert(), vert(), vert());
+        let (zlo, zhi) = (a[2].min(b[2]).min(cc[2]), a[2].max(b[2]).max(cc[2]));
+        let v = |q: [f64; 3]| [q[0] as f32, q[1] as f32, q[2] as f32];
+        let m = Mesh::from_triangles(vec![v(a), v(b), v(cc)], vec![[0, 1, 2]]);
+        let d = depth1(&r, &m, &cam);
+        for &z in d.data.iter().filter(|z| **z > 0.0) {
+            covered_px += 1;
+            let z = z as f64;
+            worst = worst.max((zlo - z).max(z - zhi).max(0.0) / zhi);
+        }
+    }
+    assert!(
+        covered_px > 1000,
+        "too few covered pixels ({covered_px}) to test anything"
+    );
+    assert!(
+        worst < 1e-5,
+        "a depth left its triangle's range by {worst:.2e} (relative)"
+    );
+}

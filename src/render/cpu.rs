@@ -198,13 +198,24 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
         let (ax, ay, bx, by) = (v[a].x, v[a].y, v[b].x, v[b].y);
         let sx = px0 * SUB + HALF;
         let sy = py0 * SUB + HALF;
-        let start = (bx - ax) * (sy - ay) - (by - ay) * (sx - ax) + top_left_bias(ax, ay, bx, by);
-        (start, -(by - ay) * SUB, (bx - ax) * SUB)
+        let bias = top_left_bias(ax, ay, bx, by);
+        let start = (bx - ax) * (sy - ay) - (by - ay) * (sx - ax) + bias;
+        (start, -(by - ay) * SUB, (bx - ax) * SUB, bias)
     };
-    let (mut r0, dx0, dy0) = e(1, 2);
-    let (mut r1, dx1, dy1) = e(2, 0);
-    let (mut r2, dx2, dy2) = e(0, 1);
-    let inv_area = 1.0 / area as f32;
+    let (mut r0, dx0, dy0, b0) = e(1, 2);
+    let (mut r1, dx1, dy1, b1) = e(2, 0);
+    let (mut r2, dx2, dy2, b2) = e(0, 1);
+    // The biased edge functions sum to `area + b0 + b1 + b2` everywhere, and
+    // that sum, not the area, makes them barycentric weights: for a
+    // sub-pixel triangle (area a few 1/256² units) the bias is a third of
+    // the area and dividing by the area stored a pixel 1.5× too deep. (A
+    // sum of 0 covers at most one centre, with all weights 0.)
+    let weight_sum = area + b0 + b1 + b2;
+    let inv_area = 1.0 / if weight_sum > 0 { weight_sum } else { area } as f32;
+    // 1/z is affine over the triangle, so the exact value lies between the
+    // vertices'; clamping keeps f32 round-off from leaving that range.
+    let izlo = v[0].iz.min(v[1].iz).min(v[2].iz);
+    let izhi = v[0].iz.max(v[1].iz).max(v[2].iz);
     let k = [v[0].iz * inv_area, v[1].iz * inv_area, v[2].iz * inv_area];
     let ku = [v[0].uz * inv_area, v[1].uz * inv_area, v[2].uz * inv_area];
     let kv = [v[0].vz * inv_area, v[1].vz * inv_area, v[2].vz * inv_area];
@@ -235,14 +246,14 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
                 }
                 iz += lo as f32 * izdx;
                 for x in lo..=hi {
-                    frag(row + (px0 + x) as usize, iz, 0.0, 0.0);
+                    frag(row + (px0 + x) as usize, iz.clamp(izlo, izhi), 0.0, 0.0);
                     iz += izdx;
                 }
             } else {
                 let (mut w0, mut w1, mut w2) = (r0, r1, r2);
                 for x in px0..=px1 {
                     if (w0 | w1 | w2) >= 0 {
-                        frag(row + x as usize, iz, 0.0, 0.0);
+                        frag(row + x as usize, iz.clamp(izlo, izhi), 0.0, 0.0);
                     }
                     iz += izdx;
                     w0 += dx0;
@@ -262,7 +273,7 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
         for x in px0..=px1 {
             if (w0 | w1 | w2) >= 0 {
                 let (f0, f1, f2) = (w0 as f32, w1 as f32, w2 as f32);
-                let iz = f0 * k[0] + f1 * k[1] + f2 * k[2];
+                let iz = (f0 * k[0] + f1 * k[1] + f2 * k[2]).clamp(izlo, izhi);
                 let z = 1.0 / iz;
                 let u = (f0 * ku[0] + f1 * ku[1] + f2 * ku[2]) * z;
                 let vv = (f0 * kv[0] + f1 * kv[1] + f2 * kv[2]) * z;
