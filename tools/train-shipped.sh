@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~6.5 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~7.6 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -30,9 +30,9 @@ once() {
 # Generated models: training collection and held-out test collection (other seed).
 once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force
 once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
-# Six more training collections of 600 new models each for stages 6 to 9 (other seeds).
+# Ten more training collections of 600 new models each for stages 6 to 11 (other seeds).
 # (Not chained to the steps before them: adding them must not redo earlier stages of a work folder.)
-for c in 2:3000 3:5000 4:7000 5:9000 6:11000 7:13000; do
+for c in 2:3000 3:5000 4:7000 5:9000 6:11000 7:13000 8:15000 9:17000 10:19000 11:21000; do
   [ -f "$W/.done-coll-train${c%:*}" ] || { "$B" gen-models "$W/coll-train${c%:*}" --per-category 50 \
     --seed "${c#*:}" --force && touch "$W/.done-coll-train${c%:*}"; }
 done
@@ -83,7 +83,17 @@ train_crops coll-train6 q-gen-train13 81 q-gen-train15 82 q-real-train7 83
 train_crops coll-train7 q-gen-train14 91 q-gen-train16 92 q-real-train8 93
 python3 tools/merge_queries.py "$W/q-train-f" "$W/q-gen-train13" "$W/q-gen-train15" "$W/q-real-train7" \
   "$W/q-gen-train14" "$W/q-gen-train16" "$W/q-real-train8"
-# Training, in nine stages (each keeps its checkpoint; a finished stage is not redone):
+# And of the eighth and ninth for stage 10.
+train_crops coll-train8 q-gen-train17 101 q-gen-train18 102 q-real-train9 103
+train_crops coll-train9 q-gen-train19 111 q-gen-train20 112 q-real-train10 113
+python3 tools/merge_queries.py "$W/q-train-h" "$W/q-gen-train17" "$W/q-gen-train18" "$W/q-real-train9" \
+  "$W/q-gen-train19" "$W/q-gen-train20" "$W/q-real-train10"
+# And of the tenth and eleventh for stage 11.
+train_crops coll-train10 q-gen-train21 121 q-gen-train22 122 q-real-train11 123
+train_crops coll-train11 q-gen-train23 131 q-gen-train24 132 q-real-train12 133
+python3 tools/merge_queries.py "$W/q-train-i" "$W/q-gen-train21" "$W/q-gen-train22" "$W/q-real-train11" \
+  "$W/q-gen-train23" "$W/q-gen-train24" "$W/q-real-train12"
+# Training, in eleven stages and an average (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
@@ -93,7 +103,7 @@ once train-2 "$PY" -m tools.train pose --init "$W/models/pose.pt" --data "$W/q-t
 # 3. 4 more joint epochs (pose loss + triplet loss), both networks from their last checkpoints.
 once train-3 "$PY" -m tools.train descriptor --pose "$W/cont/pose.pt" --init-depth "$W/models/depth.pt" \
   --data "$W/q-train" --val "$W/q-val" --out "$W/joint" --epochs 4 --lr 5e-4
-# Stages 4-9 continue both networks from the stage before (pose loss + triplet loss, the
+# Stages 4-11 continue both networks from the stage before (pose loss + triplet loss, the
 # triplet loss also against the batch's other models of the crop's category).
 joint() {  # STEP FROM OUT DATA EPOCHS LR
   once "$1" "$PY" -m tools.train descriptor --pose "$W/$2/pose.pt" --init-depth "$W/$2/depth.pt" \
@@ -111,7 +121,13 @@ joint train-7 joint4 joint5 q-train-d 1 2e-4
 joint train-8 joint5 joint6 q-train-e 2 3e-4
 # 9. The same over the 104,000 crops of collections 6 and 7.
 joint train-9 joint6 joint7 q-train-f 2 3e-4
-F="$W/joint7"
+# 10. And over the 104,000 crops of collections 8 and 9.
+joint train-10 joint7 joint8 q-train-h 2 3e-4
+# 11. And over the 104,000 crops of collections 10 and 11.
+joint train-11 joint8 joint9 q-train-i 2 3e-4
+# The shipped networks are the mean of stages 10 and 11's weights (better on validation than either).
+once average "$PY" -m tools.train average "$W/joint8" "$W/joint9" --out "$W/avg10-11" --val "$W/q-val"
+F="$W/avg10-11"
 "$PY" -m tools.train export --ckpt "$F"
 once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \
   --json "$F/eval.json"
