@@ -73,26 +73,24 @@ python3 tools/merge_queries.py "$W/q-train-c" "$W/q-gen-train" "$W/q-gen-train2"
 train_crops coll-train3 q-gen-train7 51 q-gen-train8 52 q-real-train4 53
 python3 tools/merge_queries.py "$W/q-train-d" "$W/q-gen-train5" "$W/q-gen-train6" "$W/q-real-train3" \
   "$W/q-gen-train7" "$W/q-gen-train8" "$W/q-real-train4"
+# Two new collections' training crops, merged into OUT (collection A's, then B's):
+two_collections() {  # OUT, then train_crops' 7 arguments for A, then for B
+  local out="$1"; shift
+  train_crops "${@:1:7}"
+  train_crops "${@:8:7}"
+  python3 tools/merge_queries.py "$W/$out" "$W/$2" "$W/$4" "$W/$6" "$W/$9" "$W/${11}" "$W/${13}"
+}
 # Fresh crops of the fourth and fifth collections for stage 8: 104,000, all of models not seen yet.
-train_crops coll-train4 q-gen-train9 61 q-gen-train11 62 q-real-train5 63
-train_crops coll-train5 q-gen-train10 71 q-gen-train12 72 q-real-train6 73
-python3 tools/merge_queries.py "$W/q-train-e" "$W/q-gen-train9" "$W/q-gen-train11" "$W/q-real-train5" \
-  "$W/q-gen-train10" "$W/q-gen-train12" "$W/q-real-train6"
-# And of the sixth and seventh for stage 9.
-train_crops coll-train6 q-gen-train13 81 q-gen-train15 82 q-real-train7 83
-train_crops coll-train7 q-gen-train14 91 q-gen-train16 92 q-real-train8 93
-python3 tools/merge_queries.py "$W/q-train-f" "$W/q-gen-train13" "$W/q-gen-train15" "$W/q-real-train7" \
-  "$W/q-gen-train14" "$W/q-gen-train16" "$W/q-real-train8"
-# And of the eighth and ninth for stage 10.
-train_crops coll-train8 q-gen-train17 101 q-gen-train18 102 q-real-train9 103
-train_crops coll-train9 q-gen-train19 111 q-gen-train20 112 q-real-train10 113
-python3 tools/merge_queries.py "$W/q-train-h" "$W/q-gen-train17" "$W/q-gen-train18" "$W/q-real-train9" \
-  "$W/q-gen-train19" "$W/q-gen-train20" "$W/q-real-train10"
-# And of the tenth and eleventh for stage 11.
-train_crops coll-train10 q-gen-train21 121 q-gen-train22 122 q-real-train11 123
-train_crops coll-train11 q-gen-train23 131 q-gen-train24 132 q-real-train12 133
-python3 tools/merge_queries.py "$W/q-train-i" "$W/q-gen-train21" "$W/q-gen-train22" "$W/q-real-train11" \
-  "$W/q-gen-train23" "$W/q-gen-train24" "$W/q-real-train12"
+two_collections q-train-e coll-train4 q-gen-train9 61 q-gen-train11 62 q-real-train5 63 \
+  coll-train5 q-gen-train10 71 q-gen-train12 72 q-real-train6 73
+# And of the sixth and seventh for stage 9, the eighth and ninth for stage 10, the tenth and
+# eleventh for stage 11.
+two_collections q-train-f coll-train6 q-gen-train13 81 q-gen-train15 82 q-real-train7 83 \
+  coll-train7 q-gen-train14 91 q-gen-train16 92 q-real-train8 93
+two_collections q-train-h coll-train8 q-gen-train17 101 q-gen-train18 102 q-real-train9 103 \
+  coll-train9 q-gen-train19 111 q-gen-train20 112 q-real-train10 113
+two_collections q-train-i coll-train10 q-gen-train21 121 q-gen-train22 122 q-real-train11 123 \
+  coll-train11 q-gen-train23 131 q-gen-train24 132 q-real-train12 133
 # Training, in eleven stages and an average (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
