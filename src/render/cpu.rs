@@ -209,16 +209,16 @@ fn raster<const TEX: bool, F: FnMut(usize, f32, f32, f32)>(
     // that sum, not the area, makes them barycentric weights: for a
     // sub-pixel triangle (area a few 1/256² units) the bias is a third of
     // the area and dividing by the area stored a pixel 1.5× too deep. (A
-    // sum of 0 covers at most one centre, with all weights 0.)
-    let weight_sum = area + b0 + b1 + b2;
-    let inv_area = 1.0 / if weight_sum > 0 { weight_sum } else { area } as f32;
+    // sum of 0 covers at most one centre, with all weights 0: the clamp
+    // below gives it the nearest vertex's depth.)
+    let inv_w = 1.0 / (area + b0 + b1 + b2).max(1) as f32;
     // 1/z is affine over the triangle, so the exact value lies between the
     // vertices'; clamping keeps f32 round-off from leaving that range.
     let izlo = v[0].iz.min(v[1].iz).min(v[2].iz);
     let izhi = v[0].iz.max(v[1].iz).max(v[2].iz);
-    let k = [v[0].iz * inv_area, v[1].iz * inv_area, v[2].iz * inv_area];
-    let ku = [v[0].uz * inv_area, v[1].uz * inv_area, v[2].uz * inv_area];
-    let kv = [v[0].vz * inv_area, v[1].vz * inv_area, v[2].vz * inv_area];
+    let k = [v[0].iz * inv_w, v[1].iz * inv_w, v[2].iz * inv_w];
+    let ku = [v[0].uz * inv_w, v[1].uz * inv_w, v[2].uz * inv_w];
+    let kv = [v[0].vz * inv_w, v[1].vz * inv_w, v[2].vz * inv_w];
     if !TEX {
         // Depth only: 1/z is affine in the pixel position, stepped in f32;
         // wide boxes get each row's covered span solved from the edges.
