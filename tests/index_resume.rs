@@ -76,7 +76,7 @@ fn run_child_and_kill(dir: &Path, after_records: usize) {
     let mut child = Command::new(exe)
         .args([
             "--exact",
-            "resume_child_writer",
+            "index_resume::resume_child_writer",
             "--nocapture",
             "--test-threads",
             "1",

@@ -28,7 +28,7 @@ fn fixture(synset: &str) -> std::path::PathBuf {
 
 #[test]
 fn cpu_and_gpu_renderers_agree_on_fixture_models() {
-    std::env::set_var("NODEVICE_SELECT", "1");
+    crate::quiet_device_select();
     let gpu = match GpuRenderer::new(GpuOptions::default()) {
         Ok(g) => g,
         Err(RenderError::NoAdapter) => {

@@ -1,9 +1,7 @@
 //! The CPU rasterizer against analytic scenes.
 
-mod render_cpu_common;
-
+use crate::render_cpu_common::*;
 use nalgebra::{Matrix3, Vector3};
-use render_cpu_common::*;
 use viewdex::camera::{pascal, PinholeCamera, Pose, Viewpoint};
 use viewdex::mesh::Mesh;
 use viewdex::render::{CpuRenderer, DepthImage, Renderer};

@@ -1,9 +1,7 @@
 //! Crop framing and PNG I/O.
 
-mod render_cpu_common;
-
+use crate::render_cpu_common::*;
 use nalgebra::{Matrix3, Vector3};
-use render_cpu_common::*;
 use viewdex::camera::{GridSpec, PinholeCamera, Pose, Viewpoint};
 use viewdex::render::framing::{self, Box2};
 use viewdex::render::image_io;

@@ -1,11 +1,9 @@
 //! RGB shading, textures and backgrounds of the CPU renderer.
 
-mod render_cpu_common;
-
 use std::sync::Arc;
 
+use crate::render_cpu_common::*;
 use nalgebra::{Matrix3, Vector3};
-use render_cpu_common::*;
 use viewdex::camera::{PinholeCamera, Pose};
 use viewdex::mesh::{Material, Mesh, Texture};
 use viewdex::render::{Background, CpuRenderer, Renderer, RgbImage, Shading};

@@ -13,8 +13,7 @@ use viewdex::render::select::{probe_mesh, select_renderer_explained, RendererCho
 use viewdex::render::{Background, RenderError, Renderer, RgbImage, Shading};
 
 fn make(options: GpuOptions) -> Option<GpuRenderer> {
-    // Silences a harmless Mesa device-select warning.
-    std::env::set_var("NODEVICE_SELECT", "1");
+    crate::quiet_device_select();
     match GpuRenderer::new(options) {
         Ok(r) => {
             eprintln!("adapter: {}", r.adapter_info());

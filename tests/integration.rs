@@ -1,0 +1,52 @@
+//! viewdex's integration tests, linked into one test binary.
+//!
+//! Each module was once a binary of its own. One binary links once instead of
+//! 30 times (each link pulls in wgpu, tract and ort), which saves minutes and
+//! gigabytes of disk in CI, and `cargo test` now reports every failing test
+//! rather than stopping at the first failing binary. Run one file's tests with
+//! a filter: `cargo test --test integration render_cpu::`.
+
+mod render_cpu_common;
+
+/// Silences Mesa's device-select layer (a harmless warning on lavapipe) for
+/// the GPU tests. Set once, and only when the caller has not set it: other
+/// test threads may be reading the environment from C code meanwhile.
+pub fn quiet_device_select() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("NODEVICE_SELECT").is_none() {
+            std::env::set_var("NODEVICE_SELECT", "1");
+        }
+    });
+}
+
+mod bench_cli;
+mod build_index;
+mod camera_grid;
+mod camera_pascal;
+mod demo;
+mod embed_golden;
+mod eval_cli;
+mod gen_queries;
+mod index_cli;
+mod index_format;
+mod index_golden;
+mod index_resume;
+mod mesh_load;
+mod mesh_problems;
+mod pnp_opencv;
+mod pose_cli;
+mod procgen;
+mod query_cli;
+mod render_agree;
+mod render_cpu;
+mod render_cpu_cli;
+mod render_cpu_framing;
+mod render_cpu_rgb;
+mod render_gpu;
+mod rerank;
+mod scan_dataset;
+mod scan_real;
+mod search_exact;
+mod search_hnsw;
+mod shipped_models;
