@@ -1,7 +1,7 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~7.6 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~8.5 hours on a 2-core CPU (PyTorch uses CUDA when there is one).
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -32,7 +32,7 @@ once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --
 once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
 # Ten more training collections of 600 new models each for stages 6 to 11 (other seeds).
 # (Not chained to the steps before them: adding them must not redo earlier stages of a work folder.)
-for c in 2:3000 3:5000 4:7000 5:9000 6:11000 7:13000 8:15000 9:17000 10:19000 11:21000; do
+for c in 2:3000 3:5000 4:7000 5:9000 6:11000 7:13000 8:15000 9:17000 10:19000 11:21000 12:23000 13:25000 14:27000 15:29000; do
   [ -f "$W/.done-coll-train${c%:*}" ] || { "$B" gen-models "$W/coll-train${c%:*}" --per-category 50 \
     --seed "${c#*:}" --force && touch "$W/.done-coll-train${c%:*}"; }
 done
@@ -84,14 +84,19 @@ two_collections() {  # OUT, then train_crops' 7 arguments for A, then for B
 two_collections q-train-e coll-train4 q-gen-train9 61 q-gen-train11 62 q-real-train5 63 \
   coll-train5 q-gen-train10 71 q-gen-train12 72 q-real-train6 73
 # And of the sixth and seventh for stage 9, the eighth and ninth for stage 10, the tenth and
-# eleventh for stage 11.
+# eleventh for stage 11, the twelfth and thirteenth for stage 12, the fourteenth and fifteenth
+# for stage 13.
 two_collections q-train-f coll-train6 q-gen-train13 81 q-gen-train15 82 q-real-train7 83 \
   coll-train7 q-gen-train14 91 q-gen-train16 92 q-real-train8 93
 two_collections q-train-h coll-train8 q-gen-train17 101 q-gen-train18 102 q-real-train9 103 \
   coll-train9 q-gen-train19 111 q-gen-train20 112 q-real-train10 113
 two_collections q-train-i coll-train10 q-gen-train21 121 q-gen-train22 122 q-real-train11 123 \
   coll-train11 q-gen-train23 131 q-gen-train24 132 q-real-train12 133
-# Training, in eleven stages and an average (each keeps its checkpoint; a finished stage is not redone):
+two_collections q-train-j coll-train12 q-gen-train25 141 q-gen-train26 142 q-real-train13 143 \
+  coll-train13 q-gen-train27 151 q-gen-train28 152 q-real-train14 153
+two_collections q-train-k coll-train14 q-gen-train29 161 q-gen-train30 162 q-real-train15 163 \
+  coll-train15 q-gen-train31 171 q-gen-train32 172 q-real-train16 173
+# Training, in thirteen stages and three averages (each keeps its checkpoint; a finished stage is not redone):
 # 1. 8 pose epochs + 2 joint descriptor epochs from scratch (session 2's shipped networks);
 once train-1 "$PY" -m tools.train all --data "$W/q-train" --val "$W/q-val" --test "$W/q-test" \
   --out "$W/models" --epochs 8 --desc-epochs 2 --lr 2e-3
@@ -101,7 +106,7 @@ once train-2 "$PY" -m tools.train pose --init "$W/models/pose.pt" --data "$W/q-t
 # 3. 4 more joint epochs (pose loss + triplet loss), both networks from their last checkpoints.
 once train-3 "$PY" -m tools.train descriptor --pose "$W/cont/pose.pt" --init-depth "$W/models/depth.pt" \
   --data "$W/q-train" --val "$W/q-val" --out "$W/joint" --epochs 4 --lr 5e-4
-# Stages 4-11 continue both networks from the stage before (pose loss + triplet loss, the
+# Stages 4-13 continue both networks from the stage before (pose loss + triplet loss, the
 # triplet loss also against the batch's other models of the crop's category).
 joint() {  # STEP FROM OUT DATA EPOCHS LR
   once "$1" "$PY" -m tools.train descriptor --pose "$W/$2/pose.pt" --init-depth "$W/$2/depth.pt" \
@@ -123,9 +128,19 @@ joint train-9 joint6 joint7 q-train-f 2 3e-4
 joint train-10 joint7 joint8 q-train-h 2 3e-4
 # 11. And over the 104,000 crops of collections 10 and 11.
 joint train-11 joint8 joint9 q-train-i 2 3e-4
-# The shipped networks are the mean of stages 10 and 11's weights (better on validation than either).
+# The mean of stages 10 and 11's weights (better on validation than either) ...
 once average "$PY" -m tools.train average "$W/joint8" "$W/joint9" --out "$W/avg10-11" --val "$W/q-val"
-F="$W/avg10-11"
+# 12. ... goes on for 2 joint epochs over the 104,000 crops of collections 12 and 13.
+joint train-12 avg10-11 joint10 q-train-j 2 3e-4
+# The mean of stages 10, 11 and 12 (the best pose on validation of the means tried) ...
+once average-2 "$PY" -m tools.train average "$W/joint8" "$W/joint9" "$W/joint10" --out "$W/avg10-12" \
+  --val "$W/q-val"
+# 13. ... goes on over the 104,000 crops of collections 14 and 15.
+joint train-13 avg10-12 joint11 q-train-k 2 3e-4
+# The shipped networks are the mean of stages 12 and 13 (the best Top-1 GT and Off on validation
+# of the candidates tried; docs/training.md).
+once average-3 "$PY" -m tools.train average "$W/joint10" "$W/joint11" --out "$W/avg12-13" --val "$W/q-val"
+F="$W/avg12-13"
 "$PY" -m tools.train export --ckpt "$F"
 once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --split test \
   --json "$F/eval.json"
