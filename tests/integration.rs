@@ -50,3 +50,25 @@ mod scan_real;
 mod search_exact;
 mod search_hnsw;
 mod shipped_models;
+
+/// With `autotests = false`, a new file in `tests/` runs only once it is
+/// declared above: this fails until it is.
+#[test]
+fn every_test_file_is_a_module_of_this_binary() {
+    let root = include_str!("integration.rs");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let mut missing = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        let Some(stem) = name.strip_suffix(".rs") else {
+            continue;
+        };
+        if stem != "integration" && !root.contains(&format!("\nmod {stem};\n")) {
+            missing.push(name);
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "files in tests/ not declared in tests/integration.rs: {missing:?}"
+    );
+}
