@@ -37,6 +37,12 @@ pub enum Setup {
     Off,
     Cano,
     Rand,
+    /// Off, then the best candidates re-scored by silhouette around the
+    /// predicted pose (`crate::verify`).
+    OffSil,
+    /// GT's candidates re-scored by silhouette around the true pose (the
+    /// ceiling of verification with this mask).
+    GtSil,
 }
 
 impl Setup {
@@ -47,6 +53,8 @@ impl Setup {
             Setup::Off => "Off",
             Setup::Cano => "Cano",
             Setup::Rand => "Rand",
+            Setup::OffSil => "Off+Sil",
+            Setup::GtSil => "GT+Sil",
         }
     }
 }
@@ -64,8 +72,12 @@ pub enum EvalError {
     Rerank(#[from] RerankError),
     #[error(transparent)]
     NotPaired(#[from] Box<crate::query::NotPaired>),
-    #[error("the Pred setup needs the depth network (online renders); pass it or drop pred from the setups")]
+    #[error(
+        "the Pred setup and --refine need the depth network (online renders); pass it or drop them"
+    )]
     NoReranker,
+    #[error("{0}")]
+    Verify(String),
 }
 
 /// MedErr and Acc_π/6 of one group.
@@ -95,6 +107,16 @@ pub struct EvalReport {
     pub pred_candidates_mean: f64,
     /// Grid viewpoints the Off setup searched per query.
     pub off_viewpoints: usize,
+    /// The network's pose refined against the top model of Off+Sil (Off
+    /// without it) by its silhouettes (`--refine`), category-specific head.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_refined: Option<BTreeMap<String, PoseScore>>,
+    /// Tight-box IoU of the predicted silhouette with the true one (the
+    /// annotation's depth > 0), per category and "mean" (network with a mask only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mask_iou: Option<BTreeMap<String, f64>>,
+    /// Candidates verified per query (Off+Sil / GT+Sil).
+    pub verify_candidates_mean: f64,
 }
 
 /// How the Pred setup picks its candidates.
@@ -169,6 +191,10 @@ pub struct EvalOptions {
     /// Off (and Pred's candidate search): search the K grid viewpoints nearest
     /// the predicted pose, a model scoring its best (the paper: 1).
     pub off_viewpoints: usize,
+    /// Off+Sil / GT+Sil: candidates (0 = every model of the category), weight, spans.
+    pub verify: crate::verify::VerifyOptions,
+    /// Refine the pose by silhouettes (needs the reranker's renderer).
+    pub refine: bool,
 }
 
 /// Evaluates `net` and `index` on the queries of `annotations` (a
@@ -187,8 +213,24 @@ pub fn evaluate(
         opts.seed,
         opts.pred,
     );
-    if setups.contains(&Setup::Pred) && reranker.is_none() {
+    if (setups.contains(&Setup::Pred) || opts.refine) && reranker.is_none() {
         return Err(EvalError::NoReranker);
+    }
+    let wants_sil =
+        setups.contains(&Setup::OffSil) || setups.contains(&Setup::GtSil) || opts.refine;
+    if wants_sil && net.card.mask.is_none() {
+        return Err(EvalError::Verify(format!(
+            "{} has no mask output: Off+Sil, GT+Sil and --refine need a pose network with one",
+            net.model.path().display()
+        )));
+    }
+    if (setups.contains(&Setup::OffSil) || setups.contains(&Setup::GtSil))
+        && index.silhouettes.is_none()
+    {
+        return Err(EvalError::Verify(format!(
+            "{} has no silhouettes (built before them or with --no-silhouettes): rebuild it for Off+Sil / GT+Sil",
+            index.dir.display()
+        )));
     }
     crate::query::check_pairing(net, index)?;
     let bad = |message: String| EvalError::Annotations {
@@ -219,6 +261,11 @@ pub fn evaluate(
     let (mut t_net, mut t_pnp, mut t_search, mut t_pred) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut pred_cands = 0usize;
+    let (mut ver_cands, mut ver_runs) = (0usize, 0usize);
+    let mut refined: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut mask_ious: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut t_verify = Vec::new();
+    let mut t_refine = Vec::new();
     let mut n = 0;
     for (lineno, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -277,6 +324,24 @@ pub fn evaluate(
         spec.entry(category.clone()).or_default().push(err(&e));
         agn.entry(category.clone()).or_default().push(err(&ea));
         let range = index.category_range(&category);
+        let mask = e.as_ref().and_then(|e| e.silhouette());
+        if net.card.mask.is_some() {
+            let truth = match a.get("depth").and_then(|d| d.as_str()) {
+                Some(d) => {
+                    image_io::read_depth_png(&dir.join(d))
+                        .map_err(|e| bad(format!("line {}: {e}", lineno + 1)))?
+                        .0
+                }
+                None => return Err(bad(format!("line {}: no depth image", lineno + 1))),
+            };
+            let iou = match (crate::silhouette::from_depth(&truth), &mask) {
+                (Some(t), Some(m)) => crate::silhouette::iou(&t, m) as f64,
+                _ => 0.0,
+            };
+            mask_ious.entry(category.clone()).or_default().push(iou);
+        }
+        let mut off_top: Option<u64> = None;
+        let mut sil_top: Option<u64> = None;
         let off: Option<Vec<u32>> = e.as_ref().map(|e| {
             lookup
                 .nearest(&e.pose.rotation, k_off)
@@ -294,7 +359,56 @@ pub fn evaluate(
             let (Some(e), Some(off)) = (&e, &off) else {
                 continue;
             };
-            let best = if s == Setup::Pred {
+            let best = if s == Setup::OffSil || s == Setup::GtSil {
+                let (Some(m), Some(table)) = (&mask, &index.silhouettes) else {
+                    continue;
+                };
+                let (a0, b0) = range.unwrap_or((0, index.manifest.n_models));
+                let n_c = if opts.verify.candidates == 0 {
+                    (b0 - a0) as usize
+                } else {
+                    opts.verify.candidates
+                };
+                let tv = Instant::now();
+                let (vs, r_around): (Vec<u32>, Matrix3<f64>) = if s == Setup::OffSil {
+                    (
+                        off.clone(),
+                        crate::verify::apparent(&e.pose.translation) * e.pose.rotation,
+                    )
+                } else {
+                    let t_gt = a
+                        .get("t")
+                        .and_then(|t| t.as_array())
+                        .and_then(|t| {
+                            Some(nalgebra::Vector3::new(
+                                t.first()?.as_f64()?,
+                                t.get(1)?.as_f64()?,
+                                t.get(2)?.as_f64()?,
+                            ))
+                        })
+                        .ok_or_else(|| bad(format!("line {}: t is not a 3-vector", lineno + 1)))?;
+                    (
+                        vec![lookup.nearest(&r_gt, 1)[0].0 as u32],
+                        crate::verify::apparent(&t_gt) * r_gt,
+                    )
+                };
+                let cands = search_viewpoints(index, &e.descriptor, &vs, n_c, method, range)?;
+                let views = crate::verify::neighbourhood(
+                    &grid,
+                    &r_around,
+                    opts.verify.azimuth_span_deg,
+                    opts.verify.elevation_span_deg,
+                );
+                let ranked = crate::verify::verify(table, &cands, m, &views, opts.verify.weight)
+                    .map_err(SearchError::from)?;
+                if s == Setup::OffSil {
+                    t_verify.push(tv.elapsed().as_secs_f64() * 1e3);
+                    ver_cands += cands.len();
+                    ver_runs += 1;
+                    sil_top = ranked.first().map(|x| x.row);
+                }
+                ranked.first().map(|x| x.row)
+            } else if s == Setup::Pred {
                 let r = reranker.ok_or(EvalError::NoReranker)?;
                 let tp = Instant::now();
                 let (a, b) = range.unwrap_or((0, index.manifest.n_models));
@@ -331,12 +445,13 @@ pub fn evaluate(
                         one = [rng.below(grid.len() as u64) as u32];
                         &one
                     }
-                    Setup::Pred => unreachable!("handled above"),
+                    Setup::Pred | Setup::OffSil | Setup::GtSil => unreachable!("handled above"),
                 };
                 let ts = Instant::now();
                 let top = search_viewpoints(index, &e.descriptor, v, 1, method, range)?;
                 if s == Setup::Off {
                     t_search.push(ts.elapsed().as_secs_f64() * 1e3);
+                    off_top = top.first().map(|h| h.row);
                 }
                 top.first().map(|h| h.row)
             };
@@ -347,6 +462,29 @@ pub fn evaluate(
             if let Some(c) = hits.get_mut(&s).and_then(|m| m.get_mut(&category)) {
                 c.0 += ok as usize;
             }
+        }
+        if opts.refine {
+            let r = reranker.ok_or(EvalError::NoReranker)?;
+            let top = match (sil_top.or(off_top), &e, &off) {
+                (Some(t), _, _) => Some(t),
+                (None, Some(e), Some(off)) => {
+                    search_viewpoints(index, &e.descriptor, off, 1, method, range)?
+                        .first()
+                        .map(|h| h.row)
+                }
+                _ => None,
+            };
+            let err = match (&e, &mask, top) {
+                (Some(e), Some(m), Some(row)) => {
+                    let tr = Instant::now();
+                    let f = crate::verify::refine(index, r, row, m, &e.pose)?;
+                    t_refine.push(tr.elapsed().as_secs_f64() * 1e3);
+                    geodesic(&f.rotation, &r_gt).to_degrees()
+                }
+                (Some(e), _, _) => geodesic(&e.pose.rotation, &r_gt).to_degrees(),
+                _ => 180.0,
+            };
+            refined.entry(category.clone()).or_default().push(err);
         }
         n += 1;
     }
@@ -370,6 +508,8 @@ pub fn evaluate(
         ("pnp", &mut t_pnp),
         ("search", &mut t_search),
         ("pred", &mut t_pred),
+        ("verify", &mut t_verify),
+        ("refine", &mut t_refine),
     ] {
         if !v.is_empty() {
             stage_latency_ms.insert(name.to_string(), percentiles(v));
@@ -390,6 +530,21 @@ pub fn evaluate(
             pred_cands as f64 / t_pred.len() as f64
         },
         off_viewpoints: k_off,
+        pose_refined: opts.refine.then(|| with_mean(refined)),
+        mask_iou: (!mask_ious.is_empty()).then(|| {
+            let mut m: BTreeMap<String, f64> = mask_ious
+                .iter()
+                .map(|(c, v)| (c.clone(), v.iter().sum::<f64>() / v.len().max(1) as f64))
+                .collect();
+            let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
+            m.insert("mean".into(), mean);
+            m
+        }),
+        verify_candidates_mean: if ver_runs == 0 {
+            0.0
+        } else {
+            ver_cands as f64 / ver_runs as f64
+        },
     })
 }
 
@@ -406,10 +561,14 @@ pub fn markdown(r: &EvalReport) -> String {
         "Pose ({} queries): MedErr (°) / Acc_π/6\n\n{head}",
         r.queries
     );
-    for (name, t) in [
+    let mut rows = vec![
         ("category-specific", &r.pose_specific),
         ("category-agnostic", &r.pose_agnostic),
-    ] {
+    ];
+    if let Some(t) = &r.pose_refined {
+        rows.push(("refined by silhouette", t));
+    }
+    for (name, t) in rows {
         let cells: Vec<String> = cols
             .iter()
             .map(|c| {
@@ -421,7 +580,7 @@ pub fn markdown(r: &EvalReport) -> String {
         s += &format!("| {name} | {} |\n", cells.join(" | "));
     }
     s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
-    for setup in ["GT", "Pred", "Off", "Cano", "Rand"] {
+    for setup in ["GT", "Pred", "Off", "Cano", "Rand", "Off+Sil", "GT+Sil"] {
         let Some(t) = r.top1.get(setup) else { continue };
         let cells: Vec<String> = cols
             .iter()
@@ -440,6 +599,22 @@ pub fn markdown(r: &EvalReport) -> String {
         .collect();
     if !stages.is_empty() {
         s += &format!("Per stage, p50 / p99 ms: {}\n", stages.join(", "));
+    }
+    if let Some(m) = &r.mask_iou {
+        let cells: Vec<String> = cols
+            .iter()
+            .map(|c| m.get(c).map_or("-".into(), |v| format!("{v:.2}")))
+            .collect();
+        s += &format!(
+            "\nSilhouette IoU (predicted vs true, tight boxes, 32×32)\n\n{head}| mask IoU | {} |\n",
+            cells.join(" | ")
+        );
+    }
+    if r.verify_candidates_mean > 0.0 {
+        s += &format!(
+            "Off+Sil verified {:.1} candidates per query\n",
+            r.verify_candidates_mean
+        );
     }
     if r.pred_candidates_mean > 0.0 {
         s += &format!(

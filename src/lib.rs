@@ -24,4 +24,6 @@ pub mod render;
 pub mod rerank;
 pub mod rng;
 pub mod search;
+pub mod silhouette;
 pub mod synth;
+pub mod verify;

@@ -145,8 +145,134 @@ pub fn draw(
             blend_model(&mut out, k, estimate, mesh, renderer, style)?;
         }
     }
+    draw_mask_outline(&mut out, k, estimate, style);
     draw_box(&mut out, &estimate.corners_px, style);
     Ok(out)
+}
+
+/// As [`draw`], on a copy of `image` first enlarged (bilinear, by a whole
+/// factor) so that its longer side is at least `min_side`: a 64 px crop gives
+/// a picture one can judge. Returns the picture and the factor.
+pub fn draw_enlarged(
+    image: &RgbImage,
+    k: &Intrinsics,
+    estimate: &PoseEstimate,
+    mesh: Option<&Mesh>,
+    renderer: &dyn Renderer,
+    style: &OverlayStyle,
+    min_side: u32,
+) -> Result<(RgbImage, u32), OverlayError> {
+    let long = image.width.max(image.height).max(1);
+    let f = min_side.div_ceil(long).max(1);
+    if f == 1 {
+        return Ok((draw(image, k, estimate, mesh, renderer, style)?, 1));
+    }
+    let (w, h) = (image.width as usize, image.height as usize);
+    if w.checked_mul(h).and_then(|n| n.checked_mul(3)) != Some(image.data.len()) {
+        return Err(OverlayError::Image {
+            width: image.width,
+            height: image.height,
+            len: image.data.len(),
+        });
+    }
+    let big = enlarge(image, f);
+    let ff = f as f64;
+    let kk = Intrinsics {
+        fx: k.fx * ff,
+        fy: k.fy * ff,
+        cx: k.cx * ff,
+        cy: k.cy * ff,
+    };
+    let mut e = estimate.clone();
+    e.corners_px = e.corners_px.map(|c| [c[0] * ff, c[1] * ff]);
+    let style = OverlayStyle {
+        line_width: style.line_width.max(1) * f.min(3),
+        ..style.clone()
+    };
+    Ok((draw(&big, &kk, &e, mesh, renderer, &style)?, f))
+}
+
+/// Bilinear enlargement by a whole factor (pixel centres at +0.5).
+fn enlarge(image: &RgbImage, f: u32) -> RgbImage {
+    let (w, h) = (image.width as usize, image.height as usize);
+    let (bw, bh) = (w * f as usize, h * f as usize);
+    let mut data = vec![0u8; bw * bh * 3];
+    let px = |x: i64, y: i64, c: usize| {
+        image.data
+            [((y.clamp(0, h as i64 - 1) as usize * w) + x.clamp(0, w as i64 - 1) as usize) * 3 + c]
+            as f64
+    };
+    for y in 0..bh {
+        for x in 0..bw {
+            let sx = (x as f64 + 0.5) / f as f64 - 0.5;
+            let sy = (y as f64 + 0.5) / f as f64 - 0.5;
+            let (x0, y0) = (sx.floor(), sy.floor());
+            let (ax, ay) = (sx - x0, sy - y0);
+            let (x0, y0) = (x0 as i64, y0 as i64);
+            for c in 0..3 {
+                let v = (1.0 - ay) * ((1.0 - ax) * px(x0, y0, c) + ax * px(x0 + 1, y0, c))
+                    + ay * ((1.0 - ax) * px(x0, y0 + 1, c) + ax * px(x0 + 1, y0 + 1, c));
+                data[(y * bw + x) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    RgbImage {
+        width: bw as u32,
+        height: bh as u32,
+        data,
+    }
+}
+
+/// Colour of the predicted silhouette's outline.
+const MASK_COLOR: [u8; 3] = [255, 220, 0];
+
+/// Outlines the pose network's predicted silhouette (when it has one): its
+/// cells map back through the crop frame, which `estimate.crop_k` and the
+/// source intrinsics `k` determine.
+fn draw_mask_outline(out: &mut RgbImage, k: &Intrinsics, e: &PoseEstimate, style: &OverlayStyle) {
+    let Some(mask) = &e.mask else { return };
+    let m = e.mask_size as usize;
+    if m == 0 || mask.len() != m * m || k.fx.abs() < 1e-12 || e.crop_size == 0 {
+        return;
+    }
+    let scale = e.crop_k.fx / k.fx;
+    let (ox, oy) = (e.crop_k.cx - scale * k.cx, e.crop_k.cy - scale * k.cy);
+    let cell = e.crop_size as f64 / m as f64;
+    let set = |i: i64, j: i64| {
+        i >= 0 && j >= 0 && i < m as i64 && j < m as i64 && mask[j as usize * m + i as usize] > 0.0
+    };
+    let (w, h) = (out.width as usize, out.height as usize);
+    let r = (style.line_width.max(1) as f64 * 0.5).max(0.75);
+    for y in 0..h {
+        for x in 0..w {
+            let cx = scale * (x as f64 + 0.5) + ox;
+            let cy = scale * (y as f64 + 0.5) + oy;
+            let (i, j) = ((cx / cell).floor() as i64, (cy / cell).floor() as i64);
+            if !set(i, j) {
+                continue;
+            }
+            // Distance (in output pixels) to the nearest edge of this cell that borders an unset cell.
+            let (fx, fy) = (cx / cell - i as f64, cy / cell - j as f64);
+            let px = cell / scale;
+            let mut d = f64::INFINITY;
+            if !set(i - 1, j) {
+                d = d.min(fx * px);
+            }
+            if !set(i + 1, j) {
+                d = d.min((1.0 - fx) * px);
+            }
+            if !set(i, j - 1) {
+                d = d.min(fy * px);
+            }
+            if !set(i, j + 1) {
+                d = d.min((1.0 - fy) * px);
+            }
+            if d <= r {
+                let p = (y * w + x) * 3;
+                out.data[p..p + 3].copy_from_slice(&MASK_COLOR);
+            }
+        }
+    }
 }
 
 /// Renders the model at the image's size and blends it over `out`.
@@ -421,6 +547,8 @@ mod tests {
             descriptor: Vec::new(),
             crop_k: Default::default(),
             crop_size: 0,
+            mask: None,
+            mask_size: 0,
         }
     }
 

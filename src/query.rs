@@ -15,6 +15,7 @@ use crate::render::RgbImage;
 use crate::rerank::{RerankError, Reranker};
 use crate::search::multi::search_viewpoints;
 use crate::search::{Method, SearchError};
+use crate::verify::{self, Refined, VerifyOptions};
 
 /// Why a query failed.
 #[derive(Debug, thiserror::Error)]
@@ -81,6 +82,12 @@ pub struct QueryOptions {
     /// Re-render and reorder this many of the best offline candidates
     /// (needs a [`Reranker`]; 0 = off).
     pub rerank: usize,
+    /// Re-score candidates by silhouette (`verify.candidates` = 0: off; needs a
+    /// pose network with a mask output and an index with silhouettes).
+    pub verify: VerifyOptions,
+    /// Refine the pose with the top model's silhouettes (needs a [`Reranker`]
+    /// for the online renders, and the mask).
+    pub refine: bool,
 }
 
 /// One retrieved model.
@@ -96,6 +103,11 @@ pub struct Retrieved {
     /// Distance of the online render under the predicted pose (with `rerank`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rerank_distance: Option<f32>,
+    /// Best silhouette IoU with the predicted mask and its score (with `verify`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iou: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub verify_score: Option<f32>,
 }
 
 /// Milliseconds per stage.
@@ -110,6 +122,10 @@ pub struct Timings {
     pub search_ms: f64,
     /// Online renders + depth network of the re-ranked candidates.
     pub rerank_ms: f64,
+    /// Silhouette verification of the candidates.
+    pub verify_ms: f64,
+    /// Pose refinement (grid silhouettes + online renders).
+    pub refine_ms: f64,
     pub total_ms: f64,
 }
 
@@ -120,6 +136,13 @@ pub struct QueryResult {
     /// (viewpoint, geodesic distance in degrees) searched, nearest first.
     pub viewpoints: Vec<(u32, f64)>,
     pub results: Vec<Retrieved>,
+    /// The pose refined against the top model (with `refine`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined: Option<Refined>,
+    /// Set pixels of the predicted silhouette (of 32×32 after framing), when
+    /// the network has a mask output.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mask_area: Option<u32>,
     pub timings: Timings,
 }
 
@@ -169,15 +192,52 @@ pub fn query(
     let vps: Vec<u32> = near.iter().map(|&(v, _)| v as u32).collect();
     let t2 = Instant::now();
     let rerank = if reranker.is_some() { opts.rerank } else { 0 };
+    let mask = estimate.silhouette();
+    let n_verify = match (&index.silhouettes, &mask) {
+        (Some(_), Some(_)) => opts.verify.candidates,
+        _ => 0,
+    };
+    if opts.verify.candidates > 0 && n_verify == 0 {
+        return Err(QueryError::Mismatch(if index.silhouettes.is_none() {
+            format!(
+                "{} has no silhouettes (built before them or with --no-silhouettes): rebuild it to --verify",
+                index.dir.display()
+            )
+        } else {
+            format!(
+                "{} has no mask output (or saw no object): --verify needs a pose network with one",
+                net.model.path().display()
+            )
+        }));
+    }
     let mut hits = search_viewpoints(
         index,
         &estimate.descriptor,
         &vps,
-        opts.k.max(rerank),
+        opts.k.max(rerank).max(n_verify),
         opts.method,
         range,
     )?;
     let t3 = Instant::now();
+    let mut verified = Vec::new();
+    if let (Some(table), Some(m), true) = (&index.silhouettes, &mask, n_verify > 0) {
+        let n = n_verify.min(hits.len());
+        let r_app = verify::apparent(&estimate.pose.translation) * estimate.pose.rotation;
+        let views = verify::neighbourhood(
+            &index.manifest.params.grid,
+            &r_app,
+            opts.verify.azimuth_span_deg,
+            opts.verify.elevation_span_deg,
+        );
+        verified = verify::verify(table, &hits[..n], m, &views, opts.verify.weight)
+            .map_err(SearchError::from)?;
+        let head: Vec<_> = verified
+            .iter()
+            .filter_map(|x| hits[..n].iter().find(|h| h.row == x.row).copied())
+            .collect();
+        hits.splice(..n, head);
+    }
+    let t_verify = Instant::now();
     let mut online = Vec::new();
     if let (Some(r), true) = (reranker, rerank > 0) {
         let n = rerank.min(hits.len());
@@ -194,6 +254,24 @@ pub fn query(
     }
     hits.truncate(opts.k);
     let t4 = Instant::now();
+    let refined = match (opts.refine, reranker, &mask, hits.first()) {
+        (true, Some(r), Some(m), Some(top)) => {
+            Some(verify::refine(index, r, top.row, m, &estimate.pose)?)
+        }
+        (true, None, _, _) => {
+            return Err(QueryError::Mismatch(
+                "--refine renders online: it needs the depth network's re-ranker".into(),
+            ))
+        }
+        (true, _, None, _) => {
+            return Err(QueryError::Mismatch(format!(
+                "{} has no mask output (or saw no object): --refine needs a pose network with one",
+                net.model.path().display()
+            )))
+        }
+        _ => None,
+    };
+    let t5 = Instant::now();
     let mut results = Vec::with_capacity(hits.len());
     for (rank, h) in hits.iter().enumerate() {
         let m = index.models.get(h.row).map_err(SearchError::from)?;
@@ -211,6 +289,8 @@ pub fn query(
             distance: h.distance,
             viewpoint: h.viewpoint,
             rerank_distance: online.iter().find(|x| x.row == h.row).map(|x| x.distance),
+            iou: verified.iter().find(|x| x.row == h.row).map(|x| x.iou),
+            verify_score: verified.iter().find(|x| x.row == h.row).map(|x| x.score),
         });
     }
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -221,14 +301,18 @@ pub fn query(
             .map(|&(v, d)| (v as u32, d.to_degrees()))
             .collect(),
         results,
+        refined,
+        mask_area: mask.as_ref().map(crate::silhouette::area),
         timings: Timings {
             pose_ms: ms(t0, t1),
             network_ms: ms(t0, t_net),
             pnp_ms: ms(t_net, t1),
             lookup_ms: ms(t1, t2),
             search_ms: ms(t2, t3),
-            rerank_ms: ms(t3, t4),
-            total_ms: ms(t0, t4),
+            verify_ms: ms(t3, t_verify),
+            rerank_ms: ms(t_verify, t4),
+            refine_ms: ms(t4, t5),
+            total_ms: ms(t0, t5),
         },
     })
 }

@@ -106,7 +106,14 @@ impl Reranker {
         Ok(())
     }
 
-    fn mesh(&self, index: &Index, row: u64) -> Result<Arc<Mesh>, RerankError> {
+    /// The CPU renderer used for online renders.
+    pub fn renderer(&self) -> &CpuRenderer {
+        &self.renderer
+    }
+
+    /// Row `row`'s mesh, loaded from its source path with the index's axes
+    /// (cached).
+    pub fn mesh(&self, index: &Index, row: u64) -> Result<Arc<Mesh>, RerankError> {
         let key = (index.dir.clone(), row);
         if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Ok(m);

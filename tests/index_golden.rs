@@ -51,6 +51,7 @@ fn params() -> IndexParams {
         dtype: Dtype::F32,
         metric: Metric::L2,
         source_frame: None,
+        silhouette_side: None,
     }
 }
 
@@ -157,6 +158,92 @@ fn rebuild_matches_golden_bytes() {
     for n in names {
         let a = std::fs::read(golden_dir().join(&n)).unwrap();
         let b = std::fs::read(t.path().join(&n)).unwrap();
+        assert!(
+            a == b,
+            "{n:?}: the writer no longer produces the golden bytes"
+        );
+    }
+}
+
+/// The golden index with silhouettes (`tests/golden/v1-silhouettes`): the same
+/// models and descriptors plus `silhouettes.vdx`, every view a rectangle
+/// given by `sil_rect`. Written by `write_golden` too.
+fn golden_sil_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/v1-silhouettes")
+}
+
+fn sil_rect(i: usize, v: usize) -> viewdex::silhouette::Bits {
+    let mut c = vec![0.0f32; 32 * 32];
+    let (w, h) = (4 + (i * 3 + v) % 28, 4 + (i + 5 * v) % 28);
+    for y in 0..h {
+        for x in 0..w {
+            c[y * 32 + x] = 1.0;
+        }
+    }
+    viewdex::silhouette::from_coverage(&c, 32, 32, 0.5).unwrap()
+}
+
+fn write_sil(dir: &Path) {
+    let p = IndexParams {
+        silhouette_side: Some(32),
+        ..params()
+    };
+    let mut w = IndexWriter::create(dir, p, models()).unwrap();
+    for row in w.pending_rows() {
+        let id = w.models()[row as usize].id.clone();
+        let i: usize = id[1..].parse().unwrap();
+        if i == 13 {
+            w.skip(row, "golden skip").unwrap();
+            continue;
+        }
+        let d: Vec<f32> = (0..NV)
+            .flat_map(|v| (0..DIM).map(move |j| value(i, v, j)))
+            .collect();
+        let s: Vec<u8> = (0..NV)
+            .flat_map(|v| viewdex::silhouette::to_bytes(&sil_rect(i, v)))
+            .collect();
+        w.put_views(row, &d, Some(&s)).unwrap();
+    }
+    w.finish(None).unwrap();
+}
+
+#[test]
+fn write_golden_silhouettes() {
+    if std::env::var("VIEWDEX_WRITE_GOLDEN").is_err() {
+        return;
+    }
+    let d = golden_sil_dir();
+    let _ = std::fs::remove_dir_all(&d);
+    write_sil(&d);
+}
+
+#[test]
+fn golden_silhouettes_read_back_and_rebuild_to_the_same_bytes() {
+    let idx = Index::open(&golden_sil_dir()).unwrap();
+    assert_eq!(idx.manifest.params.silhouette_side, Some(32));
+    let t = idx.silhouettes.as_ref().expect("a silhouette table");
+    for row in 0..20u64 {
+        let i: usize = idx.models.get(row).unwrap().id[1..].parse().unwrap();
+        for v in 0..NV {
+            assert_eq!(
+                t.get(row, v as u32).unwrap(),
+                sil_rect(i, v),
+                "row {row} view {v}"
+            );
+        }
+    }
+    assert!(verify(&golden_sil_dir()).unwrap().is_clean());
+    let tmp = tempfile::tempdir().unwrap();
+    write_sil(tmp.path());
+    let mut names: Vec<_> = std::fs::read_dir(golden_sil_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 3 + NV);
+    for n in names {
+        let a = std::fs::read(golden_sil_dir().join(&n)).unwrap();
+        let b = std::fs::read(tmp.path().join(&n)).unwrap();
         assert!(
             a == b,
             "{n:?}: the writer no longer produces the golden bytes"

@@ -50,6 +50,7 @@ mod scan_real;
 mod search_exact;
 mod search_hnsw;
 mod shipped_models;
+mod verify;
 
 /// With `autotests = false`, a new file in `tests/` runs only once it is
 /// declared above: this fails until it is.

@@ -170,6 +170,34 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     let (fit, crop) = (online("fit"), online("crop"));
     assert_eq!((fit.len(), crop.len()), (2, 2)); // --rerank 2
     assert_ne!(fit, crop);
+    // Render and compare: the shipped pose network's mask against the index's
+    // silhouettes re-scores the candidates and refines the pose.
+    let o = rerank(&[
+        "--json", "--rerank", "0", "--verify", "3", "--refine", "-k", "3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let res = v[0]["results"].as_array().unwrap();
+    assert_eq!(res.len(), 3);
+    let ious: Vec<f64> = res.iter().map(|r| r["iou"].as_f64().unwrap()).collect();
+    assert!(ious.iter().all(|i| (0.0..=1.0).contains(i)), "{ious:?}");
+    let scores: Vec<f64> = res
+        .iter()
+        .map(|r| r["verify_score"].as_f64().unwrap())
+        .collect();
+    assert!(
+        scores.windows(2).all(|w| w[0] >= w[1]),
+        "best score first: {scores:?}"
+    );
+    let refined = &v[0]["refined"];
+    assert!(refined["renders"].as_u64().unwrap() > 0, "{refined}");
+    assert!(refined["iou"].as_f64().unwrap() >= refined["predicted_iou"].as_f64().unwrap());
+    assert!(v[0]["mask_area"].as_u64().unwrap() > 0);
+    // The tiny test network has no mask output: --verify says so.
+    let o = q(&["--verify", "3", "--depth-model", tiny.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no mask output"), "{err}");
     // The library refuses the same pairing, not only the CLI: the shipped pose
     // network against the tiny network's index, then against its own.
     let pose = viewdex::pose::estimate::PoseNet::load(

@@ -165,6 +165,8 @@ fn rerender_check(collection: &Path, axes: &[&str]) {
                 cy: k[(1, 2)],
             },
             crop_size: a["image_size"].as_u64().unwrap() as u32,
+            mask: None,
+            mask_size: 0,
         };
         let cat = a["category"].as_str().unwrap();
         let (lo, hi) = index.category_range(cat).unwrap();

@@ -146,8 +146,19 @@ once eval "$PY" -m tools.train eval --model "$F/pose.onnx" --data "$W/q-test" --
   --json "$F/eval.json"
 # Again, so that the pose card carries the test figures.
 "$PY" -m tools.train export --ckpt "$F" --test-json "$F/eval.json"
+# 14. The silhouette head (tools/train/mask.py): a decoder on the frozen features of the
+# exported pose network, so pose, descriptor and the depth pairing stay as they are. Its
+# crops: 24,000 of collection 12 (seed 23000) and 6,000 of the real training models, no
+# occluders (their depth would show hidden parts), other seeds than every stage before.
+q "$W/coll-train12" "$W/q-mask-gen" --count 24000 --seed 301 --split train
+q "$W/real/train" "$W/q-mask-real" --count 6000 --seed 302 --split train --categories aeroplane,train
+once mask "$PY" -m tools.train mask --pose "$F/pose.onnx" --data "$W/q-mask-gen" "$W/q-mask-real" \
+  --val "$W/q-val" --out "$W/mask" --epochs 16
 mkdir -p fixtures/models
-for f in pose.onnx pose.json pose.golden.json depth.onnx depth.json depth.golden.json; do
+for f in depth.onnx depth.json depth.golden.json; do
   cp "$F/$f" fixtures/models/
 done
-echo "fixtures/models updated from $F"
+for f in pose.onnx pose.json pose.golden.json; do
+  cp "$W/mask/$f" fixtures/models/
+done
+echo "fixtures/models updated from $F and $W/mask"

@@ -78,6 +78,9 @@ pub struct Args {
     /// --e2e: also build HNSW graphs and time HNSW search (at the first --ef).
     #[arg(long)]
     pub hnsw: bool,
+    /// --e2e: verify the N best candidates by silhouette (query --verify N) and time it.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub verify: usize,
 }
 
 pub fn run(a: Args) -> Result<i32> {
@@ -103,6 +106,7 @@ pub fn run(a: Args) -> Result<i32> {
             hnsw: a.hnsw,
             ef: a.ef.first().copied().unwrap_or(64),
             seed: a.seed,
+            verify: a.verify,
         });
     }
     if !a.plot_only.is_empty() {

@@ -29,6 +29,8 @@ pub struct E2eConfig {
     pub hnsw: bool,
     pub ef: usize,
     pub seed: u64,
+    /// Also time silhouette verification of this many candidates (0 = off).
+    pub verify: usize,
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {
@@ -49,6 +51,9 @@ struct Row {
     lookup_p50_ms: f64,
     search_p50_ms: f64,
     search_p99_ms: f64,
+    verify_candidates: usize,
+    verify_p50_ms: f64,
+    verify_p99_ms: f64,
     total_p50_ms: f64,
     total_p99_ms: f64,
     top1_off: f64,
@@ -133,6 +138,12 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
         for method in methods {
             let (mut net_ms, mut pnp, mut look, mut search, mut total) =
                 (vec![], vec![], vec![], vec![], vec![]);
+            let mut ver = vec![];
+            let verify = if c.verify > 0 && net.card.mask.is_some() && idx.silhouettes.is_some() {
+                c.verify
+            } else {
+                0
+            };
             let mut hits = 0usize;
             let mut count = 0usize;
             for (n, line) in text
@@ -160,6 +171,11 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                     category: a["category"].as_str().map(str::to_string),
                     intrinsics: viewdex::pose::pnp::Intrinsics { fx, fy, cx, cy },
                     rerank: 0,
+                    verify: viewdex::verify::VerifyOptions {
+                        candidates: verify,
+                        ..Default::default()
+                    },
+                    refine: false,
                 };
                 let whole = viewdex::pose::estimate::framed_box(img.width, img.height);
                 let r = match query(&idx, &lookup, &net, &img, whole, &opts, None) {
@@ -184,6 +200,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                 pnp.push(t.pnp_ms);
                 look.push(t.lookup_ms);
                 search.push(t.search_ms);
+                ver.push(t.verify_ms);
                 total.push(t.total_ms);
             }
             if total.is_empty() {
@@ -203,6 +220,9 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                 lookup_p50_ms: pct(&mut look, 0.5),
                 search_p50_ms: pct(&mut search, 0.5),
                 search_p99_ms: pct(&mut search, 0.99),
+                verify_candidates: verify,
+                verify_p50_ms: pct(&mut ver, 0.5),
+                verify_p99_ms: pct(&mut ver, 0.99),
                 total_p50_ms: pct(&mut total, 0.5),
                 total_p99_ms: pct(&mut total, 0.99),
                 top1_off: hits as f64 / count.max(1) as f64,
@@ -210,11 +230,11 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
         }
     }
     let mut md = String::from(
-        "| models | vectors | search | network p50 | PnP p50 | lookup p50 | search p50 / p99 | total p50 / p99 | Top-1 Off |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| models | vectors | search | network p50 | PnP p50 | lookup p50 | search p50 / p99 | verify (N) p50 / p99 | total p50 / p99 | Top-1 |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in &rows {
         md += &format!(
-            "| {} | {} | {} | {:.2} ms | {:.2} ms | {:.3} ms | {:.3} / {:.3} ms | {:.1} / {:.1} ms | {:.2} |\n",
+            "| {} | {} | {} | {:.2} ms | {:.2} ms | {:.3} ms | {:.3} / {:.3} ms | {} | {:.1} / {:.1} ms | {:.2} |\n",
             r.models,
             r.vectors,
             r.method,
@@ -223,6 +243,14 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
             r.lookup_p50_ms,
             r.search_p50_ms,
             r.search_p99_ms,
+            if r.verify_candidates > 0 {
+                format!(
+                    "{:.3} / {:.3} ms ({})",
+                    r.verify_p50_ms, r.verify_p99_ms, r.verify_candidates
+                )
+            } else {
+                "—".into()
+            },
             r.total_p50_ms,
             r.total_p99_ms,
             r.top1_off

@@ -81,6 +81,10 @@ pub struct Args {
     /// Distance: l2 or cosine.
     #[arg(long, default_value = "l2")]
     pub metric: String,
+    /// Leave out the per-view silhouettes (128 bytes per view) that `query
+    /// --verify` and pose refinement compare against.
+    #[arg(long)]
+    pub no_silhouettes: bool,
     /// Stop after writing N models (the build stays resumable); for testing resume.
     #[arg(long, value_name = "N", hide = true)]
     pub stop_after: Option<usize>,
@@ -152,6 +156,7 @@ pub fn run(a: Args) -> Result<i32> {
         dtype,
         metric,
         stop_after: a.stop_after,
+        silhouettes: !a.no_silhouettes,
     };
     // Re-running a finished job's resume command is a no-op, not an error (a
     // batch script that resumes until done can always end with a success).

@@ -69,6 +69,16 @@ pub fn run(a: Args) -> Result<i32> {
         ),
         None => println!("hnsw           none (exact search only)"),
     }
+    if i.has_silhouettes {
+        println!(
+            "silhouettes    {0}×{0} bits per view (128 B): query --verify / --refine work",
+            p.silhouette_side.unwrap_or(32)
+        );
+    } else {
+        println!(
+            "silhouettes    none (built before them or with --no-silhouettes): no --verify / --refine"
+        );
+    }
     println!("categories     {}", m.categories.len());
     for c in &m.categories {
         println!(
@@ -80,10 +90,11 @@ pub fn run(a: Args) -> Result<i32> {
         );
     }
     println!(
-        "size           {} total: matrices {}, graphs {}, model table {} ({:.1} B per model-viewpoint)",
+        "size           {} total: matrices {}, graphs {}, silhouettes {}, model table {} ({:.1} B per model-viewpoint)",
         mib(i.bytes_total),
         mib(i.bytes_matrices),
         mib(i.bytes_graphs),
+        mib(i.bytes_silhouettes),
         mib(i.bytes_models),
         i.bytes_per_model_per_viewpoint
     );

@@ -46,6 +46,25 @@ pub struct Args {
     /// the crop's camera with the full predicted translation (crop), as `eval --pred-framing`.
     #[arg(long, value_enum, default_value_t = viewdex::rerank::Framing::Fit)]
     pub rerank_framing: viewdex::rerank::Framing,
+    /// Re-score the N best candidates by the IoU of the predicted silhouette with
+    /// each model's stored silhouettes around the predicted pose (render and
+    /// compare; needs a pose network with a mask output and an index with silhouettes).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub verify: usize,
+    /// With --verify: weight of the descriptor distance (relative to the best
+    /// candidate's) against the IoU; 0 = silhouettes alone.
+    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().weight)]
+    pub verify_weight: f32,
+    /// With --verify: compare views within this azimuth of the predicted pose (180 = all).
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().azimuth_span_deg)]
+    pub verify_azimuth: f64,
+    /// With --verify: … and within this elevation.
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().elevation_span_deg)]
+    pub verify_elevation: f64,
+    /// Refine the rotation against the top model's silhouettes (its grid views,
+    /// then online renders); reported beside the network's pose.
+    #[arg(long)]
+    pub refine: bool,
     #[command(flatten)]
     pub net: PoseNetArgs,
     #[command(flatten)]
@@ -73,7 +92,13 @@ pub fn run(a: Args) -> Result<i32> {
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let net = a.net.load()?;
     a.depth.check_index(&a.net, &net, &index)?;
-    let reranker = if a.rerank > 0 {
+    if !(0.0..=1e3).contains(&a.verify_weight)
+        || !(0.0..=180.0).contains(&a.verify_azimuth)
+        || !(0.0..=180.0).contains(&a.verify_elevation)
+    {
+        bail!("--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180]");
+    }
+    let reranker = if a.rerank > 0 || a.refine {
         let mut r = a.depth.load(&a.net, &net)?;
         r.framing = a.rerank_framing;
         Some(r)
@@ -94,6 +119,13 @@ pub fn run(a: Args) -> Result<i32> {
             category: a.category.clone(),
             intrinsics: a.crop.intrinsics(img.width, img.height)?,
             rerank: a.rerank,
+            verify: viewdex::verify::VerifyOptions {
+                candidates: a.verify,
+                weight: a.verify_weight,
+                azimuth_span_deg: a.verify_azimuth,
+                elevation_span_deg: a.verify_elevation,
+            },
+            refine: a.refine,
         };
         let b = a.crop.box_for(bbox, img.width, img.height);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
@@ -123,6 +155,8 @@ pub fn run(a: Args) -> Result<i32> {
                     "dims": r.estimate.dims,
                     "grid_viewpoints": r.viewpoints,
                     "results": r.results,
+                    "refined": r.refined,
+                    "mask_area": r.mask_area,
                     "timings_ms": r.timings,
                 })
             })
@@ -143,18 +177,27 @@ pub fn run(a: Args) -> Result<i32> {
                 r.viewpoints.iter().map(|v| v.0).collect::<Vec<_>>()
             );
             for h in &r.results {
-                let online = h
+                let mut online = h
                     .rerank_distance
                     .map_or(String::new(), |d| format!(", online render {d:.4}"));
+                if let Some(iou) = h.iou {
+                    online.push_str(&format!(", silhouette IoU {iou:.3}"));
+                }
                 println!(
                     "  {:>2}. {:<12} {:<20} distance {:.4} (viewpoint {}{online})",
                     h.rank, h.category, h.model_id, h.distance, h.viewpoint
                 );
             }
+            if let Some(f) = &r.refined {
+                println!(
+                    "  refined: azimuth {:.1}°, elevation {:.1}°, theta {:.1}° (silhouette IoU {:.3}; network's pose {:.3}, best grid view {:.3}; {} renders)",
+                    f.viewpoint_deg[0], f.viewpoint_deg[1], f.viewpoint_deg[2], f.iou, f.predicted_iou, f.grid_iou, f.renders
+                );
+            }
             let t = &r.timings;
             println!(
-                "  timings: pose {:.1} ms, lookup {:.3} ms, search {:.3} ms, rerank {:.1} ms, total {:.1} ms",
-                t.pose_ms, t.lookup_ms, t.search_ms, t.rerank_ms, t.total_ms
+                "  timings: pose {:.1} ms, lookup {:.3} ms, search {:.3} ms, verify {:.3} ms, rerank {:.1} ms, refine {:.1} ms, total {:.1} ms",
+                t.pose_ms, t.lookup_ms, t.search_ms, t.verify_ms, t.rerank_ms, t.refine_ms, t.total_ms
             );
         }
     }
@@ -183,13 +226,14 @@ fn write_overlay(
         .ok()
     });
     let renderer = viewdex::render::CpuRenderer::default();
-    let out = viewdex::overlay::draw(
+    let (out, _) = viewdex::overlay::draw_enlarged(
         img,
         k,
         &r.estimate,
         mesh.as_ref().map(|m| &m.mesh),
         &renderer,
         &viewdex::overlay::OverlayStyle::default(),
+        256,
     )
     .with_context(|| format!("drawing the overlay {}", dest.display()))?;
     image_io::write_rgb_png(dest, &out).with_context(|| format!("writing {}", dest.display()))?;

@@ -50,6 +50,19 @@ pub struct ModelCard {
     /// by exactly that network (`build-index` records the same checksum).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub paired_depth: Option<PairedNet>,
+    /// Pose model: the silhouette output, when the network has one (cards
+    /// written before it have none, and their networks keep working).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mask: Option<MaskOutput>,
+}
+
+/// The pose network's silhouette output: logits of the object's visible
+/// silhouette over the whole crop, `size`×`size`, object where > 0.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MaskOutput {
+    /// The ONNX output's name.
+    pub output: String,
+    pub size: u32,
 }
 
 /// A network file named by its checksum (`crc32:<hex>:<bytes>`).

@@ -92,6 +92,7 @@ pub fn synthetic_params(
         dtype,
         metric,
         source_frame: None,
+        silhouette_side: None,
     }
 }
 

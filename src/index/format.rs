@@ -504,3 +504,22 @@ pub fn meta_bytes<T: Pod>(m: &T) -> [u8; 64] {
 pub fn read_meta<T: Pod>(h: &FileHeader) -> T {
     bytemuck::pod_read_unaligned(&h.meta)
 }
+
+pub const MAGIC_SILHOUETTES: [u8; 8] = *b"VDXSILHO";
+
+/// Kind-specific header fields of the silhouette table (64 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct SilhouettesMeta {
+    pub n_rows: u64,
+    pub n_viewpoints: u32,
+    /// Side of each silhouette in pixels (32).
+    pub side: u32,
+    /// Bytes per silhouette (side² / 8).
+    pub bytes_per_view: u32,
+    /// 1 = framed to the tight square box of the set pixels.
+    pub framing: u32,
+    pub data_offset: u64,
+    pub _reserved: [u64; 4],
+}
+const _: () = assert!(std::mem::size_of::<SilhouettesMeta>() == 64);

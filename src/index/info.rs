@@ -19,6 +19,10 @@ pub struct IndexInfo {
     pub bytes_models: u64,
     pub bytes_matrices: u64,
     pub bytes_graphs: u64,
+    /// Bytes of `silhouettes.vdx` (0 when the index keeps none).
+    pub bytes_silhouettes: u64,
+    /// Whether `query --verify` / `--refine` can use this index.
+    pub has_silhouettes: bool,
     pub bytes_per_model_per_viewpoint: f64,
 }
 
@@ -38,6 +42,11 @@ impl Index {
             bytes_models: self.models.file.header.file_len,
             bytes_matrices: matrices,
             bytes_graphs: graphs,
+            bytes_silhouettes: self
+                .silhouettes
+                .as_ref()
+                .map_or(0, |s| s.file.header.file_len),
+            has_silhouettes: self.silhouettes.is_some(),
             bytes_per_model_per_viewpoint: total as f64 / denom,
         }
     }

@@ -11,6 +11,7 @@ use std::path::Path;
 
 pub const MANIFEST_FILE: &str = "MANIFEST.vdx";
 pub const MODELS_FILE: &str = "models.vdx";
+pub const SILHOUETTES_FILE: &str = "silhouettes.vdx";
 
 /// Which embedding network produced the descriptors (supplied by the caller).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,6 +39,11 @@ pub struct IndexParams {
     /// recorded (both read as ShapeNet's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source_frame: Option<crate::mesh::FrameSpec>,
+    /// Side of the per-view silhouettes stored beside the descriptors
+    /// (`silhouettes.vdx`, for render-and-compare verification); absent when
+    /// the index has none (every index written before they existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub silhouette_side: Option<u32>,
 }
 
 impl IndexParams {
@@ -94,6 +100,9 @@ pub struct Manifest {
     pub models_file: FileRef,
     /// One per viewpoint, in viewpoint order.
     pub shards: Vec<FileRef>,
+    /// The silhouette table, when `params.silhouette_side` is set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub silhouettes_file: Option<FileRef>,
 }
 
 /// File name of viewpoint `v`'s shard.
@@ -114,6 +123,12 @@ impl Manifest {
         let json = read_json_file(path, MAGIC_MANIFEST, "manifest")?;
         let m: Manifest = serde_json::from_slice(&json)
             .map_err(|e| IndexError::inconsistent(path, format!("manifest JSON: {e}")))?;
+        if m.params.silhouette_side.is_some() != m.silhouettes_file.is_some() {
+            return Err(IndexError::inconsistent(
+                path,
+                "params.silhouette_side and silhouettes_file must come together",
+            ));
+        }
         if let Some(f) = m.params.source_frame {
             crate::mesh::FrameSpec::new(f.up, f.front)
                 .map_err(|e| IndexError::inconsistent(path, format!("params.source_frame: {e}")))?;

@@ -14,6 +14,7 @@ pub mod manifest;
 pub mod models;
 pub mod reader;
 pub mod shard;
+pub mod silhouettes;
 pub mod writer;
 
 pub use error::IndexError;

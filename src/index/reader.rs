@@ -8,6 +8,7 @@ use super::format::BadBlock;
 use super::manifest::{FileRef, Manifest, MANIFEST_FILE};
 use super::models::ModelTable;
 use super::shard::{Shard, ShardExpect};
+use super::silhouettes::SilhouetteTable;
 use super::writer::BUILD_DIR;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -18,6 +19,8 @@ pub struct Index {
     pub manifest: Manifest,
     pub models: ModelTable,
     pub shards: Vec<Shard>,
+    /// Per-view silhouettes (`silhouettes.vdx`), when the index keeps them.
+    pub silhouettes: Option<SilhouetteTable>,
 }
 
 fn check_ref(path: &Path, r: &FileRef, len: u64, crc: u32) -> Result<()> {
@@ -113,11 +116,31 @@ impl Index {
                 Ok(s)
             })
             .collect::<Result<Vec<_>>>()?;
+        let silhouettes = match &manifest.silhouettes_file {
+            None => None,
+            Some(r) => {
+                if p.silhouette_side != Some(crate::silhouette::SIDE as u32) {
+                    return Err(IndexError::inconsistent(
+                        &mp,
+                        format!(
+                            "silhouette side {:?}; this reader knows {}",
+                            p.silhouette_side,
+                            crate::silhouette::SIDE
+                        ),
+                    ));
+                }
+                let sp = dir.join(&r.name);
+                let t = SilhouetteTable::open(&sp, manifest.n_models, manifest.n_viewpoints)?;
+                check_ref(&sp, r, t.file.header.file_len, t.file.header.header_crc)?;
+                Some(t)
+            }
+        };
         Ok(Index {
             dir: dir.into(),
             manifest,
             models,
             shards,
+            silhouettes,
         })
     }
 
@@ -133,6 +156,10 @@ impl Index {
     /// Bytes of all files.
     pub fn bytes_on_disk(&self) -> u64 {
         self.models.file.header.file_len
+            + self
+                .silhouettes
+                .as_ref()
+                .map_or(0, |s| s.file.header.file_len)
             + self
                 .shards
                 .iter()
@@ -252,6 +279,23 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
                         format!("{region}..{end_region}")
                     };
                     rep.problems.push(block_problem(&sp, &region, &b));
+                }
+            }
+            Err(e) => rep.problems.push(problem_of(e, &sp)),
+        }
+    }
+    if let Some(r) = &manifest.silhouettes_file {
+        let sp = dir.join(&r.name);
+        rep.files_checked += 1;
+        match SilhouetteTable::open(&sp, manifest.n_models, manifest.n_viewpoints) {
+            Ok(t) => {
+                rep.bytes_checked += t.file.header.file_len;
+                if let Err(e) = check_ref(&sp, r, t.file.header.file_len, t.file.header.header_crc)
+                {
+                    rep.problems.push(problem_of(e, &sp));
+                }
+                for b in t.file.verify_blocks() {
+                    rep.problems.push(block_problem(&sp, "silhouettes", &b));
                 }
             }
             Err(e) => rep.problems.push(problem_of(e, &sp)),

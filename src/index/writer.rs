@@ -19,10 +19,11 @@
 use super::error::{IndexError, Result};
 use super::manifest::{
     read_json_file, shard_file_name, write_json_file, CategoryRange, FileRef, IndexParams,
-    Manifest, ModelEntry, SkippedModel, MANIFEST_FILE, MODELS_FILE,
+    Manifest, ModelEntry, SkippedModel, MANIFEST_FILE, MODELS_FILE, SILHOUETTES_FILE,
 };
 use super::models::write_models;
 use super::shard::{write_shard, ShardSpec};
+use super::silhouettes::write_silhouettes;
 use crate::search::hnsw::HnswParams;
 use memmap2::Mmap;
 use rayon::prelude::*;
@@ -34,6 +35,7 @@ use std::path::{Path, PathBuf};
 pub const BUILD_DIR: &str = ".build";
 const BUILD_FILE: &str = "build.vdx";
 const JOURNAL_FILE: &str = "journal.log";
+const RAW_SIL_FILE: &str = "raw-sil.bin";
 const MAGIC_BUILD: [u8; 8] = *b"VDXBUILD";
 const JOURNAL_MAGIC: &[u8; 8] = b"VDXJRNL1";
 
@@ -64,6 +66,8 @@ pub struct IndexWriter {
     build: PathBuf,
     spec: BuildSpec,
     raw: Vec<File>,
+    /// `raw-sil.bin` (n_rows × n_viewpoints × 128 B) when the index keeps silhouettes.
+    raw_sil: Option<File>,
     journal: File,
     state: Vec<u8>,
     batch: Vec<(u32, u8, String)>,
@@ -128,6 +132,13 @@ impl IndexWriter {
                 .map_err(io(&p))?;
             f.sync_all().map_err(io(&p))?;
         }
+        if spec.params.silhouette_side.is_some() {
+            let p = tmp.join(RAW_SIL_FILE);
+            let f = File::create(&p).map_err(io(&p))?;
+            f.set_len(sil_row_bytes(&spec.params) * spec.models.len() as u64)
+                .map_err(io(&p))?;
+            f.sync_all().map_err(io(&p))?;
+        }
         let jp = tmp.join(JOURNAL_FILE);
         let mut j = File::create(&jp).map_err(io(&jp))?;
         j.write_all(JOURNAL_MAGIC)
@@ -177,6 +188,26 @@ impl IndexWriter {
             }
             raw.push(f);
         }
+        let raw_sil = if spec.params.silhouette_side.is_some() {
+            let p = build.join(RAW_SIL_FILE);
+            let f = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&p)
+                .map_err(io(&p))?;
+            let want = sil_row_bytes(&spec.params) * n as u64;
+            let len = f.metadata().map_err(io(&p))?.len();
+            if len != want {
+                return Err(IndexError::Truncated {
+                    path: p,
+                    expected: want,
+                    actual: len,
+                });
+            }
+            Some(f)
+        } else {
+            None
+        };
         let jp = build.join(JOURNAL_FILE);
         let mut state = vec![ST_PENDING; n];
         let good_len = read_journal(&jp, &mut state)?;
@@ -197,6 +228,7 @@ impl IndexWriter {
             build,
             spec,
             raw,
+            raw_sil,
             journal,
             state,
             batch: Vec::new(),
@@ -243,8 +275,41 @@ impl IndexWriter {
     }
 
     /// Writes model `row`'s descriptors: `n_viewpoints × dim`, viewpoint-major.
+    /// An index that keeps silhouettes needs [`IndexWriter::put_views`].
     pub fn put(&mut self, row: u32, descriptors: &[f32]) -> Result<()> {
+        self.put_views(row, descriptors, None)
+    }
+
+    /// Writes model `row`'s descriptors and, when the index keeps them, its
+    /// silhouettes: `n_viewpoints × silhouette::BYTES`, viewpoint order.
+    pub fn put_views(
+        &mut self,
+        row: u32,
+        descriptors: &[f32],
+        silhouettes: Option<&[u8]>,
+    ) -> Result<()> {
         self.check_row(row)?;
+        let sil_bytes = sil_row_bytes(&self.spec.params) as usize;
+        match (&self.raw_sil, silhouettes) {
+            (Some(_), Some(s)) if s.len() == sil_bytes => {}
+            (None, None) => {}
+            (Some(_), got) => {
+                return Err(IndexError::Usage {
+                    path: self.build.clone(),
+                    what: format!(
+                        "model {}: {} silhouette bytes, expected {sil_bytes}",
+                        self.spec.models[row as usize].id,
+                        got.map_or(0, |s| s.len())
+                    ),
+                })
+            }
+            (None, Some(_)) => {
+                return Err(IndexError::Usage {
+                    path: self.build.clone(),
+                    what: "silhouettes given to an index that keeps none".into(),
+                })
+            }
+        }
         let dim = self.spec.params.dim as usize;
         let nv = self.raw.len();
         let id = &self.spec.models[row as usize].id;
@@ -268,6 +333,10 @@ impl IndexWriter {
             let bytes: &[u8] = bytemuck::cast_slice(&descriptors[v * dim..(v + 1) * dim]);
             f.write_all_at(bytes, off)
                 .map_err(|e| IndexError::io(self.build.join(raw_name(v)), e))?;
+        }
+        if let (Some(f), Some(s)) = (&self.raw_sil, silhouettes) {
+            f.write_all_at(s, row as u64 * sil_bytes as u64)
+                .map_err(|e| IndexError::io(self.build.join(RAW_SIL_FILE), e))?;
         }
         self.state[row as usize] = ST_INFLIGHT;
         self.batch.push((row, ST_DONE, String::new()));
@@ -297,6 +366,10 @@ impl IndexWriter {
         for (v, f) in self.raw.iter().enumerate() {
             f.sync_data()
                 .map_err(|e| IndexError::io(self.build.join(raw_name(v)), e))?;
+        }
+        if let Some(f) = &self.raw_sil {
+            f.sync_data()
+                .map_err(|e| IndexError::io(self.build.join(RAW_SIL_FILE), e))?;
         }
         let mut rec = Vec::new();
         for (row, st, reason) in &self.batch {
@@ -393,6 +466,26 @@ impl IndexWriter {
                 })
             })
             .collect::<Result<_>>()?;
+        let silhouettes_file = match &self.raw_sil {
+            None => None,
+            Some(f) => {
+                let rp = self.build.join(RAW_SIL_FILE);
+                // SAFETY: as for the raw shards above.
+                let map = unsafe { Mmap::map(f) }.map_err(io(&rp))?;
+                let raw: &[u8] = if map.is_empty() { &[] } else { &map[..] };
+                let h = write_silhouettes(
+                    &self.dir.join(SILHOUETTES_FILE),
+                    raw,
+                    &live,
+                    self.raw.len() as u32,
+                )?;
+                Some(FileRef {
+                    name: SILHOUETTES_FILE.into(),
+                    file_len: h.file_len,
+                    header_crc: h.header_crc,
+                })
+            }
+        };
         let skipped: Vec<SkippedModel> = self
             .state
             .iter()
@@ -406,7 +499,9 @@ impl IndexWriter {
                     .unwrap_or_default(),
             })
             .collect();
-        let bytes = mh.file_len + headers.iter().map(|h| h.file_len).sum::<u64>();
+        let bytes = mh.file_len
+            + headers.iter().map(|h| h.file_len).sum::<u64>()
+            + silhouettes_file.as_ref().map_or(0, |f| f.file_len);
         let manifest = Manifest {
             format_version: super::format::FORMAT_VERSION,
             params: self.spec.params.clone(),
@@ -421,6 +516,7 @@ impl IndexWriter {
                 header_crc: mh.header_crc,
             },
             shards: headers,
+            silhouettes_file,
         };
         fsync_dir(&self.dir)?;
         manifest.write(&self.dir.join(MANIFEST_FILE))?;
@@ -436,6 +532,15 @@ impl IndexWriter {
         drop(self);
         std::fs::remove_dir_all(&build).map_err(io(&build))?;
         Ok(summary)
+    }
+}
+
+/// Bytes of one row's silhouettes (0 when the index keeps none).
+fn sil_row_bytes(p: &IndexParams) -> u64 {
+    if p.silhouette_side.is_some() {
+        p.grid.len() as u64 * crate::silhouette::BYTES as u64
+    } else {
+        0
     }
 }
 

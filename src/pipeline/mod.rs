@@ -67,6 +67,8 @@ pub struct BuildOptions {
     pub metric: Metric,
     /// Stop after this many models have been written (for tests of resume).
     pub stop_after: Option<usize>,
+    /// Store each view's silhouette (`silhouettes.vdx`) for verification.
+    pub silhouettes: bool,
 }
 
 /// One model left out, and why.
@@ -161,6 +163,17 @@ pub fn file_checksum(path: &Path) -> Result<String, BuildError> {
     ))
 }
 
+/// The packed silhouettes of one model's views, viewpoint order (an empty
+/// render, e.g. a degenerate view, stores an empty silhouette).
+fn silhouettes_of(views: &[DepthImage]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(views.len() * crate::silhouette::BYTES);
+    for v in views {
+        let b = crate::silhouette::from_depth(v).unwrap_or([0; crate::silhouette::WORDS]);
+        out.extend_from_slice(&crate::silhouette::to_bytes(&b));
+    }
+    out
+}
+
 /// The model card beside an ONNX file (`x.onnx` → `x.json`).
 pub fn card_path(model: &Path) -> PathBuf {
     model.with_extension("json")
@@ -172,8 +185,15 @@ enum Rendered {
 }
 
 enum Embedded {
-    Ok { row: u32, descriptors: Vec<f32> },
-    Failed { row: u32, reason: String },
+    Ok {
+        row: u32,
+        descriptors: Vec<f32>,
+        silhouettes: Option<Vec<u8>>,
+    },
+    Failed {
+        row: u32,
+        reason: String,
+    },
 }
 
 /// The parameters a build with `opts` writes (and its depth network's card),
@@ -217,6 +237,7 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
         metric: opts.metric,
         source_frame: (opts.load.frame != crate::mesh::FrameSpec::SHAPENET)
             .then_some(opts.load.frame),
+        silhouette_side: opts.silhouettes.then_some(crate::silhouette::SIDE as u32),
     };
 
     Ok((card, params))
@@ -239,6 +260,10 @@ fn refuse_differences(
             "depth network",
         ),
         (had.frame() != want.frame(), "source axes (--up/--front)"),
+        (
+            had.silhouette_side != want.silhouette_side,
+            "silhouettes (--no-silhouettes)",
+        ),
         (
             (had.framing_margin - want.framing_margin).abs() > 1e-6,
             "margin",
@@ -365,6 +390,7 @@ pub fn build_index(
     };
     let n_views = opts.grid.len();
     let dim = card.descriptor_dim;
+    let keep_sil = writer.params().silhouette_side.is_some();
 
     // Stage threads.
     let run_started = Instant::now();
@@ -472,7 +498,11 @@ pub fn build_index(
                         }
                         *embed_busy += t.elapsed();
                         match err {
-                            None => Embedded::Ok { row, descriptors },
+                            None => Embedded::Ok {
+                                row,
+                                descriptors,
+                                silhouettes: keep_sil.then(|| silhouettes_of(&views)),
+                            },
                             Some(reason) => Embedded::Failed { row, reason },
                         }
                     }
@@ -485,8 +515,12 @@ pub fn build_index(
         for msg in rx_e {
             let t = Instant::now();
             match msg {
-                Embedded::Ok { row, descriptors } => {
-                    writer.put(row, &descriptors)?;
+                Embedded::Ok {
+                    row,
+                    descriptors,
+                    silhouettes,
+                } => {
+                    writer.put_views(row, &descriptors, silhouettes.as_deref())?;
                     views_done += n_views as u64;
                 }
                 Embedded::Failed { row, reason } => {

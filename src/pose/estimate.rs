@@ -66,6 +66,21 @@ pub struct PoseEstimate {
     pub crop_k: Intrinsics,
     #[serde(skip)]
     pub crop_size: u32,
+    /// The network's silhouette logits over the crop (`mask_size`², when its
+    /// card declares a mask output).
+    #[serde(skip)]
+    pub mask: Option<Vec<f32>>,
+    #[serde(skip)]
+    pub mask_size: u32,
+}
+
+impl PoseEstimate {
+    /// The predicted silhouette, framed and packed for verification; `None`
+    /// without a mask output or when the network sees no object pixel.
+    pub fn silhouette(&self) -> Option<crate::silhouette::Bits> {
+        let m = self.mask.as_ref()?;
+        crate::silhouette::from_logits(m, self.mask_size as usize)
+    }
 }
 
 /// Decodes one sample's `pose` output ([heads × 19]) for `head` into crop
@@ -236,11 +251,35 @@ impl PoseNet {
             ))
         })?;
         let descriptor = take("descriptor").unwrap_or_default();
+        let (mask, mask_size) = match &self.card.mask {
+            None => (None, 0),
+            Some(m) => {
+                let data = take(&m.output).ok_or_else(|| {
+                    PoseError::Input(format!(
+                        "{}: the card declares a mask output {:?} the network lacks",
+                        self.model.path().display(),
+                        m.output
+                    ))
+                })?;
+                if data.len() != (m.size * m.size) as usize {
+                    return Err(PoseError::Input(format!(
+                        "{}: mask output has {} values, the card says {}×{}",
+                        self.model.path().display(),
+                        data.len(),
+                        m.size,
+                        m.size
+                    )));
+                }
+                (Some(data), m.size)
+            }
+        };
         Ok(Inference {
             pose,
             descriptor,
             frame,
             crop_size: s,
+            mask,
+            mask_size,
         })
     }
 }
@@ -252,6 +291,9 @@ pub struct Inference {
     pub descriptor: Vec<f32>,
     pub frame: CropFrame,
     pub crop_size: u32,
+    /// Silhouette logits (`mask_size`²), when the network has a mask output.
+    pub mask: Option<Vec<f32>>,
+    pub mask_size: u32,
 }
 
 impl Inference {
@@ -305,6 +347,8 @@ impl Inference {
             descriptor: self.descriptor.clone(),
             crop_k: kc,
             crop_size: self.crop_size,
+            mask: self.mask.clone(),
+            mask_size: self.mask_size,
         })
     }
 }

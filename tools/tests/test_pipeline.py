@@ -192,3 +192,36 @@ def test_pose_card_names_its_depth_network(trained):
         "file": "depth.onnx",
         "checksum": f"crc32:{zlib.crc32(b):08x}:{len(b)}",
     }
+
+
+def test_mask_head_grafts_onto_the_pose_graph(trained, synth_dir, tmp_path):
+    from tools.train import mask
+
+    out, _ = trained
+    dest = str(tmp_path / "masked")
+    rc = mask.main(
+        ["--pose", os.path.join(out, "pose.onnx"), "--data", synth_dir, "--val", synth_dir]
+        + ["--out", dest, "--epochs", "3", "--batch", "16", "--lr", "5e-3"]
+    )
+    assert rc == 0
+    m = onnx.load(os.path.join(dest, "pose.onnx"))
+    assert [o.name for o in m.graph.output] == ["pose", "descriptor", "mask"]
+    x = golden_input((2, 3, 64, 64))
+    before = run_onnx(os.path.join(out, "pose.onnx"), x)
+    after = run_onnx(os.path.join(dest, "pose.onnx"), x)
+    # The pose and descriptor outputs are those of the network the head was grafted onto.
+    for k in ("pose", "descriptor"):
+        assert np.abs(before[k] - after[k]).max() <= 1e-5
+    assert after["mask"].shape == (2, 1, 32, 32)
+    with open(os.path.join(dest, "pose.json")) as f:
+        card = json.load(f)
+    assert card["mask"] == {"output": "mask", "size": 32}
+    head = card["training"]["mask_head"]
+    assert head["onnxruntime_vs_pytorch_max_abs_diff"] < 1e-4
+    losses = [h["train_loss"] for h in head["history"]]
+    assert losses[-1] < losses[0]
+    with open(os.path.join(dest, "pose.golden.json")) as f:
+        golden = json.load(f)
+    assert set(golden["outputs"]) == {"pose", "descriptor", "mask"}
+    # The depth partner travels along unchanged.
+    assert os.path.exists(os.path.join(dest, "depth.onnx"))

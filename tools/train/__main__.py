@@ -1,4 +1,4 @@
-"""python -m tools.train {pose,descriptor,average,export,eval,bench,pascal3d,shapenet,all} …"""
+"""python -m tools.train {pose,descriptor,mask,average,export,eval,bench,pascal3d,shapenet,all} …"""
 
 import argparse
 import json
@@ -8,7 +8,7 @@ import sys
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in ("average", "export", "eval", "bench", "pascal3d", "shapenet"):
+    if argv and argv[0] in ("average", "export", "eval", "bench", "pascal3d", "shapenet", "mask"):
         mod = {
             "average": "average",
             "export": "export",
@@ -16,6 +16,7 @@ def main(argv=None):
             "bench": "bench_onnx",
             "pascal3d": "pascal3d",
             "shapenet": "shapenet",
+            "mask": "mask",
         }[argv[0]]
         import importlib
 

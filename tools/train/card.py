@@ -59,6 +59,8 @@ def make_card(kind, input_size, descriptor_dim, outputs, training, validation) -
         "validation": validation,
         # Pose cards: the depth network exported with it (set by export.export_all).
         "paired_depth": None,
+        # Pose cards with a silhouette output: {"output": "mask", "size": 32} (set by mask.py).
+        "mask": None,
     }
 
 

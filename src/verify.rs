@@ -1,0 +1,352 @@
+//! Render and compare: the pose network's predicted silhouette against the
+//! index's per-view silhouettes (`silhouettes.vdx`), to re-score retrieval
+//! candidates (`query --verify N`, eval's *Off+Sil*) and to refine the pose
+//! with the retrieved model (`query --refine`, eval's *refined* row).
+//!
+//! ```text
+//!  crop ─► pose net ─► mask logits ─► tight-square bits ─┐
+//!                 └─► R, t ─► apparent viewpoint ─► grid views around it
+//!                                                        │ popcount IoU
+//!  candidates (descriptor search, best N) ─► best IoU per model over those views
+//!        score = IoU − weight · (distance / best distance − 1) ─► reordered
+//!
+//!  refine: the top model's best grid view within ±30° azimuth, ±10° elevation,
+//!          then online renders around it (coarse 3°, then fine 1.5° and ±3° in-plane)
+//! ```
+//!
+//! The index renders every view with the object on the optical axis; a crop's
+//! object is usually off it, which turns its silhouette by the angle between
+//! the optical axis and the ray to the object. Both steps compare in the
+//! *apparent* frame (that ray turned onto the axis) and turn the refined
+//! rotation back.
+
+use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+
+use crate::camera::grid::GridSpec;
+use crate::camera::{pascal, Pose, Viewpoint};
+use crate::index::silhouettes::SilhouetteTable;
+use crate::index::{Index, IndexError};
+use crate::render::framing::frame_pose;
+use crate::render::Renderer;
+use crate::rerank::{RerankError, Reranker};
+use crate::search::ModelHit;
+use crate::silhouette::{self, Bits};
+
+/// How candidates are verified.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VerifyOptions {
+    /// Re-score the best this many candidates of the descriptor search (0 = off).
+    pub candidates: usize,
+    /// Weight of the descriptor distance against the IoU (0 = IoU alone).
+    pub weight: f32,
+    /// Grid views within this azimuth of the predicted pose (180 = all).
+    pub azimuth_span_deg: f64,
+    /// … and within this elevation.
+    pub elevation_span_deg: f64,
+}
+
+impl Default for VerifyOptions {
+    /// Chosen on validation crops (README, *Render and compare*).
+    fn default() -> Self {
+        VerifyOptions {
+            candidates: 0,
+            weight: 0.1,
+            azimuth_span_deg: 180.0,
+            elevation_span_deg: 10.0,
+        }
+    }
+}
+
+/// One candidate after verification.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Verified {
+    pub row: u64,
+    pub distance: f32,
+    /// Best silhouette IoU over the views searched.
+    pub iou: f32,
+    /// The grid viewpoint of that IoU.
+    pub viewpoint: u32,
+    pub score: f32,
+}
+
+/// The rotation that turns the ray to `t` onto the optical axis (+z): a
+/// centred render under `apparent(t) · R` looks like the object at `t` under `R`.
+pub fn apparent(t: &Vector3<f64>) -> Matrix3<f64> {
+    let z = Vector3::z();
+    match Unit::try_new(*t, 1e-12) {
+        Some(d) if d.z > 0.0 => Rotation3::rotation_between(&d, &z)
+            .map(|r| *r.matrix())
+            .unwrap_or_else(Matrix3::identity),
+        _ => Matrix3::identity(),
+    }
+}
+
+fn wrap_deg(a: f64) -> f64 {
+    (a + 180.0).rem_euclid(360.0) - 180.0
+}
+
+/// Grid viewpoints around the (apparent) rotation `r_cv`: the nearest
+/// elevation ring of the grid and the rings within `el_span` of it, the
+/// nearest azimuth and those within `az_span` of the pose's, at the grid's
+/// in-plane angle nearest the pose's. A pose outside the grid's elevations
+/// still gets the nearest ring; spans of 0 give the one nearest view.
+pub fn neighbourhood(grid: &GridSpec, r_cv: &Matrix3<f64>, az_span: f64, el_span: f64) -> Vec<u32> {
+    let v = pascal::viewpoint_from_opencv_rotation(r_cv, grid.distance);
+    let (az, el, th) = (
+        v.azimuth.to_degrees(),
+        v.elevation.to_degrees(),
+        v.theta.to_degrees(),
+    );
+    let nearest = |pick: &dyn Fn(&Viewpoint) -> f64, d: &dyn Fn(f64) -> f64| -> f64 {
+        (0..grid.len())
+            .map(|i| pick(&grid.viewpoint(i)))
+            .min_by(|a, b| d(*a).total_cmp(&d(*b)))
+            .unwrap_or(0.0)
+    };
+    let ring = nearest(&|g| g.elevation.to_degrees(), &|e| (e - el).abs());
+    let theta = nearest(&|g| g.theta.to_degrees(), &|t| wrap_deg(t - th).abs());
+    let col = nearest(&|g| g.azimuth.to_degrees(), &|a| wrap_deg(a - az).abs());
+    let mut out = Vec::new();
+    for i in 0..grid.len() {
+        let g = grid.viewpoint(i);
+        if (g.theta.to_degrees() - theta).abs() > 1e-6 {
+            continue;
+        }
+        let (ga, ge) = (g.azimuth.to_degrees(), g.elevation.to_degrees());
+        let az_ok = wrap_deg(ga - az).abs() <= az_span + 1e-6 || wrap_deg(ga - col).abs() < 1e-6;
+        if az_ok && (ge - ring).abs() <= el_span + 1e-6 {
+            out.push(i as u32);
+        }
+    }
+    out
+}
+
+/// The best IoU of `mask` over `views` of `row`, and its view.
+pub fn best_view(
+    table: &SilhouetteTable,
+    row: u64,
+    mask: &Bits,
+    views: &[u32],
+) -> Result<(f32, u32), IndexError> {
+    let bytes = table.row(row)?;
+    let mut best = (-1.0f32, views.first().copied().unwrap_or(0));
+    for &v in views {
+        let s = v as usize * silhouette::BYTES;
+        let Some(b) = bytes.get(s..s + silhouette::BYTES) else {
+            continue;
+        };
+        let iou = silhouette::iou_bytes(mask, b);
+        if iou > best.0 {
+            best = (iou, v);
+        }
+    }
+    Ok((best.0.max(0.0), best.1))
+}
+
+/// Re-scores `hits` (nearest first) by silhouette; best score first.
+pub fn verify(
+    table: &SilhouetteTable,
+    hits: &[ModelHit],
+    mask: &Bits,
+    views: &[u32],
+    weight: f32,
+) -> Result<Vec<Verified>, IndexError> {
+    let d0 = hits
+        .iter()
+        .map(|h| h.distance)
+        .fold(f32::INFINITY, f32::min)
+        .max(1e-6);
+    let mut out = Vec::with_capacity(hits.len());
+    for h in hits {
+        let (iou, viewpoint) = best_view(table, h.row, mask, views)?;
+        out.push(Verified {
+            row: h.row,
+            distance: h.distance,
+            iou,
+            viewpoint,
+            score: iou - weight * (h.distance / d0 - 1.0),
+        });
+    }
+    out.sort_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.distance.total_cmp(&b.distance))
+            .then(a.row.cmp(&b.row))
+    });
+    Ok(out)
+}
+
+/// A pose refined against one model's silhouettes.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Refined {
+    /// Object → camera rotation of the source image (OpenCV convention).
+    pub rotation: Matrix3<f64>,
+    /// Pascal3D+ azimuth, elevation, in-plane angle of that rotation (degrees).
+    pub viewpoint_deg: [f64; 3],
+    /// IoU of the refined view with the predicted silhouette.
+    pub iou: f32,
+    /// IoU of the best grid view, and of the network's own pose.
+    pub grid_iou: f32,
+    pub predicted_iou: f32,
+    /// Online renders made.
+    pub renders: usize,
+}
+
+/// Refines the rotation of `pose` so that `row`'s silhouette matches `mask`:
+/// the best stored grid view within ±30° azimuth / ±10° elevation, then
+/// online renders around it with `reranker`'s renderer and mesh cache.
+pub fn refine(
+    index: &Index,
+    reranker: &Reranker,
+    row: u64,
+    mask: &Bits,
+    pose: &Pose,
+) -> Result<Refined, RerankError> {
+    let p = &index.manifest.params;
+    let grid = p.grid;
+    let to_app = apparent(&pose.translation);
+    let r_app = to_app * pose.rotation;
+    let mesh = reranker.mesh(index, row)?;
+    let path = || {
+        std::path::PathBuf::from(
+            index
+                .models
+                .get(row)
+                .map(|m| m.source_path.to_string())
+                .unwrap_or_default(),
+        )
+    };
+    let mut renders = 0usize;
+    let mut score = |r: &Matrix3<f64>| -> Result<f32, RerankError> {
+        let centred = Pose::new(*r, Vector3::new(0.0, 0.0, grid.distance));
+        let cam =
+            frame_pose(&mesh, &centred, p.render_size, p.framing_margin as f64).map_err(|e| {
+                RerankError::Model {
+                    path: path(),
+                    message: format!("framing: {e}"),
+                }
+            })?;
+        let d = reranker
+            .renderer()
+            .depth(&mesh, std::slice::from_ref(&cam))
+            .map_err(|e| RerankError::Model {
+                path: path(),
+                message: format!("render: {e}"),
+            })?
+            .remove(0);
+        renders += 1;
+        Ok(silhouette::from_depth(&d).map_or(0.0, |s| silhouette::iou(mask, &s)))
+    };
+    let pred = pascal::viewpoint_from_opencv_rotation(&r_app, grid.distance);
+    let predicted_iou = score(&r_app)?;
+    let mut best = (predicted_iou, pred);
+    let mut grid_iou = 0.0;
+    if let Some(table) = &index.silhouettes {
+        let views = neighbourhood(&grid, &r_app, 30.0, 10.0);
+        let (iou, v) = best_view(table, row, mask, &views).map_err(|e| RerankError::Model {
+            path: index.dir.clone(),
+            message: e.to_string(),
+        })?;
+        grid_iou = iou;
+        if iou > best.0 {
+            let g = grid.viewpoint(v as usize);
+            // Keep the network's in-plane angle: the grid has (usually) one.
+            best = (
+                iou,
+                Viewpoint {
+                    theta: pred.theta,
+                    ..g
+                },
+            );
+        }
+    }
+    let rot = |v: &Viewpoint| pascal::opencv_rotation(v);
+    let centre = best.1;
+    // Coarse: ±6° in azimuth and elevation, 3° apart; fine: ±1.5° and ±3° in-plane.
+    for (steps, da, dt) in [(2i32, 3.0f64, 0.0f64), (1, 1.5, 3.0)] {
+        let c = if steps == 2 { centre } else { best.1 };
+        for i in -steps..=steps {
+            for j in -steps..=steps {
+                for k in [-1i32, 0, 1] {
+                    if (k != 0 && dt == 0.0) || (i == 0 && j == 0 && k == 0) {
+                        continue;
+                    }
+                    let v = Viewpoint {
+                        azimuth: c.azimuth + (i as f64 * da).to_radians(),
+                        elevation: c.elevation + (j as f64 * da).to_radians(),
+                        theta: c.theta + (k as f64 * dt).to_radians(),
+                        distance: c.distance,
+                    };
+                    let s = score(&rot(&v))?;
+                    if s > best.0 {
+                        best = (s, v);
+                    }
+                }
+            }
+        }
+    }
+    let r_app_best = rot(&best.1);
+    let rotation = to_app.transpose() * r_app_best;
+    let vp = pascal::viewpoint_from_opencv_rotation(&rotation, pose.translation.norm());
+    Ok(Refined {
+        rotation,
+        viewpoint_deg: [
+            vp.azimuth.to_degrees(),
+            vp.elevation.to_degrees(),
+            vp.theta.to_degrees(),
+        ],
+        iou: best.0,
+        grid_iou,
+        predicted_iou,
+        renders,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn apparent_turns_the_ray_onto_the_axis() {
+        let t = Vector3::new(0.4, -0.3, 2.0);
+        let r = apparent(&t);
+        let d = r * t.normalize();
+        assert!((d - Vector3::z()).norm() < 1e-12);
+        assert!((r.determinant() - 1.0).abs() < 1e-12);
+        assert_eq!(apparent(&Vector3::new(0.0, 0.0, 3.0)), Matrix3::identity());
+    }
+
+    #[test]
+    fn neighbourhood_spans_azimuth_and_clamped_elevation() {
+        let grid = GridSpec::default();
+        let v = Viewpoint {
+            azimuth: 95f64.to_radians(),
+            elevation: 31f64.to_radians(),
+            theta: 0.0,
+            distance: 3.0,
+        };
+        let r = pascal::opencv_rotation(&v);
+        let all = neighbourhood(&grid, &r, 180.0, 10.0);
+        // Every azimuth (36) on the nearest ring (30) and the rings 10° from it.
+        assert_eq!(all.len(), 3 * grid.n_azimuth());
+        let near = neighbourhood(&grid, &r, 30.0, 10.0);
+        // Azimuths 70..120 (6) × 3 elevations.
+        assert_eq!(near.len(), 18);
+        // Spans of 0: the one nearest view (azimuth 90 or 100, elevation 30).
+        let one = neighbourhood(&grid, &r, 0.0, 0.0);
+        assert_eq!(one.len(), 1);
+        let g = grid.viewpoint(one[0] as usize);
+        assert!((g.elevation.to_degrees() - 30.0).abs() < 1e-9);
+        for &i in &near {
+            let g = grid.viewpoint(i as usize);
+            assert!(wrap_deg(g.azimuth.to_degrees() - 95.0).abs() <= 30.0 + 1e-6);
+        }
+        // Far below the grid: the lowest ring.
+        let low = pascal::opencv_rotation(&Viewpoint {
+            elevation: (-70f64).to_radians(),
+            ..v
+        });
+        let ring = neighbourhood(&grid, &low, 180.0, 0.0);
+        assert_eq!(ring.len(), grid.n_azimuth());
+    }
+}

@@ -1,0 +1,216 @@
+//! Render-and-compare verification against the index's silhouettes: written
+//! and read back, checked by `verify`, resumable, and able to turn a wrong
+//! descriptor top-1 into the right model; indexes without silhouettes still
+//! open and answer.
+
+use std::path::Path;
+
+use viewdex::index::bench::ring_grid;
+use viewdex::index::{
+    verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry,
+};
+use viewdex::search::multi::search_viewpoints;
+use viewdex::search::Method;
+use viewdex::silhouette::{self, Bits};
+
+const NV: usize = 4;
+const DIM: usize = 4;
+
+fn params(silhouettes: bool) -> IndexParams {
+    IndexParams {
+        grid: ring_grid(NV),
+        render_size: 64,
+        framing_margin: 0.1,
+        embedding: EmbeddingId {
+            name: "test".into(),
+            checksum: "t".into(),
+        },
+        dim: DIM as u32,
+        dtype: Dtype::F32,
+        metric: Metric::L2,
+        source_frame: None,
+        silhouette_side: silhouettes.then_some(silhouette::SIDE as u32),
+    }
+}
+
+fn model(id: &str) -> ModelEntry {
+    ModelEntry {
+        id: id.into(),
+        category: "chair".into(),
+        source_path: format!("{id}/model.obj"),
+        box_dims: [1.0, 1.0, 1.0],
+    }
+}
+
+/// A filled rectangle [x0, y0, x1, y1) in a 64×64 image, framed and packed.
+fn rect(r: [usize; 4]) -> Bits {
+    let mut v = vec![0.0f32; 64 * 64];
+    for y in r[1]..r[3] {
+        for x in r[0]..r[2] {
+            v[y * 64 + x] = 1.0;
+        }
+    }
+    silhouette::from_coverage(&v, 64, 64, 0.5).unwrap()
+}
+
+fn tall() -> Bits {
+    rect([27, 12, 37, 52])
+}
+fn wide() -> Bits {
+    rect([12, 27, 52, 37])
+}
+fn square() -> Bits {
+    rect([20, 20, 44, 44])
+}
+
+/// Writes "right" (tall at every view, descriptor 0.3 from the query),
+/// "wrong" (wide, 0.1 from it) and "other" (square, 0.5 from it).
+fn build(dir: &Path) {
+    let models = vec![model("right"), model("wrong"), model("other")];
+    let mut w = IndexWriter::create(dir, params(true), models).unwrap();
+    let spec = [
+        ("right", 0.3f32, tall()),
+        ("wrong", 0.1, wide()),
+        ("other", 0.5, square()),
+    ];
+    for row in w.pending_rows() {
+        let id = w.models()[row as usize].id.clone();
+        let (_, d, s) = spec.iter().find(|x| x.0 == id).unwrap();
+        let desc: Vec<f32> = (0..NV)
+            .flat_map(|_| [1.0 + d.sqrt(), 0.0, 0.0, 0.0])
+            .collect();
+        let sil: Vec<u8> = (0..NV).flat_map(|_| silhouette::to_bytes(s)).collect();
+        w.put_views(row, &desc, Some(&sil)).unwrap();
+    }
+    w.finish(None).unwrap();
+}
+
+#[test]
+fn verification_turns_a_wrong_top1_into_the_right_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("idx");
+    build(&dir);
+    let index = Index::open(&dir).unwrap();
+    assert!(index.info().has_silhouettes);
+    let table = index.silhouettes.as_ref().unwrap();
+    let q = [1.0f32, 0.0, 0.0, 0.0];
+    let hits = search_viewpoints(&index, &q, &[0], 3, Method::Exact, None).unwrap();
+    let id = |row: u64| index.models.get(row).unwrap().id.to_string();
+    assert_eq!(
+        id(hits[0].row),
+        "wrong",
+        "the descriptor alone ranks the wrong model first"
+    );
+    let views: Vec<u32> = (0..NV as u32).collect();
+    let mask = tall();
+    let v = viewdex::verify::verify(table, &hits, &mask, &views, 0.1).unwrap();
+    assert_eq!(id(v[0].row), "right");
+    assert_eq!(v[0].iou, 1.0);
+    // Tall against wide bands (8×32 each in the 32×32 frame): 64 / 448.
+    let wrong = v.iter().find(|x| id(x.row) == "wrong").unwrap();
+    assert!((wrong.iou - 64.0 / 448.0).abs() < 1e-6, "{}", wrong.iou);
+    // score = IoU − w · (d / d_best − 1) with d_best = 0.1: right 1 − 0.1·2.
+    assert!((v[0].score - 0.8).abs() < 1e-5, "{}", v[0].score);
+    // A heavy distance weight gives the descriptor's order back.
+    let v = viewdex::verify::verify(table, &hits, &mask, &views, 10.0).unwrap();
+    assert_eq!(id(v[0].row), "wrong");
+    // What was written reads back for every view.
+    for row in 0..3 {
+        let want = match id(row).as_str() {
+            "right" => tall(),
+            "wrong" => wide(),
+            _ => square(),
+        };
+        for vp in 0..NV as u32 {
+            assert_eq!(table.get(row, vp).unwrap(), want);
+        }
+    }
+}
+
+#[test]
+fn verify_checks_the_silhouettes_and_open_binds_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("idx");
+    build(&dir);
+    let rep = verify(&dir).unwrap();
+    assert!(rep.is_clean(), "{:?}", rep.problems);
+    assert_eq!(rep.files_checked, 2 + NV + 1);
+    // One flipped bit in the silhouette data is a named, located problem.
+    let p = dir.join("silhouettes.vdx");
+    let mut bytes = std::fs::read(&p).unwrap();
+    bytes[128 + 700] ^= 1;
+    std::fs::write(&p, &bytes).unwrap();
+    let rep = verify(&dir).unwrap();
+    assert_eq!(rep.problems.len(), 1, "{:?}", rep.problems);
+    assert_eq!(rep.problems[0].region, "silhouettes");
+    assert!(rep.problems[0].file.ends_with("silhouettes.vdx"));
+    // Open reads headers only (O(1)); a missing table is an error naming it.
+    assert!(Index::open(&dir).is_ok());
+    std::fs::remove_file(&p).unwrap();
+    let e = Index::open(&dir)
+        .err()
+        .expect("a missing silhouette table is an error");
+    assert!(e.to_string().contains("silhouettes.vdx"), "{e}");
+}
+
+#[test]
+fn a_resumed_build_keeps_every_rows_silhouettes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("idx");
+    let models = vec![model("a"), model("b"), model("c")];
+    let sil = |i: usize| -> Vec<u8> {
+        (0..NV)
+            .flat_map(|v| silhouette::to_bytes(&rect([10 + i, 10 + v, 40, 50])))
+            .collect()
+    };
+    let desc = vec![0.5f32; NV * DIM];
+    {
+        let mut w = IndexWriter::create(&dir, params(true), models).unwrap();
+        w.set_sync_every(1);
+        let row = w.pending_rows()[0];
+        w.put_views(row, &desc, Some(&sil(row as usize))).unwrap();
+        // A put without silhouettes into an index that keeps them is refused.
+        let next = w.pending_rows()[0];
+        assert!(w.put(next, &desc).is_err());
+        // Dropped here as a kill would leave it: row 0 journaled, the rest pending.
+    }
+    let mut w = IndexWriter::resume(&dir).unwrap();
+    assert_eq!(w.pending_rows(), vec![1, 2]);
+    for row in w.pending_rows() {
+        w.put_views(row, &desc, Some(&sil(row as usize))).unwrap();
+    }
+    w.finish(None).unwrap();
+    let index = Index::open(&dir).unwrap();
+    let t = index.silhouettes.as_ref().unwrap();
+    for row in 0..3u64 {
+        assert_eq!(t.row(row).unwrap(), &sil(row as usize)[..]);
+    }
+}
+
+#[test]
+fn an_index_without_silhouettes_opens_and_answers_as_before() {
+    // The golden index of format 1 predates silhouettes.
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/v1");
+    let index = Index::open(&golden).unwrap();
+    assert!(index.silhouettes.is_none());
+    assert!(!index.info().has_silhouettes);
+    let hits = search_viewpoints(&index, &[0.0; 8], &[0, 1], 3, Method::Exact, None).unwrap();
+    assert_eq!(hits.len(), 3);
+    // A new index without silhouettes writes no table and refuses them.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("plain");
+    let mut w = IndexWriter::create(&dir, params(false), vec![model("a")]).unwrap();
+    let row = w.pending_rows()[0];
+    let sil = vec![0u8; NV * silhouette::BYTES];
+    assert!(w.put_views(row, &vec![0.0; NV * DIM], Some(&sil)).is_err());
+    w.put(row, &vec![0.0; NV * DIM]).unwrap();
+    w.finish(None).unwrap();
+    assert!(!dir.join("silhouettes.vdx").exists());
+    let text = std::fs::read(dir.join("MANIFEST.vdx")).unwrap();
+    let text = String::from_utf8_lossy(&text);
+    assert!(
+        !text.contains("silhouette"),
+        "no silhouette fields in a plain manifest"
+    );
+    assert!(Index::open(&dir).unwrap().silhouettes.is_none());
+}

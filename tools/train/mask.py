@@ -1,0 +1,389 @@
+"""A silhouette head for an exported pose network, trained on its frozen features.
+
+The pose network's outputs (``pose``, ``descriptor``) stay bit for bit what they
+were: the head reads the backbone's feature maps at strides 2, 4, 8 and 16 (the
+last ReLU of each resolution, found in the ONNX graph) plus the input pooled to
+stride 2, and a small U-Net-style decoder turns them into ``mask`` logits
+[N, 1, S/2, S/2] of the object's visible silhouette over the whole crop. The
+decoder is exported on its own and grafted onto the pose graph, so the depth
+network stays paired (``paired_depth``) and every index built with it stays
+valid.
+
+Targets come from ``viewdex gen-queries`` crops: the object's depth render
+(> 0) at the crop's camera, 2×2-averaged (a soft target at the output's
+resolution); crops with an occluder are skipped (their depth shows hidden
+parts too).
+
+    python -m tools.train mask --pose fixtures/models/pose.onnx --data Q1 Q2 \
+        --val QVAL --out models/ [--epochs 12]
+"""
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import time
+
+import numpy as np
+import onnx
+import torch
+from onnx import compose, helper, shape_inference
+from torch import nn
+from torch.nn import functional as F
+
+from . import card as cardlib
+from .data import DataError, load_samples
+from .export import GOLDEN_BATCH, golden_input, run_onnx
+
+FEATURE_STRIDES = (2, 4, 8, 16)
+
+
+def feature_tensors(model):
+    """Names and channels of the last ReLU output of each resolution before pooling."""
+    inferred = shape_inference.infer_shapes(model)
+    shapes = {
+        v.name: [d.dim_value for d in v.type.tensor_type.shape.dim]
+        for v in inferred.graph.value_info
+    }
+    size = model.graph.input[0].type.tensor_type.shape.dim[2].dim_value
+    last = {}
+    for n in model.graph.node:
+        if n.op_type == "GlobalAveragePool":
+            break
+        if n.op_type == "Relu" and n.output[0] in shapes:
+            s = shapes[n.output[0]]
+            if len(s) == 4 and s[2] > 0:
+                last[size // s[2]] = (n.output[0], s[1])
+    missing = [st for st in FEATURE_STRIDES if st not in last]
+    if missing:
+        raise ValueError(f"pose graph has no ReLU feature map at stride(s) {missing}")
+    return [last[st] for st in FEATURE_STRIDES], size
+
+
+def with_feature_outputs(model, feats):
+    """A copy of the pose graph that also outputs the feature maps and its input."""
+    m = onnx.ModelProto()
+    m.CopyFrom(model)
+    for name, c in feats:
+        m.graph.output.append(
+            helper.make_tensor_value_info(name, onnx.TensorProto.FLOAT, ["batch", c, None, None])
+        )
+    m.graph.node.append(helper.make_node("Identity", ["input"], ["mask_input_copy"]))
+    m.graph.output.append(
+        helper.make_tensor_value_info("mask_input_copy", onnx.TensorProto.FLOAT, None)
+    )
+    return m
+
+
+def cbr(cin, cout):
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, 1, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)
+    )
+
+
+class MaskDecoder(nn.Module):
+    """Feature maps at strides 2/4/8/16 + the input → mask logits at stride 2.
+
+    A small trainable branch on the full-resolution input (3×3 convs, then a
+    stride-2 conv) brings the edges that the frozen pose features keep only
+    coarsely.
+    """
+
+    def __init__(self, chans):
+        super().__init__()
+        c1, c2, c3, c4 = chans
+        self.l4 = cbr(c4, 96)
+        self.l3 = cbr(96 + c3, 64)
+        self.l2 = cbr(64 + c2, 48)
+        self.rgb = nn.Sequential(
+            cbr(3, 16),
+            nn.Conv2d(16, 24, 3, 2, 1, bias=False),
+            nn.BatchNorm2d(24),
+            nn.ReLU(inplace=True),
+        )
+        self.l1 = cbr(48 + c1 + 24, 32)
+        self.l0 = cbr(32, 24)
+        self.out = nn.Conv2d(24, 1, 1)
+
+    def forward(self, f1, f2, f3, f4, image):
+        up = lambda x: F.interpolate(x, scale_factor=2.0, mode="nearest")  # noqa: E731
+        x = self.l4(f4)
+        x = self.l3(torch.cat([up(x), f3], 1))
+        x = self.l2(torch.cat([up(x), f2], 1))
+        x = self.l1(torch.cat([up(x), f1, self.rgb(image)], 1))
+        return self.out(self.l0(x))
+
+
+def targets(depth, occlusion):
+    """[N, S, S] depth → [N, 1, S/2, S/2] soft coverage; rows with occluders dropped."""
+    cover = (depth > 0).astype(np.float32)
+    n, s, _ = cover.shape
+    t = cover.reshape(n, s // 2, 2, s // 2, 2).mean(axis=(2, 4))
+    keep = occlusion <= 0.0
+    return t[:, None], keep
+
+
+def load_set(paths, split, feat_model_path, n_feats, limit=None):
+    """Feature maps (float16) and targets of every unoccluded crop of ``paths``."""
+    feats, tgts = [[] for _ in range(n_feats + 1)], []
+    for p in paths:
+        s = load_samples(p, split=split, need_depth=True)
+        occ = np.array([float(r.get("occlusion", 0.0)) for r in s.records])
+        t, keep = targets(s.depth, occ)
+        idx = np.nonzero(keep)[0]
+        if limit:
+            idx = idx[:limit]
+        for a in range(0, len(idx), 256):
+            b = idx[a : a + 256]
+            x = cardlib.encode_rgb(s.rgb[b])
+            out = run_onnx(feat_model_path, x)
+            for k, name in enumerate(FEAT_NAMES):
+                feats[k].append(out[name].astype(np.float16))
+            feats[-1].append(x.astype(np.float16))
+        tgts.append(t[idx])
+    return [np.concatenate(f) for f in feats], np.concatenate(tgts)
+
+
+FEAT_NAMES = []
+
+
+def loss_fn(logits, t):
+    bce = F.binary_cross_entropy_with_logits(logits, t)
+    p = torch.sigmoid(logits)
+    inter = (p * t).sum((1, 2, 3))
+    dice = 1 - (2 * inter + 1) / (p.sum((1, 2, 3)) + t.sum((1, 2, 3)) + 1)
+    return bce + dice.mean()
+
+
+def iou(logits, t):
+    a, b = logits > 0, t > 0.5
+    inter = (a & b).sum((1, 2, 3)).float()
+    union = (a | b).sum((1, 2, 3)).float().clamp(min=1)
+    return (inter / union).mean().item()
+
+
+def evaluate(dec, feats, t, bs=512):
+    dec.eval()
+    outs = []
+    with torch.no_grad():
+        for a in range(0, len(t), bs):
+            xs = [torch.from_numpy(f[a : a + bs].astype(np.float32)) for f in feats]
+            outs.append(dec(*xs))
+    lg = torch.cat(outs)
+    tt = torch.from_numpy(t)
+    return {"iou": iou(lg, tt), "loss": loss_fn(lg, tt).item()}
+
+
+def graft(pose_path, dec, feats, size, out_path):
+    """The pose graph with the decoder's ``mask`` output appended."""
+    model = onnx.load(pose_path)
+    fm = with_feature_outputs(model, feats)
+    dec = dec.cpu().eval()
+    n = GOLDEN_BATCH
+    dummy = [
+        torch.zeros(n, c, size // st, size // st) for (_, c), st in zip(feats, FEATURE_STRIDES)
+    ] + [torch.zeros(n, 3, size, size)]
+    names = ["f1", "f2", "f3", "f4", "image"]
+    tmp = out_path + ".decoder.onnx"
+    torch.onnx.export(
+        dec,
+        tuple(dummy),
+        tmp,
+        dynamo=False,
+        opset_version=17,
+        input_names=names,
+        output_names=["mask"],
+        dynamic_axes={k: {0: "batch"} for k in names + ["mask"]},
+    )
+    dm = compose.add_prefix(onnx.load(tmp), "maskhead/")
+    os.remove(tmp)
+    io_map = [(name, "maskhead/" + k) for (name, _), k in zip(feats, names)]
+    io_map.append(("mask_input_copy", "maskhead/image"))
+    merged = compose.merge_models(
+        fm, dm, io_map=io_map, outputs=["pose", "descriptor", "maskhead/mask"]
+    )
+    # The public name of the output is "mask".
+    merged.graph.node.append(helper.make_node("Identity", ["maskhead/mask"], ["mask"]))
+    out = merged.graph.output[2]
+    out.name = "mask"
+    onnx.checker.check_model(merged)
+    onnx.save(merged, out_path)
+    return merged
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m tools.train mask", description=__doc__)
+    ap.add_argument("--pose", required=True, help="the exported pose network (its card beside it)")
+    ap.add_argument("--data", nargs="+", required=True, help="gen-queries folders (train split)")
+    ap.add_argument("--val", required=True, help="gen-queries folder (val split)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--epochs", type=int, default=12)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--limit", type=int, default=None, help="crops per folder (testing)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--decoder", help="graft this trained decoder (mask.pt of an earlier run) without training"
+    )
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    t0 = time.time()
+    try:
+        model = onnx.load(a.pose)
+        feats, size = feature_tensors(model)
+        FEAT_NAMES[:] = [n for n, _ in feats]
+        os.makedirs(a.out, exist_ok=True)
+        fpath = os.path.join(a.out, "features.onnx")
+        onnx.save(with_feature_outputs(model, feats), fpath)
+        if a.decoder:
+            a.epochs = 0
+            ftr, ttr = None, np.zeros((0, 1, size // 2, size // 2), np.float32)
+        else:
+            ftr, ttr = load_set(a.data, "train", fpath, len(feats), a.limit)
+        fva, tva = load_set([a.val], "val", fpath, len(feats), a.limit)
+        os.remove(fpath)
+    except (DataError, OSError, ValueError) as e:
+        print(f"mask: {e}", file=sys.stderr)
+        return 2
+    print(f"features: {len(ttr)} train / {len(tva)} val crops in {time.time() - t0:.0f} s")
+    dec = MaskDecoder([c for _, c in feats])
+    opt = torch.optim.AdamW(dec.parameters(), lr=a.lr, weight_decay=1e-4)
+    steps = a.epochs * ((len(ttr) + a.batch - 1) // a.batch)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, a.lr, total_steps=max(steps, 1))
+    rng = np.random.default_rng(a.seed)
+    history, best, best_state = [], -1.0, None
+    n_train, t_prev = len(ttr), 0.0
+    if a.decoder:
+        prev = torch.load(a.decoder, map_location="cpu")
+        dec.load_state_dict(prev["decoder"])
+        best_state = prev["decoder"]
+        best = evaluate(dec, fva, tva)["iou"]
+        history = prev.get("history", [])
+        n_train = int(prev.get("train_crops", 0))
+        t_prev = float(prev.get("seconds", 0.0))
+    for ep in range(a.epochs):
+        dec.train()
+        order = rng.permutation(len(ttr))
+        tl, nb = 0.0, 0
+        for s in range(0, len(order), a.batch):
+            b = np.sort(order[s : s + a.batch])
+            xs = [torch.from_numpy(f[b].astype(np.float32)) for f in ftr]
+            loss = loss_fn(dec(*xs), torch.from_numpy(ttr[b]))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            tl, nb = tl + loss.item(), nb + 1
+        v = evaluate(dec, fva, tva)
+        history.append({"epoch": ep + 1, "train_loss": tl / max(nb, 1), "val": v})
+        print(
+            f"epoch {ep + 1}/{a.epochs}: train loss {tl / max(nb, 1):.4f}, "
+            f"val loss {v['loss']:.4f}, val IoU@{size // 2} {v['iou']:.4f} "
+            f"({time.time() - t0:.0f} s)",
+            flush=True,
+        )
+        if v["iou"] > best:
+            best = v["iou"]
+            best_state = {k: x.clone() for k, x in dec.state_dict().items()}
+    dec.load_state_dict(best_state)
+    torch.save(
+        {
+            "decoder": best_state,
+            "chans": [c for _, c in feats],
+            "history": history,
+            "train_crops": n_train,
+            "seconds": t_prev + time.time() - t0,
+        },
+        os.path.join(a.out, "mask.pt"),
+    )
+    out = os.path.join(a.out, "pose.onnx")
+    graft(a.pose, dec, feats, size, out)
+    # The grafted graph must answer exactly as the original on pose and descriptor.
+    x = golden_input((GOLDEN_BATCH, 3, size, size))
+    before, after = run_onnx(a.pose, x), run_onnx(out, x)
+    worst = max(float(np.abs(before[k] - after[k]).max()) for k in ("pose", "descriptor"))
+    if worst > 1e-5:
+        print(f"mask: grafted graph changed pose/descriptor by {worst}", file=sys.stderr)
+        return 2
+    with torch.no_grad():
+        ref = dec(
+            *[torch.from_numpy(after_feat) for after_feat in _feature_inputs(a.pose, feats, x)]
+        ).numpy()
+    mask_diff = float(np.abs(after["mask"] - ref).max())
+    write_golden_all(out, x, after, mask_diff)
+    src_card = os.path.splitext(a.pose)[0] + ".json"
+    with open(src_card) as f:
+        card = json.load(f)
+    card["mask"] = {"output": "mask", "size": size // 2}
+    card.setdefault("outputs", {})
+    if isinstance(card["outputs"], dict):
+        card["outputs"]["mask"] = (
+            f"[N,1,{size // 2},{size // 2}] logits of the object's visible silhouette over "
+            "the whole crop (object where > 0); a decoder on the frozen backbone's "
+            "stride-2/4/8/16 features (tools/train/mask.py)"
+        )
+    card.setdefault("training", {})
+    if isinstance(card["training"], dict):
+        card["training"]["mask_head"] = {
+            "data": [os.path.abspath(p) for p in a.data],
+            "train_crops": n_train,
+            "val_crops": int(len(tva)),
+            "epochs": a.epochs,
+            "lr": a.lr,
+            "batch": a.batch,
+            "seconds": round(t_prev + time.time() - t0, 1),
+            "device": "cpu",
+            "history": history,
+            "onnxruntime_vs_pytorch_max_abs_diff": mask_diff,
+        }
+    card.setdefault("validation", {})
+    if isinstance(card["validation"], dict):
+        card["validation"]["mask_iou_val"] = best
+    cardlib.write_card(os.path.join(a.out, "pose.json"), card)
+    # The depth partner is unchanged: copy it so the folder is a complete model dir.
+    pd = card.get("paired_depth") or {}
+    src_dir = os.path.dirname(os.path.abspath(a.pose))
+    for name in (pd.get("file", "depth.onnx"),):
+        stem = os.path.splitext(name)[0]
+        for ext in (".onnx", ".json", ".golden.json"):
+            src = os.path.join(src_dir, stem + ext)
+            if os.path.exists(src) and os.path.abspath(a.out) != src_dir:
+                shutil.copy(src, os.path.join(a.out, stem + ext))
+    print(f"wrote {out} (best val IoU {best:.4f}; grafted pose/descriptor diff {worst:.1e})")
+    return 0
+
+
+def _feature_inputs(pose_path, feats, x):
+    m = with_feature_outputs(onnx.load(pose_path), feats)
+    tmp = pose_path + ".features.tmp.onnx"
+    onnx.save(m, tmp)
+    try:
+        out = run_onnx(tmp, x)
+    finally:
+        os.remove(tmp)
+    return [out[n] for n, _ in feats] + [x]
+
+
+def write_golden_all(onnx_path, x, outs, worst):
+    from .export import GOLDEN_FORMULA
+
+    golden = {
+        "model": os.path.basename(onnx_path),
+        "input_name": "input",
+        "input_shape": list(x.shape),
+        "input_formula": GOLDEN_FORMULA,
+        "input_first": x.reshape(-1)[:8].tolist(),
+        "outputs": {
+            n: {"shape": list(v.shape), "data": v.reshape(-1).tolist()} for n, v in outs.items()
+        },
+        "max_abs_diff_vs_pytorch": worst,
+    }
+    with open(os.path.splitext(onnx_path)[0] + ".golden.json", "w") as f:
+        json.dump(golden, f)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
