@@ -195,6 +195,8 @@ pub struct EvalOptions {
     pub verify: crate::verify::VerifyOptions,
     /// Refine the pose by silhouettes (needs the reranker's renderer).
     pub refine: bool,
+    /// IoU gain below which refinement keeps the network's pose.
+    pub refine_min_gain: f32,
 }
 
 /// Evaluates `net` and `index` on the queries of `annotations` (a
@@ -477,7 +479,7 @@ pub fn evaluate(
             let err = match (&e, &mask, top) {
                 (Some(e), Some(m), Some(row)) => {
                     let tr = Instant::now();
-                    let f = crate::verify::refine(index, r, row, m, &e.pose)?;
+                    let f = crate::verify::refine(index, r, row, m, &e.pose, opts.refine_min_gain)?;
                     t_refine.push(tr.elapsed().as_secs_f64() * 1e3);
                     geodesic(&f.rotation, &r_gt).to_degrees()
                 }

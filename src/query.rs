@@ -88,6 +88,8 @@ pub struct QueryOptions {
     /// Refine the pose with the top model's silhouettes (needs a [`Reranker`]
     /// for the online renders, and the mask).
     pub refine: bool,
+    /// IoU gain over the network's pose below which refinement keeps it.
+    pub refine_min_gain: f32,
 }
 
 /// One retrieved model.
@@ -255,9 +257,14 @@ pub fn query(
     hits.truncate(opts.k);
     let t4 = Instant::now();
     let refined = match (opts.refine, reranker, &mask, hits.first()) {
-        (true, Some(r), Some(m), Some(top)) => {
-            Some(verify::refine(index, r, top.row, m, &estimate.pose)?)
-        }
+        (true, Some(r), Some(m), Some(top)) => Some(verify::refine(
+            index,
+            r,
+            top.row,
+            m,
+            &estimate.pose,
+            opts.refine_min_gain,
+        )?),
         (true, None, _, _) => {
             return Err(QueryError::Mismatch(
                 "--refine renders online: it needs the depth network's re-ranker".into(),

@@ -50,7 +50,7 @@ impl Default for VerifyOptions {
     fn default() -> Self {
         VerifyOptions {
             candidates: 0,
-            weight: 0.1,
+            weight: 0.05,
             azimuth_span_deg: 180.0,
             elevation_span_deg: 10.0,
         }
@@ -176,6 +176,10 @@ pub fn verify(
     Ok(out)
 }
 
+/// IoU gain over the network's own pose that refinement needs to move it
+/// (chosen on validation crops: README, *Render and compare*).
+pub const DEFAULT_REFINE_MIN_GAIN: f32 = 0.05;
+
 /// A pose refined against one model's silhouettes.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Refined {
@@ -190,17 +194,24 @@ pub struct Refined {
     pub predicted_iou: f32,
     /// Online renders made.
     pub renders: usize,
+    /// Whether the silhouettes moved the pose: the best view beat the
+    /// network's own by at least the minimum gain (else `rotation` is the
+    /// network's).
+    pub moved: bool,
 }
 
 /// Refines the rotation of `pose` so that `row`'s silhouette matches `mask`:
 /// the best stored grid view within ±30° azimuth / ±10° elevation, then
-/// online renders around it with `reranker`'s renderer and mesh cache.
+/// online renders around it with `reranker`'s renderer and mesh cache. The
+/// network's rotation stays unless the best view's IoU beats its own by
+/// `min_gain` (a noisy mask should not move a good pose).
 pub fn refine(
     index: &Index,
     reranker: &Reranker,
     row: u64,
     mask: &Bits,
     pose: &Pose,
+    min_gain: f32,
 ) -> Result<Refined, RerankError> {
     let p = &index.manifest.params;
     let grid = p.grid;
@@ -285,8 +296,12 @@ pub fn refine(
             }
         }
     }
-    let r_app_best = rot(&best.1);
-    let rotation = to_app.transpose() * r_app_best;
+    let moved = best.0 - predicted_iou >= min_gain && best.0 > predicted_iou;
+    let rotation = if moved {
+        to_app.transpose() * rot(&best.1)
+    } else {
+        pose.rotation
+    };
     let vp = pascal::viewpoint_from_opencv_rotation(&rotation, pose.translation.norm());
     Ok(Refined {
         rotation,
@@ -295,10 +310,11 @@ pub fn refine(
             vp.elevation.to_degrees(),
             vp.theta.to_degrees(),
         ],
-        iou: best.0,
+        iou: if moved { best.0 } else { predicted_iou },
         grid_iou,
         predicted_iou,
         renders,
+        moved,
     })
 }
 

@@ -39,7 +39,8 @@ fn quickstart_demo_indexes_queries_and_evaluates_the_fixtures() {
     for i in 0..3 {
         let p = out.join(format!("overlay-{i}.png"));
         let img = viewdex::render::image_io::read_rgb_png(&p).unwrap();
-        assert_eq!((img.width, img.height), (64, 64));
+        // 64 px crops are drawn 4× larger (overlays are at least 256 px).
+        assert_eq!((img.width, img.height), (256, 256));
     }
     for row in [
         "| category-specific |",
@@ -48,10 +49,13 @@ fn quickstart_demo_indexes_queries_and_evaluates_the_fixtures() {
         "| Off |",
         "| Cano |",
         "| Rand |",
+        "| Off+Sil |",
+        "| mask IoU |",
     ] {
         assert!(text.contains(row), "{row} missing from\n{text}");
     }
     assert!(text.contains("online render"), "{text}");
+    assert!(text.contains("silhouette IoU"), "{text}");
     // The shipped pose network on the 48 bundled crops (4 per category, so noisy):
     // 37° / 0.60 when it was shipped. Floors far above a broken pipeline's (a
     // random rotation is within 30° of the truth about 2 % of the time) catch a

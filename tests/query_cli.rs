@@ -172,9 +172,16 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert_ne!(fit, crop);
     // Render and compare: the shipped pose network's mask against the index's
     // silhouettes re-scores the candidates and refines the pose.
-    let o = rerank(&[
-        "--json", "--rerank", "0", "--verify", "3", "--refine", "-k", "3",
-    ]);
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(root())
+        .arg("query")
+        .arg("-i")
+        .arg(&shipped)
+        .arg(&img)
+        .args(["--backend", "tract", "--category", "chair", "--json"])
+        .args(["--verify", "3", "--refine", "-k", "3"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let res = v[0]["results"].as_array().unwrap();

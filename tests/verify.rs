@@ -202,8 +202,8 @@ fn an_index_without_silhouettes_opens_and_answers_as_before() {
     let mut w = IndexWriter::create(&dir, params(false), vec![model("a")]).unwrap();
     let row = w.pending_rows()[0];
     let sil = vec![0u8; NV * silhouette::BYTES];
-    assert!(w.put_views(row, &vec![0.0; NV * DIM], Some(&sil)).is_err());
-    w.put(row, &vec![0.0; NV * DIM]).unwrap();
+    assert!(w.put_views(row, &[0.0; NV * DIM], Some(&sil)).is_err());
+    w.put(row, &[0.0; NV * DIM]).unwrap();
     w.finish(None).unwrap();
     assert!(!dir.join("silhouettes.vdx").exists());
     let text = std::fs::read(dir.join("MANIFEST.vdx")).unwrap();

@@ -176,6 +176,7 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
                         ..Default::default()
                     },
                     refine: false,
+                    refine_min_gain: 0.0,
                 };
                 let whole = viewdex::pose::estimate::framed_box(img.width, img.height);
                 let r = match query(&idx, &lookup, &net, &img, whole, &opts, None) {

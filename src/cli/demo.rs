@@ -93,6 +93,8 @@ pub fn run(a: Args) -> Result<i32> {
             "3".into(),
             "--rerank".into(),
             "6".into(),
+            "--verify".into(),
+            "6".into(),
             "--model-dir".into(),
             s(&a.model_dir),
             "--overlay".into(),
@@ -107,6 +109,8 @@ pub fn run(a: Args) -> Result<i32> {
         s(&ann),
         "--model-dir".into(),
         s(&a.model_dir),
+        "--setups".into(),
+        "gt,pred,off,cano,rand,off-sil".into(),
     ])?;
     Ok(0)
 }

@@ -52,6 +52,10 @@ pub struct Args {
     /// Off without it): a Table 2 row of its own.
     #[arg(long)]
     pub refine: bool,
+    /// With --refine: keep the network's pose unless the best view's silhouette
+    /// IoU beats its own by this much.
+    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
+    pub refine_min_gain: f32,
     /// Evaluate at most N queries.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
@@ -110,6 +114,7 @@ pub fn run(a: Args) -> Result<i32> {
             elevation_span_deg: a.verify_elevation,
         },
         refine: a.refine,
+        refine_min_gain: a.refine_min_gain,
     };
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;

@@ -90,22 +90,26 @@ pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Pat
     let index = viewdex::index::Index::open(dir)
         .with_context(|| format!("opening the earlier index {}", dir.display()))?;
     let want = viewdex::pipeline::file_checksum(depth_model)?;
-    if index.manifest.params.embedding.checksum == want {
+    let same_net = index.manifest.params.embedding.checksum == want;
+    if same_net && index.silhouettes.is_some() {
         return Ok(true);
     }
     drop(index);
+    let why = if same_net {
+        "has no silhouettes (it was built before them)".to_string()
+    } else {
+        format!(
+            "was built with another depth network than {}",
+            depth_model.display()
+        )
+    };
     if !dir.join(OWN_INDEX_MARKER).is_file() {
         anyhow::bail!(
-            "{} holds an index embedded by another depth network than {}, and not one this command built: remove it or choose another --out",
-            dir.display(),
-            depth_model.display()
+            "{} holds an index that {why}, and not one this command built: remove it or choose another --out",
+            dir.display()
         );
     }
-    eprintln!(
-        "\n(the index {} was built with another depth network than {}: rebuilding it)",
-        dir.display(),
-        depth_model.display()
-    );
+    eprintln!("\n(the index {} {why}: rebuilding it)", dir.display());
     std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
     Ok(false)
 }

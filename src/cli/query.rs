@@ -65,6 +65,10 @@ pub struct Args {
     /// then online renders); reported beside the network's pose.
     #[arg(long)]
     pub refine: bool,
+    /// With --refine: keep the network's pose unless the best view's silhouette
+    /// IoU beats its own by this much.
+    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
+    pub refine_min_gain: f32,
     #[command(flatten)]
     pub net: PoseNetArgs,
     #[command(flatten)]
@@ -126,6 +130,7 @@ pub fn run(a: Args) -> Result<i32> {
                 elevation_span_deg: a.verify_elevation,
             },
             refine: a.refine,
+            refine_min_gain: a.refine_min_gain,
         };
         let b = a.crop.box_for(bbox, img.width, img.height);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())

@@ -1,0 +1,89 @@
+//! Cost of render-and-compare verification (`query --verify N`) on one
+//! category of 1,000 models on the default 324-view grid: the N best
+//! candidates' stored silhouettes compared with a predicted one over every
+//! azimuth of three elevation rings (108 views per candidate). The cost is
+//! N × views popcount IoUs; it does not depend on the index's other rows.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use viewdex::camera::grid::GridSpec;
+use viewdex::index::{Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry};
+use viewdex::rng::Rng;
+use viewdex::search::ModelHit;
+use viewdex::silhouette;
+
+const MODELS: usize = 1000;
+
+fn rect(rng: &mut Rng) -> silhouette::Bits {
+    let mut c = vec![0.0f32; 64 * 64];
+    let (w, h) = (8 + rng.below(50) as usize, 8 + rng.below(50) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            c[y * 64 + x] = 1.0;
+        }
+    }
+    silhouette::from_coverage(&c, 64, 64, 0.5).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let t = tempfile::tempdir().unwrap();
+    let grid = GridSpec::default();
+    let nv = grid.len();
+    let params = IndexParams {
+        grid,
+        render_size: 64,
+        framing_margin: 0.1,
+        embedding: EmbeddingId {
+            name: "bench".into(),
+            checksum: "none".into(),
+        },
+        dim: 8,
+        dtype: Dtype::F32,
+        metric: Metric::L2,
+        source_frame: None,
+        silhouette_side: Some(silhouette::SIDE as u32),
+    };
+    let models = (0..MODELS)
+        .map(|i| ModelEntry {
+            id: format!("m{i:05}"),
+            category: "chair".into(),
+            source_path: String::new(),
+            box_dims: [1.0; 3],
+        })
+        .collect();
+    let mut w = IndexWriter::create(t.path(), params, models).unwrap();
+    let mut rng = Rng::new(3);
+    for row in w.pending_rows() {
+        let sil: Vec<u8> = (0..nv)
+            .flat_map(|_| silhouette::to_bytes(&rect(&mut rng)))
+            .collect();
+        w.put_views(row, &vec![row as f32; nv * 8], Some(&sil))
+            .unwrap();
+    }
+    w.finish(None).unwrap();
+    let index = Index::open(t.path()).unwrap();
+    let table = index.silhouettes.as_ref().unwrap();
+    let mask = rect(&mut rng);
+    let r = viewdex::camera::pascal::opencv_rotation(&viewdex::camera::Viewpoint {
+        azimuth: 0.7,
+        elevation: 0.3,
+        theta: 0.0,
+        distance: 3.0,
+    });
+    let views = viewdex::verify::neighbourhood(&index.manifest.params.grid, &r, 180.0, 10.0);
+    assert_eq!(views.len(), 108);
+    for n in [10usize, 100, 1000] {
+        let hits: Vec<ModelHit> = (0..n as u64)
+            .map(|row| ModelHit {
+                row,
+                distance: 1.0 + row as f32,
+                viewpoint: 0,
+            })
+            .collect();
+        c.bench_function(&format!("verify {n} candidates x 108 views"), |b| {
+            b.iter(|| viewdex::verify::verify(table, &hits, &mask, &views, 0.1).unwrap())
+        });
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
