@@ -106,10 +106,35 @@ pub fn iou(a: &Bits, b: &Bits) -> f32 {
     }
 }
 
-/// IoU of `a` with a stored silhouette (128 little-endian bytes).
+/// IoU of `a` with a stored silhouette (128 little-endian bytes; fewer
+/// count as zeros). Uses the CPU's popcount instruction where it has one
+/// (the default x86-64 target does not assume it; detected once at run time).
 #[inline]
 pub fn iou_bytes(a: &Bits, stored: &[u8]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if stored.len() >= BYTES && std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the CPU has POPCNT (checked just above).
+            return unsafe { iou_bytes_popcnt(a, stored) };
+        }
+    }
     iou(a, &from_bytes(stored))
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt")]
+unsafe fn iou_bytes_popcnt(a: &Bits, stored: &[u8]) -> f32 {
+    let (mut i, mut u) = (0u32, 0u32);
+    for (k, c) in stored[..BYTES].chunks_exact(8).enumerate() {
+        let w = u64::from_le_bytes(c.try_into().expect("8 bytes"));
+        i += (a[k] & w).count_ones();
+        u += (a[k] | w).count_ones();
+    }
+    if u == 0 {
+        0.0
+    } else {
+        i as f32 / u as f32
+    }
 }
 
 /// The stored form: words little-endian.
@@ -169,6 +194,7 @@ mod tests {
         assert!(!get(&r, SIDE / 2, 0) && !get(&r, SIDE / 2, SIDE - 1));
         // Hand-computed IoU: the 32×8 band inside the full square is 1/4.
         assert!((iou(&s, &r) - 0.25).abs() < 1e-6);
+        assert_eq!(iou_bytes(&s, &to_bytes(&r)), iou(&s, &r));
         assert_eq!(iou(&s, &s), 1.0);
         // Moving and scaling the object changes nothing.
         let r2 = from_coverage(&rect(128, 128, [0, 60, 80, 80]), 128, 128, 0.5).unwrap();
