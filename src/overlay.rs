@@ -116,14 +116,7 @@ pub fn draw(
     renderer: &dyn Renderer,
     style: &OverlayStyle,
 ) -> Result<RgbImage, OverlayError> {
-    let (w, h) = (image.width as usize, image.height as usize);
-    if w.checked_mul(h).and_then(|n| n.checked_mul(3)) != Some(image.data.len()) {
-        return Err(OverlayError::Image {
-            width: image.width,
-            height: image.height,
-            len: image.data.len(),
-        });
-    }
+    let (w, h) = check_image(image)?;
     let mut out = image.clone();
     if w == 0 || h == 0 {
         return Ok(out);
@@ -167,14 +160,7 @@ pub fn draw_enlarged(
     if f == 1 {
         return Ok((draw(image, k, estimate, mesh, renderer, style)?, 1));
     }
-    let (w, h) = (image.width as usize, image.height as usize);
-    if w.checked_mul(h).and_then(|n| n.checked_mul(3)) != Some(image.data.len()) {
-        return Err(OverlayError::Image {
-            width: image.width,
-            height: image.height,
-            len: image.data.len(),
-        });
-    }
+    check_image(image)?;
     let big = enlarge(image, f);
     let ff = f as f64;
     let kk = Intrinsics {
@@ -190,6 +176,19 @@ pub fn draw_enlarged(
         ..style.clone()
     };
     Ok((draw(&big, &kk, &e, mesh, renderer, &style)?, f))
+}
+
+/// The image's width and height, if its buffer holds 3 bytes per pixel.
+fn check_image(image: &RgbImage) -> Result<(usize, usize), OverlayError> {
+    let (w, h) = (image.width as usize, image.height as usize);
+    if w.checked_mul(h).and_then(|n| n.checked_mul(3)) != Some(image.data.len()) {
+        return Err(OverlayError::Image {
+            width: image.width,
+            height: image.height,
+            len: image.data.len(),
+        });
+    }
+    Ok((w, h))
 }
 
 /// Bilinear enlargement by a whole factor (pixel centres at +0.5).

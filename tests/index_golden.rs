@@ -56,7 +56,16 @@ fn params() -> IndexParams {
 }
 
 fn write(dir: &Path) {
-    let mut w = IndexWriter::create(dir, params(), models()).unwrap();
+    write_with(dir, false);
+}
+
+/// The golden build: with `silhouettes`, the silhouette golden (no graphs).
+fn write_with(dir: &Path, silhouettes: bool) {
+    let p = IndexParams {
+        silhouette_side: silhouettes.then_some(32),
+        ..params()
+    };
+    let mut w = IndexWriter::create(dir, p, models()).unwrap();
     for row in w.pending_rows() {
         let id = w.models()[row as usize].id.clone();
         let i: usize = id[1..].parse().unwrap();
@@ -67,14 +76,19 @@ fn write(dir: &Path) {
         let d: Vec<f32> = (0..NV)
             .flat_map(|v| (0..DIM).map(move |j| value(i, v, j)))
             .collect();
-        w.put(row, &d).unwrap();
+        let s: Option<Vec<u8>> = silhouettes.then(|| {
+            (0..NV)
+                .flat_map(|v| viewdex::silhouette::to_bytes(&sil_rect(i, v)))
+                .collect()
+        });
+        w.put_views(row, &d, s.as_deref()).unwrap();
     }
-    w.finish(Some(HnswParams {
+    let hnsw = (!silhouettes).then_some(HnswParams {
         m: 4,
         ef_construction: 16,
         seed: 7,
-    }))
-    .unwrap();
+    });
+    w.finish(hnsw).unwrap();
 }
 
 #[test]
@@ -184,27 +198,7 @@ fn sil_rect(i: usize, v: usize) -> viewdex::silhouette::Bits {
 }
 
 fn write_sil(dir: &Path) {
-    let p = IndexParams {
-        silhouette_side: Some(32),
-        ..params()
-    };
-    let mut w = IndexWriter::create(dir, p, models()).unwrap();
-    for row in w.pending_rows() {
-        let id = w.models()[row as usize].id.clone();
-        let i: usize = id[1..].parse().unwrap();
-        if i == 13 {
-            w.skip(row, "golden skip").unwrap();
-            continue;
-        }
-        let d: Vec<f32> = (0..NV)
-            .flat_map(|v| (0..DIM).map(move |j| value(i, v, j)))
-            .collect();
-        let s: Vec<u8> = (0..NV)
-            .flat_map(|v| viewdex::silhouette::to_bytes(&sil_rect(i, v)))
-            .collect();
-        w.put_views(row, &d, Some(&s)).unwrap();
-    }
-    w.finish(None).unwrap();
+    write_with(dir, true);
 }
 
 #[test]

@@ -7,7 +7,7 @@ use viewdex::eval::{evaluate, markdown, EvalOptions, PredOptions, Setup};
 use viewdex::index::Index;
 use viewdex::search::Method;
 
-use super::network::{DepthNetArgs, PoseNetArgs};
+use super::network::{DepthNetArgs, PoseNetArgs, VerifyArgs};
 
 /// Flags of `viewdex eval`.
 #[derive(clap::Args, Debug)]
@@ -39,23 +39,10 @@ pub struct Args {
     /// Off+Sil / GT+Sil: verify the N best candidates (0: every model of the category).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify_candidates: usize,
-    /// Off+Sil / GT+Sil: weight of the descriptor distance against the IoU.
-    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().weight)]
-    pub verify_weight: f32,
-    /// Off+Sil / GT+Sil: views within this azimuth of the pose (180 = all).
-    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().azimuth_span_deg)]
-    pub verify_azimuth: f64,
-    /// Off+Sil / GT+Sil: … and within this elevation.
-    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().elevation_span_deg)]
-    pub verify_elevation: f64,
-    /// Also refine each pose by the silhouettes of the top model of Off+Sil (of
-    /// Off without it): a Table 2 row of its own.
-    #[arg(long)]
-    pub refine: bool,
-    /// With --refine: keep the network's pose unless the best view's silhouette
-    /// IoU beats its own by this much.
-    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
-    pub refine_min_gain: f32,
+    // --refine refines each pose by the silhouettes of the top model of
+    // Off+Sil (of Off without it): a Table 2 row of its own.
+    #[command(flatten)]
+    pub sil: VerifyArgs,
     /// Evaluate at most N queries.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
@@ -91,7 +78,7 @@ pub fn run(a: Args) -> Result<i32> {
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let net = a.net.load()?;
     a.depth.check_index(&a.net, &net, &index)?;
-    let reranker = if a.setups.contains(&Setup::Pred) || a.refine {
+    let reranker = if a.setups.contains(&Setup::Pred) || a.sil.refine {
         let mut r = a.depth.load(&a.net, &net)?;
         r.framing = a.pred_framing;
         Some(r)
@@ -107,14 +94,9 @@ pub fn run(a: Args) -> Result<i32> {
             max_candidates: a.pred_candidates,
         },
         off_viewpoints: a.viewpoints,
-        verify: viewdex::verify::VerifyOptions {
-            candidates: a.verify_candidates,
-            weight: a.verify_weight,
-            azimuth_span_deg: a.verify_azimuth,
-            elevation_span_deg: a.verify_elevation,
-        },
-        refine: a.refine,
-        refine_min_gain: a.refine_min_gain,
+        verify: a.sil.options(a.verify_candidates)?,
+        refine: a.sil.refine,
+        refine_min_gain: a.sil.refine_min_gain,
     };
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;

@@ -217,3 +217,48 @@ impl DepthNetArgs {
             .with_context(|| format!("loading {}", model.display()))
     }
 }
+
+/// Render-and-compare flags shared by `query` (`--verify N`) and `eval`
+/// (*Off+Sil*, *GT+Sil*).
+#[derive(clap::Args, Debug)]
+pub struct VerifyArgs {
+    /// Silhouette verification: weight of the descriptor distance (relative to
+    /// the best candidate's) against the IoU; 0 = silhouettes alone.
+    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().weight)]
+    pub verify_weight: f32,
+    /// Silhouette verification: compare views within this azimuth of the pose (180 = all).
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().azimuth_span_deg)]
+    pub verify_azimuth: f64,
+    /// Silhouette verification: … and the elevation rings within this of the nearest one.
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().elevation_span_deg)]
+    pub verify_elevation: f64,
+    /// Refine the rotation against the top model's silhouettes (its grid views,
+    /// then online renders); reported beside the network's pose.
+    #[arg(long)]
+    pub refine: bool,
+    /// With --refine: keep the network's pose unless the best view's silhouette
+    /// IoU beats its own by this much.
+    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
+    pub refine_min_gain: f32,
+}
+
+impl VerifyArgs {
+    /// The verification options for `candidates`, after checking the ranges.
+    pub fn options(&self, candidates: usize) -> anyhow::Result<viewdex::verify::VerifyOptions> {
+        if !(0.0..=1e3).contains(&self.verify_weight)
+            || !(0.0..=180.0).contains(&self.verify_azimuth)
+            || !(0.0..=180.0).contains(&self.verify_elevation)
+            || !(0.0..=1.0).contains(&self.refine_min_gain)
+        {
+            anyhow::bail!(
+                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --refine-min-gain in [0, 1]"
+            );
+        }
+        Ok(viewdex::verify::VerifyOptions {
+            candidates,
+            weight: self.verify_weight,
+            azimuth_span_deg: self.verify_azimuth,
+            elevation_span_deg: self.verify_elevation,
+        })
+    }
+}

@@ -10,7 +10,7 @@ use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
 use viewdex::search::Method;
 
-use super::network::{CropArgs, DepthNetArgs, PoseNetArgs};
+use super::network::{CropArgs, DepthNetArgs, PoseNetArgs, VerifyArgs};
 
 /// Flags of `viewdex query`.
 #[derive(clap::Args, Debug)]
@@ -51,24 +51,8 @@ pub struct Args {
     /// compare; needs a pose network with a mask output and an index with silhouettes).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify: usize,
-    /// With --verify: weight of the descriptor distance (relative to the best
-    /// candidate's) against the IoU; 0 = silhouettes alone.
-    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().weight)]
-    pub verify_weight: f32,
-    /// With --verify: compare views within this azimuth of the predicted pose (180 = all).
-    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().azimuth_span_deg)]
-    pub verify_azimuth: f64,
-    /// With --verify: … and within this elevation.
-    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().elevation_span_deg)]
-    pub verify_elevation: f64,
-    /// Refine the rotation against the top model's silhouettes (its grid views,
-    /// then online renders); reported beside the network's pose.
-    #[arg(long)]
-    pub refine: bool,
-    /// With --refine: keep the network's pose unless the best view's silhouette
-    /// IoU beats its own by this much.
-    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
-    pub refine_min_gain: f32,
+    #[command(flatten)]
+    pub sil: VerifyArgs,
     #[command(flatten)]
     pub net: PoseNetArgs,
     #[command(flatten)]
@@ -96,13 +80,8 @@ pub fn run(a: Args) -> Result<i32> {
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
     let net = a.net.load()?;
     a.depth.check_index(&a.net, &net, &index)?;
-    if !(0.0..=1e3).contains(&a.verify_weight)
-        || !(0.0..=180.0).contains(&a.verify_azimuth)
-        || !(0.0..=180.0).contains(&a.verify_elevation)
-    {
-        bail!("--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180]");
-    }
-    let reranker = if a.rerank > 0 || a.refine {
+    let verify = a.sil.options(a.verify)?;
+    let reranker = if a.rerank > 0 || a.sil.refine {
         let mut r = a.depth.load(&a.net, &net)?;
         r.framing = a.rerank_framing;
         Some(r)
@@ -123,14 +102,9 @@ pub fn run(a: Args) -> Result<i32> {
             category: a.category.clone(),
             intrinsics: a.crop.intrinsics(img.width, img.height)?,
             rerank: a.rerank,
-            verify: viewdex::verify::VerifyOptions {
-                candidates: a.verify,
-                weight: a.verify_weight,
-                azimuth_span_deg: a.verify_azimuth,
-                elevation_span_deg: a.verify_elevation,
-            },
-            refine: a.refine,
-            refine_min_gain: a.refine_min_gain,
+            verify,
+            refine: a.sil.refine,
+            refine_min_gain: a.sil.refine_min_gain,
         };
         let b = a.crop.box_for(bbox, img.width, img.height);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
