@@ -107,7 +107,7 @@ class MaskDecoder(nn.Module):
         self.out = nn.Conv2d(24, 1, 1)
 
     def forward(self, f1, f2, f3, f4, image):
-        up = lambda x: F.interpolate(x, scale_factor=2.0, mode="nearest")  # noqa: E731
+        up = lambda x: F.interpolate(x, scale_factor=2.0, mode="nearest")
         x = self.l4(f4)
         x = self.l3(torch.cat([up(x), f3], 1))
         x = self.l2(torch.cat([up(x), f2], 1))
@@ -332,7 +332,7 @@ def main(argv=None):
         card["training"]["mask_head"] = {
             "data": [os.path.abspath(p) for p in a.data],
             "train_crops": n_train,
-            "val_crops": int(len(tva)),
+            "val_crops": len(tva),
             "epochs": a.epochs,
             "lr": a.lr,
             "batch": a.batch,
