@@ -110,3 +110,63 @@ fn pose_errors_name_the_problem() {
         assert!(err.contains(want), "{extra:?}: {err}");
     }
 }
+
+#[test]
+fn jpeg_photos_are_read_like_pngs_and_bad_files_are_named() {
+    use viewdex::render::image_io::{read_photo, read_rgb_png};
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let png = read_rgb_png(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/queries/images/000005.png"),
+    )
+    .unwrap();
+    // The same crop saved as JPEG (PIL, quality 92) in colour and in grey.
+    let jpg = read_photo(&data.join("crop-000005.jpg")).unwrap();
+    assert_eq!((jpg.width, jpg.height), (png.width, png.height));
+    let diff: f64 = jpg
+        .data
+        .iter()
+        .zip(&png.data)
+        .map(|(a, b)| (*a as f64 - *b as f64).abs())
+        .sum::<f64>()
+        / png.data.len() as f64;
+    assert!(diff < 6.0, "mean |JPEG − PNG| = {diff}");
+    let grey = read_photo(&data.join("crop-000005-grey.jpg")).unwrap();
+    assert_eq!(grey.data.len(), png.data.len());
+    assert!(grey.data.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
+    // PNGs go through the PNG reader.
+    let p2 = read_photo(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/queries/images/000005.png"),
+    )
+    .unwrap();
+    assert_eq!(p2.data, png.data);
+    // Neither PNG nor JPEG, and a truncated JPEG: errors that name the file.
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("notes.jpg");
+    std::fs::write(&bad, b"hello").unwrap();
+    let e = read_photo(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("notes.jpg") && e.contains("not a PNG or JPEG"),
+        "{e}"
+    );
+    let cut = tmp.path().join("cut.jpg");
+    let bytes = std::fs::read(data.join("crop-000005.jpg")).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+    let e = read_photo(&cut).unwrap_err().to_string();
+    assert!(e.contains("cut.jpg"), "{e}");
+    // A JPEG crop through `viewdex pose`.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg("pose")
+        .arg(data.join("crop-000005.jpg"))
+        .args([
+            "--framed",
+            "--category",
+            "car",
+            "--json",
+            "--backend",
+            "tract",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

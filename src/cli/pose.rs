@@ -11,7 +11,7 @@ use super::network::{CropArgs, PoseNetArgs};
 /// Flags of `viewdex pose`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// PNG images; each is one object's crop, or a photo with --bbox.
+    /// PNG or JPEG images; each is one object's crop, or a photo with --bbox.
     #[arg(required = true)]
     pub images: Vec<PathBuf>,
     #[command(flatten)]
@@ -38,7 +38,7 @@ pub fn run(a: Args) -> Result<i32> {
     let mut results = Vec::new();
     for path in &a.images {
         let img =
-            image_io::read_rgb_png(path).with_context(|| format!("reading {}", path.display()))?;
+            image_io::read_photo(path).with_context(|| format!("reading {}", path.display()))?;
         let b = a.crop.box_for(bbox, img.width, img.height);
         let focal = a.crop.focal(img.width, img.height)?;
         let est = net

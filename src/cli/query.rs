@@ -18,7 +18,7 @@ pub struct Args {
     /// The index to search (built by `viewdex build-index`).
     #[arg(short = 'i', long, value_name = "INDEX")]
     pub index: PathBuf,
-    /// PNG images; each is one object's crop, or a photo with --bbox.
+    /// PNG or JPEG images; each is one object's crop, or a photo with --bbox.
     #[arg(required = true)]
     pub images: Vec<PathBuf>,
     #[command(flatten)]
@@ -94,7 +94,7 @@ pub fn run(a: Args) -> Result<i32> {
     let mut out = Vec::new();
     for path in &a.images {
         let img =
-            image_io::read_rgb_png(path).with_context(|| format!("reading {}", path.display()))?;
+            image_io::read_photo(path).with_context(|| format!("reading {}", path.display()))?;
         let opts = QueryOptions {
             k: a.k,
             viewpoints: a.viewpoints.max(1),

@@ -214,7 +214,8 @@ pub fn write_gray_png(
 }
 
 /// Reads any 8/16-bit gray, gray+alpha, RGB, RGBA or palette PNG as RGB8
-/// (alpha dropped, 16 bits truncated): backgrounds and textures.
+/// (alpha dropped, 16 bits truncated): backgrounds and textures. Images over
+/// [`MAX_PHOTO_PIXELS`] are refused from their header, before allocating.
 pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
     let file = File::open(path).map_err(|source| ImageIoError::Io {
         path: path.to_path_buf(),
@@ -223,6 +224,13 @@ pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
     let mut dec = png::Decoder::new(BufReader::new(file));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = dec.read_info().map_err(|e| png_err(path, e))?;
+    let (w, h) = (reader.info().width as u64, reader.info().height as u64);
+    if w * h > MAX_PHOTO_PIXELS {
+        return Err(invalid(
+            path,
+            format!("{w}x{h} pixels is over the limit of {MAX_PHOTO_PIXELS}"),
+        ));
+    }
     let mut buf = vec![0u8; reader.output_buffer_size()];
     let frame = reader.next_frame(&mut buf).map_err(|e| png_err(path, e))?;
     let px = (frame.width * frame.height) as usize;
@@ -247,6 +255,79 @@ pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
     Ok(RgbImage {
         width: frame.width,
         height: frame.height,
+        data,
+    })
+}
+
+/// Largest photo `read_photo` decodes (pixels), checked against the header
+/// before any pixel buffer is allocated.
+pub const MAX_PHOTO_PIXELS: u64 = 100_000_000;
+
+/// Reads a photo or crop for `query` / `pose`: PNG (as [`read_rgb_png`]) or
+/// baseline/progressive JPEG (grey, RGB or CMYK), told apart by their magic
+/// bytes, as RGB8. EXIF orientation is not applied.
+pub fn read_photo(path: &Path) -> Result<RgbImage, ImageIoError> {
+    let io = |source| ImageIoError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut head = [0u8; 4];
+    let n = {
+        use std::io::Read;
+        let mut f = File::open(path).map_err(io)?;
+        f.read(&mut head).map_err(io)?
+    };
+    if n >= 4 && head == [0x89, b'P', b'N', b'G'] {
+        return read_rgb_png(path);
+    }
+    if n < 2 || head[..2] != [0xFF, 0xD8] {
+        return Err(invalid(path, "not a PNG or JPEG image".into()));
+    }
+    let file = File::open(path).map_err(io)?;
+    let mut dec = jpeg_decoder::Decoder::new(BufReader::new(file));
+    dec.read_info()
+        .map_err(|e| invalid(path, format!("JPEG: {e}")))?;
+    let info = dec
+        .info()
+        .ok_or_else(|| invalid(path, "JPEG: no image info".into()))?;
+    let px = info.width as u64 * info.height as u64;
+    if px == 0 || px > MAX_PHOTO_PIXELS {
+        return Err(invalid(
+            path,
+            format!(
+                "JPEG of {}x{} pixels: empty or over the limit of {MAX_PHOTO_PIXELS}",
+                info.width, info.height
+            ),
+        ));
+    }
+    let pixels = dec
+        .decode()
+        .map_err(|e| invalid(path, format!("JPEG: {e}")))?;
+    let data: Vec<u8> = match info.pixel_format {
+        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&g| [g, g, g]).collect(),
+        jpeg_decoder::PixelFormat::L16 => pixels
+            .chunks_exact(2)
+            .flat_map(|g| [g[0], g[0], g[0]])
+            .collect(),
+        jpeg_decoder::PixelFormat::RGB24 => pixels,
+        jpeg_decoder::PixelFormat::CMYK32 => pixels
+            .chunks_exact(4)
+            .flat_map(|c| {
+                let k = 255 - c[3] as u32;
+                let f = |v: u8| ((255 - v as u32) * k / 255) as u8;
+                [f(c[0]), f(c[1]), f(c[2])]
+            })
+            .collect(),
+    };
+    if data.len() as u64 != px * 3 {
+        return Err(invalid(
+            path,
+            "JPEG: pixel data does not match its size".into(),
+        ));
+    }
+    Ok(RgbImage {
+        width: info.width as u32,
+        height: info.height as u32,
         data,
     })
 }
