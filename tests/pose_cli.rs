@@ -170,3 +170,44 @@ fn jpeg_photos_are_read_like_pngs_and_bad_files_are_named() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn pose_honours_the_principal_point() {
+    let crop = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/queries/images/000005.png");
+    let t = |extra: &[&str]| -> Vec<f64> {
+        let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .arg("pose")
+            .arg(&crop)
+            .args([
+                "--framed",
+                "--category",
+                "car",
+                "--json",
+                "--backend",
+                "tract",
+            ])
+            .args(["--focal", "200"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v[0]["t"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let centred = t(&[]);
+    let same = t(&["--principal", "32,32"]);
+    let moved = t(&["--principal", "10,50"]);
+    // The default principal point is the image centre (64 px crop).
+    for (a, b) in centred.iter().zip(&same) {
+        assert!((a - b).abs() < 1e-9, "{centred:?} vs {same:?}");
+    }
+    // Moving it 22 px left and 18 px down moves the object right (+x) and up (−y) in the camera.
+    assert!(moved[0] > centred[0] + 1e-3, "{moved:?} vs {centred:?}");
+    assert!(moved[1] < centred[1] - 1e-3, "{moved:?} vs {centred:?}");
+}

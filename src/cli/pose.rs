@@ -40,9 +40,10 @@ pub fn run(a: Args) -> Result<i32> {
         let img =
             image_io::read_photo(path).with_context(|| format!("reading {}", path.display()))?;
         let b = a.crop.box_for(bbox, img.width, img.height);
-        let focal = a.crop.focal(img.width, img.height)?;
+        // --focal and --principal, as `query` takes them.
+        let k = a.crop.intrinsics(img.width, img.height)?;
         let est = net
-            .estimate(&img, b, focal, a.category.as_deref())
+            .estimate_with_intrinsics(&img, b, &k, a.category.as_deref())
             .with_context(|| format!("estimating the pose in {}", path.display()))?;
         results.push((path.clone(), est));
     }
