@@ -233,9 +233,13 @@ pub fn query(
         );
         verified = verify::verify(table, &hits[..n], m, &views, opts.verify.weight)
             .map_err(SearchError::from)?;
+        // Row → hit once: looking each verified row up in the list would be
+        // quadratic in N (a million comparisons at N = 1,000).
+        let by_row: std::collections::HashMap<u64, _> =
+            hits[..n].iter().map(|h| (h.row, *h)).collect();
         let head: Vec<_> = verified
             .iter()
-            .filter_map(|x| hits[..n].iter().find(|h| h.row == x.row).copied())
+            .filter_map(|x| by_row.get(&x.row).copied())
             .collect();
         hits.splice(..n, head);
     }

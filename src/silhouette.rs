@@ -28,13 +28,22 @@ pub type Bits = [u64; WORDS];
 /// The tight square framing of the pixels of `values` (row-major `w`×`h`)
 /// that exceed `threshold`, resampled to [`SIDE`]²; `None` when no pixel does.
 pub fn from_coverage(values: &[f32], w: usize, h: usize, threshold: f32) -> Option<Bits> {
-    if values.len() != w * h || w == 0 || h == 0 {
+    if values.len() != w * h {
+        return None;
+    }
+    frame(w, h, |i| values[i], threshold)
+}
+
+/// [`from_coverage`] over pixel `i`'s value `value(i)` (row-major, `i < w·h`),
+/// so callers with another pixel type need no coverage buffer.
+fn frame(w: usize, h: usize, value: impl Fn(usize) -> f32, threshold: f32) -> Option<Bits> {
+    if w == 0 || h == 0 {
         return None;
     }
     let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
     for y in 0..h {
         for x in 0..w {
-            if values[y * w + x] > threshold {
+            if value(y * w + x) > threshold {
                 x0 = x0.min(x);
                 y0 = y0.min(y);
                 x1 = x1.max(x + 1);
@@ -51,7 +60,7 @@ pub fn from_coverage(values: &[f32], w: usize, h: usize, threshold: f32) -> Opti
         if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
             0.0
         } else {
-            values[y as usize * w + x as usize]
+            value(y as usize * w + x as usize)
         }
     };
     let step = side / SIDE as f32;
@@ -77,18 +86,20 @@ pub fn from_coverage(values: &[f32], w: usize, h: usize, threshold: f32) -> Opti
 
 /// The silhouette of a depth render (surface where z > 0).
 pub fn from_depth(depth: &crate::render::DepthImage) -> Option<Bits> {
-    let cover: Vec<f32> = depth
-        .data
-        .iter()
-        .map(|&z| if z > 0.0 { 1.0 } else { 0.0 })
-        .collect();
-    from_coverage(&cover, depth.width as usize, depth.height as usize, 0.5)
+    let (w, h) = (depth.width as usize, depth.height as usize);
+    if depth.data.len() != w * h {
+        return None;
+    }
+    let d = &depth.data;
+    frame(w, h, |i| if d[i] > 0.0 { 1.0 } else { 0.0 }, 0.5)
 }
 
 /// The silhouette of mask logits (`side`×`side`, object where the logit > 0).
 pub fn from_logits(logits: &[f32], side: usize) -> Option<Bits> {
-    let p: Vec<f32> = logits.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
-    from_coverage(&p, side, side, 0.5)
+    if logits.len() != side * side {
+        return None;
+    }
+    frame(side, side, |i| 1.0 / (1.0 + (-logits[i]).exp()), 0.5)
 }
 
 /// Intersection over union; two empty silhouettes give 0.

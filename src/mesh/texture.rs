@@ -5,6 +5,10 @@ use std::path::{Path, PathBuf};
 
 use super::Texture;
 
+/// Largest image decoded (pixels): JPEG headers are checked against it
+/// before any pixel buffer is allocated.
+pub const MAX_IMAGE_PIXELS: u64 = 100_000_000;
+
 /// Decodes PNG or JPEG bytes (told apart by their magic bytes) into RGB8.
 pub fn decode(bytes: &[u8]) -> Result<Texture, String> {
     if bytes.starts_with(&[0x89, b'P', b'N', b'G']) {
@@ -71,10 +75,20 @@ fn to_rgb(
     Ok(rgb)
 }
 
-fn decode_jpeg(bytes: &[u8]) -> Result<Texture, String> {
+/// Decodes a baseline or progressive JPEG (grey, RGB or CMYK) into RGB8,
+/// refusing from its header one over [`MAX_IMAGE_PIXELS`] or empty.
+pub fn decode_jpeg(bytes: &[u8]) -> Result<Texture, String> {
     let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
-    let pixels = dec.decode().map_err(|e| format!("JPEG: {e}"))?;
+    dec.read_info().map_err(|e| format!("JPEG: {e}"))?;
     let info = dec.info().ok_or("JPEG: no image info")?;
+    let n = info.width as u64 * info.height as u64;
+    if n == 0 || n > MAX_IMAGE_PIXELS {
+        return Err(format!(
+            "JPEG of {}x{} pixels: empty or over the limit of {MAX_IMAGE_PIXELS}",
+            info.width, info.height
+        ));
+    }
+    let pixels = dec.decode().map_err(|e| format!("JPEG: {e}"))?;
     let (w, h) = (info.width as usize, info.height as usize);
     let px = w * h;
     let rgb = match info.pixel_format {

@@ -260,8 +260,8 @@ pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
 }
 
 /// Largest photo `read_photo` decodes (pixels), checked against the header
-/// before any pixel buffer is allocated.
-pub const MAX_PHOTO_PIXELS: u64 = 100_000_000;
+/// before any pixel buffer is allocated (the limit textures have too).
+pub const MAX_PHOTO_PIXELS: u64 = crate::mesh::texture::MAX_IMAGE_PIXELS;
 
 /// Reads a photo or crop for `query` / `pose`: PNG (as [`read_rgb_png`]) or
 /// baseline/progressive JPEG (grey, RGB or CMYK), told apart by their magic
@@ -283,52 +283,13 @@ pub fn read_photo(path: &Path) -> Result<RgbImage, ImageIoError> {
     if n < 2 || head[..2] != [0xFF, 0xD8] {
         return Err(invalid(path, "not a PNG or JPEG image".into()));
     }
-    let file = File::open(path).map_err(io)?;
-    let mut dec = jpeg_decoder::Decoder::new(BufReader::new(file));
-    dec.read_info()
-        .map_err(|e| invalid(path, format!("JPEG: {e}")))?;
-    let info = dec
-        .info()
-        .ok_or_else(|| invalid(path, "JPEG: no image info".into()))?;
-    let px = info.width as u64 * info.height as u64;
-    if px == 0 || px > MAX_PHOTO_PIXELS {
-        return Err(invalid(
-            path,
-            format!(
-                "JPEG of {}x{} pixels: empty or over the limit of {MAX_PHOTO_PIXELS}",
-                info.width, info.height
-            ),
-        ));
-    }
-    let pixels = dec
-        .decode()
-        .map_err(|e| invalid(path, format!("JPEG: {e}")))?;
-    let data: Vec<u8> = match info.pixel_format {
-        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&g| [g, g, g]).collect(),
-        jpeg_decoder::PixelFormat::L16 => pixels
-            .chunks_exact(2)
-            .flat_map(|g| [g[0], g[0], g[0]])
-            .collect(),
-        jpeg_decoder::PixelFormat::RGB24 => pixels,
-        jpeg_decoder::PixelFormat::CMYK32 => pixels
-            .chunks_exact(4)
-            .flat_map(|c| {
-                let k = 255 - c[3] as u32;
-                let f = |v: u8| ((255 - v as u32) * k / 255) as u8;
-                [f(c[0]), f(c[1]), f(c[2])]
-            })
-            .collect(),
-    };
-    if data.len() as u64 != px * 3 {
-        return Err(invalid(
-            path,
-            "JPEG: pixel data does not match its size".into(),
-        ));
-    }
+    // The JPEG decoder checks the header's size before allocating pixels.
+    let bytes = std::fs::read(path).map_err(io)?;
+    let t = crate::mesh::texture::decode_jpeg(&bytes).map_err(|m| invalid(path, m))?;
     Ok(RgbImage {
-        width: info.width as u32,
-        height: info.height as u32,
-        data,
+        width: t.width,
+        height: t.height,
+        data: t.rgb,
     })
 }
 

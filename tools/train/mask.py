@@ -124,9 +124,10 @@ def targets(depth, occlusion):
     return t[:, None], keep
 
 
-def load_set(paths, split, feat_model_path, n_feats, limit=None):
-    """Feature maps (float16) and targets of every unoccluded crop of ``paths``."""
-    feats, tgts = [[] for _ in range(n_feats + 1)], []
+def load_set(paths, split, feat_model_path, names, limit=None):
+    """Feature maps ``names`` (float16), the input, and targets of every unoccluded
+    crop of ``paths``."""
+    feats, tgts = [[] for _ in range(len(names) + 1)], []
     for p in paths:
         s = load_samples(p, split=split, need_depth=True)
         occ = np.array([float(r.get("occlusion", 0.0)) for r in s.records])
@@ -138,14 +139,12 @@ def load_set(paths, split, feat_model_path, n_feats, limit=None):
             b = idx[a : a + 256]
             x = cardlib.encode_rgb(s.rgb[b])
             out = run_onnx(feat_model_path, x)
-            for k, name in enumerate(FEAT_NAMES):
+            for k, name in enumerate(names):
                 feats[k].append(out[name].astype(np.float16))
             feats[-1].append(x.astype(np.float16))
         tgts.append(t[idx])
     return [np.concatenate(f) for f in feats], np.concatenate(tgts)
 
-
-FEAT_NAMES = []
 
 
 def loss_fn(logits, t):
@@ -234,7 +233,7 @@ def main(argv=None):
     try:
         model = onnx.load(a.pose)
         feats, size = feature_tensors(model)
-        FEAT_NAMES[:] = [n for n, _ in feats]
+        names = [n for n, _ in feats]
         os.makedirs(a.out, exist_ok=True)
         fpath = os.path.join(a.out, "features.onnx")
         onnx.save(with_feature_outputs(model, feats), fpath)
@@ -242,8 +241,8 @@ def main(argv=None):
             a.epochs = 0
             ftr, ttr = None, np.zeros((0, 1, size // 2, size // 2), np.float32)
         else:
-            ftr, ttr = load_set(a.data, "train", fpath, len(feats), a.limit)
-        fva, tva = load_set([a.val], "val", fpath, len(feats), a.limit)
+            ftr, ttr = load_set(a.data, "train", fpath, names, a.limit)
+        fva, tva = load_set([a.val], "val", fpath, names, a.limit)
         os.remove(fpath)
     except (DataError, OSError, ValueError) as e:
         print(f"mask: {e}", file=sys.stderr)
