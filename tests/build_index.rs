@@ -210,3 +210,102 @@ fn missing_network_or_dataset_is_a_clear_error() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// `build-index` started in the repository with a relative collection path.
+fn relative_build(out: &Path, cwd: &Path, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args(["build-index", "fixtures/shapenet", "-o"])
+        .arg(out)
+        .args(["--grid", GRID, "--renderer", "cpu", "--backend", "tract"])
+        .args(["--categories", "chair,car"])
+        .arg("--depth-model")
+        .arg(depth_model())
+        .args(extra)
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn resume_works_from_another_directory_and_refuses_changed_settings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("idx");
+    let o = relative_build(&out, root(), &["--stop-after", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // Other storage, metric or graphs than the interrupted build: refused,
+    // the build left as it was.
+    for (flags, says) in [
+        (&["--resume", "--dtype", "f16"][..], "--dtype"),
+        (&["--resume", "--metric", "cosine"][..], "--metric"),
+        (&["--resume", "--hnsw"][..], "HNSW"),
+    ] {
+        let o = relative_build(&out, root(), flags);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(says), "{flags:?}: {err}");
+    }
+
+    // Resumed from elsewhere (the collection path "fixtures/shapenet" means
+    // nothing there): the sources are found where the first run saw them.
+    let o = relative_build(&out, tmp.path(), &["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("build-report.json")).unwrap()).unwrap();
+    assert_eq!(r["models_resumed"], 2);
+    assert_eq!(r["skipped"].as_array().unwrap().len(), 0, "{r}");
+    assert_eq!(r["models_indexed"], r["models_total"], "{r}");
+}
+
+#[test]
+fn out_of_range_counts_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("idx");
+    let o = relative_build(&out, root(), &["--hnsw", "--m", "5000"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("5000"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!out.join(".build").exists());
+}
+
+/// A kill at chosen points of the build protocol (the writer's fault
+/// injection, `VIEWDEX_CRASH_AT`), then `--resume`: byte for byte the index
+/// of an uninterrupted build, `verify` clean. `tools/kill-sweep.sh` runs
+/// every point several times and random-moment kills besides.
+#[test]
+fn kills_around_fsync_and_rename_resume_to_the_same_index() {
+    use std::os::unix::process::ExitStatusExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let one = tmp.path().join("one");
+    let o = build(&one, &["--sync-every", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for point in [
+        "create-before-rename:1",
+        "commit-torn-journal:2",
+        "commit-after-raw-sync:3",
+        "finish-after-shard:2",
+        "finish-before-manifest:1",
+        "finish-after-manifest:1",
+    ] {
+        let dir = tmp.path().join(point.replace(':', "-"));
+        let o = build_cmd(&dir)
+            .args(["--sync-every", "2"])
+            .env("VIEWDEX_CRASH_AT", point)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.signal(), Some(9), "{point}: not killed: {o:?}");
+        let o = build(&dir, &["--resume"]);
+        assert!(
+            o.status.success(),
+            "{point}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(files(&one) == files(&dir), "{point}: resumed index differs");
+        assert!(!dir.join(".build").exists(), "{point}");
+        let report = viewdex::index::verify(&dir).unwrap();
+        assert!(report.is_clean(), "{point}: {report:?}");
+    }
+}

@@ -64,10 +64,10 @@ fn resume_child_writer() {
 }
 
 fn journal_records(dir: &Path) -> usize {
-    // Each record here is 8 + 5 bytes (puts) or longer (skips): a lower bound
+    // Each record here is 8 + 9 bytes (puts) or longer (skips): a lower bound
     // on progress is enough.
     std::fs::metadata(dir.join(".build/journal.log"))
-        .map(|m| (m.len() as usize).saturating_sub(8) / 13)
+        .map(|m| (m.len() as usize).saturating_sub(8) / 17)
         .unwrap_or(0)
 }
 
@@ -227,4 +227,140 @@ fn torn_journal_tail_is_cut_and_a_corrupt_record_is_reported() {
         .err()
         .expect("resumed over a corrupt journal");
     assert!(e.to_string().contains("journal.log"), "{e}");
+}
+
+/// Puts rows `0..n` of a fresh build (sync every row) and drops the writer,
+/// as a kill would leave it.
+fn partial_build(dir: &Path, n: u32) {
+    let mut w = IndexWriter::create(dir, params(), synthetic_models(20, 2)).unwrap();
+    w.set_sync_every(1);
+    let mix = mix();
+    let mut buf = vec![0.0; NV * DIM];
+    for row in 0..n {
+        let i = synthetic_index_of(&w.models()[row as usize].id);
+        synthetic_descriptors(&mix, i, NV, &mut buf);
+        w.put(row, &buf).unwrap();
+    }
+}
+
+#[test]
+fn a_second_writer_fails_at_once_naming_the_holder() {
+    let d = tempfile::tempdir().unwrap();
+    let w = IndexWriter::create(d.path(), params(), synthetic_models(20, 2)).unwrap();
+    let pid = std::process::id().to_string();
+    for e in [
+        IndexWriter::resume(d.path()).err(),
+        IndexWriter::create(d.path(), params(), synthetic_models(20, 2)).err(),
+    ] {
+        let e = e.expect("a second writer got in").to_string();
+        assert!(e.contains("another writer") && e.contains(&pid), "{e}");
+    }
+    // The second writer destroyed nothing: the first goes on to the end.
+    assert!(d.path().join(".build/journal.log").is_file());
+    let mut w = w;
+    fill(&mut w, Duration::ZERO);
+    w.finish(None).unwrap();
+    assert!(viewdex::index::verify(d.path()).unwrap().is_clean());
+    // Released with the writer: the finished index can be built on again.
+    assert!(IndexWriter::resume(d.path())
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("already complete"));
+}
+
+#[test]
+fn a_raw_row_changed_on_disk_is_redone_not_indexed() {
+    let d = tempfile::tempdir().unwrap();
+    partial_build(d.path(), 6);
+    // One flipped bit in row 3 of viewpoint 1's raw shard.
+    let raw = d.path().join(".build/raw-00001.f32");
+    let mut b = std::fs::read(&raw).unwrap();
+    b[3 * DIM * 4 + 5] ^= 0x10;
+    std::fs::write(&raw, &b).unwrap();
+    let mut w = IndexWriter::resume(d.path()).unwrap();
+    assert_eq!(w.redone_rows(), &[3]);
+    assert_eq!(w.pending_rows().len(), 15);
+    assert!(w.pending_rows().contains(&3));
+    fill(&mut w, Duration::ZERO);
+    w.finish(None).unwrap();
+
+    let whole = tempfile::tempdir().unwrap();
+    let mut w = IndexWriter::create(whole.path(), params(), synthetic_models(20, 2)).unwrap();
+    fill(&mut w, Duration::ZERO);
+    w.finish(None).unwrap();
+    let strip = |v: Vec<(String, Vec<u8>)>| -> Vec<(String, Vec<u8>)> {
+        v.into_iter().filter(|(n, _)| !n.starts_with('.')).collect()
+    };
+    assert!(
+        strip(read_dir_bytes(d.path())) == strip(read_dir_bytes(whole.path())),
+        "redone build differs from a one-go build"
+    );
+}
+
+#[test]
+fn finish_refuses_a_raw_row_that_changed_under_it() {
+    let d = tempfile::tempdir().unwrap();
+    let mut w = IndexWriter::create(d.path(), params(), synthetic_models(20, 2)).unwrap();
+    fill(&mut w, Duration::ZERO);
+    w.commit().unwrap();
+    let raw = d.path().join(".build/raw-00000.f32");
+    let mut b = std::fs::read(&raw).unwrap();
+    b[10 * DIM * 4] ^= 1;
+    std::fs::write(&raw, &b).unwrap();
+    let e = w.finish(None).err().expect("finished over a corrupt row");
+    assert!(e.to_string().contains("--resume"), "{e}");
+    assert!(!d.path().join("MANIFEST.vdx").exists());
+}
+
+#[test]
+fn a_zero_length_journal_record_mid_file_is_corruption_not_the_end() {
+    let d = tempfile::tempdir().unwrap();
+    partial_build(d.path(), 6);
+    let j = d.path().join(".build/journal.log");
+    let mut b = std::fs::read(&j).unwrap();
+    b[8..12].copy_from_slice(&0u32.to_le_bytes());
+    std::fs::write(&j, &b).unwrap();
+    let e = IndexWriter::resume(d.path())
+        .err()
+        .expect("a zero-length record silently dropped the rest");
+    assert!(e.to_string().contains("journal.log"), "{e}");
+    // …while zeros to the end (a crash after the file grew) are a torn tail.
+    partial_build(&d.path().join("b"), 6);
+    let j = d.path().join("b/.build/journal.log");
+    let mut b = std::fs::read(&j).unwrap();
+    b.extend_from_slice(&[0u8; 4096]);
+    std::fs::write(&j, &b).unwrap();
+    assert_eq!(
+        IndexWriter::resume(&d.path().join("b"))
+            .unwrap()
+            .pending_rows()
+            .len(),
+        14
+    );
+}
+
+#[test]
+fn stale_temp_files_are_cleaned_and_bad_hnsw_settings_refused() {
+    let d = tempfile::tempdir().unwrap();
+    partial_build(d.path(), 2);
+    std::fs::write(d.path().join("shard-00002.vdx.tmp"), b"left by a kill").unwrap();
+    std::fs::create_dir(d.path().join(".build.tmp")).unwrap();
+    let w = IndexWriter::resume(d.path()).unwrap();
+    assert!(!d.path().join("shard-00002.vdx.tmp").exists());
+    assert!(!d.path().join(".build.tmp").exists());
+    drop(w);
+    let e = IndexWriter::create_planned(
+        &d.path().join("m"),
+        params(),
+        synthetic_models(3, 1),
+        Some(Some(HnswParams {
+            m: 5000,
+            ef_construction: 200,
+            seed: 1,
+        })),
+    )
+    .err()
+    .expect("m 5000 accepted");
+    assert!(e.to_string().contains("5000"), "{e}");
 }

@@ -27,6 +27,9 @@ use nalgebra::Matrix3;
 use super::rotation::{geodesic, rot_z};
 use super::{pascal, Viewpoint};
 
+/// Most viewpoints a grid may have (`GridSpec::validate`).
+pub const MAX_VIEWPOINTS: usize = 10_000_000;
+
 /// Grid parameters, in degrees (as users write them and the manifest stores them).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GridSpec {
@@ -142,8 +145,29 @@ impl GridSpec {
         if self.distance <= 0.0 {
             return bad(format!("distance {} must be positive", self.distance));
         }
-        if self.len() > 10_000_000 {
-            return bad(format!("{} viewpoints is more than 10 million", self.len()));
+        // Count in f64 before any integer count: a tiny step (say 1e-300,
+        // from a hand-made manifest) would overflow `n_azimuth()`/`len()`,
+        // which then wrap to 0 viewpoints in a release build.
+        let per_axis = [
+            (360.0 - 1e-9) / self.azimuth_step,
+            (self.elevation_max - self.elevation_min) / self.elevation_step,
+            (self.theta_max - self.theta_min) / self.theta_step,
+        ];
+        let total = per_axis
+            .iter()
+            .map(|n| n.floor() + 1.0)
+            .product::<f64>();
+        if total > MAX_VIEWPOINTS as f64 {
+            return bad(format!(
+                "steps (azimuth {:e}, elevation {:e}, theta {:e}) give about {total:.3e} viewpoints, more than {MAX_VIEWPOINTS}",
+                self.azimuth_step, self.elevation_step, self.theta_step
+            ));
+        }
+        if self.len() > MAX_VIEWPOINTS {
+            return bad(format!(
+                "{} viewpoints is more than {MAX_VIEWPOINTS}",
+                self.len()
+            ));
         }
         Ok(())
     }

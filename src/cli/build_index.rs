@@ -49,10 +49,12 @@ pub struct Args {
     #[arg(long)]
     pub hnsw: bool,
     /// HNSW links per node (upper levels; level 0 gets 2·M).
-    #[arg(long, value_name = "M", default_value_t = 16)]
+    #[arg(long, value_name = "M", default_value_t = 16,
+          value_parser = clap::value_parser!(u32).range(2..=viewdex::index::writer::MAX_HNSW_M as i64))]
     pub m: u32,
     /// HNSW candidate list size while building.
-    #[arg(long, value_name = "N", default_value_t = 200)]
+    #[arg(long, value_name = "N", default_value_t = 200,
+          value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub ef_construction: u32,
     /// Only these categories (names or synset ids), comma-separated.
     #[arg(long, value_delimiter = ',')]
@@ -88,6 +90,10 @@ pub struct Args {
     /// Stop after writing N models (the build stays resumable); for testing resume.
     #[arg(long, value_name = "N", hide = true)]
     pub stop_after: Option<usize>,
+    /// Models per fsync batch of the build journal (default 256; fewer =
+    /// less redone after a kill); for the kill sweep.
+    #[arg(long, value_name = "N", hide = true, value_parser = super::bounded::<1, 1_000_000>)]
+    pub sync_every: Option<usize>,
 }
 
 pub fn run(a: Args) -> Result<i32> {
@@ -148,6 +154,7 @@ pub fn run(a: Args) -> Result<i32> {
         },
         load: LoadOptions {
             frame,
+            root: Some(a.dataset.clone()),
             ..Default::default()
         },
         resume: a.resume,
@@ -156,6 +163,7 @@ pub fn run(a: Args) -> Result<i32> {
         dtype,
         metric,
         stop_after: a.stop_after,
+        sync_every: a.sync_every,
         silhouettes: !a.no_silhouettes,
     };
     // Re-running a finished job's resume command is a no-op, not an error (a

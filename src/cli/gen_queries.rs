@@ -103,6 +103,7 @@ pub fn run(args: Args) -> Result<i32> {
     let load = LoadOptions {
         frame,
         load_textures: true,
+        root: Some(args.collection.clone()),
         ..LoadOptions::default()
     };
     let coll = pool

@@ -142,3 +142,16 @@ pub(crate) fn dispatch(command: Command) -> Result<i32> {
         Command::Demo(a) => demo::run(a),
     }
 }
+
+/// A clap value parser for counts in `LO..=HI`, so a flag such as `-k` can
+/// never ask for an allocation the machine cannot make.
+pub(crate) fn bounded<const LO: usize, const HI: usize>(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("{s:?} is not a whole number"))?;
+    if (LO..=HI).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{n} is outside {LO}..={HI}"))
+    }
+}

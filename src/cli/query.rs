@@ -27,20 +27,20 @@ pub struct Args {
     #[arg(long)]
     pub category: Option<String>,
     /// How many models to return.
-    #[arg(short, long, default_value_t = 5)]
+    #[arg(short, long, default_value_t = 5, value_parser = super::bounded::<1, 100_000>)]
     pub k: usize,
     /// Search method: exact or hnsw (the index must have graphs).
     #[arg(long, default_value = "exact")]
     pub search: String,
     /// HNSW beam width.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = super::bounded::<1, 100_000>)]
     pub ef: usize,
     /// Search the shards of this many grid viewpoints nearest the predicted pose, merged per model.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::bounded::<1, 100_000>)]
     pub viewpoints: usize,
     /// Render the N best offline candidates again under the exact predicted pose,
     /// embed them with the depth network and reorder them (the paper's *Pred*).
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    #[arg(long, value_name = "N", default_value_t = 0, value_parser = super::bounded::<0, 10_000>)]
     pub rerank: usize,
     /// With --rerank: frame each online render by the model's own box (fit) or use
     /// the crop's camera with the full predicted translation (crop), as `eval --pred-framing`.
@@ -49,7 +49,7 @@ pub struct Args {
     /// Re-score the N best candidates by the IoU of the predicted silhouette with
     /// each model's stored silhouettes around the predicted pose (render and
     /// compare; needs a pose network with a mask output and an index with silhouettes).
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    #[arg(long, value_name = "N", default_value_t = 0, value_parser = super::bounded::<0, 1_000_000>)]
     pub verify: usize,
     #[command(flatten)]
     pub sil: VerifyArgs,

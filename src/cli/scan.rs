@@ -66,6 +66,8 @@ pub fn run(a: Args) -> Result<i32> {
         frame,
         max_file_bytes: a.max_file_mb.saturating_mul(1 << 20),
         load_textures: a.check_textures,
+        root: Some(a.dataset.clone()),
+        ..LoadOptions::default()
     };
     let dopts = DiscoverOptions {
         taxonomy: a.taxonomy.clone(),

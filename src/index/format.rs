@@ -23,9 +23,11 @@
 use super::error::{IndexError, Result};
 use bytemuck::{Pod, Zeroable};
 use memmap2::Mmap;
+use rayon::prelude::*;
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 const _: () = assert!(
     cfg!(target_endian = "little"),
@@ -40,6 +42,11 @@ pub const MIN_READ_VERSION: u32 = 1;
 pub const HEADER_LEN: usize = 128;
 /// Bytes of data per checksum block.
 pub const BLOCK_SIZE: u32 = 1 << 20;
+/// Smallest and largest `block_size` a reader accepts. The writer uses
+/// [`BLOCK_SIZE`]; the floor bounds the per-block state a reader keeps
+/// (one byte per block) to 1/4096 of the file, whatever a header says.
+pub const MIN_BLOCK_SIZE: u32 = 4096;
+pub const MAX_BLOCK_SIZE: u32 = 1 << 30;
 /// Alignment of every section.
 pub const ALIGN: u64 = 64;
 
@@ -281,11 +288,22 @@ impl FileWriter {
 }
 
 /// A mapped, header-validated index file.
+///
+/// Opening checks the header and the block table only. The data blocks are
+/// checked on first use ([`MappedFile::check_blocks`]): each block once per
+/// mapping, its verdict kept in `block_state`, so a flipped bit is an error
+/// the first time anything reads it instead of a silently wrong answer.
 pub struct MappedFile {
     pub path: PathBuf,
     pub header: FileHeader,
     map: Option<Mmap>,
+    /// Per data block: [`UNCHECKED`], [`GOOD`] or [`BAD`].
+    block_state: Box<[AtomicU8]>,
 }
+
+const UNCHECKED: u8 = 0;
+const GOOD: u8 = 1;
+const BAD: u8 = 2;
 
 /// A block whose checksum does not match.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -299,21 +317,29 @@ pub struct BadBlock {
 impl MappedFile {
     /// Maps `path` and validates magic, version, header checksum, length and
     /// the block table's checksum. Reads only the header and the table.
+    ///
+    /// Only regular files are opened: the kind is checked before the open
+    /// (so a FIFO never blocks it and a device is never opened), and again
+    /// on the open descriptor, which is opened non-blocking in case the
+    /// entry was swapped in between.
     pub fn open(path: &Path, magic: [u8; 8], kind: &'static str) -> Result<Self> {
-        let f = File::open(path).map_err(|e| IndexError::io(path, e))?;
-        let actual = f.metadata().map_err(|e| IndexError::io(path, e))?.len();
+        check_regular(path)?;
+        let f = open_nonblocking(path)?;
+        let md = f.metadata().map_err(|e| IndexError::io(path, e))?;
+        if !md.is_file() {
+            return Err(not_regular(path, &md.file_type()));
+        }
+        let actual = md.len();
         if actual < HEADER_LEN as u64 {
-            let found = if actual >= 8 {
-                magic_str(&read_prefix(&f, path)?)
-            } else {
-                String::new()
-            };
-            if actual >= 8 && found != magic_str(&magic) {
-                return Err(IndexError::WrongMagic {
-                    path: path.into(),
-                    expected: kind,
-                    found,
-                });
+            if actual >= 8 {
+                let found = read_prefix(&f, path)?;
+                if found != magic {
+                    return Err(IndexError::WrongMagic {
+                        path: path.into(),
+                        expected: kind,
+                        found: kind_of_magic(&found),
+                    });
+                }
             }
             return Err(IndexError::Truncated {
                 path: path.into(),
@@ -330,7 +356,7 @@ impl MappedFile {
             return Err(IndexError::WrongMagic {
                 path: path.into(),
                 expected: kind,
-                found: magic_str(&header.magic),
+                found: kind_of_magic(&header.magic),
             });
         }
         if !(MIN_READ_VERSION..=FORMAT_VERSION).contains(&header.version) {
@@ -362,7 +388,7 @@ impl MappedFile {
         let bs = header.block_size as u64;
         let ok = header.header_len as usize == HEADER_LEN
             && header.data_offset == HEADER_LEN as u64
-            && bs > 0
+            && (MIN_BLOCK_SIZE..=MAX_BLOCK_SIZE).contains(&header.block_size)
             && header.data_offset.checked_add(header.data_len) == Some(header.table_offset)
             && header.data_len.div_ceil(bs) == header.n_blocks as u64
             && header.table_offset.checked_add(header.n_blocks as u64 * 4) == Some(header.file_len);
@@ -380,10 +406,14 @@ impl MappedFile {
                 region: "block table".into(),
             });
         }
+        let block_state = (0..header.n_blocks)
+            .map(|_| AtomicU8::new(UNCHECKED))
+            .collect();
         Ok(MappedFile {
             path: path.into(),
             header,
             map: Some(map),
+            block_state,
         })
     }
 
@@ -406,26 +436,177 @@ impl MappedFile {
         }
     }
 
-    /// Checks every block; returns the bad ones (empty = clean).
-    pub fn verify_blocks(&self) -> Vec<BadBlock> {
+    /// File offsets `[start, end)` of data block `i`.
+    fn block_bounds(&self, i: usize) -> (u64, u64) {
         let h = &self.header;
-        let b = self.bytes();
-        let t = h.table_offset as usize;
-        let mut bad = Vec::new();
-        for i in 0..h.n_blocks as usize {
-            let start = h.data_offset + i as u64 * h.block_size as u64;
-            let end = (start + h.block_size as u64).min(h.table_offset);
-            let want = u32::from_le_bytes(b[t + 4 * i..t + 4 * i + 4].try_into().unwrap());
-            if crc32fast::hash(&b[start as usize..end as usize]) != want {
-                bad.push(BadBlock {
-                    block: i as u32,
-                    start,
-                    end,
-                });
-            }
-        }
-        bad
+        let start = h.data_offset + i as u64 * h.block_size as u64;
+        (start, (start + h.block_size as u64).min(h.table_offset))
     }
+
+    /// Recomputes block `i`'s checksum and records the verdict.
+    fn check_block(&self, i: usize) -> bool {
+        let (start, end) = self.block_bounds(i);
+        let t = self.header.table_offset as usize + 4 * i;
+        let b = self.bytes();
+        let want = u32::from_le_bytes(b[t..t + 4].try_into().unwrap());
+        let ok = crc32fast::hash(&b[start as usize..end as usize]) == want;
+        self.block_state[i].store(if ok { GOOD } else { BAD }, Ordering::Release);
+        ok
+    }
+
+    fn bad_block(&self, i: usize) -> BadBlock {
+        let (start, end) = self.block_bounds(i);
+        BadBlock {
+            block: i as u32,
+            start,
+            end,
+        }
+    }
+
+    /// Checks every data block overlapping file bytes `[start, end)` that
+    /// was not checked before (in parallel when there are several), and
+    /// returns the first bad one. A block is checksummed once per mapping:
+    /// later calls cost one atomic load per block. Two threads may race to
+    /// check the same block; both reach the same verdict.
+    pub fn check_blocks(&self, start: u64, end: u64) -> std::result::Result<(), BadBlock> {
+        let h = &self.header;
+        let s = start.max(h.data_offset);
+        let e = end.min(h.table_offset);
+        if e <= s || h.n_blocks == 0 {
+            return Ok(());
+        }
+        let bs = h.block_size as u64;
+        let first = ((s - h.data_offset) / bs) as usize;
+        let last = ((e - 1 - h.data_offset) / bs) as usize;
+        let state = |i: usize| self.block_state[i].load(Ordering::Acquire);
+        if (first..=last).all(|i| state(i) == GOOD) {
+            return Ok(());
+        }
+        if last > first {
+            (first..=last).into_par_iter().for_each(|i| {
+                if state(i) == UNCHECKED {
+                    self.check_block(i);
+                }
+            });
+        } else if state(first) == UNCHECKED {
+            self.check_block(first);
+        }
+        match (first..=last).find(|&i| state(i) == BAD) {
+            Some(i) => Err(self.bad_block(i)),
+            None => Ok(()),
+        }
+    }
+
+    /// Checks every block (in parallel); returns the bad ones in block
+    /// order (empty = clean).
+    pub fn verify_blocks(&self) -> Vec<BadBlock> {
+        (0..self.header.n_blocks as usize)
+            .into_par_iter()
+            .filter(|&i| !self.check_block(i))
+            .map(|i| self.bad_block(i))
+            .collect()
+    }
+}
+
+/// What kind of file system entry `t` is, in words.
+fn kind_name(t: &std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_symlink() {
+        "a symlink"
+    } else {
+        "not a regular file"
+    }
+}
+
+fn not_regular(path: &Path, t: &std::fs::FileType) -> IndexError {
+    IndexError::NotRegularFile {
+        path: path.into(),
+        what: kind_name(t).into(),
+    }
+}
+
+/// Fails unless `path` is (or is a symlink to) a regular file; only stats,
+/// never opens, so a FIFO or a device cannot block or be disturbed.
+pub fn check_regular(path: &Path) -> Result<()> {
+    let md = std::fs::metadata(path).map_err(|e| IndexError::io(path, e))?;
+    if md.is_file() {
+        Ok(())
+    } else {
+        Err(not_regular(path, &md.file_type()))
+    }
+}
+
+/// Opens read-only with `O_NONBLOCK`: should a FIFO replace the file after
+/// [`check_regular`], the open returns at once (and the descriptor's type is
+/// checked) instead of waiting for a writer. No effect on regular files.
+fn open_nonblocking(path: &Path) -> Result<File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| IndexError::io(path, e))
+}
+
+/// Why `name` (from a manifest) is not a plain file name, if it is not.
+pub fn file_name_problem(name: &str) -> Option<&'static str> {
+    Some(if name.is_empty() {
+        "it is empty"
+    } else if name.contains('\0') {
+        "it contains a NUL byte"
+    } else if name.starts_with('/') {
+        "it is an absolute path"
+    } else if name.contains('/') || name.contains('\\') {
+        "it contains a path separator"
+    } else if name == "." || name == ".." {
+        "it names a folder (`.` or `..`)"
+    } else if name.len() > 255 {
+        "it is longer than 255 bytes"
+    } else {
+        return None;
+    })
+}
+
+/// The path of index file `name` in folder `dir`, as listed by the manifest
+/// at `manifest`. A manifest comes from whoever made the index, so a name
+/// must be a plain file name (no separator, not `.`/`..`, no NUL); the
+/// entry must exist, and a symlink must point at a file in the same folder.
+/// The kind of the entry (regular file) is checked by [`MappedFile::open`].
+pub fn index_file(dir: &Path, name: &str, manifest: &Path) -> Result<PathBuf> {
+    if let Some(why) = file_name_problem(name) {
+        let mut shown: String = name.chars().take(80).collect();
+        if shown.len() < name.len() {
+            shown.push('…');
+        }
+        return Err(IndexError::BadFileName {
+            manifest: manifest.into(),
+            name: format!("{shown:?}"),
+            why,
+        });
+    }
+    let p = dir.join(name);
+    let md = std::fs::symlink_metadata(&p).map_err(|e| IndexError::io(&p, e))?;
+    if md.file_type().is_symlink() {
+        let target = std::fs::canonicalize(&p).map_err(|e| IndexError::io(&p, e))?;
+        let home = std::fs::canonicalize(dir).map_err(|e| IndexError::io(dir, e))?;
+        if target.parent() != Some(home.as_path()) {
+            return Err(IndexError::NotRegularFile {
+                path: p,
+                what: "a symlink that leads out of the index folder".into(),
+            });
+        }
+    }
+    Ok(p)
 }
 
 fn read_prefix(f: &File, path: &Path) -> Result<[u8; 8]> {
@@ -436,16 +617,17 @@ fn read_prefix(f: &File, path: &Path) -> Result<[u8; 8]> {
     Ok(b)
 }
 
-fn magic_str(m: &[u8; 8]) -> String {
-    m.iter()
-        .map(|&c| {
-            if c.is_ascii_graphic() {
-                (c as char).to_string()
-            } else {
-                format!("\\x{c:02x}")
-            }
-        })
-        .collect()
+/// The kind of index file a magic belongs to, if any (for error messages,
+/// which describe a foreign magic instead of quoting its bytes).
+fn kind_of_magic(m: &[u8; 8]) -> Option<&'static str> {
+    Some(match m {
+        m if *m == MAGIC_MANIFEST => "manifest",
+        m if *m == MAGIC_MODELS => "model table",
+        m if *m == MAGIC_SHARD => "shard",
+        m if *m == MAGIC_SILHOUETTES => "silhouette table",
+        b"VDXBUILD" => "build spec",
+        _ => return None,
+    })
 }
 
 /// Kind-specific header fields of a shard file (64 bytes).

@@ -7,7 +7,7 @@ use super::format::{self, Dtype, FileWriter, ManifestMeta, MappedFile, Metric, M
 use crate::camera::grid::GridSpec;
 use crate::search::hnsw::HnswParams;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub const MANIFEST_FILE: &str = "MANIFEST.vdx";
 pub const MODELS_FILE: &str = "models.vdx";
@@ -110,6 +110,20 @@ pub fn shard_file_name(v: usize) -> String {
     format!("shard-{v:05}.vdx")
 }
 
+impl FileRef {
+    /// This file's path in index folder `dir` (see [`format::index_file`]:
+    /// a plain name, a file inside `dir`); `manifest` is named in errors.
+    pub fn path_in(&self, dir: &Path, manifest: &Path) -> Result<PathBuf> {
+        format::index_file(dir, &self.name, manifest)
+    }
+}
+
+/// Largest descriptor dimension and render size a manifest may state.
+/// Far above anything built (128-d descriptors, 128-px renders), low enough
+/// that no buffer sized by them is absurd.
+pub const MAX_DIM: u32 = 1 << 16;
+pub const MAX_RENDER_SIZE: u32 = 16384;
+
 impl Manifest {
     pub fn write(&self, path: &Path) -> Result<()> {
         let json = serde_json::to_vec_pretty(self).map_err(|e| IndexError::Usage {
@@ -119,22 +133,136 @@ impl Manifest {
         write_json_file(path, MAGIC_MANIFEST, &json)
     }
 
+    /// Reads the manifest at `path` and checks it ([`Manifest::validate`]).
     pub fn read(path: &Path) -> Result<Self> {
-        let json = read_json_file(path, MAGIC_MANIFEST, "manifest")?;
-        let m: Manifest = serde_json::from_slice(&json)
-            .map_err(|e| IndexError::inconsistent(path, format!("manifest JSON: {e}")))?;
-        if m.params.silhouette_side.is_some() != m.silhouettes_file.is_some() {
-            return Err(IndexError::inconsistent(
-                path,
-                "params.silhouette_side and silhouettes_file must come together",
-            ));
-        }
-        if let Some(f) = m.params.source_frame {
-            crate::mesh::FrameSpec::new(f.up, f.front)
-                .map_err(|e| IndexError::inconsistent(path, format!("params.source_frame: {e}")))?;
-        }
+        let m = Self::parse(path)?;
+        m.validate(path)?;
         Ok(m)
     }
+
+    /// Reads the container (every block checked) and parses its JSON,
+    /// without the semantic checks of [`Manifest::validate`] (for `verify`,
+    /// which reports them and carries on).
+    pub fn parse(path: &Path) -> Result<Self> {
+        let json = read_json_file(path, MAGIC_MANIFEST, "manifest")?;
+        serde_json::from_slice(&json)
+            .map_err(|e| IndexError::inconsistent(path, format!("manifest JSON: {}", json_error(&e))))
+    }
+
+    /// Everything about the manifest that can be checked without the other
+    /// files; `Index::open` and `verify` both run it, so nothing that open
+    /// refuses passes `verify`. A manifest comes from whoever made the index:
+    /// no value in it may later make grid code, search or rendering panic,
+    /// divide by zero or allocate absurdly.
+    ///
+    /// * `format_version` is one this reader accepts;
+    /// * the grid passes [`GridSpec::validate`] (finite, positive steps
+    ///   small enough to count, elevation within ±90°, theta within ±180°,
+    ///   positive distance, at most 10 million viewpoints), and
+    ///   `grid.len() = n_viewpoints = len(shards)`;
+    /// * `dim` in `1..=MAX_DIM`, `render_size` in `1..=MAX_RENDER_SIZE`,
+    ///   `framing_margin` in `[0, 0.5]` (`build-index` takes `[0, 0.5)` as f64;
+    ///   its f32 may round to 0.5);
+    /// * `n_models` below 2³² (rows are u32 in graphs and the writer);
+    /// * the category ranges tile `[0, n_models)` in order;
+    /// * `silhouette_side` and `silhouettes_file` come together, and the
+    ///   side is the one this reader knows;
+    /// * `source_frame`'s axes are perpendicular.
+    ///
+    /// File names are checked where they are resolved ([`FileRef::path_in`]).
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let bad = |what: String| Err(IndexError::inconsistent(path, what));
+        let p = &self.params;
+        if !(format::MIN_READ_VERSION..=format::FORMAT_VERSION).contains(&self.format_version) {
+            return bad(format!(
+                "format_version {} (this reader accepts {}..={})",
+                self.format_version,
+                format::MIN_READ_VERSION,
+                format::FORMAT_VERSION
+            ));
+        }
+        if let Err(e) = p.grid.validate() {
+            return bad(format!("params.grid: {e}"));
+        }
+        let n_grid = p.grid.len();
+        if self.shards.len() != self.n_viewpoints as usize || n_grid != self.n_viewpoints as usize
+        {
+            return bad(format!(
+                "{} shards listed, {} viewpoints, grid has {n_grid}",
+                self.shards.len(),
+                self.n_viewpoints
+            ));
+        }
+        if !(1..=MAX_DIM).contains(&p.dim) {
+            return bad(format!("params.dim {} is outside 1..={MAX_DIM}", p.dim));
+        }
+        if !(1..=MAX_RENDER_SIZE).contains(&p.render_size) {
+            return bad(format!(
+                "params.render_size {} is outside 1..={MAX_RENDER_SIZE}",
+                p.render_size
+            ));
+        }
+        if !(0.0..=0.5).contains(&p.framing_margin) {
+            return bad(format!(
+                "params.framing_margin {} is outside [0, 0.5]",
+                p.framing_margin
+            ));
+        }
+        if self.n_models >= u32::MAX as u64 {
+            return bad(format!("{} models is more than one index holds", self.n_models));
+        }
+        let mut prev = 0;
+        for (i, c) in self.categories.iter().enumerate() {
+            if c.start != prev || c.end < c.start || c.end > self.n_models {
+                return bad(format!(
+                    "category #{i} has rows {}..{}; categories must tile rows 0..{} in order (next start {prev})",
+                    c.start, c.end, self.n_models
+                ));
+            }
+            prev = c.end;
+        }
+        if prev != self.n_models {
+            return bad(format!(
+                "category ranges cover rows 0..{prev}, not all {} rows",
+                self.n_models
+            ));
+        }
+        if p.silhouette_side.is_some() != self.silhouettes_file.is_some() {
+            return bad("params.silhouette_side and silhouettes_file must come together".into());
+        }
+        if let Some(side) = p.silhouette_side {
+            if side as usize != crate::silhouette::SIDE {
+                return bad(format!(
+                    "silhouette side {side}; this reader knows {}",
+                    crate::silhouette::SIDE
+                ));
+            }
+        }
+        if let Some(f) = p.source_frame {
+            if let Err(e) = crate::mesh::FrameSpec::new(f.up, f.front) {
+                return bad(format!("params.source_frame: {e}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A JSON error in words that never quote the document: serde's messages
+/// for bad values include the value (`invalid type: string "…"`), so only
+/// messages about the schema (missing or duplicate fields) are kept whole.
+fn json_error(e: &serde_json::Error) -> String {
+    use serde_json::error::Category;
+    let msg = e.to_string();
+    if msg.starts_with("missing field") || msg.starts_with("duplicate field") {
+        return msg;
+    }
+    let what = match e.classify() {
+        Category::Io => "read error",
+        Category::Syntax => "syntax error",
+        Category::Data => "a value of the wrong type or out of range",
+        Category::Eof => "unexpected end of the document",
+    };
+    format!("{what} at line {} column {}", e.line(), e.column())
 }
 
 /// Writes a container whose data region is one JSON document.

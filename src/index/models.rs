@@ -101,7 +101,11 @@ impl ModelTable {
         self.meta.n_rows == 0
     }
 
-    /// Row `row`; a corrupt record gives an error naming the file.
+    /// Row `row`; a corrupt record gives an error naming the file. The
+    /// blocks holding the record and its strings are checked against their
+    /// checksums the first time any row in them is read (once per block and
+    /// open table), so a flipped id or category byte is an error, not a
+    /// wrong answer; opening stays O(1) in the number of models.
     pub fn get(&self, row: u64) -> Result<ModelInfo<'_>> {
         if row >= self.meta.n_rows {
             return Err(IndexError::inconsistent(
@@ -109,9 +113,9 @@ impl ModelTable {
                 format!("row {row} out of range ({} rows)", self.meta.n_rows),
             ));
         }
-        let b = self
-            .file
-            .slice(self.meta.records_offset + row * 32, 32, "record")?;
+        let rec_off = self.meta.records_offset + row * 32;
+        let b = self.file.slice(rec_off, 32, "record")?;
+        self.check(rec_off, rec_off + 32)?;
         let r: ModelRecord = bytemuck::pod_read_unaligned(b);
         let heap = self.file.slice(
             self.meta.strings_offset,
@@ -126,6 +130,11 @@ impl ModelTable {
         if p_end > heap.len() {
             return Err(bad());
         }
+        let at = self.meta.strings_offset;
+        self.check(at + s as u64, at + p_end as u64)?;
+        if r.category >= self.meta.n_categories {
+            return Err(bad());
+        }
         let id = std::str::from_utf8(&heap[s..id_end]).map_err(|_| bad())?;
         let source_path = std::str::from_utf8(&heap[id_end..p_end]).map_err(|_| bad())?;
         Ok(ModelInfo {
@@ -135,5 +144,18 @@ impl ModelTable {
             source_path,
             box_dims: r.box_dims,
         })
+    }
+
+    /// Checks the blocks of file bytes `[start, end)` (in bounds).
+    fn check(&self, start: u64, end: u64) -> Result<()> {
+        self.file
+            .check_blocks(start, end)
+            .map_err(|b| IndexError::CorruptBlock {
+                path: self.file.path.clone(),
+                region: "model table".into(),
+                block: b.block,
+                start: b.start,
+                end: b.end,
+            })
     }
 }

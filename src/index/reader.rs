@@ -1,10 +1,13 @@
-//! Opening an index (`index-format.md` §7): O(1) in its size. Reads the
-//! manifest, maps the model table and every shard and validates their
-//! headers against the manifest; no matrix or graph byte is read until a
-//! search touches it. `verify` checks every block.
+//! Opening an index (`index-format.md` §7): O(1) in its size. Reads and
+//! validates the manifest, resolves the files it names inside the index
+//! folder (plain names, regular files), maps the model table and every shard
+//! and validates their headers against the manifest; no matrix or graph byte
+//! is read until a search touches it, and then its blocks are checked against
+//! their checksums first (once per open). `verify` runs the same checks and
+//! every block's checksum.
 
 use super::error::{IndexError, Result};
-use super::format::BadBlock;
+use super::format::{self, BadBlock};
 use super::manifest::{FileRef, Manifest, MANIFEST_FILE};
 use super::models::ModelTable;
 use super::shard::{Shard, ShardExpect};
@@ -36,105 +39,95 @@ fn check_ref(path: &Path, r: &FileRef, len: u64, crc: u32) -> Result<()> {
     Ok(())
 }
 
-impl Index {
-    pub fn open(dir: &Path) -> Result<Self> {
-        let mp = dir.join(MANIFEST_FILE);
-        if !mp.exists() {
-            if dir.join(BUILD_DIR).exists() {
-                return Err(IndexError::Incomplete { path: dir.into() });
-            }
-            if !dir.exists() {
-                return Err(IndexError::Missing { path: dir.into() });
-            }
-            return Err(IndexError::Missing { path: mp });
+/// Where the manifest of index folder `dir` is, checked to be a file in it
+/// (a FIFO named `MANIFEST.vdx` must not block the reader); a folder with a
+/// build but no manifest is *incomplete*.
+fn manifest_path(dir: &Path) -> Result<PathBuf> {
+    let mp = dir.join(MANIFEST_FILE);
+    if std::fs::symlink_metadata(&mp).is_err() {
+        if dir.join(BUILD_DIR).exists() {
+            return Err(IndexError::Incomplete { path: dir.into() });
         }
-        let manifest = Manifest::read(&mp)?;
-        let p = &manifest.params;
-        if manifest.shards.len() != manifest.n_viewpoints as usize
-            || p.grid.len() != manifest.n_viewpoints as usize
-        {
-            return Err(IndexError::inconsistent(
-                &mp,
-                format!(
-                    "{} shards listed, {} viewpoints, grid has {}",
-                    manifest.shards.len(),
-                    manifest.n_viewpoints,
-                    p.grid.len()
-                ),
-            ));
+        if !dir.exists() {
+            return Err(IndexError::Missing { path: dir.into() });
         }
-        let mut prev = 0;
-        for c in &manifest.categories {
-            if c.start != prev || c.end < c.start || c.end > manifest.n_models {
-                return Err(IndexError::inconsistent(
-                    &mp,
-                    format!("category {} range", c.name),
-                ));
-            }
-            prev = c.end;
-        }
-        if prev != manifest.n_models {
-            return Err(IndexError::inconsistent(
-                &mp,
-                "category ranges do not cover all rows",
-            ));
-        }
-        let tp = dir.join(&manifest.models_file.name);
-        let models = ModelTable::open(&tp)?;
-        check_ref(
+        return Err(IndexError::Missing { path: mp });
+    }
+    let mp = format::index_file(dir, MANIFEST_FILE, &mp)?;
+    format::check_regular(&mp)?;
+    Ok(mp)
+}
+
+/// Opens the model table and checks it against the manifest.
+fn open_models(dir: &Path, m: &Manifest, mp: &Path) -> Result<ModelTable> {
+    let tp = m.models_file.path_in(dir, mp)?;
+    let models = ModelTable::open(&tp)?;
+    check_ref(
+        &tp,
+        &m.models_file,
+        models.file.header.file_len,
+        models.file.header.header_crc,
+    )?;
+    if models.len() != m.n_models || models.meta.n_categories as usize != m.categories.len() {
+        return Err(IndexError::inconsistent(
             &tp,
-            &manifest.models_file,
-            models.file.header.file_len,
-            models.file.header.header_crc,
-        )?;
-        if models.len() != manifest.n_models
-            || models.meta.n_categories as usize != manifest.categories.len()
-        {
-            return Err(IndexError::inconsistent(
-                &tp,
-                format!("{} rows, manifest says {}", models.len(), manifest.n_models),
-            ));
-        }
+            format!(
+                "{} rows and {} categories, manifest says {} and {}",
+                models.len(),
+                models.meta.n_categories,
+                m.n_models,
+                m.categories.len()
+            ),
+        ));
+    }
+    Ok(models)
+}
+
+/// Opens viewpoint `v`'s shard and checks it against the manifest.
+fn open_shard(dir: &Path, m: &Manifest, mp: &Path, v: usize) -> Result<Shard> {
+    let r = &m.shards[v];
+    let sp = r.path_in(dir, mp)?;
+    let want = ShardExpect {
+        viewpoint: v as u32,
+        dim: m.params.dim,
+        dtype: m.params.dtype,
+        metric: m.params.metric,
+        n_rows: m.n_models,
+        has_graph: m.hnsw.is_some(),
+    };
+    let s = Shard::open(&sp, Some(&want))?;
+    check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc)?;
+    Ok(s)
+}
+
+/// Opens the silhouette table, if the manifest lists one.
+fn open_silhouettes(dir: &Path, m: &Manifest, mp: &Path) -> Result<Option<SilhouetteTable>> {
+    let Some(r) = &m.silhouettes_file else {
+        return Ok(None);
+    };
+    let sp = r.path_in(dir, mp)?;
+    let t = SilhouetteTable::open(&sp, m.n_models, m.n_viewpoints)?;
+    check_ref(&sp, r, t.file.header.file_len, t.file.header.header_crc)?;
+    Ok(Some(t))
+}
+
+impl Index {
+    /// Opens the index in `dir`: the manifest fully (every block, then
+    /// [`Manifest::validate`]), every other file's header, block table and
+    /// meta against the manifest (§7). Data blocks are checked lazily, on
+    /// first use (`Shard::rows`/`graph`, `ModelTable::get`,
+    /// `SilhouetteTable::row`), so open stays O(1) in the index's size.
+    pub fn open(dir: &Path) -> Result<Self> {
+        let mp = manifest_path(dir)?;
+        let manifest = Manifest::read(&mp)?;
+        let models = open_models(dir, &manifest, &mp)?;
         // Shards are independent: open them in parallel (one open + mmap +
         // header read each dominates for grids of hundreds of viewpoints).
-        let shards = manifest
-            .shards
-            .par_iter()
-            .enumerate()
-            .map(|(v, r)| {
-                let sp = dir.join(&r.name);
-                let want = ShardExpect {
-                    viewpoint: v as u32,
-                    dim: p.dim,
-                    dtype: p.dtype,
-                    metric: p.metric,
-                    n_rows: manifest.n_models,
-                    has_graph: manifest.hnsw.is_some(),
-                };
-                let s = Shard::open(&sp, Some(&want))?;
-                check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc)?;
-                Ok(s)
-            })
+        let shards = (0..manifest.shards.len())
+            .into_par_iter()
+            .map(|v| open_shard(dir, &manifest, &mp, v))
             .collect::<Result<Vec<_>>>()?;
-        let silhouettes = match &manifest.silhouettes_file {
-            None => None,
-            Some(r) => {
-                if p.silhouette_side != Some(crate::silhouette::SIDE as u32) {
-                    return Err(IndexError::inconsistent(
-                        &mp,
-                        format!(
-                            "silhouette side {:?}; this reader knows {}",
-                            p.silhouette_side,
-                            crate::silhouette::SIDE
-                        ),
-                    ));
-                }
-                let sp = dir.join(&r.name);
-                let t = SilhouetteTable::open(&sp, manifest.n_models, manifest.n_viewpoints)?;
-                check_ref(&sp, r, t.file.header.file_len, t.file.header.header_crc)?;
-                Some(t)
-            }
-        };
+        let silhouettes = open_silhouettes(dir, &manifest, &mp)?;
         Ok(Index {
             dir: dir.into(),
             manifest,
@@ -192,114 +185,78 @@ impl VerifyReport {
     }
 }
 
-fn problem_of(e: IndexError, fallback: &Path) -> Problem {
-    let file = match &e {
-        IndexError::Io { path, .. }
-        | IndexError::Missing { path }
-        | IndexError::WrongMagic { path, .. }
-        | IndexError::UnsupportedVersion { path, .. }
-        | IndexError::Truncated { path, .. }
-        | IndexError::Checksum { path, .. }
-        | IndexError::Inconsistent { path, .. }
-        | IndexError::Incomplete { path }
-        | IndexError::Usage { path, .. } => path.clone(),
-    };
-    let _ = fallback;
+fn problem_of(e: IndexError) -> Problem {
     Problem {
-        file,
+        file: e.path().to_path_buf(),
         region: "file".into(),
         block: None,
         message: e.to_string(),
     }
 }
 
-/// Checks every checksum of every file, carrying on past bad files so all
-/// problems are reported. Errs only when the directory is unusable (no
-/// manifest, I/O error on it).
+/// Checks everything [`Index::open`] checks (the same functions: manifest
+/// validation, each file against the manifest) and every block checksum of
+/// every file, carrying on past bad files so all problems are reported.
+/// Errs only when the directory is unusable (no manifest).
 pub fn verify(dir: &Path) -> Result<VerifyReport> {
-    let mp = dir.join(MANIFEST_FILE);
-    if !mp.exists() {
-        if dir.join(BUILD_DIR).exists() {
-            return Err(IndexError::Incomplete { path: dir.into() });
-        }
-        return Err(IndexError::Missing { path: mp });
-    }
     let mut rep = VerifyReport::default();
-    rep.files_checked += 1;
-    let manifest = match Manifest::read(&mp) {
-        Ok(m) => m,
+    let mp = match manifest_path(dir) {
+        Ok(mp) => mp,
+        Err(e @ (IndexError::Missing { .. } | IndexError::Incomplete { .. })) => return Err(e),
         Err(e) => {
-            rep.problems.push(problem_of(e, &mp));
+            rep.files_checked += 1;
+            rep.problems.push(problem_of(e));
             return Ok(rep);
         }
     };
-    let tp = dir.join(&manifest.models_file.name);
     rep.files_checked += 1;
-    match ModelTable::open(&tp) {
+    let manifest = match Manifest::parse(&mp) {
+        Ok(m) => m,
+        Err(e) => {
+            rep.problems.push(problem_of(e));
+            return Ok(rep);
+        }
+    };
+    // A manifest that open refuses is a problem; the files it lists are
+    // still checked, each against what the manifest says of it.
+    if let Err(e) = manifest.validate(&mp) {
+        rep.problems.push(problem_of(e));
+    }
+    rep.files_checked += 1;
+    match open_models(dir, &manifest, &mp) {
         Ok(t) => {
             rep.bytes_checked += t.file.header.file_len;
-            if let Err(e) = check_ref(
-                &tp,
-                &manifest.models_file,
-                t.file.header.file_len,
-                t.file.header.header_crc,
-            ) {
-                rep.problems.push(problem_of(e, &tp));
-            }
             for b in t.file.verify_blocks() {
-                rep.problems.push(block_problem(&tp, "model table", &b));
+                rep.problems.push(block_problem(&t.file.path, "model table", &b));
             }
         }
-        Err(e) => rep.problems.push(problem_of(e, &tp)),
+        Err(e) => rep.problems.push(problem_of(e)),
     }
-    for (v, r) in manifest.shards.iter().enumerate() {
-        let sp = dir.join(&r.name);
+    for v in 0..manifest.shards.len() {
         rep.files_checked += 1;
-        let want = ShardExpect {
-            viewpoint: v as u32,
-            dim: manifest.params.dim,
-            dtype: manifest.params.dtype,
-            metric: manifest.params.metric,
-            n_rows: manifest.n_models,
-            has_graph: manifest.hnsw.is_some(),
-        };
-        match Shard::open(&sp, Some(&want)) {
+        match open_shard(dir, &manifest, &mp, v) {
             Ok(s) => {
                 rep.bytes_checked += s.file.header.file_len;
-                if let Err(e) = check_ref(&sp, r, s.file.header.file_len, s.file.header.header_crc)
-                {
-                    rep.problems.push(problem_of(e, &sp));
-                }
                 for b in s.file.verify_blocks() {
-                    let region = s.region_of(b.start);
-                    let end_region = s.region_of(b.end.saturating_sub(1));
-                    let region = if region == end_region {
-                        region.to_string()
-                    } else {
-                        format!("{region}..{end_region}")
-                    };
-                    rep.problems.push(block_problem(&sp, &region, &b));
+                    rep.problems
+                        .push(block_problem(&s.file.path, &s.region_label(&b), &b));
                 }
             }
-            Err(e) => rep.problems.push(problem_of(e, &sp)),
+            Err(e) => rep.problems.push(problem_of(e)),
         }
     }
-    if let Some(r) = &manifest.silhouettes_file {
-        let sp = dir.join(&r.name);
+    if manifest.silhouettes_file.is_some() {
         rep.files_checked += 1;
-        match SilhouetteTable::open(&sp, manifest.n_models, manifest.n_viewpoints) {
-            Ok(t) => {
-                rep.bytes_checked += t.file.header.file_len;
-                if let Err(e) = check_ref(&sp, r, t.file.header.file_len, t.file.header.header_crc)
-                {
-                    rep.problems.push(problem_of(e, &sp));
-                }
-                for b in t.file.verify_blocks() {
-                    rep.problems.push(block_problem(&sp, "silhouettes", &b));
-                }
+    }
+    match open_silhouettes(dir, &manifest, &mp) {
+        Ok(Some(t)) => {
+            rep.bytes_checked += t.file.header.file_len;
+            for b in t.file.verify_blocks() {
+                rep.problems.push(block_problem(&t.file.path, "silhouettes", &b));
             }
-            Err(e) => rep.problems.push(problem_of(e, &sp)),
         }
+        Ok(None) => {}
+        Err(e) => rep.problems.push(problem_of(e)),
     }
     Ok(rep)
 }

@@ -11,7 +11,8 @@
 
 use super::error::{IndexError, Result};
 use super::format::{
-    self, align_up, Dtype, FileHeader, FileWriter, MappedFile, Metric, ShardMeta, MAGIC_SHARD,
+    self, align_up, BadBlock, Dtype, FileHeader, FileWriter, MappedFile, Metric, ShardMeta,
+    MAGIC_SHARD,
 };
 use crate::search::hnsw::{Graph, GraphRef, HnswParams};
 use crate::search::kernels::normalize;
@@ -212,10 +213,10 @@ impl Shard {
             dtype,
             metric,
         };
-        shard.rows()?;
-        if meta.graph_offset != 0 {
-            shard.graph()?;
-        }
+        // Bounds and alignment only: the data blocks are checked when a
+        // search first uses them (`rows`, `graph`), not at open.
+        shard.rows_unchecked()?;
+        shard.graph_unchecked()?;
         Ok(shard)
     }
 
@@ -227,8 +228,21 @@ impl Shard {
         self.meta.dim as usize
     }
 
-    /// The matrix (bounds and alignment validated).
+    /// The matrix (and i8-row scales): bounds and alignment validated, and
+    /// every data block it covers checked against its checksum on the first
+    /// call ([`MappedFile::check_blocks`]), so a flipped bit is an error
+    /// naming the file and block instead of a wrong distance.
     pub fn rows(&self) -> Result<RowsView<'_>> {
+        let (view, sections) = self.rows_unchecked()?;
+        for (start, len) in sections {
+            self.check(start, len)?;
+        }
+        Ok(view)
+    }
+
+    /// The matrix with bounds and alignment validated, not its checksums,
+    /// and the file ranges `(offset, len)` it reads.
+    fn rows_unchecked(&self) -> Result<(RowsView<'_>, [(u64, u64); 2])> {
         let m = &self.meta;
         let p = &self.file.path;
         let len = m
@@ -236,20 +250,34 @@ impl Shard {
             .checked_mul(m.dim as u64 * self.dtype.elem_size() as u64)
             .ok_or_else(|| IndexError::inconsistent(p, "matrix size overflows"))?;
         let mb = self.file.slice(m.matrix_offset, len, "matrix")?;
-        let sb = if self.dtype == Dtype::I8Row {
-            self.file.slice(m.scales_offset, m.n_rows * 4, "scales")?
+        let (sb, scales) = if self.dtype == Dtype::I8Row {
+            let n = m
+                .n_rows
+                .checked_mul(4)
+                .ok_or_else(|| IndexError::inconsistent(p, "scales size overflows"))?;
+            (self.file.slice(m.scales_offset, n, "scales")?, (m.scales_offset, n))
         } else {
-            &[]
+            (&[][..], (0, 0))
         };
         if m.matrix_offset != align_up(m.matrix_offset, 64) {
             return Err(IndexError::inconsistent(p, "matrix is not 64-byte aligned"));
         }
-        view_of(mb, sb, self.dtype, m.dim as usize, m.shard_scale)
-            .ok_or_else(|| IndexError::inconsistent(p, "matrix or scales misaligned"))
+        let view = view_of(mb, sb, self.dtype, m.dim as usize, m.shard_scale)
+            .ok_or_else(|| IndexError::inconsistent(p, "matrix or scales misaligned"))?;
+        Ok((view, [(m.matrix_offset, len), scales]))
     }
 
-    /// The HNSW graph, if the shard has one.
+    /// The HNSW graph, if the shard has one; its blocks are checked on the
+    /// first call, as in [`Shard::rows`].
     pub fn graph(&self) -> Result<Option<GraphRef<'_>>> {
+        let g = self.graph_unchecked()?;
+        if g.is_some() {
+            self.check(self.meta.graph_offset, self.meta.graph_len)?;
+        }
+        Ok(g)
+    }
+
+    fn graph_unchecked(&self) -> Result<Option<GraphRef<'_>>> {
         let m = &self.meta;
         if m.graph_offset == 0 {
             return Ok(None);
@@ -264,6 +292,31 @@ impl Shard {
         GraphRef::parse(b, m.n_rows)
             .map(Some)
             .map_err(|e| IndexError::inconsistent(&self.file.path, e.to_string()))
+    }
+
+    /// Checks the blocks of file bytes `[start, start + len)` (bounds were
+    /// validated by the caller); a bad one is a `CorruptBlock` error.
+    fn check(&self, start: u64, len: u64) -> Result<()> {
+        self.file
+            .check_blocks(start, start + len)
+            .map_err(|b| IndexError::CorruptBlock {
+                path: self.file.path.clone(),
+                region: self.region_label(&b),
+                block: b.block,
+                start: b.start,
+                end: b.end,
+            })
+    }
+
+    /// The section(s) a bad block falls in, e.g. `matrix` or `matrix..graph`.
+    pub fn region_label(&self, b: &BadBlock) -> String {
+        let first = self.region_of(b.start);
+        let last = self.region_of(b.end.saturating_sub(1));
+        if first == last {
+            first.to_string()
+        } else {
+            format!("{first}..{last}")
+        }
     }
 
     /// Which section a file offset falls in (for verify reports).

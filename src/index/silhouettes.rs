@@ -89,7 +89,8 @@ impl SilhouetteTable {
         Ok(SilhouetteTable { file, meta })
     }
 
-    /// Every view of `row`, viewpoint order, `BYTES` each.
+    /// Every view of `row`, viewpoint order, `BYTES` each; the blocks they
+    /// lie in are checked against their checksums on first use.
     pub fn row(&self, row: u64) -> Result<&[u8]> {
         if row >= self.meta.n_rows {
             return Err(IndexError::inconsistent(
@@ -98,8 +99,20 @@ impl SilhouetteTable {
             ));
         }
         let rb = self.meta.n_viewpoints as u64 * silhouette::BYTES as u64;
+        let start = self.meta.data_offset + row * rb;
+        let bytes = self.file.slice(start, rb, "silhouettes")?;
+        // Checked on first use, block by block (a table holds every view of
+        // every model; a query touches a few candidates' rows).
         self.file
-            .slice(self.meta.data_offset + row * rb, rb, "silhouettes")
+            .check_blocks(start, start + rb)
+            .map_err(|b| IndexError::CorruptBlock {
+                path: self.file.path.clone(),
+                region: "silhouettes".into(),
+                block: b.block,
+                start: b.start,
+                end: b.end,
+            })?;
+        Ok(bytes)
     }
 
     /// The silhouette of `row` at viewpoint `v`.

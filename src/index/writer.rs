@@ -5,10 +5,21 @@
 //!   build.vdx              params + model list (JSON container)
 //!   raw-00000.f32 …        one per viewpoint, preallocated n_rows × dim × f32;
 //!                          row r written in place with pwrite
-//!   journal.log            append-only records "row r done | skipped(reason)"
+//!   journal.log            append-only records "row r done(crc) | skipped(reason)"
 //! INDEX/models.vdx, shard-*.vdx   written by finish (temp + fsync + rename)
 //! INDEX/MANIFEST.vdx       written last: its presence = the index is complete
+//! INDEX/.writer.lock       held (flock) by the one writer; names its holder
 //! ```
+//!
+//! One writer at a time: `create` and `resume` take an exclusive lock on
+//! `.writer.lock` before they look at anything, so a second builder fails
+//! at once with the holder's pid, host and start time instead of racing the
+//! first. The lock dies with its process, so a kill never leaves it stale.
+//!
+//! Every row journaled done carries the CRC-32 of its raw bytes (all
+//! viewpoints, then its silhouettes): `resume` re-reads the rows and redoes
+//! any whose bytes changed on disk, and `finish` refuses a raw row that
+//! fails its sum, so a flipped bit in `raw-*.f32` never reaches the index.
 //!
 //! A row is journaled only after its data in every raw shard is fsynced
 //! (batches of `sync_every` rows), so after a kill at any moment the journal
@@ -39,15 +50,44 @@ const RAW_SIL_FILE: &str = "raw-sil.bin";
 const MAGIC_BUILD: [u8; 8] = *b"VDXBUILD";
 const JOURNAL_MAGIC: &[u8; 8] = b"VDXJRNL1";
 
+/// The writer lock file, kept in the index folder (also after `finish`).
+pub const LOCK_FILE: &str = ".writer.lock";
+
 const ST_PENDING: u8 = 0;
 const ST_INFLIGHT: u8 = 1;
+/// Done, written by versions before row checksums (no sum to check).
 const ST_DONE: u8 = 2;
 const ST_SKIPPED: u8 = 3;
+/// Done, with the CRC-32 of the row's raw bytes after the status byte.
+const ST_DONE_SUM: u8 = 4;
+
+/// Largest journal record payload; a skip reason is cut to fit, so a
+/// longer length field can only be corruption.
+const MAX_RECORD: usize = 4096;
+
+/// Largest HNSW `m` the reader accepts (level 0 holds `2·m ≤ 4096` links).
+pub const MAX_HNSW_M: u32 = 2048;
 
 #[derive(serde::Serialize, serde::Deserialize)]
 struct BuildSpec {
     params: IndexParams,
     models: Vec<ModelEntry>,
+    /// The search structures `finish` will build, as planned at create;
+    /// absent in builds started before they were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    planned: Option<Planned>,
+    /// Absolute working directory of the run that created the build:
+    /// relative source paths are resolved against it, so a resume works
+    /// from any directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    base_dir: Option<PathBuf>,
+}
+
+/// What a build was created to write, beyond its parameters.
+#[derive(Clone, Copy, serde::Serialize, serde::Deserialize)]
+struct Planned {
+    /// HNSW graphs (`None`: exact search only).
+    hnsw: Option<HnswParams>,
 }
 
 /// What `finish` produced.
@@ -70,8 +110,16 @@ pub struct IndexWriter {
     raw_sil: Option<File>,
     journal: File,
     state: Vec<u8>,
-    batch: Vec<(u32, u8, String)>,
+    /// CRC-32 of each done row's raw bytes, when its record carries one.
+    sums: Vec<Option<u32>>,
+    /// Rows journaled done whose raw bytes failed their sum at resume:
+    /// pending again.
+    redone: Vec<u32>,
+    /// (row, status, payload after the status byte) not yet journaled.
+    batch: Vec<(u32, u8, Vec<u8>)>,
     sync_every: usize,
+    /// Held for the writer's lifetime; dropping it releases the lock.
+    _lock: File,
 }
 
 fn io(p: &Path) -> impl FnOnce(std::io::Error) -> IndexError + '_ {
@@ -82,11 +130,178 @@ fn fsync_dir(p: &Path) -> Result<()> {
     File::open(p).and_then(|f| f.sync_all()).map_err(io(p))
 }
 
+/// Fault injection for the kill sweep (`tools/kill-sweep.sh`, the crash
+/// tests): with `VIEWDEX_CRASH_AT=<point>:<n>` in the environment, the n-th
+/// time (from 1) this process reaches `point`, it SIGKILLs itself, exactly as
+/// a kill at that moment would. Points sit on each side of every fsync and
+/// rename of the build protocol. Without the variable this is one load of a
+/// cached `None`.
+pub fn crash_point(point: &str) {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static HITS: AtomicU64 = AtomicU64::new(0);
+    if let Some((name, n)) = crash_spec() {
+        if name == point && HITS.fetch_add(1, Ordering::SeqCst) + 1 == *n {
+            // SAFETY: plain syscalls; the process ends here.
+            unsafe {
+                libc::kill(libc::getpid(), libc::SIGKILL);
+            }
+        }
+    }
+}
+
+/// `VIEWDEX_CRASH_AT`, parsed once.
+fn crash_spec() -> &'static Option<(String, u64)> {
+    static SPEC: std::sync::OnceLock<Option<(String, u64)>> = std::sync::OnceLock::new();
+    SPEC.get_or_init(|| {
+        let v = std::env::var("VIEWDEX_CRASH_AT").ok()?;
+        let (name, n) = v.rsplit_once(':')?;
+        Some((name.to_string(), n.parse().ok()?))
+    })
+}
+
+/// The crash points `crash_point` knows, in build order (for the sweep).
+pub const CRASH_POINTS: &[&str] = &[
+    "create-before-rename",
+    "create-after-rename",
+    "commit-after-raw-sync",
+    "commit-torn-journal",
+    "commit-after-journal",
+    "finish-after-models",
+    "finish-after-shard",
+    "finish-before-manifest",
+    "finish-after-manifest",
+];
+
+/// The folder that holds `dir` (`.` for a bare relative name).
+fn parent_of(dir: &Path) -> PathBuf {
+    match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// Takes the exclusive writer lock of index folder `dir` (created if
+/// missing, its parent fsynced so the new folder survives a crash) and
+/// records who holds it. Fails at once, naming the holder, when another
+/// process holds it.
+fn lock(dir: &Path) -> Result<File> {
+    if !dir.is_dir() {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        fsync_dir(&parent_of(dir))?;
+    }
+    let p = dir.join(LOCK_FILE);
+    let mut f = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&p)
+        .map_err(io(&p))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut holder = String::new();
+            let _ = (&f).take(512).read_to_string(&mut holder);
+            let holder = holder.trim();
+            return Err(IndexError::Usage {
+                path: dir.into(),
+                what: format!(
+                    "another writer is building this index ({}); wait for it to finish or stop it",
+                    if holder.is_empty() {
+                        "holder unknown"
+                    } else {
+                        holder
+                    }
+                ),
+            });
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(IndexError::io(&p, e)),
+    }
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "unknown host".into());
+    let since = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let who = format!(
+        "pid {} on {host}, since unix time {since}",
+        std::process::id()
+    );
+    f.set_len(0)
+        .and_then(|_| std::io::Seek::rewind(&mut f))
+        .and_then(|_| f.write_all(who.as_bytes()))
+        .map_err(io(&p))?;
+    Ok(f)
+}
+
+/// Removes what a killed writer can leave behind in the index folder:
+/// `.build.tmp` (a create that never renamed) and `*.vdx.tmp` (a final
+/// file that never renamed). Only called under the writer lock.
+fn clean_stale(dir: &Path) -> Result<()> {
+    let tmp = dir.join(".build.tmp");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    }
+    for e in std::fs::read_dir(dir).map_err(io(dir))? {
+        let e = e.map_err(io(dir))?;
+        let name = e.file_name();
+        if name.to_string_lossy().ends_with(".vdx.tmp") {
+            let p = e.path();
+            std::fs::remove_file(&p).map_err(io(&p))?;
+        }
+    }
+    Ok(())
+}
+
+/// CRC-32 of one row's raw bytes: its descriptors in viewpoint order, then
+/// its silhouettes.
+fn row_sum(descriptors: &[f32], silhouettes: Option<&[u8]>) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(bytemuck::cast_slice(descriptors));
+    if let Some(s) = silhouettes {
+        h.update(s);
+    }
+    h.finalize()
+}
+
+/// Checks HNSW build parameters against what the reader accepts, so a build
+/// never writes an index that cannot open.
+pub fn check_hnsw(p: &HnswParams) -> std::result::Result<(), String> {
+    if !(2..=MAX_HNSW_M).contains(&p.m) {
+        return Err(format!("HNSW m {} is outside 2..={MAX_HNSW_M}", p.m));
+    }
+    if p.ef_construction == 0 || p.ef_construction > 100_000 {
+        return Err(format!(
+            "HNSW ef_construction {} is outside 1..=100000",
+            p.ef_construction
+        ));
+    }
+    Ok(())
+}
+
 impl IndexWriter {
     /// Starts a build in `dir` (created if missing; must not hold an index or
     /// a build). Models are grouped by category (stable sort by name); row i
     /// is `models()[i]`.
-    pub fn create(dir: &Path, params: IndexParams, mut models: Vec<ModelEntry>) -> Result<Self> {
+    pub fn create(dir: &Path, params: IndexParams, models: Vec<ModelEntry>) -> Result<Self> {
+        Self::create_planned(dir, params, models, None)
+    }
+
+    /// As [`IndexWriter::create`], recording the HNSW graphs `finish` will
+    /// build (`Some(None)`: exact only), so a resume can refuse other ones.
+    pub fn create_planned(
+        dir: &Path,
+        params: IndexParams,
+        mut models: Vec<ModelEntry>,
+        hnsw: Option<Option<HnswParams>>,
+    ) -> Result<Self> {
+        if let Some(Some(h)) = &hnsw {
+            check_hnsw(h).map_err(|what| IndexError::Usage {
+                path: dir.into(),
+                what,
+            })?;
+        }
+        let lock = lock(dir)?;
         if dir.join(MANIFEST_FILE).exists() {
             return Err(IndexError::Usage {
                 path: dir.into(),
@@ -112,13 +327,18 @@ impl IndexWriter {
             });
         }
         models.sort_by(|a, b| a.category.cmp(&b.category));
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        clean_stale(dir)?;
         let tmp = dir.join(".build.tmp");
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-        }
         std::fs::create_dir(&tmp).map_err(io(&tmp))?;
-        let spec = BuildSpec { params, models };
+        let base_dir = std::env::current_dir()
+            .and_then(std::fs::canonicalize)
+            .ok();
+        let spec = BuildSpec {
+            params,
+            models,
+            planned: hnsw.map(|hnsw| Planned { hnsw }),
+            base_dir,
+        };
         let json = serde_json::to_vec(&spec).map_err(|e| IndexError::Usage {
             path: tmp.join(BUILD_FILE),
             what: e.to_string(),
@@ -145,13 +365,17 @@ impl IndexWriter {
             .and_then(|_| j.sync_all())
             .map_err(io(&jp))?;
         fsync_dir(&tmp)?;
+        crash_point("create-before-rename");
         let build = dir.join(BUILD_DIR);
         std::fs::rename(&tmp, &build).map_err(io(&build))?;
         fsync_dir(dir)?;
-        Self::resume(dir)
+        crash_point("create-after-rename");
+        Self::resume_locked(dir, lock)
     }
 
-    /// Reopens an interrupted build; rows not journaled are pending again.
+    /// Reopens an interrupted build; rows not journaled are pending again,
+    /// and so are journaled rows whose raw bytes no longer match their sum
+    /// ([`IndexWriter::redone_rows`]).
     pub fn resume(dir: &Path) -> Result<Self> {
         let build = dir.join(BUILD_DIR);
         if !build.is_dir() {
@@ -164,6 +388,18 @@ impl IndexWriter {
                 IndexError::Missing { path: build }
             });
         }
+        let lock = lock(dir)?;
+        Self::resume_locked(dir, lock)
+    }
+
+    /// The resume proper, under the writer lock.
+    fn resume_locked(dir: &Path, lock: File) -> Result<Self> {
+        let build = dir.join(BUILD_DIR);
+        if !build.is_dir() {
+            // Another writer finished (or removed) the build while we waited.
+            return Err(IndexError::Missing { path: build });
+        }
+        clean_stale(dir)?;
         let bp = build.join(BUILD_FILE);
         let json = read_json_file(&bp, MAGIC_BUILD, "build spec")?;
         let spec: BuildSpec = serde_json::from_slice(&json)
@@ -210,7 +446,8 @@ impl IndexWriter {
         };
         let jp = build.join(JOURNAL_FILE);
         let mut state = vec![ST_PENDING; n];
-        let good_len = read_journal(&jp, &mut state)?;
+        let mut sums = vec![None; n];
+        let good_len = read_journal(&jp, &mut state, &mut sums)?;
         let journal = OpenOptions::new()
             .read(true)
             .write(true)
@@ -223,7 +460,7 @@ impl IndexWriter {
             .map_err(io(&jp))?;
         let mut journal = journal;
         std::io::Seek::seek(&mut journal, std::io::SeekFrom::End(0)).map_err(io(&jp))?;
-        Ok(IndexWriter {
+        let mut w = IndexWriter {
             dir: dir.into(),
             build,
             spec,
@@ -231,9 +468,86 @@ impl IndexWriter {
             raw_sil,
             journal,
             state,
+            sums,
+            redone: Vec::new(),
             batch: Vec::new(),
             sync_every: 256,
-        })
+            _lock: lock,
+        };
+        w.redone = w.bad_rows()?;
+        for &r in &w.redone {
+            w.state[r as usize] = ST_PENDING;
+            w.sums[r as usize] = None;
+        }
+        Ok(w)
+    }
+
+    /// Done rows whose raw bytes do not match their journaled sum.
+    fn bad_rows(&self) -> Result<Vec<u32>> {
+        let rows: Vec<u32> = (0..self.state.len() as u32)
+            .filter(|&r| self.sums[r as usize].is_some())
+            .collect();
+        if rows.is_empty() {
+            return Ok(Vec::new());
+        }
+        let maps = self.map_raw()?;
+        let dim = self.spec.params.dim as usize * 4;
+        let sil = sil_row_bytes(&self.spec.params) as usize;
+        Ok(rows
+            .into_par_iter()
+            .filter(|&r| {
+                let r = r as usize;
+                let mut h = crc32fast::Hasher::new();
+                for m in &maps.0 {
+                    h.update(&m[r * dim..(r + 1) * dim]);
+                }
+                if let Some(m) = &maps.1 {
+                    h.update(&m[r * sil..(r + 1) * sil]);
+                }
+                Some(h.finalize()) != self.sums[r]
+            })
+            .collect())
+    }
+
+    /// Read-only maps of the raw shards and the raw silhouettes.
+    fn map_raw(&self) -> Result<(Vec<Mmap>, Option<Mmap>)> {
+        let map = |f: &File, p: PathBuf| -> Result<Mmap> {
+            // SAFETY: raw files are private to this build (the writer lock
+            // keeps other writers out) and not written while mapped here.
+            unsafe { Mmap::map(f) }.map_err(|e| IndexError::io(p, e))
+        };
+        let raw = self
+            .raw
+            .iter()
+            .enumerate()
+            .map(|(v, f)| map(f, self.build.join(raw_name(v))))
+            .collect::<Result<Vec<_>>>()?;
+        let sil = match &self.raw_sil {
+            Some(f) => Some(map(f, self.build.join(RAW_SIL_FILE))?),
+            None => None,
+        };
+        Ok((raw, sil))
+    }
+
+    /// Rows that were journaled done but whose raw bytes failed their sum
+    /// when this writer resumed: pending again, to be redone.
+    pub fn redone_rows(&self) -> &[u32] {
+        &self.redone
+    }
+
+    /// The HNSW graphs planned at create (`None`: not recorded).
+    pub fn planned_hnsw(&self) -> Option<Option<HnswParams>> {
+        self.spec.planned.map(|p| p.hnsw)
+    }
+
+    /// Where model `row`'s source file is: its recorded path, resolved
+    /// against the creating run's working directory when relative.
+    pub fn source_path(&self, row: u32) -> PathBuf {
+        let p = PathBuf::from(&self.spec.models[row as usize].source_path);
+        match &self.spec.base_dir {
+            Some(base) if p.is_relative() => base.join(p),
+            _ => p,
+        }
     }
 
     /// Rows per fsync batch (default 256): fewer = less redone after a kill.
@@ -338,8 +652,10 @@ impl IndexWriter {
             f.write_all_at(s, row as u64 * sil_bytes as u64)
                 .map_err(|e| IndexError::io(self.build.join(RAW_SIL_FILE), e))?;
         }
+        let sum = row_sum(descriptors, silhouettes);
         self.state[row as usize] = ST_INFLIGHT;
-        self.batch.push((row, ST_DONE, String::new()));
+        self.sums[row as usize] = Some(sum);
+        self.batch.push((row, ST_DONE_SUM, sum.to_le_bytes().to_vec()));
         self.maybe_commit()
     }
 
@@ -347,7 +663,12 @@ impl IndexWriter {
     pub fn skip(&mut self, row: u32, reason: &str) -> Result<()> {
         self.check_row(row)?;
         self.state[row as usize] = ST_INFLIGHT;
-        self.batch.push((row, ST_SKIPPED, reason.to_string()));
+        let mut cut = reason.len().min(MAX_RECORD - 5);
+        while !reason.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        self.batch
+            .push((row, ST_SKIPPED, reason.as_bytes()[..cut].to_vec()));
         self.maybe_commit()
     }
 
@@ -372,19 +693,34 @@ impl IndexWriter {
                 .map_err(|e| IndexError::io(self.build.join(RAW_SIL_FILE), e))?;
         }
         let mut rec = Vec::new();
-        for (row, st, reason) in &self.batch {
+        for (row, st, extra) in &self.batch {
             let mut payload = row.to_le_bytes().to_vec();
             payload.push(*st);
-            payload.extend_from_slice(reason.as_bytes());
+            payload.extend_from_slice(extra);
             rec.extend_from_slice(&(payload.len() as u32).to_le_bytes());
             rec.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
             rec.extend_from_slice(&payload);
         }
+        crash_point("commit-after-raw-sync");
         let jp = self.build.join(JOURNAL_FILE);
-        self.journal
-            .write_all(&rec)
-            .and_then(|_| self.journal.sync_data())
-            .map_err(io(&jp))?;
+        if crash_spec().is_some() {
+            // A torn append: half the batch on disk, then the kill.
+            self.journal
+                .write_all(&rec[..rec.len() / 2])
+                .and_then(|_| self.journal.sync_data())
+                .map_err(io(&jp))?;
+            crash_point("commit-torn-journal");
+            self.journal
+                .write_all(&rec[rec.len() / 2..])
+                .and_then(|_| self.journal.sync_data())
+                .map_err(io(&jp))?;
+        } else {
+            self.journal
+                .write_all(&rec)
+                .and_then(|_| self.journal.sync_data())
+                .map_err(io(&jp))?;
+        }
+        crash_point("commit-after-journal");
         for (row, st, _) in self.batch.drain(..) {
             self.state[row as usize] = st;
         }
@@ -407,8 +743,19 @@ impl IndexWriter {
             });
         }
         let skipped_reasons = read_skip_reasons(&self.build.join(JOURNAL_FILE))?;
+        let bad = self.bad_rows()?;
+        if let Some(&r) = bad.first() {
+            return Err(IndexError::Checksum {
+                path: self.build.join(raw_name(0)),
+                region: format!(
+                    "{} raw rows (first: row {r}, model {}); run build-index --resume to redo them",
+                    bad.len(),
+                    self.spec.models[r as usize].id
+                ),
+            });
+        }
         let live: Vec<u32> = (0..self.state.len() as u32)
-            .filter(|&r| self.state[r as usize] == ST_DONE)
+            .filter(|&r| is_done(self.state[r as usize]))
             .collect();
         let mut categories: Vec<CategoryRange> = Vec::new();
         let mut cat_of = Vec::with_capacity(live.len());
@@ -431,6 +778,7 @@ impl IndexWriter {
             .collect();
         let mp = self.dir.join(MODELS_FILE);
         let mh = write_models(&mp, &entries, &cat_of, categories.len() as u32)?;
+        crash_point("finish-after-models");
         let p = &self.spec.params;
         let dim = p.dim as usize;
         let headers: Vec<_> = (0..self.raw.len())
@@ -459,6 +807,7 @@ impl IndexWriter {
                         hnsw,
                     },
                 )?;
+                crash_point("finish-after-shard");
                 Ok(FileRef {
                     name,
                     file_len: h.file_len,
@@ -519,8 +868,10 @@ impl IndexWriter {
             silhouettes_file,
         };
         fsync_dir(&self.dir)?;
+        crash_point("finish-before-manifest");
         manifest.write(&self.dir.join(MANIFEST_FILE))?;
         fsync_dir(&self.dir)?;
+        crash_point("finish-after-manifest");
         let summary = IndexSummary {
             dir: self.dir.clone(),
             n_models: manifest.n_models,
@@ -533,6 +884,10 @@ impl IndexWriter {
         std::fs::remove_dir_all(&build).map_err(io(&build))?;
         Ok(summary)
     }
+}
+
+fn is_done(st: u8) -> bool {
+    st == ST_DONE || st == ST_DONE_SUM
 }
 
 /// Bytes of one row's silhouettes (0 when the index keeps none).
@@ -548,27 +903,40 @@ fn raw_name(v: usize) -> String {
     format!("raw-{v:05}.f32")
 }
 
-/// Parses journal records into `state`; returns the length of the good
-/// prefix (a torn last record is ignored; a bad record before the end is
-/// corruption).
-fn read_journal(p: &Path, state: &mut [u8]) -> Result<u64> {
+/// Parses journal records into `state` (and each done row's sum into
+/// `sums`); returns the length of the good prefix. A torn tail (the last
+/// batch cut short by a crash: a record running past the end, a bad sum on
+/// the last record, or zeros to the end) is ignored; anything else wrong
+/// before the end is corruption, never silently dropped.
+fn read_journal(p: &Path, state: &mut [u8], sums: &mut [Option<u32>]) -> Result<u64> {
     let mut buf = Vec::new();
     File::open(p)
         .and_then(|mut f| f.read_to_end(&mut buf))
         .map_err(io(p))?;
     if buf.len() < 8 || &buf[..8] != JOURNAL_MAGIC {
-        return Err(IndexError::WrongMagic {
-            path: p.into(),
-            expected: "journal",
-            found: String::from_utf8_lossy(&buf[..buf.len().min(8)]).into(),
-        });
+        return Err(IndexError::inconsistent(
+            p,
+            "not a viewdex build journal (bad magic)",
+        ));
     }
+    let corrupt = |pos: usize, what: &str| {
+        IndexError::inconsistent(p, format!("journal record at byte {pos}: {what}"))
+    };
     let mut pos = 8usize;
-    while pos + 8 <= buf.len() {
+    while pos < buf.len() {
+        if buf[pos..].iter().all(|&b| b == 0) {
+            break;
+        }
+        if pos + 8 > buf.len() {
+            break;
+        }
         let len = u32::from_le_bytes(buf[pos..pos + 4].try_into().unwrap()) as usize;
         let crc = u32::from_le_bytes(buf[pos + 4..pos + 8].try_into().unwrap());
+        if !(5..=MAX_RECORD).contains(&len) {
+            return Err(corrupt(pos, &format!("length {len}")));
+        }
         let end = pos + 8 + len;
-        if len < 5 || end > buf.len() {
+        if end > buf.len() {
             break;
         }
         let payload = &buf[pos + 8..end];
@@ -583,11 +951,15 @@ fn read_journal(p: &Path, state: &mut [u8]) -> Result<u64> {
         }
         let row = u32::from_le_bytes(payload[..4].try_into().unwrap()) as usize;
         let st = payload[4];
-        if row >= state.len() || !(st == ST_DONE || st == ST_SKIPPED) {
-            return Err(IndexError::inconsistent(
-                p,
-                format!("journal record at byte {pos}: row {row}"),
-            ));
+        if row >= state.len() {
+            return Err(corrupt(pos, &format!("row {row}")));
+        }
+        match (st, payload.len()) {
+            (ST_DONE, _) | (ST_SKIPPED, _) => sums[row] = None,
+            (ST_DONE_SUM, 9) => {
+                sums[row] = Some(u32::from_le_bytes(payload[5..9].try_into().unwrap()))
+            }
+            _ => return Err(corrupt(pos, &format!("status {st}"))),
         }
         state[row] = st;
         pos = end;

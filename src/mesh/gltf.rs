@@ -3,6 +3,14 @@
 //! `data:` base64 URIs, files beside the model), the default scene's node
 //! tree is walked with its transforms applied, and triangle, strip and fan
 //! primitives are gathered into one mesh.
+//!
+//! Files beside the model are read only from inside its trees
+//! (`super::side`). Before anything is read, `Plan` checks every accessor
+//! the walk will read against its buffer view, and counts the vertices and
+//! triangles the node tree instances: a small file can otherwise ask for
+//! gigabytes (a node whose children are one node many times over, several
+//! levels deep; a sparse accessor of 3·10⁹ zeros), and a failed allocation
+//! aborts the process.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -11,8 +19,9 @@ use std::sync::Arc;
 use base64::Engine as _;
 use gltf::mesh::Mode;
 
-use super::load::{LoadOptions, MeshError, Parsed};
+use super::load::{Limits, LoadOptions, MeshError, Parsed};
 use super::problem::{Problem, ProblemKind};
+use super::side::{SideError, SideFiles};
 use super::{texture, Material, Mesh, Texture};
 
 type Mat4 = [[f32; 4]; 4];
@@ -22,17 +31,17 @@ const IDENTITY: Mat4 = [
     [0.0, 0.0, 1.0, 0.0],
     [0.0, 0.0, 0.0, 1.0],
 ];
-/// Deeper node trees than this are refused (cycles are invalid glTF).
-const MAX_DEPTH: usize = 256;
-/// More node visits than this are refused (shared children can make a
-/// small file expand exponentially).
-const MAX_VISITS: usize = 1 << 20;
-
 const CHUNK_JSON: u32 = 0x4E4F_534A;
 const CHUNK_BIN: u32 = 0x004E_4942;
 
-/// Parses glTF/GLB bytes already read from `path`.
-pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Parsed, MeshError> {
+/// Parses glTF/GLB bytes already read from `path`; buffers and images
+/// beside it are read only from inside the model's trees (`side`).
+pub(crate) fn parse(
+    path: &Path,
+    data: &[u8],
+    opts: &LoadOptions,
+    side: &SideFiles,
+) -> Result<Parsed, MeshError> {
     let p = || path.to_path_buf();
     let (json, blob) = if data.starts_with(b"glTF") {
         split_glb(path, data)?
@@ -95,11 +104,27 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
     validate_json(path, &root)?;
     let doc = gltf::Document::from_json_without_validation(root);
     let dir = path.parent().unwrap_or(Path::new("."));
-    let buffers = load_buffers(path, dir, &doc, blob, opts.max_file_bytes)?;
+    let buffers = load_buffers(path, dir, &doc, blob, opts, side)?;
+    let scene = doc.default_scene().or_else(|| doc.scenes().next());
+    let roots: Vec<gltf::Node> = match &scene {
+        Some(scene) => scene.nodes().collect(),
+        None => {
+            // No scene: every node that is nobody's child is a root.
+            let mut is_child = vec![false; doc.nodes().len()];
+            for n in doc.nodes() {
+                for c in n.children() {
+                    is_child[c.index()] = true;
+                }
+            }
+            doc.nodes().filter(|n| !is_child[n.index()]).collect()
+        }
+    };
+    Plan::new(path, &doc, &buffers, &opts.limits).check(&roots)?;
     let mut b = Builder {
         path,
         dir,
         opts,
+        side,
         buffers: &buffers,
         mesh: Mesh::default(),
         uvs: Vec::new(),
@@ -111,26 +136,10 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         warnings: Vec::new(),
         skipped: Vec::new(),
         visits: 0,
+        pixel_budget: opts.limits.max_texture_pixels,
     };
-    let scene = doc.default_scene().or_else(|| doc.scenes().next());
-    match scene {
-        Some(scene) => {
-            for node in scene.nodes() {
-                b.walk(&node, IDENTITY, 0)?;
-            }
-        }
-        None => {
-            // No scene: every node that is nobody's child is a root.
-            let mut is_child = vec![false; doc.nodes().len()];
-            for n in doc.nodes() {
-                for c in n.children() {
-                    is_child[c.index()] = true;
-                }
-            }
-            for n in doc.nodes().filter(|n| !is_child[n.index()]) {
-                b.walk(&n, IDENTITY, 0)?;
-            }
-        }
+    for node in &roots {
+        b.walk(node, IDENTITY, 0)?;
     }
     if !b.skipped.is_empty() {
         let list = b.skipped.join(", ");
@@ -300,13 +309,33 @@ fn percent_decode(uri: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
+/// Why a URI with a scheme other than `data:` is not followed (`file:`,
+/// `http:`, …), or `None` for a relative reference.
+fn foreign_scheme(uri: &str) -> Option<String> {
+    let (scheme, _) = uri.split_once(':')?;
+    let is_scheme = scheme.len() >= 2
+        && scheme.starts_with(|c: char| c.is_ascii_alphabetic())
+        && scheme
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '+' | '-' | '.'));
+    is_scheme.then(|| format!("a {scheme}: URI (only data: URIs and relative paths are read)"))
+}
+
+/// The bytes of every buffer. The GLB BIN chunk and a file named by several
+/// buffers are held once; all of them together are capped at
+/// `Limits::max_buffer_bytes`.
 fn load_buffers(
     path: &Path,
     dir: &Path,
     doc: &gltf::Document,
     blob: Option<&[u8]>,
-    max_bytes: u64,
-) -> Result<Vec<Vec<u8>>, MeshError> {
+    opts: &LoadOptions,
+    side: &SideFiles,
+) -> Result<Vec<Arc<[u8]>>, MeshError> {
+    let max_total = opts.limits.max_buffer_bytes;
+    let mut total = 0u64;
+    let mut bin: Option<Arc<[u8]>> = None;
+    let mut files: HashMap<PathBuf, Arc<[u8]>> = HashMap::new();
     let mut out = Vec::new();
     for buf in doc.buffers() {
         let missing = |uri: &str, message: String| MeshError::MissingBuffer {
@@ -314,19 +343,68 @@ fn load_buffers(
             uri: uri.to_string(),
             message,
         };
-        let bytes = match buf.source() {
-            gltf::buffer::Source::Bin => blob
-                .ok_or_else(|| missing("GLB BIN chunk", "the file has no BIN chunk".into()))?
-                .to_vec(),
-            gltf::buffer::Source::Uri(uri) => match data_uri(uri) {
-                Some(r) => r.map_err(|e| MeshError::Parse {
+        let mut add = |n: usize| {
+            total = total.saturating_add(n as u64);
+            if total > max_total {
+                Err(MeshError::LimitExceeded {
                     path: path.to_path_buf(),
-                    message: format!("buffer {}: {e}", buf.index()),
-                })?,
+                    message: format!(
+                        "buffer {}: the buffers hold more than {max_total} bytes together",
+                        buf.index()
+                    ),
+                })
+            } else {
+                Ok(())
+            }
+        };
+        let bytes: Arc<[u8]> = match buf.source() {
+            gltf::buffer::Source::Bin => {
+                let blob = blob
+                    .ok_or_else(|| missing("GLB BIN chunk", "the file has no BIN chunk".into()))?;
+                match &bin {
+                    Some(b) => b.clone(),
+                    None => {
+                        add(blob.len())?;
+                        let b: Arc<[u8]> = blob.into();
+                        bin = Some(b.clone());
+                        b
+                    }
+                }
+            }
+            gltf::buffer::Source::Uri(uri) => match data_uri(uri) {
+                Some(r) => {
+                    let v = r.map_err(|e| MeshError::Parse {
+                        path: path.to_path_buf(),
+                        message: format!("buffer {}: {e}", buf.index()),
+                    })?;
+                    add(v.len())?;
+                    v.into()
+                }
                 None => {
-                    let file = dir.join(percent_decode(uri));
-                    super::load::read_side_file(&file, max_bytes)
-                        .map_err(|e| missing(uri, format!("{}: {e}", file.display())))?
+                    let checked = match foreign_scheme(uri) {
+                        Some(reason) => Err(SideError::Refused {
+                            shown: PathBuf::from(uri),
+                            reason,
+                        }),
+                        None => side.check(dir, &percent_decode(uri)),
+                    };
+                    let p = checked.map_err(|e| {
+                        missing(uri, format!("{}: {}", e.shown().display(), e.describe()))
+                    })?;
+                    match files.get(&p.open) {
+                        Some(b) => b.clone(),
+                        None => {
+                            let v = super::side::read_regular(&p.open, opts.max_file_bytes, true)
+                                .map_err(|e| {
+                                    let e = e.into_side(p.shown.clone());
+                                    missing(uri, format!("{}: {}", e.shown().display(), e.describe()))
+                                })?;
+                            add(v.len())?;
+                            let b: Arc<[u8]> = v.into();
+                            files.insert(p.open, b.clone());
+                            b
+                        }
+                    }
                 }
             },
         };
@@ -344,6 +422,313 @@ fn load_buffers(
         out.push(bytes);
     }
     Ok(out)
+}
+
+/// Vertices, triangles, node instances and the depth below, of a node
+/// with everything under it (each shared child counted every time).
+#[derive(Clone, Copy, Default)]
+struct Counts {
+    vertices: u64,
+    triangles: u64,
+    visits: u64,
+    height: usize,
+}
+
+/// The check before the walk: every accessor the walk reads lies inside
+/// its buffer view and buffer, and the node tree's instanced totals, depth
+/// and node instances are within `Limits`. Counting is memoised per node
+/// and mesh, so a tree that would expand to 10¹⁸ vertices costs only a
+/// pass over its nodes.
+struct Plan<'a> {
+    path: &'a Path,
+    bounds: Bounds<'a>,
+    limits: &'a Limits,
+    meshes: Vec<Option<(u64, u64)>>,
+    /// None: not seen; Some(None): on the current path; Some(Some(c)): done.
+    nodes: Vec<Option<Option<Counts>>>,
+}
+
+impl<'a> Plan<'a> {
+    fn new(
+        path: &'a Path,
+        doc: &gltf::Document,
+        buffers: &'a [Arc<[u8]>],
+        limits: &'a Limits,
+    ) -> Self {
+        Plan {
+            path,
+            bounds: Bounds { path, buffers },
+            limits,
+            meshes: vec![None; doc.meshes().len()],
+            nodes: vec![None; doc.nodes().len()],
+        }
+    }
+
+    fn limit(&self, message: String) -> MeshError {
+        MeshError::LimitExceeded {
+            path: self.path.to_path_buf(),
+            message,
+        }
+    }
+
+    fn parse_err(&self, message: String) -> MeshError {
+        MeshError::Parse {
+            path: self.path.to_path_buf(),
+            message,
+        }
+    }
+
+    fn check(&mut self, roots: &[gltf::Node]) -> Result<(), MeshError> {
+        let mut total = Counts::default();
+        for r in roots {
+            let c = self.node(r, 0)?;
+            total.vertices = total.vertices.saturating_add(c.vertices);
+            total.triangles = total.triangles.saturating_add(c.triangles);
+            total.visits = total.visits.saturating_add(c.visits);
+        }
+        let l = self.limits;
+        if total.visits > l.max_node_visits {
+            return Err(self.limit(format!(
+                "the node tree has {} node instances, over the limit of {} (shared children)",
+                total.visits, l.max_node_visits
+            )));
+        }
+        if total.vertices > l.max_vertices {
+            return Err(self.limit(format!(
+                "the node tree instances {} vertices, over the limit of {}",
+                total.vertices, l.max_vertices
+            )));
+        }
+        if total.triangles > l.max_triangles {
+            return Err(self.limit(format!(
+                "the node tree instances {} triangles, over the limit of {}",
+                total.triangles, l.max_triangles
+            )));
+        }
+        Ok(())
+    }
+
+    fn node(&mut self, node: &gltf::Node, depth: usize) -> Result<Counts, MeshError> {
+        let max_depth = self.limits.max_node_depth;
+        let i = node.index();
+        match self.nodes[i] {
+            Some(Some(c)) => {
+                if depth + c.height > max_depth {
+                    return Err(self.limit(format!(
+                        "node tree deeper than {max_depth} (node {i} at depth {depth})"
+                    )));
+                }
+                return Ok(c);
+            }
+            Some(None) => {
+                return Err(self.parse_err(format!(
+                    "node {i} is its own ancestor (a cycle in the node tree)"
+                )))
+            }
+            None => {}
+        }
+        if depth > max_depth {
+            return Err(self.limit(format!(
+                "node tree deeper than {max_depth} (node {i} at depth {depth})"
+            )));
+        }
+        self.nodes[i] = Some(None);
+        let mut c = Counts {
+            visits: 1,
+            ..Default::default()
+        };
+        if let Some(m) = node.mesh() {
+            let (v, t) = self.mesh(&m)?;
+            c.vertices = v;
+            c.triangles = t;
+        }
+        for child in node.children() {
+            let k = self.node(&child, depth + 1)?;
+            c.vertices = c.vertices.saturating_add(k.vertices);
+            c.triangles = c.triangles.saturating_add(k.triangles);
+            c.visits = c.visits.saturating_add(k.visits);
+            c.height = c.height.max(k.height + 1);
+        }
+        self.nodes[i] = Some(Some(c));
+        Ok(c)
+    }
+
+    fn mesh(&mut self, m: &gltf::Mesh) -> Result<(u64, u64), MeshError> {
+        if let Some(c) = self.meshes[m.index()] {
+            return Ok(c);
+        }
+        let (mut v, mut t) = (0u64, 0u64);
+        for prim in m.primitives() {
+            let (pv, pt) = self.primitive(m, &prim)?;
+            v = v.saturating_add(pv);
+            t = t.saturating_add(pt);
+        }
+        self.meshes[m.index()] = Some((v, t));
+        Ok((v, t))
+    }
+
+    /// Vertices and triangles `Builder::primitive` makes of `prim`, after
+    /// checking the accessors it reads.
+    fn primitive(&self, m: &gltf::Mesh, prim: &gltf::Primitive) -> Result<(u64, u64), MeshError> {
+        use gltf::accessor::{DataType, Dimensions};
+        let label = format!("mesh {} primitive {}", m.index(), prim.index());
+        let mode = prim.mode();
+        if !matches!(
+            mode,
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+        ) {
+            return Ok((0, 0));
+        }
+        let Some(pos) = prim.get(&gltf::Semantic::Positions) else {
+            return Ok((0, 0));
+        };
+        if pos.count() == 0 {
+            return Ok((0, 0));
+        }
+        if pos.data_type() != DataType::F32 || pos.dimensions() != Dimensions::Vec3 {
+            return Err(MeshError::Unsupported {
+                path: self.path.to_path_buf(),
+                message: format!(
+                    "{label}: POSITION of {:?} {:?} (only VEC3 float is read)",
+                    pos.dimensions(),
+                    pos.data_type()
+                ),
+            });
+        }
+        let l = self.limits;
+        self.bounds
+            .accessor(&pos, &format!("{label} POSITION"), l.max_vertices)?;
+        let n = match prim.indices() {
+            None => pos.count() as u64,
+            Some(acc) if acc.count() == 0 => 0,
+            Some(acc) => {
+                if acc.dimensions() != Dimensions::Scalar
+                    || !matches!(acc.data_type(), DataType::U8 | DataType::U16 | DataType::U32)
+                {
+                    return Err(self.parse_err(format!(
+                        "{label}: indices of {:?} {:?} (SCALAR unsigned integers expected)",
+                        acc.dimensions(),
+                        acc.data_type()
+                    )));
+                }
+                let max = l.max_triangles.saturating_mul(3).saturating_add(2);
+                self.bounds
+                    .accessor(&acc, &format!("{label} indices"), max)?;
+                acc.count() as u64
+            }
+        };
+        let tris = match mode {
+            Mode::Triangles => n / 3,
+            _ => n.saturating_sub(2),
+        };
+        Ok((pos.count() as u64, tris))
+    }
+
+}
+
+/// Checks that reading accessors stays inside the buffers' bytes.
+struct Bounds<'a> {
+    path: &'a Path,
+    buffers: &'a [Arc<[u8]>],
+}
+
+impl Bounds<'_> {
+    fn limit(&self, message: String) -> MeshError {
+        MeshError::LimitExceeded {
+            path: self.path.to_path_buf(),
+            message,
+        }
+    }
+
+    fn parse_err(&self, message: String) -> MeshError {
+        MeshError::Parse {
+            path: self.path.to_path_buf(),
+            message,
+        }
+    }
+
+    /// Checks that reading `acc` stays inside its buffer view (and the
+    /// view inside its buffer), sparse parts included, and that its count
+    /// is at most `max_count`, so the reader allocates no more than the
+    /// data justifies.
+    fn accessor(&self, acc: &gltf::Accessor, what: &str, max_count: u64) -> Result<(), MeshError> {
+        let i = acc.index();
+        let count = acc.count() as u64;
+        if count > max_count {
+            return Err(self.limit(format!(
+                "{what}: accessor {i} has {count} items, over the limit of {max_count}"
+            )));
+        }
+        if count == 0 {
+            return Ok(());
+        }
+        let elem = acc.size() as u64;
+        if let Some(view) = acc.view() {
+            let label = format!("{what}: accessor {i}");
+            let stride = self.stride(&view, elem, &label)?;
+            let need = span(acc.offset() as u64, stride, count, elem);
+            self.view(&view, need, &label)?;
+        }
+        if let Some(sparse) = acc.sparse() {
+            let sc = sparse.count() as u64;
+            if sc == 0 || sc > count {
+                return Err(self.parse_err(format!(
+                    "{what}: accessor {i} has {sc} sparse items for {count} items"
+                )));
+            }
+            let ix = sparse.indices();
+            let label = format!("{what}: accessor {i} sparse indices");
+            let isize = ix.index_type().size() as u64;
+            let stride = self.stride(&ix.view(), isize, &label)?;
+            self.view(&ix.view(), span(ix.offset() as u64, stride, sc, isize), &label)?;
+            let vals = sparse.values();
+            let label = format!("{what}: accessor {i} sparse values");
+            let stride = self.stride(&vals.view(), elem, &label)?;
+            self.view(&vals.view(), span(vals.offset() as u64, stride, sc, elem), &label)?;
+        }
+        Ok(())
+    }
+
+    fn stride(&self, view: &gltf::buffer::View, elem: u64, label: &str) -> Result<u64, MeshError> {
+        let stride = view.stride().map_or(elem, |s| s as u64);
+        if stride < elem {
+            return Err(self.parse_err(format!(
+                "{label}: byteStride {stride} of buffer view {} is less than its {elem}-byte items",
+                view.index()
+            )));
+        }
+        Ok(stride)
+    }
+
+    /// `need` bytes of `view` are read: the view must hold them and lie
+    /// inside its buffer's bytes.
+    fn view(&self, view: &gltf::buffer::View, need: u64, label: &str) -> Result<(), MeshError> {
+        let v = view.index();
+        let len = view.length() as u64;
+        if need > len {
+            return Err(self.parse_err(format!(
+                "{label}: needs {need} bytes of buffer view {v}, which has {len}"
+            )));
+        }
+        let b = view.buffer().index();
+        let have = self.buffers.get(b).map_or(0, |b| b.len() as u64);
+        let end = (view.offset() as u64).saturating_add(len);
+        if end > have {
+            return Err(self.parse_err(format!(
+                "{label}: buffer view {v} ends at byte {end} of buffer {b}, which has {have}"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Bytes from the start of a view that `count` items of `elem` bytes,
+/// `stride` apart from `offset`, reach (saturating: absurd counts stay
+/// absurd instead of wrapping).
+fn span(offset: u64, stride: u64, count: u64, elem: u64) -> u64 {
+    offset
+        .saturating_add(stride.saturating_mul(count.saturating_sub(1)))
+        .saturating_add(elem)
 }
 
 fn mul(a: &Mat4, b: &Mat4) -> Mat4 {
@@ -367,7 +752,8 @@ struct Builder<'a> {
     path: &'a Path,
     dir: &'a Path,
     opts: &'a LoadOptions,
-    buffers: &'a [Vec<u8>],
+    side: &'a SideFiles,
+    buffers: &'a [Arc<[u8]>],
     mesh: Mesh,
     uvs: Vec<[f32; 2]>,
     any_uv: bool,
@@ -378,7 +764,9 @@ struct Builder<'a> {
     textures_missing: Vec<PathBuf>,
     warnings: Vec<Problem>,
     skipped: Vec<String>,
-    visits: usize,
+    visits: u64,
+    /// Decoded texture pixels left (`Limits::max_texture_pixels`).
+    pixel_budget: u64,
 }
 
 impl Builder<'_> {
@@ -389,13 +777,19 @@ impl Builder<'_> {
         }
     }
 
+    /// Walks the tree `Plan::check` has counted; its depth and visit
+    /// checks are kept as a second line of defence.
     fn walk(&mut self, node: &gltf::Node, parent: Mat4, depth: usize) -> Result<(), MeshError> {
-        if depth > MAX_DEPTH {
-            return Err(self.parse_err(format!("node tree deeper than {MAX_DEPTH} (a cycle?)")));
-        }
+        let l = self.opts.limits;
         self.visits += 1;
-        if self.visits > MAX_VISITS {
-            return Err(self.parse_err(format!("more than {MAX_VISITS} node visits")));
+        if depth > l.max_node_depth || self.visits > l.max_node_visits {
+            return Err(MeshError::LimitExceeded {
+                path: self.path.to_path_buf(),
+                message: format!(
+                    "node tree deeper than {} or over {} node instances",
+                    l.max_node_depth, l.max_node_visits
+                ),
+            });
         }
 
         let world = mul(&parent, &node.transform().matrix());
@@ -433,7 +827,7 @@ impl Builder<'_> {
             return Ok(());
         }
         let buffers = self.buffers;
-        let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+        let reader = prim.reader(|b| buffers.get(b.index()).map(|b| &b[..]));
         let positions: Vec<[f32; 3]> = reader
             .read_positions()
             .ok_or_else(|| {
@@ -502,10 +896,7 @@ impl Builder<'_> {
                 t.swap(1, 2);
             }
         }
-        // Check the count first: the crate's reader underflows on count 0.
-        let has_uv = prim
-            .get(&gltf::Semantic::TexCoords(0))
-            .is_some_and(|a| a.count() > 0);
+        let has_uv = self.uv_accessor(prim, n);
         let uvs: Option<Vec<[f32; 2]>> = if has_uv {
             reader.read_tex_coords(0).map(|r| r.into_f32().collect())
         } else {
@@ -535,6 +926,27 @@ impl Builder<'_> {
             .triangles
             .extend(tris.iter().map(|t| [base + t[0], base + t[1], base + t[2]]));
         Ok(())
+    }
+
+    /// Whether TEXCOORD_0 is worth reading for a primitive of `n` vertices:
+    /// one uv per vertex (others are dropped anyway, so an absurd count is
+    /// never read), a type the reader knows, and inside its buffer view.
+    /// Count 0 is skipped too: the crate's reader underflows on it.
+    fn uv_accessor(&self, prim: &gltf::Primitive, n: usize) -> bool {
+        use gltf::accessor::{DataType, Dimensions};
+        let Some(a) = prim.get(&gltf::Semantic::TexCoords(0)) else {
+            return false;
+        };
+        a.count() == n
+            && n > 0
+            && a.dimensions() == Dimensions::Vec2
+            && matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::F32)
+            && Bounds {
+                path: self.path,
+                buffers: self.buffers,
+            }
+            .accessor(&a, "TEXCOORD_0", n as u64)
+            .is_ok()
     }
 
     fn material(&mut self, m: gltf::Material) -> u32 {
@@ -580,39 +992,54 @@ impl Builder<'_> {
             return t.clone();
         }
         let label = format!("image {}", img.index());
-        let bytes: Result<Option<Vec<u8>>, String> = match img.source() {
+        let bytes: Result<Option<std::borrow::Cow<[u8]>>, String> = match img.source() {
             gltf::image::Source::View { view, .. } => {
                 let buf = self.buffers.get(view.buffer().index());
                 let end = view.offset().saturating_add(view.length());
                 let s = buf.and_then(|b| b.get(view.offset()..end));
                 match s {
-                    Some(s) => Ok(Some(s.to_vec())),
+                    Some(s) => Ok(Some(s.into())),
                     None => Err("buffer view outside its buffer".into()),
                 }
             }
             gltf::image::Source::Uri { uri, .. } => match data_uri(uri) {
-                Some(r) => r.map(Some),
+                Some(r) => r.map(|v| Some(v.into())),
                 None => {
-                    let file = self.dir.join(percent_decode(uri));
-                    if !file.is_file() {
-                        self.warnings.push(Problem::new(
-                            ProblemKind::MissingTexture,
-                            self.path,
-                            format!("{label}: texture {} not found", file.display()),
-                        ));
-                        if !self.textures_missing.contains(&file) {
-                            self.textures_missing.push(file);
+                    let checked = match foreign_scheme(uri) {
+                        Some(reason) => Err(SideError::Refused {
+                            shown: PathBuf::from(uri),
+                            reason,
+                        }),
+                        None => self.side.check(self.dir, &percent_decode(uri)),
+                    };
+                    let found = match checked {
+                        Ok(p) => p,
+                        Err(e) => {
+                            // Not there, or refused (outside the model's
+                            // folder, not a regular file): a warning.
+                            let file = e.shown().to_path_buf();
+                            self.warnings.push(Problem::new(
+                                ProblemKind::MissingTexture,
+                                self.path,
+                                format!("{label}: texture {} {}", file.display(), e.describe()),
+                            ));
+                            if !self.textures_missing.contains(&file) {
+                                self.textures_missing.push(file);
+                            }
+                            self.tex_cache.insert(img.index(), None);
+                            return None;
                         }
-                        self.tex_cache.insert(img.index(), None);
-                        return None;
-                    }
-                    if !self.textures_found.contains(&file) {
-                        self.textures_found.push(file.clone());
+                    };
+                    if !self.textures_found.contains(&found.shown) {
+                        self.textures_found.push(found.shown.clone());
                     }
                     if self.opts.load_textures {
-                        super::load::read_side_file(&file, self.opts.max_file_bytes)
-                            .map(Some)
-                            .map_err(|e| format!("{}: {e}", file.display()))
+                        super::side::read_regular(&found.open, self.opts.max_file_bytes, true)
+                            .map(|v| Some(v.into()))
+                            .map_err(|e| {
+                                let e = e.into_side(found.shown);
+                                format!("{}: {}", e.shown().display(), e.describe())
+                            })
                     } else {
                         Ok(None)
                     }
@@ -620,17 +1047,24 @@ impl Builder<'_> {
             },
         };
         let tex = match bytes {
-            Ok(Some(b)) if self.opts.load_textures => match texture::decode(&b) {
-                Ok(t) => Some(Arc::new(t)),
-                Err(e) => {
-                    self.warnings.push(Problem::new(
-                        ProblemKind::UndecodableTexture,
-                        self.path,
-                        format!("{label}: {e}"),
-                    ));
-                    None
+            Ok(Some(b)) if self.opts.load_textures => {
+                match texture::decode_limited(&b, self.pixel_budget) {
+                    Ok(t) => {
+                        self.pixel_budget = self
+                            .pixel_budget
+                            .saturating_sub(t.width as u64 * t.height as u64);
+                        Some(Arc::new(t))
+                    }
+                    Err(e) => {
+                        self.warnings.push(Problem::new(
+                            ProblemKind::UndecodableTexture,
+                            self.path,
+                            format!("{label}: {e}"),
+                        ));
+                        None
+                    }
                 }
-            },
+            }
             Ok(_) => None,
             Err(e) => {
                 self.warnings.push(Problem::new(

@@ -6,6 +6,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
 use super::problem::{Problem, ProblemKind};
+use super::side::{ReadError, SideFiles};
 use super::{frame::FrameSpec, validate, Aabb, Mesh};
 
 /// How to load a model.
@@ -13,11 +14,18 @@ use super::{frame::FrameSpec, validate, Aabb, Mesh};
 pub struct LoadOptions {
     /// The source file's up and front axes.
     pub frame: FrameSpec,
-    /// Files larger than this are refused.
+    /// Files larger than this are refused (the model file and each side
+    /// file: MTL, texture, glTF buffer or image).
     pub max_file_bytes: u64,
     /// Decode diffuse textures (needed for RGB renders, not for depth);
     /// when off, texture files are only checked for existence.
     pub load_textures: bool,
+    /// The collection root, when the model is part of one: side files may
+    /// lie anywhere under it as well as in the model's own folder tree
+    /// (`mesh::side::model_tree`). `None`: the model's tree only.
+    pub root: Option<PathBuf>,
+    /// Caps on what a model may make the loader allocate.
+    pub limits: Limits,
 }
 
 impl Default for LoadOptions {
@@ -26,6 +34,60 @@ impl Default for LoadOptions {
             frame: FrameSpec::SHAPENET,
             max_file_bytes: 512 << 20,
             load_textures: false,
+            root: None,
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Default [`Limits::max_vertices`]: 50 M vertices (600 MB of positions).
+pub const MAX_VERTICES: u64 = 50_000_000;
+/// Default [`Limits::max_triangles`]: 100 M triangles (1.2 GB of indices).
+pub const MAX_TRIANGLES: u64 = 100_000_000;
+/// Default [`Limits::max_node_depth`].
+pub const MAX_NODE_DEPTH: usize = 256;
+/// Default [`Limits::max_node_visits`].
+pub const MAX_NODE_VISITS: u64 = 1 << 20;
+/// Default [`Limits::max_buffer_bytes`]: 1 GiB.
+pub const MAX_BUFFER_BYTES: u64 = 1 << 30;
+/// Default [`Limits::max_texture_pixels`]: 200 M pixels (600 MB of RGB).
+pub const MAX_TEXTURE_PIXELS: u64 = 200_000_000;
+
+/// Caps on what one model may make the loader allocate. Counts in a file
+/// (a glTF accessor's `count`, a node tree that instances a mesh many
+/// times over, an image header's size) can ask for far more memory than
+/// the file holds, and a failed allocation aborts the whole process: each
+/// cap is checked *before* allocating, and a model over one fails with
+/// [`MeshError::LimitExceeded`] (textures: a warning, the texture dropped).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Limits {
+    /// Vertices of the loaded mesh, counted over every instance a glTF
+    /// node tree makes.
+    pub max_vertices: u64,
+    /// Triangles of the loaded mesh, counted the same way.
+    pub max_triangles: u64,
+    /// Deepest glTF node (the scene's roots are at depth 0).
+    pub max_node_depth: usize,
+    /// glTF node instances over the whole tree (shared children make a
+    /// small file expand exponentially even without meshes).
+    pub max_node_visits: u64,
+    /// Bytes of all glTF buffers together (a buffer named many times
+    /// counts once).
+    pub max_buffer_bytes: u64,
+    /// Decoded texture pixels of all a model's textures together; each
+    /// texture is also capped at `texture::MAX_IMAGE_PIXELS`.
+    pub max_texture_pixels: u64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_vertices: MAX_VERTICES,
+            max_triangles: MAX_TRIANGLES,
+            max_node_depth: MAX_NODE_DEPTH,
+            max_node_visits: MAX_NODE_VISITS,
+            max_buffer_bytes: MAX_BUFFER_BYTES,
+            max_texture_pixels: MAX_TEXTURE_PIXELS,
         }
     }
 }
@@ -112,6 +174,10 @@ pub enum MeshError {
     },
     #[error("{path}: the parser panicked: {message}", path = .path.display())]
     Panic { path: PathBuf, message: String },
+    /// The model asks for more than a [`Limits`] cap allows (checked
+    /// before allocating).
+    #[error("{path}: over a limit: {message}", path = .path.display())]
+    LimitExceeded { path: PathBuf, message: String },
 }
 
 impl MeshError {
@@ -129,6 +195,7 @@ impl MeshError {
             MeshError::Degenerate { .. } => ProblemKind::DegenerateGeometry,
             MeshError::MissingBuffer { .. } => ProblemKind::MissingBuffer,
             MeshError::Panic { .. } => ProblemKind::LoaderPanic,
+            MeshError::LimitExceeded { .. } => ProblemKind::LimitExceeded,
         }
     }
 
@@ -146,7 +213,8 @@ impl MeshError {
             | MeshError::IndexOutOfRange { path, .. }
             | MeshError::Degenerate { path, .. }
             | MeshError::MissingBuffer { path, .. }
-            | MeshError::Panic { path, .. } => path,
+            | MeshError::Panic { path, .. }
+            | MeshError::LimitExceeded { path, .. } => path,
         }
     }
 
@@ -170,7 +238,34 @@ pub(crate) struct Parsed {
 /// Loads `path` into the canonical frame. Never panics: a panic inside a
 /// third-party parser comes back as `MeshError::Panic`.
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
-    guarded(path, || load_inner(path, opts))
+    guarded(path, || {
+        let format = format_of(path)?;
+        let data = read_checked(path, opts.max_file_bytes)?;
+        load_inner(path, format, &data, opts)
+    })
+}
+
+/// [`load`] for a model already in memory (fuzz targets, tests): `path`
+/// names it, picks the format by its extension and is where side files
+/// (MTL, textures, glTF buffers) are looked for, under the same checks.
+pub fn load_bytes(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
+    guarded(path, || {
+        let format = format_of(path)?;
+        let bytes = data.len() as u64;
+        if bytes > opts.max_file_bytes {
+            return Err(MeshError::TooLarge {
+                path: path.to_path_buf(),
+                bytes,
+                limit: opts.max_file_bytes,
+            });
+        }
+        if bytes == 0 {
+            return Err(MeshError::ZeroByte {
+                path: path.to_path_buf(),
+            });
+        }
+        load_inner(path, format, data, opts)
+    })
 }
 
 /// Runs `f`, turning a panic into `MeshError::Panic` about `path`.
@@ -191,66 +286,73 @@ fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T, MeshError>) -> Result<T
     }
 }
 
-/// Reads a whole file after the size checks every format shares.
-/// Reads a file a model refers to (MTL, texture, glTF buffer or image) under
-/// the same size limit as model files, so no side file can exhaust memory.
-pub(crate) fn read_side_file(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
-    let len = std::fs::metadata(path)?.len();
-    if len > max_bytes {
-        return Err(std::io::Error::other(format!(
-            "{len} bytes is over the {max_bytes}-byte limit"
-        )));
-    }
-    std::fs::read(path)
-}
-
+/// Reads a model file: a regular file only (a FIFO would block forever, a
+/// device never end), at most `max_bytes` of it, counted while reading.
 pub(crate) fn read_checked(path: &Path, max_bytes: u64) -> Result<Vec<u8>, MeshError> {
-    let io = |source| MeshError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let meta = std::fs::metadata(path).map_err(io)?;
-    if meta.is_dir() {
-        return Err(io(std::io::Error::other("is a directory")));
-    }
-    let bytes = meta.len();
-    if bytes > max_bytes {
-        return Err(MeshError::TooLarge {
+    let data = super::side::read_regular(path, max_bytes, false).map_err(|e| match e {
+        ReadError::Io(source) => MeshError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+        ReadError::NotRegular(kind) => MeshError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(format!("not a regular file: {kind}")),
+        },
+        ReadError::TooLarge { bytes, limit } => MeshError::TooLarge {
             path: path.to_path_buf(),
             bytes,
-            limit: max_bytes,
-        });
-    }
-    if bytes == 0 {
+            limit,
+        },
+    })?;
+    if data.is_empty() {
         return Err(MeshError::ZeroByte {
             path: path.to_path_buf(),
         });
     }
-    std::fs::read(path).map_err(io)
+    Ok(data)
 }
 
-fn load_inner(path: &Path, opts: &LoadOptions) -> Result<LoadedModel, MeshError> {
-    let Some(format) = Format::from_path(path) else {
+/// The format from `path`'s extension, or why it has none we read.
+fn format_of(path: &Path) -> Result<Format, MeshError> {
+    Format::from_path(path).ok_or_else(|| {
         let ext = path
             .extension()
             .map(|e| e.to_string_lossy().into_owned())
             .unwrap_or_default();
-        return Err(MeshError::Unsupported {
+        MeshError::Unsupported {
             path: path.to_path_buf(),
             message: if ext.is_empty() {
                 "unsupported format (no file extension)".into()
             } else {
                 format!("unsupported format .{ext} (obj, gltf, glb are supported)")
             },
-        });
-    };
-    let data = read_checked(path, opts.max_file_bytes)?;
+        }
+    })
+}
+
+fn load_inner(
+    path: &Path,
+    format: Format,
+    data: &[u8],
+    opts: &LoadOptions,
+) -> Result<LoadedModel, MeshError> {
     let file_bytes = data.len() as u64;
+    let side = SideFiles::new(path, opts.root.as_deref());
     let mut parsed = match format {
-        Format::Obj => super::obj::parse(path, &data, opts)?,
-        Format::Gltf | Format::Glb => super::gltf::parse(path, &data, opts)?,
+        Format::Obj => super::obj::parse(path, data, opts, &side)?,
+        Format::Gltf | Format::Glb => super::gltf::parse(path, data, opts, &side)?,
     };
-    drop(data);
+    let (nv, nt) = (parsed.mesh.positions.len(), parsed.mesh.triangles.len());
+    let l = &opts.limits;
+    if nv as u64 > l.max_vertices || nt as u64 > l.max_triangles {
+        return Err(MeshError::LimitExceeded {
+            path: path.to_path_buf(),
+            message: format!(
+                "{nv} vertices and {nt} triangles; the limits are {} and {}",
+                l.max_vertices, l.max_triangles
+            ),
+        });
+    }
     let triangles_dropped = validate::validate(path, &mut parsed.mesh, &mut parsed.warnings)?;
     let raw_bounds = parsed.mesh.bounds().ok_or_else(|| MeshError::NoTriangles {
         path: path.to_path_buf(),

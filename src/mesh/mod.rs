@@ -229,11 +229,12 @@ mod gltf;
 pub mod load;
 mod obj;
 pub mod problem;
+pub mod side;
 pub mod texture;
 pub mod validate;
 
 pub use frame::{Axis, FrameSpec};
-pub use load::{load, Format, LoadOptions, LoadedModel, MeshError};
+pub use load::{load, load_bytes, Format, Limits, LoadOptions, LoadedModel, MeshError};
 pub use problem::{Problem, ProblemKind, Severity};
 
 #[cfg(test)]

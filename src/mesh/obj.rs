@@ -10,6 +10,7 @@ use std::sync::Arc;
 
 use super::load::{LoadOptions, MeshError, Parsed};
 use super::problem::{Problem, ProblemKind};
+use super::side::{SideError, SideFiles};
 use super::{texture, Material, Mesh};
 
 const TOBJ_OPTS: tobj::LoadOptions = tobj::LoadOptions {
@@ -19,23 +20,46 @@ const TOBJ_OPTS: tobj::LoadOptions = tobj::LoadOptions {
     ignore_lines: true,
 };
 
-/// Parses OBJ text already read from `path`.
-pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Parsed, MeshError> {
+/// Parses OBJ text already read from `path`; material libraries and
+/// textures are read only from inside the model's trees (`side`).
+pub(crate) fn parse(
+    path: &Path,
+    data: &[u8],
+    opts: &LoadOptions,
+    side: &SideFiles,
+) -> Result<Parsed, MeshError> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let mtl_warnings: RefCell<Vec<Problem>> = RefCell::new(Vec::new());
     let mtl_dirs: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
+    // Libraries already read: a second `mtllib` of the same file adds
+    // nothing (thousands of them would otherwise each read the file again).
+    let mtl_seen: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
     let loader = |mtl: &Path| {
-        let full = dir.join(mtl);
-        match super::load::read_side_file(&full, opts.max_file_bytes) {
+        let checked = match mtl.to_str() {
+            Some(name) => side.check(dir, name),
+            None => Err(SideError::NotFound(dir.join(mtl))),
+        };
+        if let Ok(p) = &checked {
+            if mtl_seen.borrow().contains(&p.open) {
+                return Ok((Vec::new(), Default::default()));
+            }
+            mtl_seen.borrow_mut().push(p.open.clone());
+        }
+        let read = checked.and_then(|p| {
+            super::side::read_regular(&p.open, opts.max_file_bytes, true)
+                .map(|b| (p.shown.clone(), b))
+                .map_err(|e| e.into_side(p.shown))
+        });
+        match read {
             Err(e) => {
                 mtl_warnings.borrow_mut().push(Problem::new(
                     ProblemKind::MissingMtl,
                     path,
-                    format!("material library {}: {e}", full.display()),
+                    format!("material library {}: {}", e.shown().display(), e.describe()),
                 ));
                 Err(tobj::LoadError::OpenFileFailed)
             }
-            Ok(bytes) => {
+            Ok((full, bytes)) => {
                 // tobj panics on some malformed lines (e.g. `Ks 0`).
                 let r = std::panic::catch_unwind(|| tobj::load_mtl_buf(&mut Cursor::new(bytes)))
                     .unwrap_or(Err(tobj::LoadError::MaterialParseError));
@@ -62,6 +86,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         if let Some((text, what)) = reencode(data) {
             mtl_warnings.borrow_mut().clear();
             mtl_dirs.borrow_mut().clear();
+            mtl_seen.borrow_mut().clear();
             result = tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &TOBJ_OPTS, loader);
             if result.is_ok() {
                 encoding_warning = Some(Problem::new(
@@ -78,6 +103,7 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
         if let Some(fixed) = drop_empty_usemtl(data) {
             mtl_warnings.borrow_mut().clear();
             mtl_dirs.borrow_mut().clear();
+            mtl_seen.borrow_mut().clear();
             result = tobj::load_obj_buf(&mut Cursor::new(fixed), &TOBJ_OPTS, loader);
         }
     }
@@ -94,6 +120,8 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
     let mut textures_found = Vec::new();
     let mut textures_missing = Vec::new();
     let mut cache: HashMap<PathBuf, Option<Arc<super::Texture>>> = HashMap::new();
+    // Decoded pixels left for this model's textures (`Limits::max_texture_pixels`).
+    let mut pixel_budget = opts.limits.max_texture_pixels;
     for (i, m) in tmats.iter().enumerate() {
         let mut mat = Material {
             name: m.name.clone(),
@@ -114,39 +142,46 @@ pub(crate) fn parse(path: &Path, data: &[u8], opts: &LoadOptions) -> Result<Pars
             .filter(|n| !n.trim().is_empty())
         {
             let tdir = mtl_dirs.get(i).map(PathBuf::as_path).unwrap_or(dir);
-            match texture::resolve(tdir, name) {
-                Err(missing) => {
+            match texture::resolve(tdir, name, side) {
+                Err(e) => {
+                    let missing = e.shown().to_path_buf();
                     if !textures_missing.contains(&missing) {
                         warnings.push(Problem::new(
                             ProblemKind::MissingTexture,
                             path,
                             format!(
-                                "material {}: texture {} not found",
+                                "material {}: texture {} {}",
                                 m.name,
-                                missing.display()
+                                missing.display(),
+                                e.describe()
                             ),
                         ));
                         textures_missing.push(missing);
                     }
                 }
                 Ok(found) => {
-                    if !textures_found.contains(&found) {
-                        textures_found.push(found.clone());
+                    if !textures_found.contains(&found.shown) {
+                        textures_found.push(found.shown.clone());
                     }
                     if opts.load_textures {
                         let tex = cache
-                            .entry(found.clone())
+                            .entry(found.open.clone())
                             .or_insert_with(|| {
-                                match super::load::read_side_file(&found, opts.max_file_bytes)
-                                    .map_err(|e| e.to_string())
-                                    .and_then(|b| texture::decode(&b))
-                                {
-                                    Ok(t) => Some(Arc::new(t)),
+                                let decoded =
+                                    super::side::read_regular(&found.open, opts.max_file_bytes, true)
+                                        .map_err(|e| e.into_side(found.shown.clone()).describe())
+                                        .and_then(|b| texture::decode_limited(&b, pixel_budget));
+                                match decoded {
+                                    Ok(t) => {
+                                        pixel_budget = pixel_budget
+                                            .saturating_sub(t.width as u64 * t.height as u64);
+                                        Some(Arc::new(t))
+                                    }
                                     Err(e) => {
                                         warnings.push(Problem::new(
                                             ProblemKind::UndecodableTexture,
                                             path,
-                                            format!("texture {}: {e}", found.display()),
+                                            format!("texture {}: {e}", found.shown.display()),
                                         ));
                                         None
                                     }

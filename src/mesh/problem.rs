@@ -32,6 +32,9 @@ pub enum ProblemKind {
     ParseError,
     MissingBuffer,
     LoaderPanic,
+    /// The model asks for more than a loader limit allows (vertices or
+    /// triangles over its node tree, node depth, buffer bytes).
+    LimitExceeded,
     MissingModelsFolder,
     MissingModelFile,
     // --- warnings ---
@@ -47,7 +50,7 @@ pub enum ProblemKind {
 }
 
 impl ProblemKind {
-    pub const ALL: [ProblemKind; 22] = [
+    pub const ALL: [ProblemKind; 23] = [
         ProblemKind::NoTriangles,
         ProblemKind::NonFiniteVertices,
         ProblemKind::IndexOutOfRange,
@@ -60,6 +63,7 @@ impl ProblemKind {
         ProblemKind::ParseError,
         ProblemKind::MissingBuffer,
         ProblemKind::LoaderPanic,
+        ProblemKind::LimitExceeded,
         ProblemKind::MissingModelsFolder,
         ProblemKind::MissingModelFile,
         ProblemKind::MissingMtl,
@@ -87,6 +91,7 @@ impl ProblemKind {
             ProblemKind::ParseError => "parse_error",
             ProblemKind::MissingBuffer => "missing_buffer",
             ProblemKind::LoaderPanic => "loader_panic",
+            ProblemKind::LimitExceeded => "limit_exceeded",
             ProblemKind::MissingModelsFolder => "missing_models_folder",
             ProblemKind::MissingModelFile => "missing_model_file",
             ProblemKind::MissingMtl => "missing_mtl",

@@ -1,29 +1,67 @@
 //! Decoding diffuse textures (PNG, JPEG) into RGB8, and finding texture
 //! files whose paths were written on another machine.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use super::side::{SideError, SideFiles, SidePath};
 use super::Texture;
 
-/// Largest image decoded (pixels): JPEG headers are checked against it
-/// before any pixel buffer is allocated.
+/// Largest image decoded (pixels): PNG and JPEG headers are checked against
+/// it before any pixel buffer is allocated (a 100-byte header may claim
+/// 65535 × 65535 pixels, 17 GB of RGBA, and a failed allocation aborts).
 pub const MAX_IMAGE_PIXELS: u64 = 100_000_000;
 
-/// Decodes PNG or JPEG bytes (told apart by their magic bytes) into RGB8.
+/// Decodes PNG or JPEG bytes (told apart by their magic bytes) into RGB8,
+/// refusing images over [`MAX_IMAGE_PIXELS`] from their headers.
 pub fn decode(bytes: &[u8]) -> Result<Texture, String> {
+    decode_limited(bytes, MAX_IMAGE_PIXELS)
+}
+
+/// [`decode`] with a lower pixel cap (`max_pixels`, itself capped at
+/// [`MAX_IMAGE_PIXELS`]): what is left of a model's texture budget.
+pub fn decode_limited(bytes: &[u8], max_pixels: u64) -> Result<Texture, String> {
+    let max_pixels = max_pixels.min(MAX_IMAGE_PIXELS);
     if bytes.starts_with(&[0x89, b'P', b'N', b'G']) {
-        decode_png(bytes)
+        decode_png(bytes, max_pixels)
     } else if bytes.starts_with(&[0xFF, 0xD8]) {
-        decode_jpeg(bytes)
+        decode_jpeg_limited(bytes, max_pixels)
     } else {
         Err("not a PNG or JPEG image".into())
     }
 }
 
-fn decode_png(bytes: &[u8]) -> Result<Texture, String> {
+/// The error for an image of `w` × `h` pixels over `max`, or `None`.
+fn over_limit(what: &str, w: u64, h: u64, max: u64) -> Option<String> {
+    let n = w * h;
+    (n == 0 || n > max).then(|| {
+        if n == 0 {
+            format!("{what} of {w}x{h} pixels is empty")
+        } else {
+            format!("{what} of {w}x{h} pixels is over the limit of {max} pixels (refused before decoding)")
+        }
+    })
+}
+
+fn decode_png(bytes: &[u8], max_pixels: u64) -> Result<Texture, String> {
+    // The header (IHDR) comes first: check its size before the decoder
+    // reads anything else.
+    let be = |o: usize| {
+        bytes
+            .get(o..o + 4)
+            .map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]) as u64)
+    };
+    if let (Some(w), Some(h), Some(b"IHDR")) = (be(16), be(20), bytes.get(12..16)) {
+        if let Some(e) = over_limit("PNG", w, h, max_pixels) {
+            return Err(e);
+        }
+    }
     let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = dec.read_info().map_err(|e| format!("PNG: {e}"))?;
+    let (w, h) = reader.info().size();
+    if let Some(e) = over_limit("PNG", w as u64, h as u64, max_pixels) {
+        return Err(e);
+    }
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader
         .next_frame(&mut buf)
@@ -78,15 +116,18 @@ fn to_rgb(
 /// Decodes a baseline or progressive JPEG (grey, RGB or CMYK) into RGB8,
 /// refusing from its header one over [`MAX_IMAGE_PIXELS`] or empty.
 pub fn decode_jpeg(bytes: &[u8]) -> Result<Texture, String> {
+    decode_jpeg_limited(bytes, MAX_IMAGE_PIXELS)
+}
+
+fn decode_jpeg_limited(bytes: &[u8], max_pixels: u64) -> Result<Texture, String> {
     let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
+    // The decoder's own cap too (4 bytes a pixel: CMYK), in case a later
+    // frame header disagrees with the first.
+    dec.set_max_decoding_buffer_size(usize::try_from(max_pixels * 4).unwrap_or(usize::MAX));
     dec.read_info().map_err(|e| format!("JPEG: {e}"))?;
     let info = dec.info().ok_or("JPEG: no image info")?;
-    let n = info.width as u64 * info.height as u64;
-    if n == 0 || n > MAX_IMAGE_PIXELS {
-        return Err(format!(
-            "JPEG of {}x{} pixels: empty or over the limit of {MAX_IMAGE_PIXELS}",
-            info.width, info.height
-        ));
+    if let Some(e) = over_limit("JPEG", info.width as u64, info.height as u64, max_pixels) {
+        return Err(e);
     }
     let pixels = dec.decode().map_err(|e| format!("JPEG: {e}"))?;
     let (w, h) = (info.width as usize, info.height as usize);
@@ -118,26 +159,43 @@ pub fn decode_jpeg(bytes: &[u8]) -> Result<Texture, String> {
 }
 
 /// Finds a texture named in a material file: as written, with Windows
-/// separators turned round, and by its bare file name (ShapeNet's MTLs
-/// often carry absolute paths from the authoring machine, or options such
-/// as `-s 1 1 1` before the name).
-pub fn resolve(dir: &Path, name: &str) -> Result<PathBuf, PathBuf> {
+/// separators turned round, and by its bare file name in `dir`, in
+/// `dir/images` and in `dir/../images` (ShapeNet's MTLs often carry
+/// absolute paths from the authoring machine, or options such as
+/// `-s 1 1 1` before the name). Only candidates inside the model's trees
+/// count (`side`); when none is found, the error is a refusal if a name as
+/// written points at a file that may not be read (outside, a FIFO), else
+/// "not found" for the name as written.
+pub(crate) fn resolve(dir: &Path, name: &str, side: &SideFiles) -> Result<SidePath, SideError> {
     let name = name.trim();
-    let direct = dir.join(name);
-    let mut candidates = vec![direct.clone()];
     let slashed = name.replace('\\', "/");
-    candidates.push(dir.join(&slashed));
+    // (directory, name, written by the author rather than a fallback)
+    let mut candidates: Vec<(&Path, String, bool)> = vec![
+        (dir, name.to_string(), true),
+        (dir, slashed.clone(), true),
+    ];
+    let parent = dir.parent();
     if let Some(last) = slashed.split_whitespace().last() {
-        candidates.push(dir.join(last));
-        if let Some(base) = Path::new(last).file_name() {
-            candidates.push(dir.join(base));
-            candidates.push(dir.join("images").join(base));
-            if let Some(parent) = dir.parent() {
-                candidates.push(parent.join("images").join(base));
+        candidates.push((dir, last.to_string(), true));
+        if let Some(base) = Path::new(last).file_name().and_then(|b| b.to_str()) {
+            candidates.push((dir, base.to_string(), false));
+            candidates.push((dir, format!("images/{base}"), false));
+            if let Some(parent) = parent {
+                candidates.push((parent, format!("images/{base}"), false));
             }
         }
     }
-    candidates.into_iter().find(|p| p.is_file()).ok_or(direct)
+    let mut refusal = None;
+    for (d, n, written) in candidates {
+        match side.check(d, &n) {
+            Ok(p) => return Ok(p),
+            Err(e @ SideError::Refused { .. }) if written && refusal.is_none() => {
+                refusal = Some(e)
+            }
+            Err(_) => {}
+        }
+    }
+    Err(refusal.unwrap_or_else(|| SideError::NotFound(dir.join(name))))
 }
 
 #[cfg(test)]

@@ -67,6 +67,9 @@ pub struct BuildOptions {
     pub metric: Metric,
     /// Stop after this many models have been written (for tests of resume).
     pub stop_after: Option<usize>,
+    /// Rows per journal fsync batch (`IndexWriter::set_sync_every`); `None`:
+    /// the writer's default.
+    pub sync_every: Option<usize>,
     /// Store each view's silhouette (`silhouettes.vdx`) for verification.
     pub silhouettes: bool,
 }
@@ -100,6 +103,9 @@ pub struct BuildReport {
     pub models_indexed: u64,
     /// Rows already durable when this run started (resume).
     pub models_resumed: usize,
+    /// Rows journaled done whose raw bytes had changed on disk (failed
+    /// their checksum) at resume, redone by this run.
+    pub rows_redone: usize,
     /// Models rendered and embedded by this run.
     pub models_this_run: usize,
     pub skipped: Vec<SkippedReport>,
@@ -243,6 +249,13 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
     Ok((card, params))
 }
 
+fn describe_hnsw(h: Option<HnswParams>) -> String {
+    match h {
+        None => "exact only".into(),
+        Some(h) => format!("--hnsw --m {} --ef-construction {}", h.m, h.ef_construction),
+    }
+}
+
 /// Refuses a resume (of an interrupted or a finished build) whose settings
 /// `want` differ from the parameters `had` the index was built with; the error
 /// is `message` of the differing settings' names.
@@ -268,6 +281,8 @@ fn refuse_differences(
             (had.framing_margin - want.framing_margin).abs() > 1e-6,
             "margin",
         ),
+        (had.dtype != want.dtype, "--dtype"),
+        (had.metric != want.metric, "--metric"),
     ]
     .into_iter()
     .filter_map(|(d, what)| d.then_some(what))
@@ -324,6 +339,18 @@ pub fn build_index(
         refuse_differences(opts, w.params(), &params, |d| {
             format!("--resume with another {d} than the interrupted build")
         })?;
+        if let Some(planned) = w.planned_hnsw() {
+            if planned != opts.hnsw {
+                return Err(BuildError::Config {
+                    path: opts.out.clone(),
+                    message: format!(
+                        "--resume with other HNSW settings than the interrupted build ({}; asked: {})",
+                        describe_hnsw(planned),
+                        describe_hnsw(opts.hnsw)
+                    ),
+                });
+            }
+        }
         stages.discover = t.elapsed().as_secs_f64();
         w
     } else {
@@ -350,7 +377,8 @@ pub fn build_index(
                 box_dims: *r.as_ref().unwrap_or(&[0.0; 3]),
             })
             .collect();
-        let mut w = IndexWriter::create(&opts.out, params.clone(), entries)?;
+        let mut w =
+            IndexWriter::create_planned(&opts.out, params.clone(), entries, Some(opts.hnsw))?;
         let failed: std::collections::HashMap<&str, &String> = loaded
             .iter()
             .filter_map(|(e, r)| {
@@ -381,7 +409,15 @@ pub fn build_index(
         w.commit()?;
         w
     };
+    if let Some(n) = opts.sync_every {
+        writer.set_sync_every(n);
+    }
     let models: Vec<ModelEntry> = writer.models().to_vec();
+    // Source files as the creating run saw them, whatever this run's cwd.
+    let sources: Vec<PathBuf> = (0..models.len() as u32)
+        .map(|r| writer.source_path(r))
+        .collect();
+    let redone_rows = writer.redone_rows().len();
     let pending = writer.pending_rows();
     let resumed = models.len() - pending.len();
     let todo: Vec<u32> = match opts.stop_after {
@@ -407,6 +443,7 @@ pub fn build_index(
     let result: Result<(), BuildError> = std::thread::scope(|s| {
         let todo = &todo;
         let models = &models;
+        let sources = &sources;
         let render_busy = &mut render_busy;
         let frame_busy = &mut frame_busy;
         let embed_busy = &mut embed_busy;
@@ -416,7 +453,7 @@ pub fn build_index(
             for &row in todo {
                 let m = &models[row as usize];
                 let t = Instant::now();
-                let loaded = crate::mesh::load(Path::new(&m.source_path), &opts.load);
+                let loaded = crate::mesh::load(&sources[row as usize], &opts.load);
                 let msg = match loaded {
                     Err(e) => Rendered::Failed {
                         row,
@@ -568,6 +605,7 @@ pub fn build_index(
         models_total: models.len(),
         models_indexed: indexed,
         models_resumed: resumed,
+        rows_redone: redone_rows,
         models_this_run: this_run,
         skipped,
         viewpoints: n_views,

@@ -217,11 +217,21 @@ pub fn write_gray_png(
 /// (alpha dropped, 16 bits truncated): backgrounds and textures. Images over
 /// [`MAX_PHOTO_PIXELS`] are refused from their header, before allocating.
 pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
-    let file = File::open(path).map_err(|source| ImageIoError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut dec = png::Decoder::new(BufReader::new(file));
+    read_png_over(path, None)
+}
+
+/// As [`read_rgb_png`], compositing any alpha over `matte` when given.
+fn read_png_over(path: &Path, matte: Option<[u8; 3]>) -> Result<RgbImage, ImageIoError> {
+    decode_png_over(path, BufReader::new(open_regular(path)?), matte)
+}
+
+/// Decodes a PNG from `src` (`path` names it in errors).
+fn decode_png_over(
+    path: &Path,
+    src: impl std::io::BufRead + std::io::Seek,
+    matte: Option<[u8; 3]>,
+) -> Result<RgbImage, ImageIoError> {
+    let mut dec = png::Decoder::new(src);
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = dec.read_info().map_err(|e| png_err(path, e))?;
     let (w, h) = (reader.info().width as u64, reader.info().height as u64);
@@ -246,10 +256,24 @@ pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
     };
     let mut data = Vec::with_capacity(px * 3);
     for p in src.chunks_exact(ch).take(px) {
-        if ch < 3 {
-            data.extend_from_slice(&[p[0], p[0], p[0]]);
+        let rgb = if ch < 3 {
+            [p[0], p[0], p[0]]
         } else {
-            data.extend_from_slice(&p[..3]);
+            [p[0], p[1], p[2]]
+        };
+        let alpha = match ch {
+            2 => Some(p[1]),
+            4 => Some(p[3]),
+            _ => None,
+        };
+        match (matte, alpha) {
+            (Some(m), Some(a)) => {
+                let mix = |c: u8, m: u8| {
+                    ((c as u32 * a as u32 + m as u32 * (255 - a as u32) + 127) / 255) as u8
+                };
+                data.extend_from_slice(&[mix(rgb[0], m[0]), mix(rgb[1], m[1]), mix(rgb[2], m[2])]);
+            }
+            _ => data.extend_from_slice(&rgb),
         }
     }
     Ok(RgbImage {
@@ -263,34 +287,156 @@ pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
 /// before any pixel buffer is allocated (the limit textures have too).
 pub const MAX_PHOTO_PIXELS: u64 = crate::mesh::texture::MAX_IMAGE_PIXELS;
 
-/// Reads a photo or crop for `query` / `pose`: PNG (as [`read_rgb_png`]) or
-/// baseline/progressive JPEG (grey, RGB or CMYK), told apart by their magic
-/// bytes, as RGB8. EXIF orientation is not applied.
-pub fn read_photo(path: &Path) -> Result<RgbImage, ImageIoError> {
+/// What transparent parts of a photo become: mid grey, the mean of the
+/// backgrounds the pose network was trained on, so a cut-out object on an
+/// alpha PNG reads as an object on a plain wall rather than on black.
+pub const PHOTO_MATTE: [u8; 3] = [128, 128, 128];
+
+/// Opens `path` for reading only if it is a regular file, checked before
+/// opening so a FIFO or device never blocks or floods the reader.
+fn open_regular(path: &Path) -> Result<File, ImageIoError> {
     let io = |source| ImageIoError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let mut head = [0u8; 4];
-    let n = {
-        use std::io::Read;
-        let mut f = File::open(path).map_err(io)?;
-        f.read(&mut head).map_err(io)?
-    };
-    if n >= 4 && head == [0x89, b'P', b'N', b'G'] {
-        return read_rgb_png(path);
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(invalid(path, "not a regular file".into()));
     }
-    if n < 2 || head[..2] != [0xFF, 0xD8] {
+    File::open(path).map_err(io)
+}
+
+/// Reads a photo or crop for `query` / `pose`: PNG or baseline/progressive
+/// JPEG (8/16-bit, grey, RGB, CMYK, palette), told apart by their magic
+/// bytes, as RGB8. Alpha is composited over [`PHOTO_MATTE`]; a JPEG's EXIF
+/// orientation is applied, so boxes and intrinsics refer to the picture as
+/// viewers show it. Sizes are checked from the header before allocating.
+pub fn read_photo(path: &Path) -> Result<RgbImage, ImageIoError> {
+    use std::io::Read;
+    let io = |source| ImageIoError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let f = open_regular(path)?;
+    // Bounded by counting: a photo of the largest allowed size is far smaller.
+    let mut bytes = Vec::new();
+    f.take(MAX_PHOTO_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > MAX_PHOTO_BYTES {
+        return Err(invalid(
+            path,
+            format!("over the limit of {MAX_PHOTO_BYTES} bytes"),
+        ));
+    }
+    decode_photo(path, &bytes)
+}
+
+/// [`read_photo`] of bytes already in memory (`path` names them in errors).
+pub fn decode_photo(path: &Path, bytes: &[u8]) -> Result<RgbImage, ImageIoError> {
+    if bytes.starts_with(&[0x89, b'P', b'N', b'G']) {
+        return decode_png_over(path, std::io::Cursor::new(bytes), Some(PHOTO_MATTE));
+    }
+    if !bytes.starts_with(&[0xFF, 0xD8]) {
         return Err(invalid(path, "not a PNG or JPEG image".into()));
     }
     // The JPEG decoder checks the header's size before allocating pixels.
-    let bytes = std::fs::read(path).map_err(io)?;
-    let t = crate::mesh::texture::decode_jpeg(&bytes).map_err(|m| invalid(path, m))?;
-    Ok(RgbImage {
+    let t = crate::mesh::texture::decode_jpeg(bytes).map_err(|m| invalid(path, m))?;
+    let img = RgbImage {
         width: t.width,
         height: t.height,
         data: t.rgb,
-    })
+    };
+    Ok(orient(img, exif_orientation(bytes)))
+}
+
+/// Largest photo file `read_photo` reads.
+pub const MAX_PHOTO_BYTES: u64 = 256 << 20;
+
+/// The EXIF orientation (1–8) of a JPEG, 1 when it has none: the APP1
+/// "Exif" segment's TIFF IFD0 tag 0x0112. Any malformed part reads as 1.
+pub fn exif_orientation(jpeg: &[u8]) -> u8 {
+    let mut pos = 2;
+    while pos + 4 <= jpeg.len() && jpeg[pos] == 0xFF {
+        let marker = jpeg[pos + 1];
+        if marker == 0xDA || marker == 0xD9 {
+            break; // start of scan / end of image: no metadata after this
+        }
+        let len = u16::from_be_bytes([jpeg[pos + 2], jpeg[pos + 3]]) as usize;
+        let Some(seg) = jpeg.get(pos + 4..pos + 2 + len) else {
+            break;
+        };
+        if marker == 0xE1 && seg.starts_with(b"Exif\0\0") {
+            return tiff_orientation(&seg[6..]).unwrap_or(1);
+        }
+        pos += 2 + len;
+    }
+    1
+}
+
+fn tiff_orientation(t: &[u8]) -> Option<u8> {
+    let le = match t.get(..4)? {
+        [b'I', b'I', 42, 0] => true,
+        [b'M', b'M', 0, 42] => false,
+        _ => return None,
+    };
+    let u16_at = |o: usize| -> Option<u16> {
+        let b: [u8; 2] = t.get(o..o + 2)?.try_into().ok()?;
+        Some(if le {
+            u16::from_le_bytes(b)
+        } else {
+            u16::from_be_bytes(b)
+        })
+    };
+    let u32_at = |o: usize| -> Option<u32> {
+        let b: [u8; 4] = t.get(o..o + 4)?.try_into().ok()?;
+        Some(if le {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        })
+    };
+    let ifd = u32_at(4)? as usize;
+    let n = u16_at(ifd)? as usize;
+    for i in 0..n.min(512) {
+        let e = ifd + 2 + 12 * i;
+        if u16_at(e)? == 0x0112 {
+            let v = u16_at(e + 8)?;
+            return (1..=8).contains(&v).then_some(v as u8);
+        }
+    }
+    None
+}
+
+/// Turns an image stored with EXIF orientation `o` upright.
+pub fn orient(img: RgbImage, o: u8) -> RgbImage {
+    if o <= 1 || o > 8 {
+        return img;
+    }
+    let (w, h) = (img.width as usize, img.height as usize);
+    let swap = o >= 5;
+    let (ow, oh) = if swap { (h, w) } else { (w, h) };
+    let mut data = vec![0u8; w * h * 3];
+    for y in 0..h {
+        for x in 0..w {
+            let (nx, ny) = match o {
+                2 => (w - 1 - x, y),
+                3 => (w - 1 - x, h - 1 - y),
+                4 => (x, h - 1 - y),
+                5 => (y, x),
+                6 => (h - 1 - y, x),
+                7 => (h - 1 - y, w - 1 - x),
+                _ => (y, w - 1 - x),
+            };
+            let (s, d) = ((y * w + x) * 3, (ny * ow + nx) * 3);
+            data[d..d + 3].copy_from_slice(&img.data[s..s + 3]);
+        }
+    }
+    RgbImage {
+        width: ow as u32,
+        height: oh as u32,
+        data,
+    }
 }
 
 /// Depth for human eyes: near = white (255), far = dark (48), background

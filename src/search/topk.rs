@@ -34,7 +34,9 @@ impl TopK {
     pub fn new(k: usize) -> Self {
         TopK {
             k,
-            heap: BinaryHeap::with_capacity(k + 1),
+            // Reserve for a typical k only: a huge k from a caller must not
+            // allocate before a single row is seen (the heap grows as needed).
+            heap: BinaryHeap::with_capacity(k.min(1024) + 1),
         }
     }
 
