@@ -146,7 +146,9 @@ fn shard_name_with_dotdot_is_refused() {
     let other = t.path().join("other");
     std::fs::create_dir(&other).unwrap();
     std::fs::rename(dir.join("shard-00002.vdx"), other.join("shard-00002.vdx")).unwrap();
-    edit_manifest(&dir, |m| m.shards[2].name = "../other/shard-00002.vdx".into());
+    edit_manifest(&dir, |m| {
+        m.shards[2].name = "../other/shard-00002.vdx".into()
+    });
     refused_everywhere(&dir, &["../other/shard-00002.vdx", "refused"]);
 }
 
@@ -229,7 +231,10 @@ fn wrong_magic_does_not_echo_the_file() {
         let hex: String = secret.iter().map(|b| format!("{b:02x}")).collect();
         let leaks = |s: &str| s.contains("SECRET") || s.to_lowercase().contains(&hex[..8]);
         let e = open_err(&dir);
-        assert!(e.contains("shard-00003.vdx") && e.contains("bad magic"), "{e}");
+        assert!(
+            e.contains("shard-00003.vdx") && e.contains("bad magic"),
+            "{e}"
+        );
         assert!(!leaks(&e), "{len}: {e}");
         let probs = verify_problems(&dir);
         assert!(!leaks(&probs), "{len}: {probs}");
@@ -273,7 +278,11 @@ fn manifest_json_errors_do_not_echo_values() {
 fn flipped_matrix(t: &Path) -> PathBuf {
     let dir = copy_golden(t, "v1");
     // Row 3, element 2 of the f32 matrix (at 128): a bit of its exponent.
-    flip(&dir.join("shard-00001.vdx"), 128 + (3 * DIM + 2) * 4 + 3, 0x10);
+    flip(
+        &dir.join("shard-00001.vdx"),
+        128 + (3 * DIM + 2) * 4 + 3,
+        0x10,
+    );
     dir
 }
 
@@ -325,7 +334,10 @@ fn flipped_model_table_bytes_fail_the_lookup() {
             Ok(info) => panic!("{what}: read row 0 as {info:?} (was {want})"),
             Err(e) => {
                 let e = e.to_string();
-                assert!(e.contains("models.vdx") && e.contains("checksum"), "{what}: {e}");
+                assert!(
+                    e.contains("models.vdx") && e.contains("checksum"),
+                    "{what}: {e}"
+                );
             }
         }
         assert!(verify_problems(&dir).contains("models.vdx"));
@@ -341,7 +353,10 @@ fn flipped_silhouette_bit_fails_the_lookup() {
     let table = idx.silhouettes.as_ref().unwrap();
     let e = table.get(1, 2).expect_err("read a corrupt silhouette");
     let e = e.to_string();
-    assert!(e.contains("silhouettes.vdx") && e.contains("block 0"), "{e}");
+    assert!(
+        e.contains("silhouettes.vdx") && e.contains("block 0"),
+        "{e}"
+    );
     assert!(table.row(0).is_err());
 }
 
@@ -386,7 +401,10 @@ fn other_manifest_values_are_refused() {
         let dir = copy_golden(t.path(), "v1");
         edit_manifest(&dir, f);
         let e = open_err(&dir);
-        assert!(e.contains("MANIFEST.vdx") && e.contains(what), "{what}: {e}");
+        assert!(
+            e.contains("MANIFEST.vdx") && e.contains(what),
+            "{what}: {e}"
+        );
         let probs = verify_problems(&dir);
         assert!(probs.contains(what), "{what}: {probs}");
     }
@@ -420,7 +438,14 @@ fn query_cli_fails_on_a_flipped_matrix_bit() {
         .arg(root.join("fixtures/shapenet"))
         .arg("-o")
         .arg(&idx)
-        .args(["--grid", "az=90,el=0", "--renderer", "cpu", "--backend", "tract"])
+        .args([
+            "--grid",
+            "az=90,el=0",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+        ])
         .args(["--categories", "chair", "--depth-model"])
         .arg(root.join("tests/data/tiny_depth.onnx"))
         .output()
@@ -462,4 +487,15 @@ fn query_cli_fails_on_a_flipped_matrix_bit() {
         err.contains("shard-0000") && err.contains("block 0") && err.contains("checksum"),
         "{err}"
     );
+}
+
+#[test]
+fn check_data_finds_a_corrupt_shard_up_front() {
+    let t = tempfile::tempdir().unwrap();
+    let clean = copy_golden(t.path(), "v1");
+    Index::open(&clean).unwrap().check_data().unwrap();
+    let t = tempfile::tempdir().unwrap();
+    let dir = flipped_matrix(t.path());
+    let e = Index::open(&dir).unwrap().check_data().unwrap_err();
+    assert!(e.to_string().contains("shard-00001.vdx"), "{e}");
 }

@@ -308,7 +308,7 @@ fn finish_refuses_a_raw_row_that_changed_under_it() {
     let mut b = std::fs::read(&raw).unwrap();
     b[10 * DIM * 4] ^= 1;
     std::fs::write(&raw, &b).unwrap();
-    let e = w.finish(None).err().expect("finished over a corrupt row");
+    let e = w.finish(None).expect_err("finished over a corrupt row");
     assert!(e.to_string().contains("--resume"), "{e}");
     assert!(!d.path().join("MANIFEST.vdx").exists());
 }

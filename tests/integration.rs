@@ -33,6 +33,7 @@ mod index_format;
 mod index_golden;
 mod index_hostile;
 mod index_resume;
+mod mesh_hostile;
 mod mesh_load;
 mod mesh_problems;
 mod photo_input;

@@ -9,9 +9,11 @@ fn data() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data"))
 }
 
+type Writers = (fn(u16) -> [u8; 2], fn(u32) -> [u8; 4]);
+
 /// An APP1 Exif segment holding IFD0 with one tag: orientation `o`.
 fn exif_app1(o: u16, big_endian: bool) -> Vec<u8> {
-    let (w16, w32): (fn(u16) -> [u8; 2], fn(u32) -> [u8; 4]) = if big_endian {
+    let (w16, w32): Writers = if big_endian {
         (u16::to_be_bytes, u32::to_be_bytes)
     } else {
         (u16::to_le_bytes, u32::to_le_bytes)

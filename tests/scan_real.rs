@@ -302,8 +302,11 @@ fn ac3d_converted_to_glb_by_assimp() {
             "assimp export {name} failed"
         );
         let (faces, min, max) = assimp_info(&glb);
+        // Some models name textures of a sibling folder ("../LWO/…"): the
+        // temp dir is their collection, so side files may come from it.
         let opts = LoadOptions {
             load_textures: true,
+            root: Some(tmp.path().to_path_buf()),
             ..Default::default()
         };
         let m = load(&glb, &opts).unwrap_or_else(|e| panic!("{e}"));

@@ -20,6 +20,7 @@ fuzz_target!(|data: &[u8]| {
     };
     let opts = viewdex::mesh::LoadOptions {
         load_textures: pick & 2 != 0,
+        limits: support::limits(),
         ..Default::default()
     };
     let _ = viewdex::mesh::load_bytes(Path::new(name), rest, &opts);

@@ -11,6 +11,7 @@ fuzz_target!(|data: &[u8]| {
     support::quiet_caught_panics();
     let opts = viewdex::mesh::LoadOptions {
         load_textures: true,
+        limits: support::limits(),
         ..Default::default()
     };
     let _ = viewdex::mesh::load_bytes(Path::new("/nonexistent-fuzz/model.obj"), data, &opts);

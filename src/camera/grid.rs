@@ -153,10 +153,7 @@ impl GridSpec {
             (self.elevation_max - self.elevation_min) / self.elevation_step,
             (self.theta_max - self.theta_min) / self.theta_step,
         ];
-        let total = per_axis
-            .iter()
-            .map(|n| n.floor() + 1.0)
-            .product::<f64>();
+        let total = per_axis.iter().map(|n| n.floor() + 1.0).product::<f64>();
         if total > MAX_VIEWPOINTS as f64 {
             return bad(format!(
                 "steps (azimuth {:e}, elevation {:e}, theta {:e}) give about {total:.3e} viewpoints, more than {MAX_VIEWPOINTS}",

@@ -125,6 +125,10 @@ pub fn run(c: &E2eConfig) -> Result<i32> {
             ])?;
         }
         let idx = Index::open(&index).with_context(|| format!("opening {}", index.display()))?;
+        // Check every data block now, so the timed queries are the steady
+        // state a server sees, not the first search's one-off check.
+        idx.check_data()
+            .with_context(|| format!("checking {}", index.display()))?;
         let lookup = GridLookup::new(&idx.manifest.params.grid, 1)
             .with_context(|| format!("{}: grid", index.display()))?;
         let ann = crops.join("annotations.jsonl");

@@ -1,5 +1,6 @@
-//! `viewdex verify INDEX [--json]`: checks every checksum; exit 0 if clean,
-//! 1 if anything is bad, 2 for usage or I/O errors.
+//! `viewdex verify INDEX [--json]`: runs every check of open (manifest
+//! validation, each file against the manifest) and every checksum; exit 0
+//! if clean, 1 if anything is bad, 2 for usage or I/O errors.
 
 use anyhow::{Context, Result};
 use std::path::PathBuf;
@@ -22,7 +23,13 @@ pub fn run(a: Args) -> Result<i32> {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {
         for p in &rep.problems {
-            println!("BAD  {}: {}", p.file.display(), p.message);
+            // Errors of a whole file already start with its path.
+            let file = p.file.display().to_string();
+            if p.message.starts_with(&file) {
+                println!("BAD  {}", p.message);
+            } else {
+                println!("BAD  {file}: {}", p.message);
+            }
         }
         println!(
             "{}: {} files, {:.1} MiB checked in {:.2} s: {}",

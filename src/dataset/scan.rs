@@ -199,11 +199,17 @@ pub fn scan_discovered(
     on_done: &(dyn Fn(&ModelReport) + Sync),
 ) -> ScanReport {
     let start = Instant::now();
+    // Side files (MTL, textures, buffers) may lie anywhere under the
+    // collection, not only in each model's own folder.
+    let load = LoadOptions {
+        root: opts.load.root.clone().or_else(|| Some(d.root.clone())),
+        ..opts.load.clone()
+    };
     let run = || -> Vec<ModelReport> {
         d.models
             .par_iter()
             .map(|e| {
-                let r = scan_one(e, &opts.load);
+                let r = scan_one(e, &load);
                 on_done(&r);
                 r
             })

@@ -124,6 +124,46 @@ impl FileRef {
 pub const MAX_DIM: u32 = 1 << 16;
 pub const MAX_RENDER_SIZE: u32 = 16384;
 
+impl IndexParams {
+    /// The parameter checks every reader applies ([`Manifest::validate`]),
+    /// also run by the writer before a build starts, so no build can
+    /// write an index that will not open.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if let Err(e) = self.grid.validate() {
+            return Err(format!("params.grid: {e}"));
+        }
+        if !(1..=MAX_DIM).contains(&self.dim) {
+            return Err(format!("params.dim {} is outside 1..={MAX_DIM}", self.dim));
+        }
+        if !(1..=MAX_RENDER_SIZE).contains(&self.render_size) {
+            return Err(format!(
+                "params.render_size {} is outside 1..={MAX_RENDER_SIZE}",
+                self.render_size
+            ));
+        }
+        if !(0.0..=0.5).contains(&self.framing_margin) {
+            return Err(format!(
+                "params.framing_margin {} is outside [0, 0.5]",
+                self.framing_margin
+            ));
+        }
+        if let Some(side) = self.silhouette_side {
+            if side as usize != crate::silhouette::SIDE {
+                return Err(format!(
+                    "silhouette side {side}; this reader knows {}",
+                    crate::silhouette::SIDE
+                ));
+            }
+        }
+        if let Some(f) = self.source_frame {
+            if let Err(e) = crate::mesh::FrameSpec::new(f.up, f.front) {
+                return Err(format!("params.source_frame: {e}"));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Manifest {
     pub fn write(&self, path: &Path) -> Result<()> {
         let json = serde_json::to_vec_pretty(self).map_err(|e| IndexError::Usage {
@@ -145,8 +185,9 @@ impl Manifest {
     /// which reports them and carries on).
     pub fn parse(path: &Path) -> Result<Self> {
         let json = read_json_file(path, MAGIC_MANIFEST, "manifest")?;
-        serde_json::from_slice(&json)
-            .map_err(|e| IndexError::inconsistent(path, format!("manifest JSON: {}", json_error(&e))))
+        serde_json::from_slice(&json).map_err(|e| {
+            IndexError::inconsistent(path, format!("manifest JSON: {}", json_error(&e)))
+        })
     }
 
     /// Everything about the manifest that can be checked without the other
@@ -181,35 +222,22 @@ impl Manifest {
                 format::FORMAT_VERSION
             ));
         }
-        if let Err(e) = p.grid.validate() {
-            return bad(format!("params.grid: {e}"));
+        if let Err(e) = p.validate() {
+            return bad(e);
         }
         let n_grid = p.grid.len();
-        if self.shards.len() != self.n_viewpoints as usize || n_grid != self.n_viewpoints as usize
-        {
+        if self.shards.len() != self.n_viewpoints as usize || n_grid != self.n_viewpoints as usize {
             return bad(format!(
                 "{} shards listed, {} viewpoints, grid has {n_grid}",
                 self.shards.len(),
                 self.n_viewpoints
             ));
         }
-        if !(1..=MAX_DIM).contains(&p.dim) {
-            return bad(format!("params.dim {} is outside 1..={MAX_DIM}", p.dim));
-        }
-        if !(1..=MAX_RENDER_SIZE).contains(&p.render_size) {
-            return bad(format!(
-                "params.render_size {} is outside 1..={MAX_RENDER_SIZE}",
-                p.render_size
-            ));
-        }
-        if !(0.0..=0.5).contains(&p.framing_margin) {
-            return bad(format!(
-                "params.framing_margin {} is outside [0, 0.5]",
-                p.framing_margin
-            ));
-        }
         if self.n_models >= u32::MAX as u64 {
-            return bad(format!("{} models is more than one index holds", self.n_models));
+            return bad(format!(
+                "{} models is more than one index holds",
+                self.n_models
+            ));
         }
         let mut prev = 0;
         for (i, c) in self.categories.iter().enumerate() {
@@ -229,19 +257,6 @@ impl Manifest {
         }
         if p.silhouette_side.is_some() != self.silhouettes_file.is_some() {
             return bad("params.silhouette_side and silhouettes_file must come together".into());
-        }
-        if let Some(side) = p.silhouette_side {
-            if side as usize != crate::silhouette::SIDE {
-                return bad(format!(
-                    "silhouette side {side}; this reader knows {}",
-                    crate::silhouette::SIDE
-                ));
-            }
-        }
-        if let Some(f) = p.source_frame {
-            if let Err(e) = crate::mesh::FrameSpec::new(f.up, f.front) {
-                return bad(format!("params.source_frame: {e}"));
-            }
         }
         Ok(())
     }

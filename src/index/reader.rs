@@ -44,14 +44,18 @@ fn check_ref(path: &Path, r: &FileRef, len: u64, crc: u32) -> Result<()> {
 /// build but no manifest is *incomplete*.
 fn manifest_path(dir: &Path) -> Result<PathBuf> {
     let mp = dir.join(MANIFEST_FILE);
-    if std::fs::symlink_metadata(&mp).is_err() {
-        if dir.join(BUILD_DIR).exists() {
-            return Err(IndexError::Incomplete { path: dir.into() });
+    match std::fs::symlink_metadata(&mp) {
+        Ok(_) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if dir.join(BUILD_DIR).exists() {
+                return Err(IndexError::Incomplete { path: dir.into() });
+            }
+            if !dir.exists() {
+                return Err(IndexError::Missing { path: dir.into() });
+            }
+            return Err(IndexError::Missing { path: mp });
         }
-        if !dir.exists() {
-            return Err(IndexError::Missing { path: dir.into() });
-        }
-        return Err(IndexError::Missing { path: mp });
+        Err(e) => return Err(IndexError::io(&mp, e)),
     }
     let mp = format::index_file(dir, MANIFEST_FILE, &mp)?;
     format::check_regular(&mp)?;
@@ -137,6 +141,17 @@ impl Index {
         })
     }
 
+    /// Checks every shard's data blocks now (in parallel) instead of on each
+    /// shard's first search, for callers that want the cost up front (a
+    /// service at startup, a benchmark before timing); the first corrupt
+    /// block found is the error. The model table and silhouettes stay lazy.
+    pub fn check_data(&self) -> Result<()> {
+        self.shards.par_iter().try_for_each(|s| {
+            s.rows()?;
+            s.graph().map(|_| ())
+        })
+    }
+
     /// Row range of a category.
     pub fn category_range(&self, name: &str) -> Option<(u64, u64)> {
         self.manifest
@@ -197,12 +212,16 @@ fn problem_of(e: IndexError) -> Problem {
 /// Checks everything [`Index::open`] checks (the same functions: manifest
 /// validation, each file against the manifest) and every block checksum of
 /// every file, carrying on past bad files so all problems are reported.
-/// Errs only when the directory is unusable (no manifest).
+/// Errs only when the directory is unusable (no manifest, an I/O error
+/// reaching it); a manifest that is not a regular file is a problem.
 pub fn verify(dir: &Path) -> Result<VerifyReport> {
     let mut rep = VerifyReport::default();
     let mp = match manifest_path(dir) {
         Ok(mp) => mp,
-        Err(e @ (IndexError::Missing { .. } | IndexError::Incomplete { .. })) => return Err(e),
+        Err(
+            e
+            @ (IndexError::Missing { .. } | IndexError::Incomplete { .. } | IndexError::Io { .. }),
+        ) => return Err(e),
         Err(e) => {
             rep.files_checked += 1;
             rep.problems.push(problem_of(e));
@@ -227,7 +246,8 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
         Ok(t) => {
             rep.bytes_checked += t.file.header.file_len;
             for b in t.file.verify_blocks() {
-                rep.problems.push(block_problem(&t.file.path, "model table", &b));
+                rep.problems
+                    .push(block_problem(&t.file.path, "model table", &b));
             }
         }
         Err(e) => rep.problems.push(problem_of(e)),
@@ -252,7 +272,8 @@ pub fn verify(dir: &Path) -> Result<VerifyReport> {
         Ok(Some(t)) => {
             rep.bytes_checked += t.file.header.file_len;
             for b in t.file.verify_blocks() {
-                rep.problems.push(block_problem(&t.file.path, "silhouettes", &b));
+                rep.problems
+                    .push(block_problem(&t.file.path, "silhouettes", &b));
             }
         }
         Ok(None) => {}

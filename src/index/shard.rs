@@ -255,7 +255,10 @@ impl Shard {
                 .n_rows
                 .checked_mul(4)
                 .ok_or_else(|| IndexError::inconsistent(p, "scales size overflows"))?;
-            (self.file.slice(m.scales_offset, n, "scales")?, (m.scales_offset, n))
+            (
+                self.file.slice(m.scales_offset, n, "scales")?,
+                (m.scales_offset, n),
+            )
         } else {
             (&[][..], (0, 0))
         };

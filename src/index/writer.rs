@@ -301,6 +301,12 @@ impl IndexWriter {
                 what,
             })?;
         }
+        if let Err(what) = params.validate() {
+            return Err(IndexError::Usage {
+                path: dir.into(),
+                what,
+            });
+        }
         let lock = lock(dir)?;
         if dir.join(MANIFEST_FILE).exists() {
             return Err(IndexError::Usage {
@@ -314,12 +320,6 @@ impl IndexWriter {
                 what: "a build is in progress here: resume it".into(),
             });
         }
-        if params.dim == 0 || params.grid.is_empty() {
-            return Err(IndexError::Usage {
-                path: dir.into(),
-                what: "dimension and grid must be non-empty".into(),
-            });
-        }
         if models.len() >= u32::MAX as usize {
             return Err(IndexError::Usage {
                 path: dir.into(),
@@ -330,9 +330,7 @@ impl IndexWriter {
         clean_stale(dir)?;
         let tmp = dir.join(".build.tmp");
         std::fs::create_dir(&tmp).map_err(io(&tmp))?;
-        let base_dir = std::env::current_dir()
-            .and_then(std::fs::canonicalize)
-            .ok();
+        let base_dir = std::env::current_dir().and_then(std::fs::canonicalize).ok();
         let spec = BuildSpec {
             params,
             models,
@@ -655,7 +653,8 @@ impl IndexWriter {
         let sum = row_sum(descriptors, silhouettes);
         self.state[row as usize] = ST_INFLIGHT;
         self.sums[row as usize] = Some(sum);
-        self.batch.push((row, ST_DONE_SUM, sum.to_le_bytes().to_vec()));
+        self.batch
+            .push((row, ST_DONE_SUM, sum.to_le_bytes().to_vec()));
         self.maybe_commit()
     }
 

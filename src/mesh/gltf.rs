@@ -131,6 +131,7 @@ pub(crate) fn parse(
         any_uv: false,
         mat_map: HashMap::new(),
         tex_cache: HashMap::new(),
+        file_tex: HashMap::new(),
         textures_found: Vec::new(),
         textures_missing: Vec::new(),
         warnings: Vec::new(),
@@ -396,9 +397,9 @@ fn load_buffers(
                         None => {
                             let v = super::side::read_regular(&p.open, opts.max_file_bytes, true)
                                 .map_err(|e| {
-                                    let e = e.into_side(p.shown.clone());
-                                    missing(uri, format!("{}: {}", e.shown().display(), e.describe()))
-                                })?;
+                                let e = e.into_side(p.shown.clone());
+                                missing(uri, format!("{}: {}", e.shown().display(), e.describe()))
+                            })?;
                             add(v.len())?;
                             let b: Arc<[u8]> = v.into();
                             files.insert(p.open, b.clone());
@@ -489,14 +490,17 @@ impl<'a> Plan<'a> {
         let l = self.limits;
         if total.visits > l.max_node_visits {
             return Err(self.limit(format!(
-                "the node tree has {} node instances, over the limit of {} (shared children)",
+                "the node tree makes {} node instances (primitives included), over the limit of {} (shared children?)",
                 total.visits, l.max_node_visits
             )));
         }
-        if total.vertices > l.max_vertices {
+        // Triangles index vertices with u32: never more than that, whatever
+        // the limit says.
+        let max_vertices = l.max_vertices.min(u32::MAX as u64);
+        if total.vertices > max_vertices {
             return Err(self.limit(format!(
-                "the node tree instances {} vertices, over the limit of {}",
-                total.vertices, l.max_vertices
+                "the node tree instances {} vertices, over the limit of {max_vertices}",
+                total.vertices
             )));
         }
         if total.triangles > l.max_triangles {
@@ -541,6 +545,8 @@ impl<'a> Plan<'a> {
             let (v, t) = self.mesh(&m)?;
             c.vertices = v;
             c.triangles = t;
+            // The walk visits every primitive of every instance.
+            c.visits += m.primitives().len() as u64;
         }
         for child in node.children() {
             let k = self.node(&child, depth + 1)?;
@@ -603,7 +609,10 @@ impl<'a> Plan<'a> {
             Some(acc) if acc.count() == 0 => 0,
             Some(acc) => {
                 if acc.dimensions() != Dimensions::Scalar
-                    || !matches!(acc.data_type(), DataType::U8 | DataType::U16 | DataType::U32)
+                    || !matches!(
+                        acc.data_type(),
+                        DataType::U8 | DataType::U16 | DataType::U32
+                    )
                 {
                     return Err(self.parse_err(format!(
                         "{label}: indices of {:?} {:?} (SCALAR unsigned integers expected)",
@@ -623,7 +632,6 @@ impl<'a> Plan<'a> {
         };
         Ok((pos.count() as u64, tris))
     }
-
 }
 
 /// Checks that reading accessors stays inside the buffers' bytes.
@@ -678,13 +686,21 @@ impl Bounds<'_> {
             }
             let ix = sparse.indices();
             let label = format!("{what}: accessor {i} sparse indices");
-            let isize = ix.index_type().size() as u64;
-            let stride = self.stride(&ix.view(), isize, &label)?;
-            self.view(&ix.view(), span(ix.offset() as u64, stride, sc, isize), &label)?;
+            let isz = ix.index_type().size() as u64;
+            let stride = self.stride(&ix.view(), isz, &label)?;
+            self.view(
+                &ix.view(),
+                span(ix.offset() as u64, stride, sc, isz),
+                &label,
+            )?;
             let vals = sparse.values();
             let label = format!("{what}: accessor {i} sparse values");
             let stride = self.stride(&vals.view(), elem, &label)?;
-            self.view(&vals.view(), span(vals.offset() as u64, stride, sc, elem), &label)?;
+            self.view(
+                &vals.view(),
+                span(vals.offset() as u64, stride, sc, elem),
+                &label,
+            )?;
         }
         Ok(())
     }
@@ -760,6 +776,8 @@ struct Builder<'a> {
     /// glTF material index (None = default) → our material index.
     mat_map: HashMap<Option<usize>, u32>,
     tex_cache: HashMap<usize, Option<Arc<Texture>>>,
+    /// By canonical path: images naming one file share its texture.
+    file_tex: HashMap<PathBuf, Option<Arc<Texture>>>,
     textures_found: Vec<PathBuf>,
     textures_missing: Vec<PathBuf>,
     warnings: Vec<Problem>,
@@ -774,6 +792,13 @@ impl Builder<'_> {
         MeshError::Parse {
             path: self.path.to_path_buf(),
             message,
+        }
+    }
+
+    /// Notes a skipped primitive once, however many nodes instance it.
+    fn skip(&mut self, what: String) {
+        if !self.skipped.contains(&what) {
+            self.skipped.push(what);
         }
     }
 
@@ -816,11 +841,11 @@ impl Builder<'_> {
             mode,
             Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
         ) {
-            self.skipped.push(format!("{} ({mode:?})", label()));
+            self.skip(format!("{} ({mode:?})", label()));
             return Ok(());
         }
         let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
-            self.skipped.push(format!("{} (no POSITION)", label()));
+            self.skip(format!("{} (no POSITION)", label()));
             return Ok(());
         };
         if pos_acc.count() == 0 {
@@ -992,6 +1017,7 @@ impl Builder<'_> {
             return t.clone();
         }
         let label = format!("image {}", img.index());
+        let mut file_key = None;
         let bytes: Result<Option<std::borrow::Cow<[u8]>>, String> = match img.source() {
             gltf::image::Source::View { view, .. } => {
                 let buf = self.buffers.get(view.buffer().index());
@@ -1033,6 +1059,14 @@ impl Builder<'_> {
                     if !self.textures_found.contains(&found.shown) {
                         self.textures_found.push(found.shown.clone());
                     }
+                    if let Some(t) = self.file_tex.get(&found.open) {
+                        // Another image names the same file: read and
+                        // decoded once.
+                        let t = t.clone();
+                        self.tex_cache.insert(img.index(), t.clone());
+                        return t;
+                    }
+                    file_key = Some(found.open.clone());
                     if self.opts.load_textures {
                         super::side::read_regular(&found.open, self.opts.max_file_bytes, true)
                             .map(|v| Some(v.into()))
@@ -1076,6 +1110,9 @@ impl Builder<'_> {
             }
         };
         self.tex_cache.insert(img.index(), tex.clone());
+        if let Some(k) = file_key {
+            self.file_tex.insert(k, tex.clone());
+        }
         tex
     }
 }

@@ -46,8 +46,8 @@ pub const MAX_VERTICES: u64 = 50_000_000;
 pub const MAX_TRIANGLES: u64 = 100_000_000;
 /// Default [`Limits::max_node_depth`].
 pub const MAX_NODE_DEPTH: usize = 256;
-/// Default [`Limits::max_node_visits`].
-pub const MAX_NODE_VISITS: u64 = 1 << 20;
+/// Default [`Limits::max_node_visits`]: 4 Mi.
+pub const MAX_NODE_VISITS: u64 = 1 << 22;
 /// Default [`Limits::max_buffer_bytes`]: 1 GiB.
 pub const MAX_BUFFER_BYTES: u64 = 1 << 30;
 /// Default [`Limits::max_texture_pixels`]: 200 M pixels (600 MB of RGB).
@@ -62,14 +62,15 @@ pub const MAX_TEXTURE_PIXELS: u64 = 200_000_000;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Limits {
     /// Vertices of the loaded mesh, counted over every instance a glTF
-    /// node tree makes.
+    /// node tree makes (never more than 2³² − 1: indices are `u32`).
     pub max_vertices: u64,
     /// Triangles of the loaded mesh, counted the same way.
     pub max_triangles: u64,
     /// Deepest glTF node (the scene's roots are at depth 0).
     pub max_node_depth: usize,
-    /// glTF node instances over the whole tree (shared children make a
-    /// small file expand exponentially even without meshes).
+    /// glTF node instances over the whole tree, each instance's mesh
+    /// primitives counted too: the walk's work (shared children make a
+    /// small file expand exponentially even without vertices).
     pub max_node_visits: u64,
     /// Bytes of all glTF buffers together (a buffer named many times
     /// counts once).

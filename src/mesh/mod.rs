@@ -9,9 +9,10 @@
 //! side is 1 (the paper's unit cube). `Mesh::dims()` are then the box
 //! dimensions the pose network predicts, each in [0, 1].
 //!
-//! Loading lives in the submodules (`obj`, `gltf`), validation in `validate`,
-//! the frame change in `frame`; this file holds the plain types every later
-//! stage consumes.
+//! Loading lives in the submodules (`obj`, `gltf`), the checks on the files
+//! a model names (confined to its folder, regular files, bounded reads) in
+//! `side`, validation in `validate`, the frame change in `frame`; this file
+//! holds the plain types every later stage consumes.
 
 use std::sync::Arc;
 

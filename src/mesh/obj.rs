@@ -167,10 +167,13 @@ pub(crate) fn parse(
                         let tex = cache
                             .entry(found.open.clone())
                             .or_insert_with(|| {
-                                let decoded =
-                                    super::side::read_regular(&found.open, opts.max_file_bytes, true)
-                                        .map_err(|e| e.into_side(found.shown.clone()).describe())
-                                        .and_then(|b| texture::decode_limited(&b, pixel_budget));
+                                let decoded = super::side::read_regular(
+                                    &found.open,
+                                    opts.max_file_bytes,
+                                    true,
+                                )
+                                .map_err(|e| e.into_side(found.shown.clone()).describe())
+                                .and_then(|b| texture::decode_limited(&b, pixel_budget));
                                 match decoded {
                                     Ok(t) => {
                                         pixel_budget = pixel_budget

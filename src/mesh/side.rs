@@ -136,7 +136,10 @@ impl SideFiles {
         }
         let full = lexical(&shown);
         if !self.inside_lexically(&full) {
-            return Err(refused_if_exists(shown, "outside the model's folder".into()));
+            return Err(refused_if_exists(
+                shown,
+                "outside the model's folder".into(),
+            ));
         }
         if std::fs::symlink_metadata(&full).is_err() {
             return Err(SideError::NotFound(shown));
@@ -223,7 +226,10 @@ pub(crate) enum ReadError {
     /// A FIFO, device, socket or directory (named).
     NotRegular(&'static str),
     /// More than the limit: `bytes` is the size known or at least limit + 1.
-    TooLarge { bytes: u64, limit: u64 },
+    TooLarge {
+        bytes: u64,
+        limit: u64,
+    },
 }
 
 impl ReadError {
@@ -248,7 +254,11 @@ impl ReadError {
 /// between); the file is opened non-blocking, and with `no_follow` refuses
 /// a symbolic link as the last component. The size is counted while
 /// reading: a device reports length 0 and a file may grow.
-pub(crate) fn read_regular(path: &Path, max_bytes: u64, no_follow: bool) -> Result<Vec<u8>, ReadError> {
+pub(crate) fn read_regular(
+    path: &Path,
+    max_bytes: u64,
+    no_follow: bool,
+) -> Result<Vec<u8>, ReadError> {
     let meta = std::fs::metadata(path).map_err(ReadError::Io)?;
     if !meta.is_file() {
         return Err(ReadError::NotRegular(file_kind(&meta)));

@@ -170,10 +170,8 @@ pub(crate) fn resolve(dir: &Path, name: &str, side: &SideFiles) -> Result<SidePa
     let name = name.trim();
     let slashed = name.replace('\\', "/");
     // (directory, name, written by the author rather than a fallback)
-    let mut candidates: Vec<(&Path, String, bool)> = vec![
-        (dir, name.to_string(), true),
-        (dir, slashed.clone(), true),
-    ];
+    let mut candidates: Vec<(&Path, String, bool)> =
+        vec![(dir, name.to_string(), true), (dir, slashed.clone(), true)];
     let parent = dir.parent();
     if let Some(last) = slashed.split_whitespace().last() {
         candidates.push((dir, last.to_string(), true));
@@ -189,9 +187,7 @@ pub(crate) fn resolve(dir: &Path, name: &str, side: &SideFiles) -> Result<SidePa
     for (d, n, written) in candidates {
         match side.check(d, &n) {
             Ok(p) => return Ok(p),
-            Err(e @ SideError::Refused { .. }) if written && refusal.is_none() => {
-                refusal = Some(e)
-            }
+            Err(e @ SideError::Refused { .. }) if written && refusal.is_none() => refusal = Some(e),
             Err(_) => {}
         }
     }
