@@ -289,6 +289,7 @@ fn kills_around_fsync_and_rename_resume_to_the_same_index() {
         "finish-after-shard:2",
         "finish-before-manifest:1",
         "finish-after-manifest:1",
+        "finish-after-retire:1",
     ] {
         let dir = tmp.path().join(point.replace(':', "-"));
         let o = build_cmd(&dir)

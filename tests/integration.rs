@@ -27,6 +27,7 @@ mod camera_pascal;
 mod demo;
 mod embed_golden;
 mod eval_cli;
+mod fuzz_regressions;
 mod gen_queries;
 mod index_cli;
 mod index_format;

@@ -21,10 +21,16 @@ rm -rf "$work" && mkdir -p "$work"
 
 # Small grid, CPU renderer, the test depth network: a build of ~36 models
 # that takes seconds, journaled every 3 models so there is a lot to resume.
+args=(--grid "az=30,el=0:30:30,theta=0,dist=3" --renderer cpu --backend tract
+      --depth-model tests/data/tiny_depth.onnx --threads 1 --sync-every 3)
 build() {
-  "$bin" build-index "$work/coll" -o "$1" --grid "az=30,el=0:30:30,theta=0,dist=3" \
-    --renderer cpu --backend tract --depth-model tests/data/tiny_depth.onnx \
-    --threads 1 --sync-every 3 "${@:2}"
+  "$bin" build-index "$work/coll" -o "$1" "${args[@]}" "${@:2}"
+}
+# Starts a build in the background as the shell's own child (not a
+# function's subshell), so $! is the viewdex process itself.
+spawn() {
+  "$bin" build-index "$work/coll" -o "$1" "${args[@]}" "${@:2}" >/dev/null 2>&1 &
+  pid=$!
 }
 
 t0=$(date +%s.%N)
@@ -76,19 +82,21 @@ done
 for i in $(seq 1 "$randoms"); do
   d="$work/rand-$i"
   delay=$(python3 -c "import random,sys;print(round(random.uniform(0.05,float(sys.argv[1])),3))" "$one_go")
-  build "$d" >/dev/null 2>&1 & pid=$!
+  spawn "$d"
   sleep "$delay"; kill -9 $pid 2>/dev/null || true; wait $pid 2>/dev/null || true
+  note="killed at ${delay}s"
   # Half the time, kill the first resume too.
   if [ $((i % 2)) -eq 0 ] && [ -d "$d/.build" ]; then
-    build "$d" --resume >/dev/null 2>&1 & pid=$!
+    note="$note, its resume killed too"
+    spawn "$d" --resume
     sleep "$(python3 -c "import random,sys;print(round(random.uniform(0.05,float(sys.argv[1])),3))" "$one_go")"
     kill -9 $pid 2>/dev/null || true; wait $pid 2>/dev/null || true
   fi
   runs=$((runs + 1)); killed=$((killed + 1))
   if [ -e "$d/MANIFEST.vdx" ] && [ ! -e "$d/.build" ]; then
-    note="finished before the kill"
+    note="$note (it had finished)"
   else
-    resume_to_end "$d"; note="killed at ${delay}s, resumed"
+    resume_to_end "$d"; note="$note, resumed"
   fi
   same "$work/ref" "$d" || { echo "FAIL random $i"; exit 1; }
   echo "random $i: $note: identical, verify clean"

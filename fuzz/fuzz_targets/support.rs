@@ -17,16 +17,3 @@ pub fn quiet_caught_panics() {
     });
 }
 
-/// Load limits scaled to libFuzzer's memory limit (the defaults allow
-/// models of gigabytes): far above any input the fuzzer makes, so every
-/// check still runs, low enough that a pass never nears `-rss_limit_mb`.
-#[allow(dead_code)]
-pub fn limits() -> viewdex::mesh::Limits {
-    viewdex::mesh::Limits {
-        max_vertices: 2_000_000,
-        max_triangles: 4_000_000,
-        max_buffer_bytes: 64 << 20,
-        max_texture_pixels: 16 << 20,
-        ..Default::default()
-    }
-}

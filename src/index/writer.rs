@@ -44,6 +44,9 @@ use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
 pub const BUILD_DIR: &str = ".build";
+/// A finished build's directory while it is deleted (stale if a kill
+/// interrupted that; removed by the next writer).
+const DONE_DIR: &str = ".build.done";
 const BUILD_FILE: &str = "build.vdx";
 const JOURNAL_FILE: &str = "journal.log";
 const RAW_SIL_FILE: &str = "raw-sil.bin";
@@ -170,6 +173,7 @@ pub const CRASH_POINTS: &[&str] = &[
     "finish-after-shard",
     "finish-before-manifest",
     "finish-after-manifest",
+    "finish-after-retire",
 ];
 
 /// The folder that holds `dir` (`.` for a bare relative name).
@@ -235,12 +239,15 @@ fn lock(dir: &Path) -> Result<File> {
 }
 
 /// Removes what a killed writer can leave behind in the index folder:
-/// `.build.tmp` (a create that never renamed) and `*.vdx.tmp` (a final
-/// file that never renamed). Only called under the writer lock.
+/// `.build.tmp` (a create that never renamed), `.build.done` (a finished
+/// build's directory whose deletion was cut short) and `*.vdx.tmp` (a
+/// final file that never renamed). Only called under the writer lock.
 fn clean_stale(dir: &Path) -> Result<()> {
-    let tmp = dir.join(".build.tmp");
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    for stale in [".build.tmp", DONE_DIR] {
+        let p = dir.join(stale);
+        if p.exists() {
+            std::fs::remove_dir_all(&p).map_err(io(&p))?;
+        }
     }
     for e in std::fs::read_dir(dir).map_err(io(dir))? {
         let e = e.map_err(io(dir))?;
@@ -878,9 +885,18 @@ impl IndexWriter {
             n_viewpoints: manifest.n_viewpoints,
             bytes,
         };
-        let build = self.build.clone();
-        drop(self);
-        std::fs::remove_dir_all(&build).map_err(io(&build))?;
+        // Retire the build directory in one step before deleting it: a kill
+        // part-way through a recursive delete must not leave a `.build`
+        // without its spec, which would look like a build to resume.
+        // (The lock is held until the end, so no other writer sees it.)
+        let done = self.dir.join(DONE_DIR);
+        if done.exists() {
+            std::fs::remove_dir_all(&done).map_err(io(&done))?;
+        }
+        std::fs::rename(&self.build, &done).map_err(io(&self.build))?;
+        fsync_dir(&self.dir)?;
+        crash_point("finish-after-retire");
+        std::fs::remove_dir_all(&done).map_err(io(&done))?;
         Ok(summary)
     }
 }
