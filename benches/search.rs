@@ -2,9 +2,9 @@
 //! synthetic shard (the full study is `viewdex bench`).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use viewdex::index::bench::{build_synthetic, synthetic_params, Mixture};
-use viewdex::index::{Dtype, Index, Metric};
-use viewdex::search::{search_shard, HnswParams, Method, Searcher};
+use viewdex::bench::{build_synthetic, synthetic_params, Mixture};
+use viewdex::index::{search_shard, Dtype, Index, Method, Metric};
+use viewdex::search::{HnswParams, Searcher};
 
 fn bench(c: &mut Criterion) {
     let t = tempfile::tempdir().unwrap();

@@ -6,9 +6,10 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use viewdex::camera::grid::GridSpec;
-use viewdex::index::{Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry};
+use viewdex::index::{
+    Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry, ModelHit,
+};
 use viewdex::rng::Rng;
-use viewdex::search::ModelHit;
 use viewdex::silhouette;
 
 const MODELS: usize = 1000;

@@ -20,14 +20,12 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 
 use crate::camera::{geodesic, pascal, GridLookup, Viewpoint};
-use crate::index::Index;
+use crate::index::{search_viewpoints, Index, Method, SearchError};
 use crate::pose::estimate::{PoseError, PoseNet};
 use crate::pose::pnp::Intrinsics;
 use crate::render::image_io;
 use crate::rerank::{RerankError, Reranker};
 use crate::rng::Rng;
-use crate::search::multi::search_viewpoints;
-use crate::search::{Method, SearchError};
 
 /// A retrieval setup of the paper's Table 3.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, clap::ValueEnum)]

@@ -8,13 +8,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::camera::GridLookup;
-use crate::index::Index;
+use crate::index::{search_viewpoints, Index, Method, SearchError};
 use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
 use crate::pose::pnp::Intrinsics;
 use crate::render::RgbImage;
 use crate::rerank::{RerankError, Reranker};
-use crate::search::multi::search_viewpoints;
-use crate::search::{Method, SearchError};
 use crate::verify::{self, Refined, VerifyOptions};
 
 /// Why a query failed.

@@ -25,11 +25,10 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use crate::camera::grid::GridSpec;
 use crate::camera::{pascal, Pose, Viewpoint};
 use crate::index::silhouettes::SilhouetteTable;
-use crate::index::{Index, IndexError};
+use crate::index::{Index, IndexError, ModelHit};
 use crate::render::framing::frame_pose;
 use crate::render::Renderer;
 use crate::rerank::{RerankError, Reranker};
-use crate::search::ModelHit;
 use crate::silhouette::{self, Bits};
 
 /// How candidates are verified.

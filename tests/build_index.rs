@@ -10,10 +10,10 @@ use std::process::{Command, Stdio};
 use viewdex::camera::GridSpec;
 use viewdex::embed::card::ModelCard;
 use viewdex::embed::{BackendChoice, OnnxModel};
-use viewdex::index::Index;
+use viewdex::index::{search_shard, Index, Method};
 use viewdex::mesh::{load, LoadOptions};
 use viewdex::render::{framing, CpuRenderer, Renderer};
-use viewdex::search::{search_shard, Method, Searcher};
+use viewdex::search::Searcher;
 
 const GRID: &str = "az=30,el=0:30:30,theta=0,dist=3";
 

@@ -1,7 +1,7 @@
 //! `viewdex info` and `viewdex verify` through the binary: output and exit codes.
 
 use std::process::Command;
-use viewdex::index::bench::{build_synthetic, synthetic_params, Mixture};
+use viewdex::bench::{build_synthetic, synthetic_params, Mixture};
 use viewdex::index::{Dtype, Metric};
 use viewdex::search::HnswParams;
 
@@ -106,10 +106,10 @@ fn bench_runs_small_and_replots() {
     assert!(stdout.contains("read bandwidth"));
     let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines[0], viewdex::index::bench::CSV_HEADER);
+    assert_eq!(lines[0], viewdex::bench::CSV_HEADER);
     // 2 sizes × (3 dtypes × 3 exact rows + 2 hnsw rows)
     assert_eq!(lines.len() - 1, 2 * (3 * 3 + 2), "{csv}");
-    let rows = viewdex::index::bench::read_csvs(&[out.join("bench.csv")]).unwrap();
+    let rows = viewdex::bench::read_csvs(&[out.join("bench.csv")]).unwrap();
     let exact_f32 = rows
         .iter()
         .find(|r| r.method == "exact" && r.dtype == "f32")

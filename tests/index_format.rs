@@ -1,12 +1,12 @@
 //! Format round trip, corruption and truncation detection, error kinds.
 
 use std::path::{Path, PathBuf};
-use viewdex::index::bench::{synthetic_descriptors, synthetic_index_of, synthetic_params, Mixture};
+use viewdex::bench::{synthetic_descriptors, synthetic_index_of, synthetic_params, Mixture};
 use viewdex::index::format::{FileHeader, HEADER_LEN};
 use viewdex::index::shard::Shard;
-use viewdex::index::{verify, Dtype, Index, IndexError, IndexWriter, Metric};
+use viewdex::index::{search_shard, verify, Dtype, Index, IndexError, IndexWriter, Method, Metric};
 use viewdex::search::rows::RowSource;
-use viewdex::search::{search_shard, HnswParams, Method, Searcher};
+use viewdex::search::{HnswParams, Searcher};
 
 const NV: usize = 3;
 const DIM: usize = 24;
@@ -14,7 +14,7 @@ const DIM: usize = 24;
 /// Builds 40 models over 3 categories, 3 viewpoints; rows 5 and 17 skipped.
 fn build(dir: &Path, dtype: Dtype, metric: Metric, hnsw: bool) -> Mixture {
     let mix = Mixture::new(DIM, 4, 0.3, 11);
-    let models = viewdex::index::bench::synthetic_models(40, 3);
+    let models = viewdex::bench::synthetic_models(40, 3);
     let mut w = IndexWriter::create(dir, synthetic_params(DIM, NV, dtype, metric), models).unwrap();
     w.set_sync_every(7);
     let mut buf = vec![0.0; NV * DIM];
@@ -109,7 +109,7 @@ fn cosine_rows_are_stored_normalised() {
     let mut w = IndexWriter::create(
         t.path(),
         synthetic_params(DIM, 1, Dtype::F32, Metric::Cosine),
-        viewdex::index::bench::synthetic_models(5, 1),
+        viewdex::bench::synthetic_models(5, 1),
     )
     .unwrap();
     let mut buf = vec![0.0; DIM];
@@ -323,7 +323,7 @@ fn truncation_wrong_magic_version_missing_incomplete() {
     let mut w = IndexWriter::create(
         u.path(),
         synthetic_params(DIM, NV, Dtype::F32, Metric::L2),
-        viewdex::index::bench::synthetic_models(3, 1),
+        viewdex::bench::synthetic_models(3, 1),
     )
     .unwrap();
     w.put(0, &vec![0.5; NV * DIM]).unwrap();
@@ -350,7 +350,7 @@ fn swapped_in_shard_of_another_index_is_rejected() {
     let b = tempfile::tempdir().unwrap();
     build(a.path(), Dtype::F32, Metric::L2, false);
     let mix = Mixture::new(DIM, 4, 0.3, 99);
-    viewdex::index::bench::build_synthetic(
+    viewdex::bench::build_synthetic(
         b.path(),
         &mix,
         38,
@@ -377,7 +377,7 @@ fn empty_and_all_skipped_indexes_open_and_search() {
         let mut w = IndexWriter::create(
             t.path(),
             synthetic_params(DIM, NV, Dtype::I8Row, Metric::L2),
-            viewdex::index::bench::synthetic_models(n, 2),
+            viewdex::bench::synthetic_models(n, 2),
         )
         .unwrap();
         for row in w.pending_rows() {

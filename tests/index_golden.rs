@@ -9,12 +9,13 @@
 //! keep reading v1 and add a v2 golden beside this one.
 
 use std::path::{Path, PathBuf};
-use viewdex::index::bench::ring_grid;
+use viewdex::bench::ring_grid;
 use viewdex::index::{
-    verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry,
+    search_shard, verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Method, Metric,
+    ModelEntry,
 };
 use viewdex::search::rows::RowSource;
-use viewdex::search::{search_shard, HnswParams, Method, Searcher};
+use viewdex::search::{HnswParams, Searcher};
 
 const NV: usize = 4;
 const DIM: usize = 8;

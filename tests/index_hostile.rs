@@ -12,9 +12,8 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use viewdex::index::manifest::Manifest;
-use viewdex::index::{verify, Index};
-use viewdex::search::multi::search_viewpoints;
-use viewdex::search::{search_shard, Method, Searcher};
+use viewdex::index::{search_shard, search_viewpoints, verify, Index, Method};
+use viewdex::search::Searcher;
 
 /// How long any open, verify or CLI call may take before it counts as hung.
 const WATCHDOG: Duration = Duration::from_secs(20);

@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use viewdex::index::bench::{
+use viewdex::bench::{
     synthetic_descriptors, synthetic_index_of, synthetic_models, synthetic_params, Mixture,
 };
 use viewdex::index::{Dtype, Index, IndexWriter, Metric};

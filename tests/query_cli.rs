@@ -89,10 +89,14 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     let o = q(&["-k", "18"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v[0]["results"].as_array().unwrap().len(), 18);
-    // A category the index lacks, and HNSW on an index without graphs: clear errors.
+    // A category the index lacks, HNSW on an index without graphs, and
+    // counts no machine could allocate for: clear errors, never an abort.
     for (extra, want) in [
         (&["--category", "bus"][..], "bus"),
         (&["--search", "hnsw"][..], "HNSW"),
+        (&["-k", "1000000000000"][..], "1000000000000"),
+        (&["--rerank", "1000000000000"][..], "1000000000000"),
+        (&["--verify", "1000000000000"][..], "1000000000000"),
     ] {
         let o = q(extra);
         assert_eq!(o.status.code(), Some(2));

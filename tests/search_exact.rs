@@ -2,12 +2,11 @@
 //! and the multi-viewpoint merge equals brute force over the union.
 
 use std::path::Path;
-use viewdex::index::bench::{build_synthetic, synthetic_params, Mixture};
-use viewdex::index::{Dtype, Index, IndexWriter, Metric};
+use viewdex::bench::{build_synthetic, synthetic_params, Mixture};
+use viewdex::index::{search_shard, search_viewpoints, Dtype, Index, IndexWriter, Method, Metric};
 use viewdex::search::exact;
-use viewdex::search::multi::search_viewpoints;
 use viewdex::search::rows::RowSource;
-use viewdex::search::{search_shard, Hit, Method, Searcher};
+use viewdex::search::{Hit, Searcher};
 
 const DIM: usize = 20;
 
@@ -121,7 +120,7 @@ fn exact_equals_brute_force_all_dtypes_ranges_and_batches() {
 #[test]
 fn ties_are_broken_by_row() {
     let t = tempfile::tempdir().unwrap();
-    let models = viewdex::index::bench::synthetic_models(50, 1);
+    let models = viewdex::bench::synthetic_models(50, 1);
     let mut w = IndexWriter::create(
         t.path(),
         synthetic_params(DIM, 1, Dtype::F32, Metric::L2),

@@ -1,10 +1,10 @@
 //! HNSW: every point finds itself, recall@10 on clustered held-out queries,
 //! deterministic bytes, category filter.
 
-use viewdex::index::bench::{build_synthetic, synthetic_params, Mixture};
-use viewdex::index::{Dtype, Index, Metric};
+use viewdex::bench::{build_synthetic, synthetic_params, Mixture};
+use viewdex::index::{search_shard, Dtype, Index, Method, Metric};
 use viewdex::search::rows::RowSource;
-use viewdex::search::{search_shard, HnswParams, Method, Searcher};
+use viewdex::search::{HnswParams, Searcher};
 
 const DIM: usize = 32;
 const N: usize = 3000;

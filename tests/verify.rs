@@ -5,12 +5,11 @@
 
 use std::path::Path;
 
-use viewdex::index::bench::ring_grid;
+use viewdex::bench::ring_grid;
 use viewdex::index::{
-    verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Metric, ModelEntry,
+    search_viewpoints, verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Method, Metric,
+    ModelEntry,
 };
-use viewdex::search::multi::search_viewpoints;
-use viewdex::search::Method;
 use viewdex::silhouette::{self, Bits};
 
 const NV: usize = 4;

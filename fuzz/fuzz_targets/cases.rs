@@ -8,8 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use viewdex::index::format::{FileHeader, HEADER_LEN};
-use viewdex::index::{Index, Manifest};
-use viewdex::search::{search_shard, Method, Searcher};
+use viewdex::index::{search_shard, Index, Manifest, Method};
+use viewdex::search::Searcher;
 
 /// Load limits scaled to libFuzzer's memory limit (the defaults allow
 /// models of gigabytes): far above any input the fuzzer makes, so every
@@ -170,7 +170,11 @@ fn reseal(b: &mut [u8]) {
         return;
     }
     let mut h: FileHeader = bytemuck::pod_read_unaligned(&b[..HEADER_LEN]);
-    let (d0, dl, t0) = (h.data_offset as usize, h.data_len as usize, h.table_offset as usize);
+    let (d0, dl, t0) = (
+        h.data_offset as usize,
+        h.data_len as usize,
+        h.table_offset as usize,
+    );
     let bs = h.block_size as usize;
     let n = h.n_blocks as usize;
     if bs > 0
@@ -213,4 +217,3 @@ fn exercise(dir: &Path) {
     }
     let _ = viewdex::index::verify(dir);
 }
-

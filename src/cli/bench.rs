@@ -1,9 +1,9 @@
 //! `viewdex bench`: benchmark the index on synthetic clustered descriptors
-//! (see `viewdex::index::bench`), or re-plot merged CSVs with `--plot-only`.
+//! (see `viewdex::bench`), or re-plot merged CSVs with `--plot-only`.
 
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
-use viewdex::index::bench::{self, BenchConfig};
+use viewdex::bench::{self, BenchConfig};
 use viewdex::index::Dtype;
 
 /// Flags of `viewdex bench`.

@@ -12,11 +12,10 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use viewdex::camera::GridLookup;
 use viewdex::embed::BackendChoice;
-use viewdex::index::Index;
+use viewdex::index::{Index, Method};
 use viewdex::pose::estimate::PoseNet;
 use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
-use viewdex::search::Method;
 
 use super::{arg as p, run_step as step};
 

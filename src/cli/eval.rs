@@ -4,8 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use viewdex::eval::{evaluate, markdown, EvalOptions, PredOptions, Setup};
-use viewdex::index::Index;
-use viewdex::search::Method;
+use viewdex::index::{Index, Method};
 
 use super::network::{DepthNetArgs, PoseNetArgs, VerifyArgs};
 

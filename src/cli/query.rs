@@ -5,10 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use viewdex::camera::GridLookup;
-use viewdex::index::Index;
+use viewdex::index::{Index, Method};
 use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
-use viewdex::search::Method;
 
 use super::network::{CropArgs, DepthNetArgs, PoseNetArgs, VerifyArgs};
 

@@ -29,6 +29,9 @@ use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU8, Ordering};
 
+/// Defined with the search algorithms; its on-disk codes are below.
+pub use crate::search::Metric;
+
 const _: () = assert!(
     cfg!(target_endian = "little"),
     "the viewdex index format is little-endian and read by casting"
@@ -138,15 +141,7 @@ impl Dtype {
     }
 }
 
-/// Distance of a shard. L2 is squared Euclidean; cosine is `1 − cos` over
-/// rows the writer stored unit-normalised.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Metric {
-    L2,
-    Cosine,
-}
-
+/// The on-disk codes of [`Metric`] (shard meta).
 impl Metric {
     pub fn code(self) -> u32 {
         match self {

@@ -5,7 +5,7 @@
 //! ```text
 //! 128             matrix: n_rows × dim × elem (f32 | f16 | i8), row = model
 //! scales_offset   n_rows × f32            (dtype i8-row only)
-//! graph_offset    HNSW graph section      (see search::hnsw)
+//! graph_offset    HNSW graph section      (see index::graph)
 //! table_offset    block checksum table
 //! ```
 
@@ -14,6 +14,7 @@ use super::format::{
     self, align_up, BadBlock, Dtype, FileHeader, FileWriter, MappedFile, Metric, ShardMeta,
     MAGIC_SHARD,
 };
+use super::graph;
 use crate::search::hnsw::{Graph, GraphRef, HnswParams};
 use crate::search::kernels::normalize;
 use crate::search::rows::{F16Rows, F32Rows, I8RowRows, I8ShardRows, RowsView};
@@ -101,9 +102,9 @@ pub fn write_shard(path: &Path, s: &ShardSpec<'_>) -> Result<FileHeader> {
             .ok_or_else(|| IndexError::inconsistent(path, "matrix just written is misaligned"))?;
         let g = crate::with_rows!(view, r => Graph::build(&r, s.metric, p));
         drop(map);
-        graph_len = g.byte_len();
+        graph_len = graph::byte_len(&g);
         let mut err = None;
-        g.write_to(|b| {
+        graph::write_to(&g, |b| {
             if let Err(e) = w.write(b) {
                 err = Some(e);
                 return Err(std::io::Error::other("write failed"));
@@ -292,7 +293,7 @@ impl Shard {
             ));
         }
         let b = self.file.slice(m.graph_offset, m.graph_len, "graph")?;
-        GraphRef::parse(b, m.n_rows)
+        graph::parse(b, m.n_rows)
             .map(Some)
             .map_err(|e| IndexError::inconsistent(&self.file.path, e.to_string()))
     }

@@ -466,17 +466,11 @@ impl<'a> Plan<'a> {
     }
 
     fn limit(&self, message: String) -> MeshError {
-        MeshError::LimitExceeded {
-            path: self.path.to_path_buf(),
-            message,
-        }
+        self.bounds.limit(message)
     }
 
     fn parse_err(&self, message: String) -> MeshError {
-        MeshError::Parse {
-            path: self.path.to_path_buf(),
-            message,
-        }
+        self.bounds.parse_err(message)
     }
 
     fn check(&mut self, roots: &[gltf::Node]) -> Result<(), MeshError> {

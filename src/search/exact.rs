@@ -8,7 +8,7 @@
 use super::kernels::kernels;
 use super::rows::{distance, RowSource, RowsView};
 use super::topk::{Hit, TopK};
-use crate::index::format::Metric;
+use super::Metric;
 use crate::with_rows;
 use rayon::prelude::*;
 

@@ -1,21 +1,21 @@
-//! HNSW (Malkov & Yashunin) over one shard: deterministic sequential build,
-//! a flat on-disk adjacency layout searched straight from the mmap.
+//! HNSW (Malkov & Yashunin) over one set of rows: deterministic sequential
+//! build, beam search over flat neighbour lists. The lists are plain slices
+//! ([`GraphRef`]), borrowed from a [`Graph`] just built or from a shard's
+//! mapped bytes (`index::graph` owns that byte layout), so a mapped graph
+//! is searched in place.
 //!
-//! Graph section inside a shard (offsets relative to its start, 64-aligned):
+//! The arrays of a graph of `n` nodes:
 //! ```text
-//! 0        GraphHeader (64 B): magic "VDXHNSW1", n, m, m0, ef_c, max_level,
-//!          entry_point, n_upper_lists, seed
-//! 64       levels:      n × u8           (top level of each node)
-//! A        upper_start: n × u32          (first upper list of each node)
-//! B        level0:      n × (1+m0) u32   ([count, ids…] fixed stride)
-//! C        upper:       lists × (1+m) u32 (node's levels 1..=L, contiguous)
+//! levels:      n × u8            (top level of each node)
+//! upper_start: n × u32           (first upper list of each node)
+//! level0:      n × (1+m0) u32    ([count, ids…] fixed stride)
+//! upper:       lists × (1+m) u32 (node's levels 1..=L, contiguous)
 //! ```
 
 use super::rows::{distance, RowSource};
 use super::topk::{Hit, TopK};
-use crate::index::format::{align_up, Metric};
+use super::Metric;
 use crate::rng::Rng;
-use bytemuck::{Pod, Zeroable};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -40,45 +40,25 @@ impl Default for HnswParams {
     }
 }
 
-pub const GRAPH_MAGIC: [u8; 8] = *b"VDXHNSW1";
-const MAX_LEVEL: u32 = 24;
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GraphHeader {
-    pub magic: [u8; 8],
-    pub n_nodes: u64,
-    pub m: u32,
-    pub m0: u32,
-    pub ef_construction: u32,
-    pub max_level: u32,
-    pub entry_point: u32,
-    pub _pad0: u32,
-    pub n_upper_lists: u64,
-    pub seed: u64,
-    pub _reserved: u64,
-}
-const _: () = assert!(std::mem::size_of::<GraphHeader>() == 64);
-
-/// Section offsets of a graph with these counts.
-fn layout(n: u64, m: u32, m0: u32, n_upper: u64) -> (u64, u64, u64, u64) {
-    let levels = 64u64;
-    let upper_start = align_up(levels + n, 64);
-    let level0 = align_up(upper_start + 4 * n, 64);
-    let upper = align_up(level0 + 4 * n * (1 + m0 as u64), 64);
-    let end = align_up(upper + 4 * n_upper * (1 + m as u64), 64);
-    (upper_start, level0, upper, end)
-}
+/// Highest level a node is drawn at.
+pub const MAX_LEVEL: u32 = 24;
 
 /// Why a graph cannot be used.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("HNSW graph is corrupt: {0}")]
 pub struct GraphError(pub String);
 
-/// Borrowed graph arrays (from a build or from the mapped shard).
+/// Borrowed graph arrays (from a build or from the mapped shard). A mapped
+/// graph is validated in its sizes and parameters, not in every link:
+/// search checks links as it follows them.
 #[derive(Clone, Copy)]
 pub struct GraphRef<'a> {
-    pub header: GraphHeader,
+    /// Links per node on upper levels.
+    pub m: u32,
+    /// Links per node on level 0.
+    pub m0: u32,
+    pub max_level: u32,
+    pub entry_point: u32,
     pub levels: &'a [u8],
     pub upper_start: &'a [u32],
     pub level0: &'a [u32],
@@ -86,51 +66,6 @@ pub struct GraphRef<'a> {
 }
 
 impl<'a> GraphRef<'a> {
-    /// Parses a graph section; validates sizes, alignment and the header,
-    /// not every link (search checks links as it follows them).
-    pub fn parse(bytes: &'a [u8], n_rows: u64) -> Result<Self, GraphError> {
-        let e = |s: &str| GraphError(s.to_string());
-        if bytes.len() < 64 {
-            return Err(e("section shorter than its header"));
-        }
-        let header: GraphHeader = bytemuck::pod_read_unaligned(&bytes[..64]);
-        if header.magic != GRAPH_MAGIC {
-            return Err(e("bad graph magic"));
-        }
-        if header.n_nodes != n_rows {
-            return Err(GraphError(format!(
-                "{} nodes for {n_rows} rows",
-                header.n_nodes
-            )));
-        }
-        let n = header.n_nodes;
-        if header.m == 0 || header.m0 < header.m || header.m0 > 4096 || header.max_level > MAX_LEVEL
-        {
-            return Err(e("bad graph parameters"));
-        }
-        if n > 0 && header.entry_point as u64 >= n {
-            return Err(e("entry point out of range"));
-        }
-        let (us, l0, up, end) = layout(n, header.m, header.m0, header.n_upper_lists);
-        if end != bytes.len() as u64 {
-            return Err(GraphError(format!(
-                "section is {} bytes, counts give {end}",
-                bytes.len()
-            )));
-        }
-        let cast = |a: u64, b: u64| -> Result<&'a [u32], GraphError> {
-            bytemuck::try_cast_slice(&bytes[a as usize..b as usize])
-                .map_err(|_| e("misaligned section"))
-        };
-        Ok(GraphRef {
-            header,
-            levels: &bytes[64..64 + n as usize],
-            upper_start: cast(us, us + 4 * n)?,
-            level0: cast(l0, l0 + 4 * n * (1 + header.m0 as u64))?,
-            upper: cast(up, up + 4 * header.n_upper_lists * (1 + header.m as u64))?,
-        })
-    }
-
     pub fn n(&self) -> usize {
         self.levels.len()
     }
@@ -139,15 +74,15 @@ impl<'a> GraphRef<'a> {
     #[inline(always)]
     fn links(&self, node: usize, level: u32) -> Option<&'a [u32]> {
         let (list, cap) = if level == 0 {
-            let s = 1 + self.header.m0 as usize;
-            (self.level0.get(node * s..(node + 1) * s)?, self.header.m0)
+            let s = 1 + self.m0 as usize;
+            (self.level0.get(node * s..(node + 1) * s)?, self.m0)
         } else {
             if (*self.levels.get(node)? as u32) < level {
                 return None;
             }
-            let s = 1 + self.header.m as usize;
+            let s = 1 + self.m as usize;
             let idx = *self.upper_start.get(node)? as usize + level as usize - 1;
-            (self.upper.get(idx * s..(idx + 1) * s)?, self.header.m)
+            (self.upper.get(idx * s..(idx + 1) * s)?, self.m)
         };
         let c = list[0];
         if c > cap {
@@ -299,12 +234,12 @@ impl Searcher {
             self.scratch.resize(rows.dim(), 0.0);
         }
         let n = g.n();
-        let ep = g.header.entry_point;
+        let ep = g.entry_point;
         let mut cur = Cand(
             distance(metric, q, rows.row(ep as usize, &mut self.scratch)),
             ep,
         );
-        let mut level = g.header.max_level;
+        let mut level = g.max_level;
         while level > to_level {
             let mut changed = true;
             while changed {
@@ -364,9 +299,15 @@ impl Searcher {
     }
 }
 
-/// A graph being built (owned arrays in the final layout).
+/// A graph being built (owned arrays, laid out as in [`GraphRef`]).
 pub struct Graph {
-    pub header: GraphHeader,
+    pub m: u32,
+    pub m0: u32,
+    pub ef_construction: u32,
+    /// Seed of the level draws.
+    pub seed: u64,
+    pub max_level: u32,
+    pub entry_point: u32,
     pub levels: Vec<u8>,
     pub upper_start: Vec<u32>,
     pub level0: Vec<u32>,
@@ -374,9 +315,21 @@ pub struct Graph {
 }
 
 impl Graph {
+    pub fn n(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Number of upper-level lists (one per node and level above 0).
+    pub fn n_upper_lists(&self) -> u64 {
+        (self.upper.len() / (1 + self.m as usize)) as u64
+    }
+
     pub fn as_ref(&self) -> GraphRef<'_> {
         GraphRef {
-            header: self.header,
+            m: self.m,
+            m0: self.m0,
+            max_level: self.max_level,
+            entry_point: self.entry_point,
             levels: &self.levels,
             upper_start: &self.upper_start,
             level0: &self.level0,
@@ -386,10 +339,10 @@ impl Graph {
 
     fn list_mut(&mut self, node: usize, level: u32) -> &mut [u32] {
         if level == 0 {
-            let s = 1 + self.header.m0 as usize;
+            let s = 1 + self.m0 as usize;
             &mut self.level0[node * s..(node + 1) * s]
         } else {
-            let s = 1 + self.header.m as usize;
+            let s = 1 + self.m as usize;
             let idx = self.upper_start[node] as usize + level as usize - 1;
             &mut self.upper[idx * s..(idx + 1) * s]
         }
@@ -421,19 +374,12 @@ impl Graph {
             acc += l as u64;
         }
         let mut g = Graph {
-            header: GraphHeader {
-                magic: GRAPH_MAGIC,
-                n_nodes: n as u64,
-                m,
-                m0,
-                ef_construction: p.ef_construction,
-                max_level: 0,
-                entry_point: 0,
-                _pad0: 0,
-                n_upper_lists: acc,
-                seed: p.seed,
-                _reserved: 0,
-            },
+            m,
+            m0,
+            ef_construction: p.ef_construction,
+            seed: p.seed,
+            max_level: 0,
+            entry_point: 0,
             levels,
             upper_start,
             level0: vec![0; n * (1 + m0 as usize)],
@@ -442,7 +388,7 @@ impl Graph {
         if n == 0 {
             return g;
         }
-        g.header.max_level = g.levels[0] as u32;
+        g.max_level = g.levels[0] as u32;
         let mut s = Searcher::new();
         let dim = rows.dim();
         let mut qbuf = vec![0.0f32; dim];
@@ -453,7 +399,7 @@ impl Graph {
         for i in 1..n {
             let q: Vec<f32> = rows.row(i, &mut qbuf).to_vec();
             let li = g.levels[i] as u32;
-            let maxl = g.header.max_level;
+            let maxl = g.max_level;
             let gr = g.as_ref();
             let mut ep = s
                 .descend(&gr, rows, metric, &q, li.min(maxl))
@@ -513,45 +459,12 @@ impl Graph {
                     g.set_links(nbu, level, &ids);
                 }
             }
-            if li > g.header.max_level {
-                g.header.max_level = li;
-                g.header.entry_point = i as u32;
+            if li > g.max_level {
+                g.max_level = li;
+                g.entry_point = i as u32;
             }
         }
         g
-    }
-
-    /// Size of the serialised section.
-    pub fn byte_len(&self) -> u64 {
-        let h = &self.header;
-        layout(h.n_nodes, h.m, h.m0, h.n_upper_lists).3
-    }
-
-    /// Serialises the section (layout in the module doc) through `write`.
-    pub fn write_to(
-        &self,
-        mut write: impl FnMut(&[u8]) -> std::io::Result<()>,
-    ) -> std::io::Result<()> {
-        let h = &self.header;
-        let (us, l0, up, end) = layout(h.n_nodes, h.m, h.m0, h.n_upper_lists);
-        let mut pos = 0u64;
-        let mut put = |b: &[u8], at: u64, pos: &mut u64| -> std::io::Result<()> {
-            let zeros = [0u8; 64];
-            while *pos < at {
-                let k = ((at - *pos) as usize).min(64);
-                write(&zeros[..k])?;
-                *pos += k as u64;
-            }
-            write(b)?;
-            *pos += b.len() as u64;
-            Ok(())
-        };
-        put(bytemuck::bytes_of(h), 0, &mut pos)?;
-        put(&self.levels, 64, &mut pos)?;
-        put(bytemuck::cast_slice(&self.upper_start), us, &mut pos)?;
-        put(bytemuck::cast_slice(&self.level0), l0, &mut pos)?;
-        put(bytemuck::cast_slice(&self.upper), up, &mut pos)?;
-        put(&[], end, &mut pos)
     }
 }
 

@@ -4,7 +4,7 @@
 //! once per search, not once per row.
 
 use super::kernels::kernels;
-use crate::index::format::Metric;
+use super::Metric;
 use half::f16;
 
 /// Rows of one shard.

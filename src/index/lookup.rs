@@ -5,12 +5,12 @@
 //! from a shard's top-k has k better models there, each at least as good
 //! overall.
 
-use super::hnsw::Searcher;
-use super::topk::Hit;
-use super::{exact, kernels::normalize};
-use crate::index::format::Metric;
-use crate::index::shard::Shard;
-use crate::index::{Index, IndexError};
+use super::format::Metric;
+use super::shard::Shard;
+use super::{Index, IndexError};
+use crate::search::hnsw::Searcher;
+use crate::search::topk::Hit;
+use crate::search::{exact, kernels::normalize};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::PathBuf;

@@ -2,7 +2,7 @@
 //! log-log, one line per method, with a legend. HNSW is drawn at its
 //! operating point (fastest ef with recall@10 ≥ 0.95); the CSV has every ef.
 
-use super::bench::BenchRow;
+use super::BenchRow;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 

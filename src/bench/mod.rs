@@ -1,5 +1,9 @@
 //! `viewdex bench`: synthetic clustered descriptors, index builds at several
 //! sizes, latency/recall/size/open-time measurements, CSV/JSON/SVG output.
+//! A client of `index` and `search`, as the CLI is; tests and benches build
+//! its synthetic indexes too.
+
+pub mod plot;
 
 use crate::rng::Rng;
 
@@ -51,11 +55,11 @@ impl Mixture {
     }
 }
 
-use super::error::Result;
-use super::format::{Dtype, Metric};
-use super::manifest::{EmbeddingId, IndexParams, ModelEntry};
-use super::writer::{IndexSummary, IndexWriter};
 use crate::camera::grid::GridSpec;
+use crate::index::error::Result;
+use crate::index::format::{Dtype, Metric};
+use crate::index::manifest::{EmbeddingId, IndexParams, ModelEntry};
+use crate::index::writer::{IndexSummary, IndexWriter};
 use crate::search::hnsw::HnswParams;
 use std::path::Path;
 
@@ -151,9 +155,10 @@ pub fn build_synthetic(
 // ---------------------------------------------------------------------------
 // The benchmark run.
 
-use super::reader::Index;
+use crate::index::reader::Index;
+use crate::index::{search_shard, IndexError, Method, SearchError};
 use crate::search::exact;
-use crate::search::{search_shard, Method, Searcher};
+use crate::search::Searcher;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -368,7 +373,7 @@ fn recall(got: &[crate::search::Hit], truth: &[crate::search::Hit], k: usize) ->
 pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchReport> {
     let io = |p: &Path| {
         let p = p.to_path_buf();
-        move |e| super::IndexError::io(p, e)
+        move |e| IndexError::io(p, e)
     };
     std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
     log("measuring single-core read bandwidth (512 MiB streaming sum)");
@@ -645,8 +650,8 @@ pub fn run_bench(cfg: &BenchConfig, mut log: impl FnMut(&str)) -> Result<BenchRe
     Ok(report)
 }
 
-fn search_err(dir: &Path) -> impl Fn(crate::search::SearchError) -> super::IndexError + '_ {
-    move |e| super::IndexError::Usage {
+fn search_err(dir: &Path) -> impl Fn(SearchError) -> IndexError + '_ {
+    move |e| IndexError::Usage {
         path: dir.into(),
         what: e.to_string(),
     }
@@ -660,7 +665,7 @@ pub fn write_outputs(
 ) -> Result<Vec<PathBuf>> {
     let io = |p: &Path| {
         let p = p.to_path_buf();
-        move |e| super::IndexError::io(p, e)
+        move |e| IndexError::io(p, e)
     };
     let mut files = Vec::new();
     let csv = out.join("bench.csv");
@@ -678,7 +683,7 @@ pub fn write_outputs(
         files.push(j);
     }
     let svg = out.join("latency.svg");
-    std::fs::write(&svg, super::bench_plot::svg(rows)).map_err(io(&svg))?;
+    std::fs::write(&svg, plot::svg(rows)).map_err(io(&svg))?;
     files.push(svg);
     Ok(files)
 }
@@ -687,16 +692,13 @@ pub fn write_outputs(
 pub fn read_csvs(paths: &[PathBuf]) -> Result<Vec<BenchRow>> {
     let mut rows = Vec::new();
     for p in paths {
-        let s = std::fs::read_to_string(p).map_err(|e| super::IndexError::io(p, e))?;
+        let s = std::fs::read_to_string(p).map_err(|e| IndexError::io(p, e))?;
         for (i, line) in s.lines().enumerate() {
             if line.trim().is_empty() || line.starts_with("implementation,") {
                 continue;
             }
             rows.push(BenchRow::from_csv(line).ok_or_else(|| {
-                super::IndexError::inconsistent(
-                    p,
-                    format!("line {}: not in the bench CSV schema", i + 1),
-                )
+                IndexError::inconsistent(p, format!("line {}: not in the bench CSV schema", i + 1))
             })?);
         }
     }
