@@ -666,3 +666,25 @@ fn repeated_and_concurrent_calls_do_not_mix_results() {
         }
     });
 }
+
+/// `tools/gpu-check.sh` runs on a machine without a hardware GPU: it names
+/// the adapter it found (or none) and exits 0 with "no GPU".
+#[test]
+fn gpu_check_script_says_no_gpu_here_and_exits_0() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = std::process::Command::new("bash")
+        .arg(root.join("tools/gpu-check.sh"))
+        .arg(env!("CARGO_BIN_EXE_viewdex"))
+        .env_remove("GPU_CHECK_SOFTWARE")
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    let hardware = out.contains("wgpu adapter:") && !out.contains("no GPU");
+    if hardware {
+        // A machine with a real GPU: the measurements ran.
+        assert!(out.contains("views/s"), "{out}");
+    } else {
+        assert!(out.contains("no GPU"), "{out}");
+    }
+}
