@@ -125,13 +125,10 @@ pub struct PredOptions {
     pub max_candidates: usize,
 }
 
+/// [p50, p99] of `v` (sorted in place), NaN when empty.
 fn percentiles(v: &mut [f64]) -> [f64; 2] {
-    if v.is_empty() {
-        return [f64::NAN; 2];
-    }
     v.sort_by(f64::total_cmp);
-    let pct = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-    [pct(0.5), pct(0.99)]
+    [0.5, 0.99].map(|p| crate::stats::percentile(v, p).unwrap_or(f64::NAN))
 }
 
 fn score(errs: &[f64]) -> PoseScore {

@@ -26,5 +26,6 @@ pub mod rerank;
 pub mod rng;
 pub mod search;
 pub mod silhouette;
+pub mod stats;
 pub mod synth;
 pub mod verify;

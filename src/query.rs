@@ -61,7 +61,7 @@ pub fn check_pairing(net: &PoseNet, index: &Index) -> Result<(), Box<NotPaired>>
         name: e.name.clone(),
         found: e.checksum.clone(),
         partner: net.model.path().with_file_name(&p.file),
-        card: net.model.path().with_extension("json"),
+        card: crate::embed::card::ModelCard::path_for(net.model.path()),
         want: p.checksum.clone(),
     }))
 }

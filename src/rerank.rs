@@ -28,6 +28,7 @@ use crate::mesh::{LoadOptions, Mesh};
 use crate::pose::estimate::PoseEstimate;
 use crate::render::{CpuRenderer, Renderer};
 use crate::search::kernels;
+use crate::search::rows::distance;
 
 /// How an online render is framed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
@@ -80,7 +81,7 @@ pub struct Reranker {
 impl Reranker {
     /// Loads the depth network at `path` (its card is the `.json` beside it).
     pub fn load(path: &Path, backend: BackendChoice, threads: usize) -> Result<Self, RerankError> {
-        let card = ModelCard::load(&path.with_extension("json"))?;
+        let card = ModelCard::load(&ModelCard::path_for(path))?;
         let net = OnnxModel::load(path, backend, threads)?;
         Ok(Reranker {
             net,
@@ -145,13 +146,20 @@ impl Reranker {
     /// depth network's input size.
     pub fn camera(&self, e: &PoseEstimate) -> PinholeCamera {
         let s = self.card.input_size;
-        let f = s as f64 / e.crop_size.max(1) as f64;
+        // The network's crop resized to the depth network's input: a crop
+        // frame with no offset.
+        let resize = crate::render::framing::CropFrame {
+            scale: s as f64 / e.crop_size.max(1) as f64,
+            offset: [0.0; 2],
+            size: s,
+        };
+        let k = e.crop_k.in_crop(&resize);
         PinholeCamera {
             pose: e.pose,
-            fx: e.crop_k.fx * f,
-            fy: e.crop_k.fy * f,
-            cx: e.crop_k.cx * f,
-            cy: e.crop_k.cy * f,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
             width: s,
             height: s,
         }
@@ -226,24 +234,25 @@ impl Reranker {
         let mut out = Vec::with_capacity(rows.len());
         for (chunk_rows, chunk) in rows.chunks(64).zip(renders.chunks(64)) {
             let input: Vec<f32> = chunk.concat();
-            let o = self
-                .net
-                .run_named(&input, [chunk.len(), 1, s, s], "descriptor")?;
-            if o.data.len() != chunk.len() * dim {
-                return Err(RerankError::Mismatch(format!(
-                    "{}: {} values for {} renders of dimension {dim}",
-                    self.net.path().display(),
-                    o.data.len(),
-                    chunk.len()
-                )));
-            }
-            for (&row, d) in chunk_rows.iter().zip(o.data.chunks(dim)) {
+            let descriptors = match self.net.depth_descriptors(&input, chunk.len(), s, dim) {
+                Ok(d) => d,
+                Err(EmbedError::Descriptors { path, got, n, .. }) => {
+                    return Err(RerankError::Mismatch(format!(
+                        "{}: {got} values for {n} renders of dimension {dim}",
+                        path.display(),
+                    )))
+                }
+                Err(e) => return Err(e.into()),
+            };
+            for (&row, d) in chunk_rows.iter().zip(descriptors.chunks(dim)) {
+                // Rendered descriptors are unit-normalised for cosine, as
+                // the index writer stores its rows.
                 let distance = match metric {
-                    Metric::L2 => kernels::l2_sq(&q, d),
+                    Metric::L2 => distance(metric, &q, d),
                     Metric::Cosine => {
                         let mut d = d.to_vec();
                         kernels::normalize(&mut d);
-                        1.0 - kernels::dot(&q, &d)
+                        distance(metric, &q, &d)
                     }
                 };
                 out.push(Reranked { row, distance });

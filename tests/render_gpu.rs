@@ -679,7 +679,11 @@ fn gpu_check_script_says_no_gpu_here_and_exits_0() {
         .output()
         .unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let hardware = out.contains("wgpu adapter:") && !out.contains("no GPU");
     if hardware {
         // A machine with a real GPU: the measurements ran.

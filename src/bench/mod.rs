@@ -311,17 +311,7 @@ pub fn now_ns(clock: Clock) -> u64 {
     }
 }
 
-/// Resident set size of this process (MiB), from /proc/self/status.
-pub fn rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
-}
+pub use crate::stats::rss_mb;
 
 /// Single-core streaming read bandwidth (bytes/s): best of 5 sums over a
 /// 512 MiB buffer (well beyond any cache).
@@ -345,18 +335,11 @@ pub fn read_bandwidth(clock: Clock) -> f64 {
     (n * 4) as f64 / best
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
 fn stats(mut us: Vec<f64>) -> (f64, f64, f64) {
     us.sort_by(|a, b| a.total_cmp(b));
     let mean = us.iter().sum::<f64>() / us.len().max(1) as f64;
-    (percentile(&us, 0.5), percentile(&us, 0.99), mean)
+    let pct = |p| crate::stats::percentile(&us, p).unwrap_or(0.0);
+    (pct(0.5), pct(0.99), mean)
 }
 
 fn recall(got: &[crate::search::Hit], truth: &[crate::search::Hit], k: usize) -> f64 {

@@ -32,9 +32,9 @@ pub struct E2eConfig {
     pub verify: usize,
 }
 
+/// The `q`-quantile of `v` (sorted in place); every size times its queries.
 fn pct(v: &mut [f64], q: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
+    viewdex::stats::sorted_percentile(v, q).expect("timed queries")
 }
 
 /// One row of the table.

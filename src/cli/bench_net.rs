@@ -30,9 +30,9 @@ pub fn run(model_dir: &std::path::Path, out: &std::path::Path) -> Result<i32> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let depth_path = model_dir.join("depth.onnx");
     let pose_path = model_dir.join("pose.onnx");
-    let dcard = ModelCard::load(&depth_path.with_extension("json"))
+    let dcard = ModelCard::load(&ModelCard::path_for(&depth_path))
         .with_context(|| format!("loading the card of {}", depth_path.display()))?;
-    let pcard = ModelCard::load(&pose_path.with_extension("json"))
+    let pcard = ModelCard::load(&ModelCard::path_for(&pose_path))
         .with_context(|| format!("loading the card of {}", pose_path.display()))?;
     // Real inputs: depth renders of a generated chair on the default grid.
     let mesh = procgen::generate(procgen::Category::Chair, 7, 0).canonical_mesh();
@@ -58,11 +58,11 @@ pub fn run(model_dir: &std::path::Path, out: &std::path::Path) -> Result<i32> {
             for v in views.iter().cycle().take(batch) {
                 dcard.encode_depth(v, &mut input);
             }
-            let shape = [batch, 1, s as usize, s as usize];
-            net.run_named(&input, shape, "descriptor")?; // warm-up
+            let (side, dim) = (s as usize, dcard.descriptor_dim);
+            net.depth_descriptors(&input, batch, side, dim)?; // warm-up
             let (t0, mut n, mut runs) = (Instant::now(), 0usize, 0usize);
             while t0.elapsed().as_secs_f64() < SECONDS {
-                net.run_named(&input, shape, "descriptor")?;
+                net.depth_descriptors(&input, batch, side, dim)?;
                 n += batch;
                 runs += 1;
             }

@@ -89,7 +89,7 @@ pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Pat
     }
     let index = viewdex::index::Index::open(dir)
         .with_context(|| format!("opening the earlier index {}", dir.display()))?;
-    let want = viewdex::pipeline::file_checksum(depth_model)?;
+    let want = viewdex::embed::file_checksum(depth_model)?;
     let same_net = index.manifest.params.embedding.checksum == want;
     if same_net && index.silhouettes.is_some() {
         return Ok(true);

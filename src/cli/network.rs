@@ -177,7 +177,7 @@ impl DepthNetArgs {
             return Ok(());
         }
         let partner = path.display().to_string();
-        let want = viewdex::pipeline::file_checksum(&path)?;
+        let want = viewdex::embed::file_checksum(&path)?;
         if want != e.checksum {
             bail!(
                 "{} was embedded by another depth network ({}, {}) than the pose network's partner {partner} ({want}): their descriptors are not comparable. Rebuild the index with the partner, or pass the --model-dir (or --pose-model) of the networks it was built with",
@@ -195,7 +195,7 @@ impl DepthNetArgs {
     pub fn load(&self, net: &PoseNetArgs, pose: &PoseNet) -> Result<viewdex::rerank::Reranker> {
         let model = self.path(net);
         if let (Some(p), true) = (&pose.card.paired_depth, model.is_file()) {
-            let have = viewdex::pipeline::file_checksum(&model)?;
+            let have = viewdex::embed::file_checksum(&model)?;
             if have != p.checksum {
                 bail!(
                     "{} ({have}) is not the depth network paired with {} ({}, {}): re-ranked distances would compare descriptors of different spaces",

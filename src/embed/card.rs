@@ -2,7 +2,7 @@
 //! network expects and returns. Preprocessing is defined here, once, and
 //! `tools/` implements the same formulas (tested against each other).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -73,6 +73,11 @@ pub struct PairedNet {
 }
 
 impl ModelCard {
+    /// The model card beside an ONNX file (`x.onnx` → `x.json`).
+    pub fn path_for(model: &Path) -> PathBuf {
+        model.with_extension("json")
+    }
+
     pub fn load(path: &Path) -> Result<Self, EmbedError> {
         let bytes = std::fs::read(path).map_err(|e| EmbedError::Card {
             path: path.to_path_buf(),

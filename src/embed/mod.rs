@@ -76,6 +76,30 @@ pub enum EmbedError {
     NoOnnxRuntime(String),
     #[error("{path}: {message}")]
     Card { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error("{path}: {got} descriptor values for {n} inputs of dimension {dim}")]
+    Descriptors {
+        path: PathBuf,
+        got: usize,
+        n: usize,
+        dim: usize,
+    },
+}
+
+/// A network file's identity as an index and a pose card record it
+/// (`params.embedding.checksum`, `paired_depth.checksum`):
+/// `crc32:<hex>:<bytes>`.
+pub fn file_checksum(path: &Path) -> Result<String, EmbedError> {
+    let bytes = std::fs::read(path).map_err(|e| EmbedError::Read {
+        path: path.to_path_buf(),
+        message: format!("cannot read depth network: {e}"),
+    })?;
+    Ok(format!(
+        "crc32:{:08x}:{}",
+        crc32fast::hash(&bytes),
+        bytes.len()
+    ))
 }
 
 /// One output tensor.
@@ -377,6 +401,28 @@ impl OnnxModel {
                 Ok(result)
             }
         }
+    }
+
+    /// Descriptors of `n` depth images of side `side`, encoded into `input`
+    /// (`ModelCard::encode_depth`): the `descriptor` output of one batch run,
+    /// checked to hold `n × dim` values (`EmbedError::Descriptors` if not).
+    pub fn depth_descriptors(
+        &self,
+        input: &[f32],
+        n: usize,
+        side: usize,
+        dim: usize,
+    ) -> Result<Vec<f32>, EmbedError> {
+        let o = self.run_named(input, [n, 1, side, side], "descriptor")?;
+        if o.data.len() != n * dim {
+            return Err(EmbedError::Descriptors {
+                path: self.path.clone(),
+                got: o.data.len(),
+                n,
+                dim,
+            });
+        }
+        Ok(o.data)
     }
 
     /// The named output of a batch run.

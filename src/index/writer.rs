@@ -38,6 +38,7 @@ use super::silhouettes::write_silhouettes;
 use crate::search::hnsw::HnswParams;
 use memmap2::Mmap;
 use rayon::prelude::*;
+use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
 use std::os::unix::fs::FileExt;
@@ -115,6 +116,9 @@ pub struct IndexWriter {
     state: Vec<u8>,
     /// CRC-32 of each done row's raw bytes, when its record carries one.
     sums: Vec<Option<u32>>,
+    /// The reason journaled with each skipped row (read at open, then kept
+    /// as skips are journaled).
+    skip_reasons: HashMap<u32, String>,
     /// Rows journaled done whose raw bytes failed their sum at resume:
     /// pending again.
     redone: Vec<u32>,
@@ -450,9 +454,12 @@ impl IndexWriter {
             None
         };
         let jp = build.join(JOURNAL_FILE);
-        let mut state = vec![ST_PENDING; n];
-        let mut sums = vec![None; n];
-        let good_len = read_journal(&jp, &mut state, &mut sums)?;
+        let Journal {
+            state,
+            sums,
+            skip_reasons,
+            good_len,
+        } = read_journal(&jp, n)?;
         let journal = OpenOptions::new()
             .read(true)
             .write(true)
@@ -474,6 +481,7 @@ impl IndexWriter {
             journal,
             state,
             sums,
+            skip_reasons,
             redone: Vec::new(),
             batch: Vec::new(),
             sync_every: 256,
@@ -727,8 +735,12 @@ impl IndexWriter {
                 .map_err(io(&jp))?;
         }
         crash_point("commit-after-journal");
-        for (row, st, _) in self.batch.drain(..) {
+        for (row, st, extra) in self.batch.drain(..) {
             self.state[row as usize] = st;
+            if st == ST_SKIPPED {
+                self.skip_reasons
+                    .insert(row, String::from_utf8_lossy(&extra).into_owned());
+            }
         }
         Ok(())
     }
@@ -748,7 +760,6 @@ impl IndexWriter {
                 ),
             });
         }
-        let skipped_reasons = read_skip_reasons(&self.build.join(JOURNAL_FILE))?;
         let bad = self.bad_rows()?;
         if let Some(&r) = bad.first() {
             return Err(IndexError::Checksum {
@@ -848,7 +859,8 @@ impl IndexWriter {
             .filter(|(_, &s)| s == ST_SKIPPED)
             .map(|(r, _)| SkippedModel {
                 id: self.spec.models[r].id.clone(),
-                reason: skipped_reasons
+                reason: self
+                    .skip_reasons
                     .get(&(r as u32))
                     .cloned()
                     .unwrap_or_default(),
@@ -918,12 +930,27 @@ fn raw_name(v: usize) -> String {
     format!("raw-{v:05}.f32")
 }
 
-/// Parses journal records into `state` (and each done row's sum into
-/// `sums`); returns the length of the good prefix. A torn tail (the last
-/// batch cut short by a crash: a record running past the end, a bad sum on
-/// the last record, or zeros to the end) is ignored; anything else wrong
-/// before the end is corruption, never silently dropped.
-fn read_journal(p: &Path, state: &mut [u8], sums: &mut [Option<u32>]) -> Result<u64> {
+/// What one walk of a journal finds for an index of `n` rows.
+struct Journal {
+    /// Each row's last journaled status (`ST_PENDING` when none).
+    state: Vec<u8>,
+    /// Each done row's sum, when its record carries one.
+    sums: Vec<Option<u32>>,
+    /// The last reason journaled for each skipped row.
+    skip_reasons: HashMap<u32, String>,
+    /// Length of the good prefix.
+    good_len: u64,
+}
+
+/// Parses journal records into each row's status, sum and skip reason, and
+/// the length of the good prefix. A torn tail (the last batch cut short by a
+/// crash: a record running past the end, a bad sum on the last record, or
+/// zeros to the end) is ignored; anything else wrong before the end is
+/// corruption, never silently dropped.
+fn read_journal(p: &Path, n: usize) -> Result<Journal> {
+    let mut state = vec![ST_PENDING; n];
+    let mut sums = vec![None; n];
+    let mut skip_reasons = HashMap::new();
     let mut buf = Vec::new();
     File::open(p)
         .and_then(|mut f| f.read_to_end(&mut buf))
@@ -970,7 +997,14 @@ fn read_journal(p: &Path, state: &mut [u8], sums: &mut [Option<u32>]) -> Result<
             return Err(corrupt(pos, &format!("row {row}")));
         }
         match (st, payload.len()) {
-            (ST_DONE, _) | (ST_SKIPPED, _) => sums[row] = None,
+            (ST_DONE, _) => sums[row] = None,
+            (ST_SKIPPED, _) => {
+                sums[row] = None;
+                skip_reasons.insert(
+                    row as u32,
+                    String::from_utf8_lossy(&payload[5..]).into_owned(),
+                );
+            }
             (ST_DONE_SUM, 9) => {
                 sums[row] = Some(u32::from_le_bytes(payload[5..9].try_into().unwrap()))
             }
@@ -979,28 +1013,10 @@ fn read_journal(p: &Path, state: &mut [u8], sums: &mut [Option<u32>]) -> Result<
         state[row] = st;
         pos = end;
     }
-    Ok(pos as u64)
-}
-
-fn read_skip_reasons(p: &Path) -> Result<std::collections::HashMap<u32, String>> {
-    let mut buf = Vec::new();
-    File::open(p)
-        .and_then(|mut f| f.read_to_end(&mut buf))
-        .map_err(io(p))?;
-    let mut out = std::collections::HashMap::new();
-    let mut pos = 8usize;
-    while pos + 8 <= buf.len() {
-        let len = u32::from_le_bytes(buf[pos..pos + 4].try_into().unwrap()) as usize;
-        let end = pos + 8 + len;
-        if end > buf.len() || len < 5 {
-            break;
-        }
-        let payload = &buf[pos + 8..end];
-        if payload[4] == ST_SKIPPED {
-            let row = u32::from_le_bytes(payload[..4].try_into().unwrap());
-            out.insert(row, String::from_utf8_lossy(&payload[5..]).into_owned());
-        }
-        pos = end;
-    }
-    Ok(out)
+    Ok(Journal {
+        state,
+        sums,
+        skip_reasons,
+        good_len: pos as u64,
+    })
 }

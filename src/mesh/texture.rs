@@ -55,62 +55,120 @@ fn decode_png(bytes: &[u8], max_pixels: u64) -> Result<Texture, String> {
             return Err(e);
         }
     }
-    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    let frame = read_png_frame(std::io::Cursor::new(bytes), |w, h| {
+        over_limit("PNG", w, h, max_pixels)
+    })
+    .map_err(|e| match e {
+        PngError::Decode(e) => format!("PNG: {e}"),
+        PngError::Refused(m) => m,
+        PngError::Palette => "PNG: palette not expanded".into(),
+    })?;
+    if frame.bit_depth != png::BitDepth::Eight {
+        return Err(format!("PNG: unexpected bit depth {:?}", frame.bit_depth));
+    }
+    let rgb = frame.to_rgb(None);
+    if rgb.len() != frame.width as usize * frame.height as usize * 3 {
+        return Err("image data shorter than its size".into());
+    }
+    Ok(Texture {
+        width: frame.width,
+        height: frame.height,
+        rgb,
+    })
+}
+
+/// A PNG's first frame, palette and low bit depths expanded and 16 bits
+/// stripped (so 8 bits a channel): what textures and `render::image_io`'s
+/// photos and backgrounds decode through.
+pub(crate) struct PngFrame {
+    pub width: u32,
+    pub height: u32,
+    pub bit_depth: png::BitDepth,
+    /// 1 grey, 2 grey + alpha, 3 RGB, 4 RGBA.
+    channels: usize,
+    /// Bytes of one row in `data`.
+    line: usize,
+    data: Vec<u8>,
+}
+
+/// Why [`read_png_frame`] failed; each caller words it its own way.
+pub(crate) enum PngError {
+    Decode(png::DecodingError),
+    /// The header's size, refused by the caller's check.
+    Refused(String),
+    /// A palette left unexpanded (the decoder expands palettes).
+    Palette,
+}
+
+/// Decodes the first frame of the PNG in `src`. `check(width, height)`
+/// sees the header's size before any pixel buffer is allocated and may
+/// refuse it (`Some(message)`).
+pub(crate) fn read_png_frame(
+    src: impl std::io::BufRead + std::io::Seek,
+    check: impl FnOnce(u64, u64) -> Option<String>,
+) -> Result<PngFrame, PngError> {
+    let mut dec = png::Decoder::new(src);
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = dec.read_info().map_err(|e| format!("PNG: {e}"))?;
+    let mut reader = dec.read_info().map_err(PngError::Decode)?;
     let (w, h) = reader.info().size();
-    if let Some(e) = over_limit("PNG", w as u64, h as u64, max_pixels) {
-        return Err(e);
+    if let Some(e) = check(w as u64, h as u64) {
+        return Err(PngError::Refused(e));
     }
     let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader
-        .next_frame(&mut buf)
-        .map_err(|e| format!("PNG: {e}"))?;
-    let (w, h) = (info.width, info.height);
-    let px = (w as usize) * (h as usize);
-    let src = &buf[..info.buffer_size()];
+    let info = reader.next_frame(&mut buf).map_err(PngError::Decode)?;
     let channels = match info.color_type {
         png::ColorType::Grayscale => 1,
         png::ColorType::GrayscaleAlpha => 2,
         png::ColorType::Rgb => 3,
         png::ColorType::Rgba => 4,
-        png::ColorType::Indexed => return Err("PNG: palette not expanded".into()),
+        png::ColorType::Indexed => return Err(PngError::Palette),
     };
-    if info.bit_depth != png::BitDepth::Eight {
-        return Err(format!("PNG: unexpected bit depth {:?}", info.bit_depth));
-    }
-    let rgb = to_rgb(src, px, channels, w as usize, info.line_size)?;
-    Ok(Texture {
-        width: w,
-        height: h,
-        rgb,
+    buf.truncate(info.buffer_size());
+    Ok(PngFrame {
+        width: info.width,
+        height: info.height,
+        bit_depth: info.bit_depth,
+        channels,
+        line: info.line_size,
+        data: buf,
     })
 }
 
-/// Packs rows of `channels`-byte pixels (grey, grey+alpha, RGB, RGBA) into RGB.
-fn to_rgb(
-    src: &[u8],
-    px: usize,
-    channels: usize,
-    width: usize,
-    line: usize,
-) -> Result<Vec<u8>, String> {
-    let mut rgb = Vec::with_capacity(px * 3);
-    if width == 0 {
-        return Ok(rgb);
-    }
-    for row in src.chunks(line) {
-        for p in row[..(width * channels).min(row.len())].chunks_exact(channels) {
-            match channels {
-                1 | 2 => rgb.extend_from_slice(&[p[0], p[0], p[0]]),
-                _ => rgb.extend_from_slice(&p[..3]),
+impl PngFrame {
+    /// The pixels as RGB8, row by row: grey repeated, alpha dropped or, with
+    /// `matte`, composited over it. Shorter than width × height × 3 only
+    /// when the decoder returned less than its size says.
+    pub(crate) fn to_rgb(&self, matte: Option<[u8; 3]>) -> Vec<u8> {
+        let (ch, width) = (self.channels, self.width as usize);
+        let mut rgb = Vec::with_capacity(width * self.height as usize * 3);
+        if width == 0 {
+            return rgb;
+        }
+        for row in self.data.chunks(self.line) {
+            for p in row[..(width * ch).min(row.len())].chunks_exact(ch) {
+                let c = if ch < 3 {
+                    [p[0], p[0], p[0]]
+                } else {
+                    [p[0], p[1], p[2]]
+                };
+                let alpha = match ch {
+                    2 => Some(p[1]),
+                    4 => Some(p[3]),
+                    _ => None,
+                };
+                match (matte, alpha) {
+                    (Some(m), Some(a)) => {
+                        let mix = |c: u8, m: u8| {
+                            ((c as u32 * a as u32 + m as u32 * (255 - a as u32) + 127) / 255) as u8
+                        };
+                        rgb.extend_from_slice(&[mix(c[0], m[0]), mix(c[1], m[1]), mix(c[2], m[2])]);
+                    }
+                    _ => rgb.extend_from_slice(&c),
+                }
             }
         }
+        rgb
     }
-    if rgb.len() != px * 3 {
-        return Err("image data shorter than its size".into());
-    }
-    Ok(rgb)
 }
 
 /// Decodes a baseline or progressive JPEG (grey, RGB or CMYK) into RGB8,

@@ -14,7 +14,7 @@
 //! writer's journal says which rows are durable, and only the others are
 //! rendered again.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
 
@@ -29,6 +29,7 @@ use crate::index::{Dtype, EmbeddingId, IndexError, IndexParams, IndexWriter, Met
 use crate::mesh::LoadOptions;
 use crate::render::{framing, DepthImage, Renderer};
 use crate::search::HnswParams;
+use crate::stats::{peak_rss_mb, rss_mb};
 
 /// Why a build could not run (a bad *model* is never one of these: it is skipped).
 #[derive(Debug, thiserror::Error)]
@@ -133,42 +134,6 @@ pub struct BuildReport {
 /// Progress callback: (models done, models to do, views/s so far).
 pub type Progress<'a> = &'a (dyn Fn(usize, usize, f64) + Sync);
 
-fn peak_rss_mb() -> f64 {
-    proc_status_mb("VmHWM:")
-}
-
-fn rss_mb() -> f64 {
-    proc_status_mb("VmRSS:")
-}
-
-/// A `/proc/self/status` field in MB (0 where there is no procfs).
-fn proc_status_mb(key: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
-                l.split_whitespace()
-                    .nth(1)
-                    .and_then(|v| v.parse::<f64>().ok())
-            })
-        })
-        .map(|kb| kb / 1024.0)
-        .unwrap_or(0.0)
-}
-
-/// The depth network's identity as an index records it (`params.embedding.checksum`).
-pub fn file_checksum(path: &Path) -> Result<String, BuildError> {
-    let bytes = std::fs::read(path).map_err(|e| BuildError::Config {
-        path: path.to_path_buf(),
-        message: format!("cannot read depth network: {e}"),
-    })?;
-    Ok(format!(
-        "crc32:{:08x}:{}",
-        crc32fast::hash(&bytes),
-        bytes.len()
-    ))
-}
-
 /// The packed silhouettes of one model's views, viewpoint order (an empty
 /// render, e.g. a degenerate view, stores an empty silhouette).
 fn silhouettes_of(views: &[DepthImage]) -> Vec<u8> {
@@ -178,11 +143,6 @@ fn silhouettes_of(views: &[DepthImage]) -> Vec<u8> {
         out.extend_from_slice(&crate::silhouette::to_bytes(&b));
     }
     out
-}
-
-/// The model card beside an ONNX file (`x.onnx` → `x.json`).
-pub fn card_path(model: &Path) -> PathBuf {
-    model.with_extension("json")
 }
 
 enum Rendered {
@@ -205,7 +165,7 @@ enum Embedded {
 /// The parameters a build with `opts` writes (and its depth network's card),
 /// after checking the card against the options.
 fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildError> {
-    let card_file = card_path(&opts.depth_model);
+    let card_file = ModelCard::path_for(&opts.depth_model);
     let card = ModelCard::load(&card_file)?;
     if card.channels != "depth" {
         return Err(BuildError::Config {
@@ -236,7 +196,7 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default(),
-            checksum: file_checksum(&opts.depth_model)?,
+            checksum: crate::embed::file_checksum(&opts.depth_model)?,
         },
         dim: card.descriptor_dim as u32,
         dtype: opts.dtype,
@@ -511,19 +471,11 @@ pub fn build_index(
                             for v in chunk {
                                 card.encode_depth(v, &mut input);
                             }
-                            match net.run_named(
-                                &input,
-                                [chunk.len(), 1, size as usize, size as usize],
-                                "descriptor",
-                            ) {
-                                Ok(o) if o.data.len() == chunk.len() * dim => {
-                                    descriptors.extend_from_slice(&o.data)
-                                }
-                                Ok(o) => {
+                            match net.depth_descriptors(&input, chunk.len(), size as usize, dim) {
+                                Ok(d) => descriptors.extend_from_slice(&d),
+                                Err(EmbedError::Descriptors { got, n, .. }) => {
                                     err = Some(format!(
-                                        "network returned {} values for {} views of dim {dim}",
-                                        o.data.len(),
-                                        chunk.len()
+                                        "network returned {got} values for {n} views of dim {dim}"
                                     ));
                                     break;
                                 }

@@ -115,6 +115,14 @@ pub fn solve_box(
 /// The square crop of `box_px` (source pixels, x0,y0,x1,y1) framed like the
 /// index renders, resampled bilinearly to `size`×`size`; outside the image
 /// the edge pixels repeat.
+///
+/// Its bilinear sampling is not `synth::image::Img::sample`'s, on purpose:
+/// this one weighs u8 pixels in f64 as `(1 − a)·p + a·q` with neighbour
+/// indices clamped into the image; that one lerps f32 pixels as
+/// `p + (q − p)·a` with the coordinate clamped. The two agree in exact
+/// arithmetic but round differently, and each defines bytes already produced
+/// (pose crops the network was validated on, the synthetic query sets), so
+/// neither is rewritten in terms of the other.
 pub fn crop(
     image: &RgbImage,
     box_px: [f64; 4],
@@ -168,7 +176,7 @@ pub struct PoseNet {
 impl PoseNet {
     /// Loads `path` and the model card beside it (`.json`).
     pub fn load(path: &Path, backend: BackendChoice, threads: usize) -> Result<Self, PoseError> {
-        let card = ModelCard::load(&path.with_extension("json"))?;
+        let card = ModelCard::load(&ModelCard::path_for(path))?;
         if card.channels != "rgb" {
             return Err(PoseError::Input(format!(
                 "{}: model card says channels {:?}, a pose network takes rgb",
@@ -315,12 +323,7 @@ impl Inference {
                 ))
             })?;
         // The crop's intrinsics follow from the source camera and the crop frame.
-        let kc = Intrinsics {
-            fx: k.fx * frame.scale,
-            fy: k.fy * frame.scale,
-            cx: frame.scale * k.cx + frame.offset[0],
-            cy: frame.scale * k.cy + frame.offset[1],
-        };
+        let kc = k.in_crop(frame);
         let (pose, rms_crop, outlier) = solve_box(&corners_crop, dims, &kc)?;
         let distance = pose.translation.norm();
         let vp = pascal::viewpoint_from_pose(&pose, k.fx, k.fy)

@@ -13,14 +13,15 @@ pub mod pnp;
 
 use nalgebra::Vector3;
 
+/// Corner `i` (0..8, corner order) of a centred box with side lengths `dims`.
+pub fn box_corner(dims: [f64; 3], i: usize) -> Vector3<f64> {
+    let s = |bit: usize| if i & bit != 0 { 0.5 } else { -0.5 };
+    Vector3::new(s(1) * dims[0], s(2) * dims[1], s(4) * dims[2])
+}
+
 /// The 8 corners of a centred box with side lengths `dims`, in corner order.
 pub fn box_corners(dims: [f64; 3]) -> [Vector3<f64>; 8] {
-    let mut out = [Vector3::zeros(); 8];
-    for (i, c) in out.iter_mut().enumerate() {
-        let s = |bit: usize| if i & bit != 0 { 0.5 } else { -0.5 };
-        *c = Vector3::new(s(1) * dims[0], s(2) * dims[1], s(4) * dims[2]);
-    }
-    out
+    std::array::from_fn(|i| box_corner(dims, i))
 }
 
 #[cfg(test)]

@@ -25,6 +25,15 @@ pub struct Intrinsics {
     pub cy: f64,
 }
 
+impl Intrinsics {
+    /// These intrinsics seen through a crop (or resize) `frame`
+    /// ([`CropFrame::crop_intrinsics`](crate::render::framing::CropFrame::crop_intrinsics)).
+    pub fn in_crop(&self, frame: &crate::render::framing::CropFrame) -> Intrinsics {
+        let [fx, fy, cx, cy] = frame.crop_intrinsics([self.fx, self.fy, self.cx, self.cy]);
+        Intrinsics { fx, fy, cx, cy }
+    }
+}
+
 /// Why PnP failed.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PnpError {

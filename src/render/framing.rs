@@ -78,15 +78,27 @@ impl CropFrame {
     /// The crop's camera for a source image seen by `cam`: K' = S·K with
     /// S = [scale 0 ox; 0 scale oy; 0 0 1]; the pose is unchanged.
     pub fn crop_camera(&self, cam: &PinholeCamera) -> PinholeCamera {
+        let [fx, fy, cx, cy] = self.crop_intrinsics([cam.fx, cam.fy, cam.cx, cam.cy]);
         PinholeCamera {
             pose: cam.pose,
-            fx: self.scale * cam.fx,
-            fy: self.scale * cam.fy,
-            cx: self.scale * cam.cx + self.offset[0],
-            cy: self.scale * cam.cy + self.offset[1],
+            fx,
+            fy,
+            cx,
+            cy,
             width: self.size,
             height: self.size,
         }
+    }
+    /// Source intrinsics `[fx, fy, cx, cy]` in crop pixels (K' = S·K): the one
+    /// formula behind [`CropFrame::crop_camera`] and the pose side's
+    /// `Intrinsics::in_crop`.
+    pub fn crop_intrinsics(&self, [fx, fy, cx, cy]: [f64; 4]) -> [f64; 4] {
+        [
+            self.scale * fx,
+            self.scale * fy,
+            self.scale * cx + self.offset[0],
+            self.scale * cy + self.offset[1],
+        ]
     }
 }
 

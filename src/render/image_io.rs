@@ -231,55 +231,20 @@ fn decode_png_over(
     src: impl std::io::BufRead + std::io::Seek,
     matte: Option<[u8; 3]>,
 ) -> Result<RgbImage, ImageIoError> {
-    let mut dec = png::Decoder::new(src);
-    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = dec.read_info().map_err(|e| png_err(path, e))?;
-    let (w, h) = (reader.info().width as u64, reader.info().height as u64);
-    if w * h > MAX_PHOTO_PIXELS {
-        return Err(invalid(
-            path,
-            format!("{w}x{h} pixels is over the limit of {MAX_PHOTO_PIXELS}"),
-        ));
-    }
-    let mut buf = vec![0u8; reader.output_buffer_size()];
-    let frame = reader.next_frame(&mut buf).map_err(|e| png_err(path, e))?;
-    let px = (frame.width * frame.height) as usize;
-    let src = &buf[..frame.buffer_size()];
-    let ch = match frame.color_type {
-        png::ColorType::Grayscale => 1,
-        png::ColorType::GrayscaleAlpha => 2,
-        png::ColorType::Rgb => 3,
-        png::ColorType::Rgba => 4,
-        png::ColorType::Indexed => {
-            return Err(invalid(path, "palette PNG was not expanded".into()))
-        }
-    };
-    let mut data = Vec::with_capacity(px * 3);
-    for p in src.chunks_exact(ch).take(px) {
-        let rgb = if ch < 3 {
-            [p[0], p[0], p[0]]
-        } else {
-            [p[0], p[1], p[2]]
-        };
-        let alpha = match ch {
-            2 => Some(p[1]),
-            4 => Some(p[3]),
-            _ => None,
-        };
-        match (matte, alpha) {
-            (Some(m), Some(a)) => {
-                let mix = |c: u8, m: u8| {
-                    ((c as u32 * a as u32 + m as u32 * (255 - a as u32) + 127) / 255) as u8
-                };
-                data.extend_from_slice(&[mix(rgb[0], m[0]), mix(rgb[1], m[1]), mix(rgb[2], m[2])]);
-            }
-            _ => data.extend_from_slice(&rgb),
-        }
-    }
+    use crate::mesh::texture::{read_png_frame, PngError};
+    let frame = read_png_frame(src, |w, h| {
+        (w * h > MAX_PHOTO_PIXELS)
+            .then(|| format!("{w}x{h} pixels is over the limit of {MAX_PHOTO_PIXELS}"))
+    })
+    .map_err(|e| match e {
+        PngError::Decode(e) => png_err(path, e),
+        PngError::Refused(m) => invalid(path, m),
+        PngError::Palette => invalid(path, "palette PNG was not expanded".into()),
+    })?;
     Ok(RgbImage {
         width: frame.width,
         height: frame.height,
-        data,
+        data: frame.to_rgb(matte),
     })
 }
 

@@ -234,7 +234,7 @@ pub(super) fn compose(
         for attempt in 0..8 {
             let shrink = 1.0 - 0.1 * attempt as f64;
             let layer = if rng.chance(0.6) {
-                let shape = Shape::random(rng, w, ob, (0.25 * shrink, 0.7 * shrink));
+                let shape = Shape::random(rng, ob, (0.25 * shrink, 0.7 * shrink));
                 let col = photo_colour(rng);
                 let seed = rng.next_u64();
                 let cell = rng.range(0.05, 0.3) as f32 * w as f32;

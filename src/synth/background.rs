@@ -133,7 +133,7 @@ pub fn procedural(rng: &mut Rng, w: usize) -> Img {
     if rng.chance(0.5) {
         let n = 1 + rng.below(6);
         for _ in 0..n {
-            let shape = Shape::random(rng, w, [0.0, 0.0, wf, wf], (0.1, 0.6));
+            let shape = Shape::random(rng, [0.0, 0.0, wf, wf], (0.1, 0.6));
             let col = photo_colour(rng);
             shape.fill(&mut img, |_, _| col);
         }
@@ -160,7 +160,7 @@ pub enum Shape {
 impl Shape {
     /// A shape centred in the box [x0, y0, x1, y1] with a size of
     /// `size` (min, max) times the box's longer side.
-    pub fn random(rng: &mut Rng, _w: usize, b: [f32; 4], size: (f64, f64)) -> Shape {
+    pub fn random(rng: &mut Rng, b: [f32; 4], size: (f64, f64)) -> Shape {
         let long = (b[2] - b[0]).max(b[3] - b[1]);
         let c = [
             rng.range(b[0] as f64, b[2] as f64) as f32,

@@ -63,6 +63,8 @@ impl Img {
     }
 
     /// Bilinear sample at continuous pixel coordinates (centres at +0.5), clamped.
+    /// (`pose::estimate::crop` samples with its own border rule and
+    /// precision; its doc says why the two are kept apart.)
     pub fn sample(&self, x: f32, y: f32) -> [f32; 3] {
         let fx = (x - 0.5).clamp(0.0, (self.w - 1) as f32);
         let fy = (y - 0.5).clamp(0.0, (self.h - 1) as f32);

@@ -25,8 +25,6 @@ pub mod writer;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use nalgebra::Vector3;
-
 pub use collection::{Collection, CollectionModel, SkippedModel};
 pub use writer::{generate, read_annotations, GenOptions, GenReport};
 
@@ -339,13 +337,6 @@ pub fn stem(index: usize) -> String {
     format!("{index:06}")
 }
 
-/// Box corner `i` of a box with dimensions `d` centred at the origin:
-/// (sx·dx/2, sy·dy/2, sz·dz/2), sx = + if i&1, sy from bit 2, sz from bit 4.
-pub fn box_corner(d: [f64; 3], i: usize) -> Vector3<f64> {
-    let s = |bit: usize| if i & bit != 0 { 0.5 } else { -0.5 };
-    Vector3::new(s(1) * d[0], s(2) * d[1], s(4) * d[2])
-}
-
 /// Crop camera for a pose: the tight projected box, jittered, fitted into S×S.
 /// Returns the camera, the crop frame and the tight box in crop pixels.
 pub fn frame_query(
@@ -491,7 +482,7 @@ pub fn sample(cfg: &QueryConfig, coll: &Collection, index: usize) -> Result<Samp
     ];
     let mut corners = [[0.0; 2]; 8];
     for (i, c) in corners.iter_mut().enumerate() {
-        let p = cam.pose.transform(&box_corner(dims, i));
+        let p = cam.pose.transform(&crate::pose::box_corner(dims, i));
         *c = [cam.fx * p.x / p.z + cam.cx, cam.fy * p.y / p.z + cam.cy];
     }
     let r = cam.pose.rotation;

@@ -8,7 +8,7 @@
 //! the missing indices are made. A finished run rewrites the JSONL sorted by
 //! index, so a resumed set is byte-identical to a clean one.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::fs::{self, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -289,13 +289,4 @@ pub fn generate(
     };
     write_meta(done.len() == opts.count, Some(&report))?;
     Ok(report)
-}
-
-/// Indices present in a set's JSONL (for tools and tests).
-pub fn done_indices(out: &Path) -> Result<BTreeSet<usize>, SynthError> {
-    Ok(read_annotations(&out.join("annotations.jsonl"))?
-        .0
-        .iter()
-        .map(|a| a.index)
-        .collect())
 }

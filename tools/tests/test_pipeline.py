@@ -187,7 +187,7 @@ def test_pose_card_names_its_depth_network(trained):
         card = json.load(f)
     with open(os.path.join(out, "depth.onnx"), "rb") as f:
         b = f.read()
-    # The format viewdex build-index records (pipeline::file_checksum).
+    # The format viewdex build-index records (embed::file_checksum).
     assert card["paired_depth"] == {
         "file": "depth.onnx",
         "checksum": f"crc32:{zlib.crc32(b):08x}:{len(b)}",
