@@ -28,7 +28,7 @@ use crate::rerank::{RerankError, Reranker};
 use crate::rng::Rng;
 
 /// A retrieval setup of the paper's Table 3.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 pub enum Setup {
     Gt,
     Pred,
@@ -71,9 +71,15 @@ pub enum EvalError {
     #[error(transparent)]
     NotPaired(#[from] Box<crate::query::NotPaired>),
     #[error(
-        "the Pred setup and --refine need the depth network (online renders); pass it or drop them"
+        "the Pred setup and refinement need the depth network (online renders); pass it or drop them"
     )]
     NoReranker,
+    /// A silhouette setup or refinement asked of a pose network without a mask output.
+    #[error("{} has no mask output: Off+Sil, GT+Sil and refinement need a pose network with one", model.display())]
+    NoMask { model: PathBuf },
+    /// A silhouette setup asked of an index without silhouettes.
+    #[error("{} has no silhouettes (built before them or without them): rebuild it for Off+Sil / GT+Sil", index.display())]
+    NoSilhouettes { index: PathBuf },
     #[error("{0}")]
     Verify(String),
 }
@@ -216,18 +222,16 @@ pub fn evaluate(
     let wants_sil =
         setups.contains(&Setup::OffSil) || setups.contains(&Setup::GtSil) || opts.refine;
     if wants_sil && net.card.mask.is_none() {
-        return Err(EvalError::Verify(format!(
-            "{} has no mask output: Off+Sil, GT+Sil and --refine need a pose network with one",
-            net.model.path().display()
-        )));
+        return Err(EvalError::NoMask {
+            model: net.model.path().to_path_buf(),
+        });
     }
     if (setups.contains(&Setup::OffSil) || setups.contains(&Setup::GtSil))
         && index.silhouettes.is_none()
     {
-        return Err(EvalError::Verify(format!(
-            "{} has no silhouettes (built before them or with --no-silhouettes): rebuild it for Off+Sil / GT+Sil",
-            index.dir.display()
-        )));
+        return Err(EvalError::NoSilhouettes {
+            index: index.dir.clone(),
+        });
     }
     crate::query::check_pairing(net, index)?;
     let bad = |message: String| EvalError::Annotations {

@@ -143,6 +143,25 @@ pub fn draw(
     Ok(out)
 }
 
+/// The top-1 model of a query's answer, loaded again from where the index
+/// found it, in the index's source frame (`frame`), to draw with [`draw`].
+/// `None` when there is no hit or it no longer loads (the reason is logged):
+/// the box alone is drawn then.
+pub fn top_model(r: &crate::query::QueryResult, frame: crate::mesh::FrameSpec) -> Option<Mesh> {
+    r.results.first().and_then(|h| {
+        crate::mesh::load(
+            std::path::Path::new(&h.source_path),
+            &crate::mesh::LoadOptions {
+                frame,
+                ..Default::default()
+            },
+        )
+        .map_err(|e| log::warn!("overlay: box only: {e}"))
+        .ok()
+        .map(|m| m.mesh)
+    })
+}
+
 /// As [`draw`], on a copy of `image` first enlarged (bilinear, by a whole
 /// factor) so that its longer side is at least `min_side`: a 64 px crop gives
 /// a picture one can judge. Returns the picture and the factor.

@@ -4,7 +4,7 @@
 //! [`Reranker`] the best `rerank` of those are rendered again under the exact
 //! predicted pose and reordered (the *Pred* setting, `crate::rerank`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::camera::GridLookup;
@@ -28,42 +28,119 @@ pub enum QueryError {
     NotPaired(#[from] Box<NotPaired>),
     #[error("{0}")]
     Mismatch(String),
+    /// Verification asked of an index without silhouettes.
+    #[error("{} has no silhouettes (built before them or without them): rebuild it to verify", index.display())]
+    NoSilhouettes { index: PathBuf },
+    /// Verification (or with `refine`, refinement) asked of a pose network
+    /// without a mask output, or a crop where it saw no object.
+    #[error("{} has no mask output (or saw no object): {} needs a pose network with one", model.display(), if *refine { "refinement" } else { "verification" })]
+    NoMask { model: PathBuf, refine: bool },
+    /// Refinement asked without a re-ranker.
+    #[error("refinement renders online: it needs the depth network's re-ranker")]
+    NoReranker,
 }
 
 /// An index embedded by another depth network than the pose network's
 /// partner: the crop's descriptors and the index's live in different spaces,
 /// and every retrieval would be noise.
-#[derive(Debug, thiserror::Error)]
-#[error("{index} was embedded by another depth network ({name}, {found}) than the pose network's partner {partner} (paired in {card}, {want}): their descriptors are not comparable. Rebuild the index with the partner, or query it with the networks it was built with")]
+#[derive(Debug)]
 pub struct NotPaired {
     pub index: PathBuf,
     pub name: String,
     pub found: String,
     pub partner: PathBuf,
-    pub card: PathBuf,
+    /// The pose card that pairs them; `None` for an older card without
+    /// `paired_depth`, whose partner [`pair_old_card`] took.
+    pub card: Option<PathBuf>,
     pub want: String,
 }
 
-/// Refuses `index` unless the depth network that embedded it is the one the
-/// pose card pairs with `net` (`paired_depth`, the checksum `build-index`
-/// records). A card without `paired_depth` (older exports) passes here; the
-/// CLI checks those against the depth network its flags name.
+impl NotPaired {
+    /// The message up to "not comparable." (what to do follows it).
+    pub fn what(&self) -> String {
+        let paired = match &self.card {
+            Some(card) => format!("paired in {}, {}", card.display(), self.want),
+            None => self.want.clone(),
+        };
+        format!(
+            "{} was embedded by another depth network ({}, {}) than the pose network's partner {} ({paired}): their descriptors are not comparable.",
+            self.index.display(),
+            self.name,
+            self.found,
+            self.partner.display()
+        )
+    }
+}
+
+impl std::fmt::Display for NotPaired {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} Rebuild the index with the partner, or query it with the networks it was built with",
+            self.what()
+        )
+    }
+}
+
+impl std::error::Error for NotPaired {}
+
+/// Refuses `index` unless the depth network that embedded it is the pose
+/// network's partner: the one the pose card pairs with `net`
+/// (`paired_depth`, the checksum `build-index` records), or for a card
+/// without it (older exports) the one [`pair_old_card`] took. An older card
+/// not paired that way passes.
 pub fn check_pairing(net: &PoseNet, index: &Index) -> Result<(), Box<NotPaired>> {
-    let Some(p) = &net.card.paired_depth else {
-        return Ok(());
-    };
     let e = &index.manifest.params.embedding;
-    if p.checksum == e.checksum {
+    let (partner, card, want) = match (&net.card.paired_depth, &net.old_card_partner) {
+        (Some(p), _) => (
+            net.model.path().with_file_name(&p.file),
+            Some(crate::embed::card::ModelCard::path_for(net.model.path())),
+            &p.checksum,
+        ),
+        (None, Some((path, checksum))) => (path.clone(), None, checksum),
+        (None, None) => return Ok(()),
+    };
+    if *want == e.checksum {
         return Ok(());
     }
     Err(Box::new(NotPaired {
         index: index.dir.clone(),
         name: e.name.clone(),
         found: e.checksum.clone(),
-        partner: net.model.path().with_file_name(&p.file),
-        card: crate::embed::card::ModelCard::path_for(net.model.path()),
-        want: p.checksum.clone(),
+        partner,
+        card,
+        want: want.clone(),
     }))
+}
+
+/// Why a pose network could not be paired with an index.
+#[derive(Debug, thiserror::Error)]
+pub enum PairingError {
+    #[error(transparent)]
+    NotPaired(#[from] Box<NotPaired>),
+    #[error(transparent)]
+    Embed(#[from] crate::embed::EmbedError),
+}
+
+/// Pairs an older pose card (without `paired_depth`) with `depth`, the depth
+/// network its caller names, and checks `index` against the pair
+/// ([`check_pairing`]; later queries with `net` refuse the same). Where
+/// `depth` is missing only a warning is logged and nothing is checked. A
+/// card with `paired_depth` is checked against its own partner alone.
+pub fn pair_old_card(net: &mut PoseNet, index: &Index, depth: &Path) -> Result<(), PairingError> {
+    if net.card.paired_depth.is_none() {
+        if !depth.is_file() {
+            log::warn!(
+                "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",
+                depth.display(),
+                index.dir.display()
+            );
+        } else {
+            let checksum = crate::embed::file_checksum(depth)?;
+            net.old_card_partner = Some((depth.to_path_buf(), checksum));
+        }
+    }
+    Ok(check_pairing(net, index)?)
 }
 
 /// How to search.
@@ -198,17 +275,16 @@ pub fn query(
         _ => 0,
     };
     if opts.verify.candidates > 0 && n_verify == 0 {
-        return Err(QueryError::Mismatch(if index.silhouettes.is_none() {
-            format!(
-                "{} has no silhouettes (built before them or with --no-silhouettes): rebuild it to --verify",
-                index.dir.display()
-            )
+        return Err(if index.silhouettes.is_none() {
+            QueryError::NoSilhouettes {
+                index: index.dir.clone(),
+            }
         } else {
-            format!(
-                "{} has no mask output (or saw no object): --verify needs a pose network with one",
-                net.model.path().display()
-            )
-        }));
+            QueryError::NoMask {
+                model: net.model.path().to_path_buf(),
+                refine: false,
+            }
+        });
     }
     let mut hits = search_viewpoints(
         index,
@@ -267,16 +343,12 @@ pub fn query(
             &estimate.pose,
             opts.refine_min_gain,
         )?),
-        (true, None, _, _) => {
-            return Err(QueryError::Mismatch(
-                "--refine renders online: it needs the depth network's re-ranker".into(),
-            ))
-        }
+        (true, None, _, _) => return Err(QueryError::NoReranker),
         (true, _, None, _) => {
-            return Err(QueryError::Mismatch(format!(
-                "{} has no mask output (or saw no object): --refine needs a pose network with one",
-                net.model.path().display()
-            )))
+            return Err(QueryError::NoMask {
+                model: net.model.path().to_path_buf(),
+                refine: true,
+            })
         }
         _ => None,
     };

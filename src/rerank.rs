@@ -31,7 +31,7 @@ use crate::search::kernels;
 use crate::search::rows::distance;
 
 /// How an online render is framed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Framing {
     /// Each candidate's own projected box under the predicted rotation, fitted
     /// with the crop margin (as the index's renders and the crops themselves are

@@ -3,6 +3,9 @@
 //! A client of `index` and `search`, as the CLI is; tests and benches build
 //! its synthetic indexes too.
 
+pub mod e2e;
+pub mod error;
+pub mod networks;
 pub mod plot;
 
 use crate::rng::Rng;

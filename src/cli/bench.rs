@@ -6,6 +6,8 @@ use std::path::PathBuf;
 use viewdex::bench::{self, BenchConfig};
 use viewdex::index::Dtype;
 
+use super::values::{ClockArg, DtypeArg};
+
 /// Flags of `viewdex bench`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -32,8 +34,8 @@ pub struct Args {
     #[arg(long, default_value_t = 200)]
     pub ef_construction: u32,
     /// Element types: f32, f16, i8 (per-row scale), i8-shard.
-    #[arg(long, value_delimiter = ',', default_value = "f32,f16,i8")]
-    pub dtype: Vec<String>,
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "f32,f16,i8")]
+    pub dtype: Vec<DtypeArg>,
     /// Batch sizes for exact search (queries per call, one thread).
     #[arg(long, value_delimiter = ',', default_value = "8,64")]
     pub batch: Vec<usize>,
@@ -55,8 +57,8 @@ pub struct Args {
     pub keep: bool,
     /// Latency clock: `cpu` (this thread's CPU time; robust on a shared
     /// machine) or `wall`.
-    #[arg(long, default_value = "cpu")]
-    pub clock: String,
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub clock: ClockArg,
     /// Also time opening a 1000-model index with this many viewpoints
     /// (324 = the paper's 10° grid); 0 = skip.
     #[arg(long, default_value_t = 0)]
@@ -98,7 +100,7 @@ pub fn run(a: Args) -> Result<i32> {
         if sizes.contains(&0) || a.queries == 0 {
             bail!("--sizes and --queries must be positive");
         }
-        return super::bench_e2e::run(&super::bench_e2e::E2eConfig {
+        return super::bench_e2e::run(&viewdex::bench::e2e::E2eConfig {
             sizes,
             queries: a.queries,
             model_dir: a.model_dir,
@@ -118,21 +120,11 @@ pub fn run(a: Args) -> Result<i32> {
         }
         return Ok(0);
     }
-    let mut dtypes = Vec::new();
-    for d in &a.dtype {
-        match Dtype::parse(d) {
-            Some(t) => dtypes.push(t),
-            None => bail!("--dtype {d}: expected f32, f16, i8, i8-row or i8-shard"),
-        }
-    }
+    let dtypes: Vec<Dtype> = a.dtype.iter().map(|&d| d.into()).collect();
     if a.dim == 0 || a.queries == 0 || sizes.contains(&0) || a.batch.contains(&0) {
         bail!("--dim, --queries, --sizes and --batch must be positive");
     }
-    let clock = match a.clock.as_str() {
-        "cpu" => bench::Clock::ThreadCpu,
-        "wall" => bench::Clock::Wall,
-        c => bail!("--clock {c}: expected cpu or wall"),
-    };
+    let clock: bench::Clock = a.clock.into();
     let cfg = BenchConfig {
         clock,
         open_viewpoints: a.open_viewpoints,

@@ -9,12 +9,12 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use viewdex::camera::GridSpec;
 use viewdex::dataset::DiscoverOptions;
-use viewdex::embed::BackendChoice;
 use viewdex::index::{Dtype, Metric};
 use viewdex::mesh::{Axis, FrameSpec, LoadOptions};
-use viewdex::pipeline::{build_index, BuildOptions};
-use viewdex::render::RendererChoice;
+use viewdex::pipeline::{build_index, BuildError, BuildOptions, Setting};
 use viewdex::search::HnswParams;
+
+use super::values::{BackendArg, DtypeArg, MetricArg, RendererArg};
 
 /// Flags of `viewdex build-index`.
 #[derive(clap::Args, Debug)]
@@ -34,8 +34,8 @@ pub struct Args {
     #[arg(long, value_name = "M", default_value_t = 0.05)]
     pub margin: f64,
     /// Which renderer draws the depth images.
-    #[arg(long, value_enum, default_value_t = RendererChoice::Auto)]
-    pub renderer: RendererChoice,
+    #[arg(long, value_enum, default_value_t = RendererArg::Auto)]
+    pub renderer: RendererArg,
     /// Folder with the networks (`depth.onnx` and its model card `depth.json`).
     #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
     pub model_dir: PathBuf,
@@ -43,8 +43,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub depth_model: Option<PathBuf>,
     /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
     /// Also build an HNSW graph in every shard.
     #[arg(long)]
     pub hnsw: bool,
@@ -78,11 +78,11 @@ pub struct Args {
     #[arg(long, value_name = "N", default_value_t = 108)]
     pub batch: usize,
     /// Stored element type: f32, f16, i8-row, i8-shard.
-    #[arg(long, default_value = "f32")]
-    pub dtype: String,
+    #[arg(long, value_enum, default_value = "f32")]
+    pub dtype: DtypeArg,
     /// Distance: l2 or cosine.
-    #[arg(long, default_value = "l2")]
-    pub metric: String,
+    #[arg(long, value_enum, default_value = "l2")]
+    pub metric: MetricArg,
     /// Leave out the per-view silhouettes (128 bytes per view) that `query
     /// --verify` and pose refinement compare against.
     #[arg(long)]
@@ -115,13 +115,8 @@ pub fn run(a: Args) -> Result<i32> {
     let up: Axis = a.up.parse().context("--up")?;
     let front: Axis = a.front.parse().context("--front")?;
     let frame = FrameSpec::new(up, front).context("--up/--front")?;
-    let dtype = Dtype::parse(&a.dtype)
-        .with_context(|| format!("--dtype {}: expected f32, f16, i8-row or i8-shard", a.dtype))?;
-    let metric = match a.metric.as_str() {
-        "l2" => Metric::L2,
-        "cosine" => Metric::Cosine,
-        m => bail!("--metric {m}: expected l2 or cosine"),
-    };
+    let dtype: Dtype = a.dtype.into();
+    let metric: Metric = a.metric.into();
     if !(0.0..0.5).contains(&a.margin) {
         bail!("--margin {} must be in [0, 0.5)", a.margin);
     }
@@ -142,7 +137,7 @@ pub fn run(a: Args) -> Result<i32> {
         size: a.size,
         margin: a.margin,
         depth_model,
-        backend: a.backend,
+        backend: a.backend.into(),
         hnsw: a.hnsw.then_some(HnswParams {
             m: a.m,
             ef_construction: a.ef_construction,
@@ -168,14 +163,16 @@ pub fn run(a: Args) -> Result<i32> {
     };
     // Re-running a finished job's resume command is a no-op, not an error (a
     // batch script that resumes until done can always end with a success).
-    if let Some((models, viewpoints)) = viewdex::pipeline::finished_index(&opts)? {
+    if let Some((models, viewpoints)) =
+        viewdex::pipeline::finished_index(&opts).map_err(in_flags)?
+    {
         println!(
             "nothing to resume: {} already holds a complete index ({models} models, {viewpoints} viewpoints); remove it to rebuild",
             a.output.display()
         );
         return Ok(0);
     }
-    let renderer = super::render::make_renderer(a.renderer, true)?;
+    let renderer = super::render::make_renderer(a.renderer.into(), true)?;
     let tty = std::io::stderr().is_terminal();
     let bar = indicatif::ProgressBar::hidden();
     if tty {
@@ -200,13 +197,15 @@ pub fn run(a: Args) -> Result<i32> {
             }
         }
     };
-    let report = build_index(&opts, renderer.as_ref(), &progress).with_context(|| {
-        format!(
-            "building {} from {}",
-            a.output.display(),
-            a.dataset.display()
-        )
-    })?;
+    let report = build_index(&opts, renderer.as_ref(), &progress)
+        .map_err(in_flags)
+        .with_context(|| {
+            format!(
+                "building {} from {}",
+                a.output.display(),
+                a.dataset.display()
+            )
+        })?;
     bar.finish_and_clear();
     println!(
         "{} {}: {} models indexed ({} resumed, {} this run, {} skipped), {} viewpoints at {} px",
@@ -241,4 +240,55 @@ pub fn run(a: Args) -> Result<i32> {
         report.index.join("build-report.json").display()
     );
     Ok(0)
+}
+
+/// A build error in this command's words: the settings a resume must keep
+/// and the render size named by their flags.
+fn in_flags(e: BuildError) -> anyhow::Error {
+    let flag = |s: Setting| match s {
+        Setting::SourceAxes => "source axes (--up/--front)",
+        Setting::Silhouettes => "silhouettes (--no-silhouettes)",
+        Setting::Dtype => "--dtype",
+        Setting::Metric => "--metric",
+        s => s.name(),
+    };
+    let hnsw = |h: Option<HnswParams>| match h {
+        None => "exact only".to_string(),
+        Some(h) => format!("--hnsw --m {} --ef-construction {}", h.m, h.ef_construction),
+    };
+    match e {
+        BuildError::Size { path, size, input } => anyhow::anyhow!(
+            "{}: --size {size} differs from the network's input size {input}",
+            path.display()
+        ),
+        BuildError::ResumeDiffers {
+            path,
+            finished,
+            differs,
+        } => {
+            let d = differs.into_iter().map(flag).collect::<Vec<_>>().join(", ");
+            if finished {
+                anyhow::anyhow!(
+                    "{}: --resume: a finished index built with another {d}; remove it to rebuild",
+                    path.display()
+                )
+            } else {
+                anyhow::anyhow!(
+                    "{}: --resume with another {d} than the interrupted build",
+                    path.display()
+                )
+            }
+        }
+        BuildError::ResumeHnsw {
+            path,
+            planned,
+            asked,
+        } => anyhow::anyhow!(
+            "{}: --resume with other HNSW settings than the interrupted build ({}; asked: {})",
+            path.display(),
+            hnsw(planned),
+            hnsw(asked)
+        ),
+        e => e.into(),
+    }
 }

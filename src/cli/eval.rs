@@ -2,11 +2,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use viewdex::eval::{evaluate, markdown, EvalOptions, PredOptions, Setup};
-use viewdex::index::{Index, Method};
+use viewdex::index::Index;
 
 use super::network::{DepthNetArgs, PoseNetArgs, VerifyArgs};
+use super::values::{FramingArg, SearchArg, SetupArg};
 
 /// Flags of `viewdex eval`.
 #[derive(clap::Args, Debug)]
@@ -26,15 +27,15 @@ pub struct Args {
         value_delimiter = ',',
         default_value = "gt,pred,off,cano,rand"
     )]
-    pub setups: Vec<Setup>,
+    pub setups: Vec<SetupArg>,
     /// Pred: re-render every model of the category when it has at most N, else
     /// the N best of the Off search (0: always every model).
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub pred_candidates: usize,
     /// Pred: frame each online render by the model's own box (fit) or use the
     /// crop's camera with the full predicted translation (crop).
-    #[arg(long, value_enum, default_value_t = viewdex::rerank::Framing::Fit)]
-    pub pred_framing: viewdex::rerank::Framing,
+    #[arg(long, value_enum, default_value_t = FramingArg::Fit)]
+    pub pred_framing: FramingArg,
     /// Off+Sil / GT+Sil: verify the N best candidates (0: every model of the category).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify_candidates: usize,
@@ -50,8 +51,8 @@ pub struct Args {
     #[arg(long, value_name = "K", default_value_t = 1)]
     pub viewpoints: usize,
     /// Search method: exact or hnsw.
-    #[arg(long, default_value = "exact")]
-    pub search: String,
+    #[arg(long, value_enum, default_value = "exact")]
+    pub search: SearchArg,
     /// HNSW beam width.
     #[arg(long, default_value_t = 64)]
     pub ef: usize,
@@ -68,24 +69,21 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<i32> {
-    let method = match a.search.as_str() {
-        "exact" => Method::Exact,
-        "hnsw" => Method::Hnsw { ef: a.ef.max(1) },
-        s => bail!("--search {s}: expected exact or hnsw"),
-    };
+    let method = a.search.method(a.ef.max(1));
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
-    let net = a.net.load()?;
-    a.depth.check_index(&a.net, &net, &index)?;
-    let reranker = if a.setups.contains(&Setup::Pred) || a.sil.refine {
+    let mut net = a.net.load()?;
+    a.depth.check_index(&a.net, &mut net, &index)?;
+    let setups: Vec<Setup> = a.setups.iter().map(|&s| s.into()).collect();
+    let reranker = if setups.contains(&Setup::Pred) || a.sil.refine {
         let mut r = a.depth.load(&a.net, &net)?;
-        r.framing = a.pred_framing;
+        r.framing = a.pred_framing.into();
         Some(r)
     } else {
         None
     };
     let opts = EvalOptions {
-        setups: a.setups.clone(),
+        setups,
         method,
         limit: a.limit,
         seed: a.seed,
@@ -98,6 +96,7 @@ pub fn run(a: Args) -> Result<i32> {
         refine_min_gain: a.sil.refine_min_gain,
     };
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
+        .map_err(super::words::eval)
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -125,8 +125,28 @@ pub fn run(args: Args) -> Result<i32> {
         progress: !args.quiet,
         command_line: std::env::args().collect(),
     };
-    let rep = synth::generate(&cfg, &coll, &opts)
-        .with_context(|| format!("writing queries to {}", args.out.display()))?;
+    let bar = std::sync::OnceLock::new();
+    let rep = synth::generate_with(&cfg, &coll, &opts, &|done, todo| {
+        let b = bar.get_or_init(|| {
+            let b = if opts.progress {
+                indicatif::ProgressBar::new(todo as u64)
+            } else {
+                indicatif::ProgressBar::hidden()
+            };
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} samples  {per_sec}  ETA {eta}",
+                )
+                .expect("valid template"),
+            );
+            b
+        });
+        b.set_position(done as u64);
+    });
+    if let Some(b) = bar.get() {
+        b.finish_and_clear();
+    }
+    let rep = rep.with_context(|| format!("writing queries to {}", args.out.display()))?;
     for (c, n) in &rep.per_category {
         println!("{c:<14} {n:>7}");
     }

@@ -18,7 +18,9 @@ mod pose;
 mod query;
 mod render;
 mod scan;
+mod values;
 mod verify;
+mod words;
 
 /// viewdex: find an object's 3D pose and its best-matching 3D model in a
 /// large collection (Grabner, Roth, Lepetit, CVPR 2018).
@@ -75,49 +77,40 @@ pub(crate) fn run_step(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Written into the indexes `demo` and `bench --e2e` build, so that only
-/// those are ever removed as stale.
-pub(crate) const OWN_INDEX_MARKER: &str = ".viewdex-demo-index";
-
-/// Whether the finished index in `dir` can be reused with `depth_model`: it
-/// exists and its descriptors come from that network. A stale one (built
-/// before the networks changed) is removed so that the caller rebuilds it, if
-/// the caller built it (`OWN_INDEX_MARKER`); anyone else's is refused.
+/// Whether the finished index in `dir` can be reused with `depth_model`
+/// (`viewdex::pipeline::reuse`), saying so when a stale one of ours was
+/// removed to be rebuilt; anyone else's stale index is refused.
 pub(crate) fn reusable_index(dir: &std::path::Path, depth_model: &std::path::Path) -> Result<bool> {
-    if !dir.join("MANIFEST.vdx").is_file() {
-        return Ok(false);
+    use viewdex::pipeline::reuse::{self, Reuse};
+    match reuse::reusable_index(dir, depth_model) {
+        Ok(Reuse::Reusable) => Ok(true),
+        Ok(Reuse::Missing) => Ok(false),
+        Ok(Reuse::Removed { why }) => {
+            say_rebuilding(dir, &why);
+            Ok(false)
+        }
+        Err(e) => Err(reuse_error(e)),
     }
-    let index = viewdex::index::Index::open(dir)
-        .with_context(|| format!("opening the earlier index {}", dir.display()))?;
-    let want = viewdex::embed::file_checksum(depth_model)?;
-    let same_net = index.manifest.params.embedding.checksum == want;
-    if same_net && index.silhouettes.is_some() {
-        return Ok(true);
-    }
-    drop(index);
-    let why = if same_net {
-        "has no silhouettes (it was built before them)".to_string()
-    } else {
-        format!(
-            "was built with another depth network than {}",
-            depth_model.display()
-        )
-    };
-    if !dir.join(OWN_INDEX_MARKER).is_file() {
-        anyhow::bail!(
-            "{} holds an index that {why}, and not one this command built: remove it or choose another --out",
-            dir.display()
-        );
-    }
+}
+
+/// Says that the stale index in `dir` was removed to be rebuilt.
+pub(crate) fn say_rebuilding(dir: &std::path::Path, why: &str) {
     eprintln!("\n(the index {} {why}: rebuilding it)", dir.display());
-    std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
-    Ok(false)
+}
+
+/// A `reuse` error as the CLI words it (someone else's index: what to do).
+pub(crate) fn reuse_error(e: viewdex::pipeline::reuse::ReuseError) -> anyhow::Error {
+    match e {
+        e @ viewdex::pipeline::reuse::ReuseError::NotOurs { .. } => {
+            anyhow::anyhow!("{e}: remove it or choose another --out")
+        }
+        e => e.into(),
+    }
 }
 
 /// Marks `dir` (a finished index) as built by `demo` / `bench --e2e`.
 pub(crate) fn mark_own_index(dir: &std::path::Path) -> Result<()> {
-    let m = dir.join(OWN_INDEX_MARKER);
-    std::fs::write(&m, b"").with_context(|| format!("writing {}", m.display()))
+    Ok(viewdex::pipeline::reuse::mark_own_index(dir)?)
 }
 
 /// A path as a command-line argument.

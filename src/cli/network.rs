@@ -4,8 +4,9 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use viewdex::embed::BackendChoice;
 use viewdex::pose::estimate::PoseNet;
+
+use super::values::BackendArg;
 
 /// Which pose network to run, and on what.
 #[derive(clap::Args, Debug)]
@@ -17,8 +18,8 @@ pub struct PoseNetArgs {
     #[arg(long, value_name = "FILE")]
     pub pose_model: Option<PathBuf>,
     /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
 }
 
 impl PoseNetArgs {
@@ -35,7 +36,7 @@ impl PoseNetArgs {
             );
         }
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        PoseNet::load(&model, self.backend, threads)
+        PoseNet::load(&model, self.backend.into(), threads)
             .with_context(|| format!("loading {}", model.display()))
     }
 }
@@ -151,42 +152,24 @@ impl DepthNetArgs {
     }
 
     /// Refuses an index embedded by another depth network than the pose
-    /// network's partner: the crop's descriptors and the index's would live in
-    /// different spaces and every retrieval would be noise. The partner is the
-    /// one the pose card names (`paired_depth`, written at export); a card
-    /// without it (older exports) is checked against the network the flags
-    /// [`named`](Self::named), and where that file is missing only a warning is logged.
+    /// network's partner (`viewdex::query::pair_old_card`): the one the pose
+    /// card names, or for a card without it (older exports) the network the
+    /// flags [`named`](Self::named), where that file is missing only a
+    /// warning is logged. Later queries with `pose` refuse the same.
     pub fn check_index(
         &self,
         net: &PoseNetArgs,
-        pose: &PoseNet,
+        pose: &mut PoseNet,
         index: &viewdex::index::Index,
     ) -> Result<()> {
-        viewdex::query::check_pairing(pose, index)?;
-        if pose.card.paired_depth.is_some() {
-            return Ok(());
+        use viewdex::query::PairingError;
+        match viewdex::query::pair_old_card(pose, index, &self.named(net)) {
+            Err(PairingError::NotPaired(e)) if e.card.is_none() => bail!(
+                "{} Rebuild the index with the partner, or pass the --model-dir (or --pose-model) of the networks it was built with",
+                e.what()
+            ),
+            r => Ok(r?),
         }
-        let e = &index.manifest.params.embedding;
-        let path = self.named(net);
-        if !path.is_file() {
-            log::warn!(
-                "no depth network at {} and no paired_depth in the pose card: cannot check that {} was embedded by the pose network's partner",
-                path.display(),
-                index.dir.display()
-            );
-            return Ok(());
-        }
-        let partner = path.display().to_string();
-        let want = viewdex::embed::file_checksum(&path)?;
-        if want != e.checksum {
-            bail!(
-                "{} was embedded by another depth network ({}, {}) than the pose network's partner {partner} ({want}): their descriptors are not comparable. Rebuild the index with the partner, or pass the --model-dir (or --pose-model) of the networks it was built with",
-                index.dir.display(),
-                e.name,
-                e.checksum,
-            );
-        }
-        Ok(())
     }
 
     /// Loads the re-ranker next to the pose network of `net`. When the pose
@@ -213,7 +196,7 @@ impl DepthNetArgs {
             );
         }
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        viewdex::rerank::Reranker::load(&model, net.backend, threads)
+        viewdex::rerank::Reranker::load(&model, net.backend.into(), threads)
             .with_context(|| format!("loading {}", model.display()))
     }
 }

@@ -44,6 +44,7 @@ pub fn run(a: Args) -> Result<i32> {
         let k = a.crop.intrinsics(img.width, img.height)?;
         let est = net
             .estimate_with_intrinsics(&img, b, &k, a.category.as_deref())
+            .map_err(super::words::pose)
             .with_context(|| format!("estimating the pose in {}", path.display()))?;
         results.push((path.clone(), est));
     }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use viewdex::camera::GridLookup;
-use viewdex::index::{Index, Method};
+use viewdex::index::Index;
 use viewdex::query::{query, QueryOptions};
 use viewdex::render::image_io;
 
@@ -29,8 +29,8 @@ pub struct Args {
     #[arg(short, long, default_value_t = 5, value_parser = super::bounded::<1, 100_000>)]
     pub k: usize,
     /// Search method: exact or hnsw (the index must have graphs).
-    #[arg(long, default_value = "exact")]
-    pub search: String,
+    #[arg(long, value_enum, default_value = "exact")]
+    pub search: super::values::SearchArg,
     /// HNSW beam width.
     #[arg(long, default_value_t = 64, value_parser = super::bounded::<1, 100_000>)]
     pub ef: usize,
@@ -43,8 +43,8 @@ pub struct Args {
     pub rerank: usize,
     /// With --rerank: frame each online render by the model's own box (fit) or use
     /// the crop's camera with the full predicted translation (crop), as `eval --pred-framing`.
-    #[arg(long, value_enum, default_value_t = viewdex::rerank::Framing::Fit)]
-    pub rerank_framing: viewdex::rerank::Framing,
+    #[arg(long, value_enum, default_value_t = super::values::FramingArg::Fit)]
+    pub rerank_framing: super::values::FramingArg,
     /// Re-score the N best candidates by the IoU of the predicted silhouette with
     /// each model's stored silhouettes around the predicted pose (render and
     /// compare; needs a pose network with a mask output and an index with silhouettes).
@@ -67,22 +67,18 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<i32> {
-    let method = match a.search.as_str() {
-        "exact" => Method::Exact,
-        "hnsw" => Method::Hnsw { ef: a.ef.max(a.k) },
-        s => bail!("--search {s}: expected exact or hnsw"),
-    };
+    let method = a.search.method(a.ef.max(a.k));
     if a.k == 0 {
         bail!("-k must be at least 1");
     }
     let index =
         Index::open(&a.index).with_context(|| format!("opening index {}", a.index.display()))?;
-    let net = a.net.load()?;
-    a.depth.check_index(&a.net, &net, &index)?;
+    let mut net = a.net.load()?;
+    a.depth.check_index(&a.net, &mut net, &index)?;
     let verify = a.sil.options(a.verify)?;
     let reranker = if a.rerank > 0 || a.sil.refine {
         let mut r = a.depth.load(&a.net, &net)?;
-        r.framing = a.rerank_framing;
+        r.framing = a.rerank_framing.into();
         Some(r)
     } else {
         None
@@ -107,6 +103,7 @@ pub fn run(a: Args) -> Result<i32> {
         };
         let b = a.crop.box_for(bbox, img.width, img.height);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
+            .map_err(super::words::query)
             .with_context(|| format!("querying with {}", path.display()))?;
         if let Some(o) = &a.overlay {
             let dest = if a.images.len() == 1 {
@@ -190,25 +187,14 @@ fn write_overlay(
     r: &viewdex::query::QueryResult,
     frame: viewdex::mesh::FrameSpec,
 ) -> Result<()> {
-    // The top-1 model, loaded from where the index found it; without it the
-    // box alone is drawn (and the reason logged).
-    let mesh = r.results.first().and_then(|h| {
-        viewdex::mesh::load(
-            std::path::Path::new(&h.source_path),
-            &viewdex::mesh::LoadOptions {
-                frame,
-                ..Default::default()
-            },
-        )
-        .map_err(|e| log::warn!("overlay: box only: {e}"))
-        .ok()
-    });
+    // Without the top-1 model the box alone is drawn (and the reason logged).
+    let mesh = viewdex::overlay::top_model(r, frame);
     let renderer = viewdex::render::CpuRenderer::default();
     let (out, _) = viewdex::overlay::draw_enlarged(
         img,
         k,
         &r.estimate,
-        mesh.as_ref().map(|m| &m.mesh),
+        mesh.as_ref(),
         &renderer,
         &viewdex::overlay::OverlayStyle::default(),
         256,

@@ -61,8 +61,8 @@ pub struct Flags {
     #[arg(long, value_enum, default_value_t = Mode::Depth)]
     pub mode: Mode,
     /// Which renderer: `auto` takes a hardware GPU, else the faster of wgpu (software) and the CPU rasterizer.
-    #[arg(long, value_enum, default_value_t = RendererChoice::Auto)]
-    pub renderer: RendererChoice,
+    #[arg(long, value_enum, default_value_t = super::values::RendererArg::Auto)]
+    pub renderer: super::values::RendererArg,
     /// Render every viewpoint of the grid into one contact sheet (one row per elevation, lowest at the top; azimuth grows to the right).
     #[arg(long)]
     pub grid: bool,
@@ -116,15 +116,13 @@ pub fn make_renderer(choice: RendererChoice, cull_backfaces: bool) -> Result<Box
     .with_context(|| format!("cannot set up the {choice} renderer"))
 }
 
+/// An axis flag (`mesh::frame`'s `Axis::from_str`), in this command's words.
 fn parse_axis(s: &str) -> Result<Axis> {
-    Ok(match s.trim().to_ascii_lowercase().as_str() {
-        "+x" | "x" => Axis::PosX,
-        "-x" => Axis::NegX,
-        "+y" | "y" => Axis::PosY,
-        "-y" => Axis::NegY,
-        "+z" | "z" => Axis::PosZ,
-        "-z" => Axis::NegZ,
-        other => bail!("`{other}` is not an axis (+x, -x, +y, -y, +z, -z)"),
+    s.parse().map_err(|_| {
+        anyhow::anyhow!(
+            "`{}` is not an axis (+x, -x, +y, -y, +z, -z)",
+            s.trim().to_ascii_lowercase()
+        )
     })
 }
 
@@ -155,17 +153,15 @@ fn parse_background(s: &str) -> Result<Background> {
 pub fn run(args: Args) -> Result<i32> {
     let args = *args.flags;
     let grid = GridSpec::parse(&args.grid_spec).context("--grid-spec")?;
-    let frame = FrameSpec {
-        up: parse_axis(&args.up).context("--up")?,
-        front: parse_axis(&args.front).context("--front")?,
-    };
-    if frame.rows().is_none() {
+    let up = parse_axis(&args.up).context("--up")?;
+    let front = parse_axis(&args.front).context("--front")?;
+    let Ok(frame) = FrameSpec::new(up, front) else {
         bail!(
             "--up {} and --front {} must be perpendicular",
             args.up,
             args.front
         );
-    }
+    };
     if args.size == 0 || args.size > 16384 {
         bail!("--size {} must be in 1..=16384", args.size);
     }
@@ -239,7 +235,7 @@ pub fn run(args: Args) -> Result<i32> {
         .map(|v| framing::frame_viewpoint(&model.mesh, v, args.size, args.margin))
         .collect::<Result<Vec<_>, _>>()
         .with_context(|| format!("framing {}", args.model.display()))?;
-    let renderer = make_renderer(args.renderer, !args.no_cull)?;
+    let renderer = make_renderer(args.renderer.into(), !args.no_cull)?;
     let started = Instant::now();
     let out = &args.output;
     let s = args.size as usize;

@@ -37,7 +37,7 @@ impl std::fmt::Display for BackendKind {
 }
 
 /// What the user asked for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BackendChoice {
     /// ONNX Runtime when its library is found, else tract.
     #[default]

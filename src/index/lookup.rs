@@ -33,7 +33,7 @@ pub enum SearchError {
         expected: usize,
         got: usize,
     },
-    #[error("{file}: no HNSW graph in this shard (index built without --hnsw); use exact search")]
+    #[error("{file}: no HNSW graph in this shard (index built without graphs); use exact search")]
     NoGraph { file: PathBuf },
     #[error("{file}: {msg}")]
     Graph { file: PathBuf, msg: String },

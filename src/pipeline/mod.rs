@@ -14,6 +14,8 @@
 //! writer's journal says which rows are durable, and only the others are
 //! rendered again.
 
+pub mod reuse;
+
 use std::path::PathBuf;
 use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
@@ -42,8 +44,68 @@ pub enum BuildError {
     Embed(#[from] EmbedError),
     #[error("{path}: {message}")]
     Config { path: PathBuf, message: String },
+    /// The render size asked for is not the depth network's input size.
+    #[error("{path}: render size {size} differs from the network's input size {input}")]
+    Size {
+        path: PathBuf,
+        size: u32,
+        input: u32,
+    },
+    /// A resume whose settings differ from the index's (a `finished` one, or
+    /// an interrupted build).
+    #[error("{path}: {}", resume_differs(*finished, &differs.iter().map(|s| s.name()).collect::<Vec<_>>().join(", ")))]
+    ResumeDiffers {
+        path: PathBuf,
+        finished: bool,
+        differs: Vec<Setting>,
+    },
+    /// A resume asking for other HNSW graphs than the interrupted build planned.
+    #[error("{path}: resuming with other HNSW settings than the interrupted build ({}; asked: {})", describe_hnsw(*planned), describe_hnsw(*asked))]
+    ResumeHnsw {
+        path: PathBuf,
+        planned: Option<HnswParams>,
+        asked: Option<HnswParams>,
+    },
     #[error("{0}")]
     Pipeline(String),
+}
+
+/// A build setting that a resume must keep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Setting {
+    Grid,
+    Size,
+    DepthNetwork,
+    SourceAxes,
+    Silhouettes,
+    Margin,
+    Dtype,
+    Metric,
+}
+
+impl Setting {
+    /// Its name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Setting::Grid => "grid",
+            Setting::Size => "size",
+            Setting::DepthNetwork => "depth network",
+            Setting::SourceAxes => "source axes",
+            Setting::Silhouettes => "silhouettes",
+            Setting::Margin => "margin",
+            Setting::Dtype => "dtype",
+            Setting::Metric => "metric",
+        }
+    }
+}
+
+/// The message of [`BuildError::ResumeDiffers`] for the settings `d`.
+fn resume_differs(finished: bool, d: &str) -> String {
+    if finished {
+        format!("resuming a finished index built with another {d}; remove it to rebuild")
+    } else {
+        format!("resuming with another {d} than the interrupted build")
+    }
 }
 
 /// Everything `build-index` needs.
@@ -178,12 +240,10 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
     }
     let size = opts.size.unwrap_or(card.input_size);
     if size != card.input_size {
-        return Err(BuildError::Config {
+        return Err(BuildError::Size {
             path: card_file,
-            message: format!(
-                "--size {size} differs from the network's input size {}",
-                card.input_size
-            ),
+            size,
+            input: card.input_size,
         });
     }
     let params = IndexParams {
@@ -212,37 +272,37 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
 fn describe_hnsw(h: Option<HnswParams>) -> String {
     match h {
         None => "exact only".into(),
-        Some(h) => format!("--hnsw --m {} --ef-construction {}", h.m, h.ef_construction),
+        Some(h) => format!("HNSW m {} ef-construction {}", h.m, h.ef_construction),
     }
 }
 
-/// Refuses a resume (of an interrupted or a finished build) whose settings
+/// Refuses a resume (of a `finished` or an interrupted build) whose settings
 /// `want` differ from the parameters `had` the index was built with; the error
-/// is `message` of the differing settings' names.
+/// names the differing settings.
 fn refuse_differences(
     opts: &BuildOptions,
     had: &IndexParams,
     want: &IndexParams,
-    message: impl FnOnce(String) -> String,
+    finished: bool,
 ) -> Result<(), BuildError> {
-    let differs: Vec<&str> = [
-        (had.grid != want.grid, "grid"),
-        (had.render_size != want.render_size, "size"),
+    let differs: Vec<Setting> = [
+        (had.grid != want.grid, Setting::Grid),
+        (had.render_size != want.render_size, Setting::Size),
         (
             had.dim != want.dim || had.embedding != want.embedding,
-            "depth network",
+            Setting::DepthNetwork,
         ),
-        (had.frame() != want.frame(), "source axes (--up/--front)"),
+        (had.frame() != want.frame(), Setting::SourceAxes),
         (
             had.silhouette_side != want.silhouette_side,
-            "silhouettes (--no-silhouettes)",
+            Setting::Silhouettes,
         ),
         (
             (had.framing_margin - want.framing_margin).abs() > 1e-6,
-            "margin",
+            Setting::Margin,
         ),
-        (had.dtype != want.dtype, "--dtype"),
-        (had.metric != want.metric, "--metric"),
+        (had.dtype != want.dtype, Setting::Dtype),
+        (had.metric != want.metric, Setting::Metric),
     ]
     .into_iter()
     .filter_map(|(d, what)| d.then_some(what))
@@ -250,9 +310,10 @@ fn refuse_differences(
     if differs.is_empty() {
         return Ok(());
     }
-    Err(BuildError::Config {
+    Err(BuildError::ResumeDiffers {
         path: opts.out.clone(),
-        message: message(differs.join(", ")),
+        finished,
+        differs,
     })
 }
 
@@ -272,9 +333,7 @@ pub fn finished_index(opts: &BuildOptions) -> Result<Option<(u64, u32)>, BuildEr
     }
     let index = crate::index::Index::open(&opts.out)?;
     let (_, want) = index_params(opts)?;
-    refuse_differences(opts, &index.manifest.params, &want, |d| {
-        format!("--resume: a finished index built with another {d}; remove it to rebuild")
-    })?;
+    refuse_differences(opts, &index.manifest.params, &want, true)?;
     Ok(Some((index.manifest.n_models, index.manifest.n_viewpoints)))
 }
 
@@ -296,18 +355,13 @@ pub fn build_index(
     let mut skipped = Vec::new();
     let mut writer = if resuming {
         let w = IndexWriter::resume(&opts.out)?;
-        refuse_differences(opts, w.params(), &params, |d| {
-            format!("--resume with another {d} than the interrupted build")
-        })?;
+        refuse_differences(opts, w.params(), &params, false)?;
         if let Some(planned) = w.planned_hnsw() {
             if planned != opts.hnsw {
-                return Err(BuildError::Config {
+                return Err(BuildError::ResumeHnsw {
                     path: opts.out.clone(),
-                    message: format!(
-                        "--resume with other HNSW settings than the interrupted build ({}; asked: {})",
-                        describe_hnsw(planned),
-                        describe_hnsw(opts.hnsw)
-                    ),
+                    planned,
+                    asked: opts.hnsw,
                 });
             }
         }

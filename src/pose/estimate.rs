@@ -4,7 +4,7 @@
 //! corner pixels and box dimensions, and solve PnP against the box of those
 //! dimensions in the crop's own intrinsics.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::box_corners;
 use super::pnp::{solve, Intrinsics, PnpError, PnpOptions};
@@ -37,6 +37,9 @@ pub enum PoseError {
     Embed(#[from] EmbedError),
     #[error("{0}")]
     Input(String),
+    /// The object's box cannot be framed as a crop.
+    #[error("the object's box: {0}")]
+    Box(String),
     #[error("PnP failed: {0}")]
     Pnp(#[from] PnpError),
 }
@@ -135,7 +138,7 @@ pub fn crop(
         x1: box_px[2],
         y1: box_px[3],
     };
-    let frame = fit_box(&b, size, margin).map_err(|e| PoseError::Input(format!("--bbox: {e}")))?;
+    let frame = fit_box(&b, size, margin).map_err(|e| PoseError::Box(e.to_string()))?;
     if image.width == 0 || image.height == 0 {
         return Err(PoseError::Input("empty image".into()));
     }
@@ -171,6 +174,10 @@ pub fn crop(
 pub struct PoseNet {
     pub model: OnnxModel,
     pub card: ModelCard,
+    /// For a card without `paired_depth` (older exports): the depth network
+    /// taken as its partner and that network's checksum, once
+    /// `crate::query::pair_old_card` has found it.
+    pub old_card_partner: Option<(PathBuf, String)>,
 }
 
 impl PoseNet {
@@ -187,6 +194,7 @@ impl PoseNet {
         Ok(PoseNet {
             model: OnnxModel::load(path, backend, threads)?,
             card,
+            old_card_partner: None,
         })
     }
 

@@ -16,7 +16,7 @@ use crate::render::gpu::{GpuOptions, GpuRenderer};
 use crate::render::{RenderError, Renderer};
 
 /// Which renderer to use.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RendererChoice {
     /// A hardware GPU if present, else whichever of GPU (software) and CPU is faster here.
     #[default]

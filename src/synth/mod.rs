@@ -26,7 +26,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use collection::{Collection, CollectionModel, SkippedModel};
-pub use writer::{generate, read_annotations, GenOptions, GenReport};
+pub use writer::{generate, generate_with, read_annotations, GenOptions, GenReport};
 
 use crate::camera::{pascal, PinholeCamera, Viewpoint};
 use crate::mesh::Mesh;

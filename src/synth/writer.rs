@@ -26,7 +26,8 @@ pub struct GenOptions {
     pub count: usize,
     /// Worker threads (0 = rayon's default).
     pub threads: usize,
-    /// Progress bar on stderr.
+    /// Whether the caller shows progress (the CLI's bar on stderr); the
+    /// library draws none: it reports to [`generate_with`]'s callback.
     pub progress: bool,
     /// Recorded in meta.json.
     pub command_line: Vec<String>,
@@ -127,11 +128,25 @@ fn config_json(cfg: &QueryConfig, count: usize) -> serde_json::Value {
     v
 }
 
+/// Progress callback: (samples made or failed so far in this run, samples
+/// this run makes), called once before the first and after every batch.
+pub type Progress<'a> = &'a (dyn Fn(usize, usize) + Sync);
+
 /// Generates samples 0..count into `opts.out`, skipping those already there.
 pub fn generate(
     cfg: &QueryConfig,
     coll: &Collection,
     opts: &GenOptions,
+) -> Result<GenReport, SynthError> {
+    generate_with(cfg, coll, opts, &|_, _| {})
+}
+
+/// As [`generate`], reporting progress to `progress`.
+pub fn generate_with(
+    cfg: &QueryConfig,
+    coll: &Collection,
+    opts: &GenOptions,
+    progress: Progress<'_>,
 ) -> Result<GenReport, SynthError> {
     cfg.validate()?;
     let start = Instant::now();
@@ -217,17 +232,7 @@ pub fn generate(
         .num_threads(opts.threads)
         .build()
         .map_err(|e| SynthError::Config(format!("thread pool: {e}")))?;
-    let bar = if opts.progress {
-        indicatif::ProgressBar::new(todo.len() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} samples  {per_sec}  ETA {eta}",
-        )
-        .expect("valid template"),
-    );
+    progress(0, todo.len());
     let mut file = OpenOptions::new()
         .append(true)
         .create(true)
@@ -236,6 +241,7 @@ pub fn generate(
     let mut failed = Vec::new();
     let chunk = (pool.current_num_threads() * 4).max(8);
     let mut generated = 0;
+    let mut ticked = 0;
     for part in todo.chunks(chunk) {
         let results: Vec<(usize, Result<Annotation, SynthError>)> = pool.install(|| {
             part.par_iter()
@@ -266,9 +272,9 @@ pub fn generate(
         }
         file.write_all(lines.as_bytes()).map_err(io(&ann_path))?;
         file.flush().map_err(io(&ann_path))?;
-        bar.inc(part.len() as u64);
+        ticked += part.len();
+        progress(ticked, todo.len());
     }
-    bar.finish_and_clear();
     drop(file);
     // Sorted by index: a resumed set equals a clean one byte for byte.
     write_atomic(&ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;

@@ -1,0 +1,98 @@
+//! Reusing an index built by an earlier run (`demo`, `bench --e2e`): whether
+//! the finished index in a folder was built with the depth network at hand,
+//! and removing a stale one, but only one that such a run built itself (it
+//! carries [`OWN_INDEX_MARKER`]).
+
+use std::path::{Path, PathBuf};
+
+use crate::embed::EmbedError;
+use crate::index::{Index, IndexError};
+
+/// Written into the indexes that `demo` and `bench --e2e` build, so that only
+/// those are ever removed as stale.
+pub const OWN_INDEX_MARKER: &str = ".viewdex-demo-index";
+
+/// What [`reusable_index`] found.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Reuse {
+    /// No finished index there (a partial build may be): build it.
+    Missing,
+    /// A finished index with that network's descriptors and silhouettes.
+    Reusable,
+    /// A stale index of our own, removed: build it again. `why` completes
+    /// "the index … ": "was built with another depth network than …".
+    Removed { why: String },
+}
+
+/// Why an earlier index could not be judged or removed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReuseError {
+    #[error("opening the earlier index {}", dir.display())]
+    Open {
+        dir: PathBuf,
+        #[source]
+        source: IndexError,
+    },
+    #[error(transparent)]
+    Checksum(#[from] EmbedError),
+    /// A stale index that no run of ours built: left alone.
+    #[error("{} holds an index that {why}, and not one this command built", dir.display())]
+    NotOurs { dir: PathBuf, why: String },
+    #[error("{what} {}", path.display())]
+    Io {
+        what: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Whether the finished index in `dir` can be reused with `depth_model`: it
+/// exists and its descriptors come from that network. A stale one (built
+/// before the networks changed) is removed so that the caller rebuilds it, if
+/// one of our runs built it ([`OWN_INDEX_MARKER`]); anyone else's is refused.
+pub fn reusable_index(dir: &Path, depth_model: &Path) -> Result<Reuse, ReuseError> {
+    if !dir.join("MANIFEST.vdx").is_file() {
+        return Ok(Reuse::Missing);
+    }
+    let index = Index::open(dir).map_err(|source| ReuseError::Open {
+        dir: dir.to_path_buf(),
+        source,
+    })?;
+    let want = crate::embed::file_checksum(depth_model)?;
+    let same_net = index.manifest.params.embedding.checksum == want;
+    if same_net && index.silhouettes.is_some() {
+        return Ok(Reuse::Reusable);
+    }
+    drop(index);
+    let why = if same_net {
+        "has no silhouettes (it was built before them)".to_string()
+    } else {
+        format!(
+            "was built with another depth network than {}",
+            depth_model.display()
+        )
+    };
+    if !dir.join(OWN_INDEX_MARKER).is_file() {
+        return Err(ReuseError::NotOurs {
+            dir: dir.to_path_buf(),
+            why,
+        });
+    }
+    std::fs::remove_dir_all(dir).map_err(|source| ReuseError::Io {
+        what: "removing",
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    Ok(Reuse::Removed { why })
+}
+
+/// Marks `dir` (a finished index) as built by one of our runs.
+pub fn mark_own_index(dir: &Path) -> Result<(), ReuseError> {
+    let m = dir.join(OWN_INDEX_MARKER);
+    std::fs::write(&m, b"").map_err(|source| ReuseError::Io {
+        what: "writing",
+        path: m.clone(),
+        source,
+    })
+}
