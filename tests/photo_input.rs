@@ -147,3 +147,21 @@ fn a_fifo_or_a_lying_header_is_refused_without_hanging_or_allocating() {
     let e = read_photo(&p).unwrap_err().to_string();
     assert!(e.contains("huge.png") && e.contains("limit"), "{e}");
 }
+
+/// Found by the `photo` fuzz target (a timeout): 622 bytes of JPEG whose
+/// frame header claims 4160 × 16639 pixels made the decoder fill 69 million
+/// pixels, seconds of CPU. Refused from the header now, before decoding.
+#[test]
+fn a_tiny_jpeg_claiming_a_huge_frame_is_refused_before_decoding() {
+    let p = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fuzz/regressions/photo/timeout-9d7497d83eb6d7c4b0a0996918235e21e67cfa3a"
+    ));
+    let e = read_photo(p).unwrap_err().to_string();
+    assert!(
+        e.contains("4160x16639") && e.contains("truncated or crafted"),
+        "{e}"
+    );
+    // Real photos still decode.
+    assert!(read_photo(&data().join("crop-000005.jpg")).is_ok());
+}

@@ -173,6 +173,13 @@ impl PngFrame {
 
 /// Decodes a baseline or progressive JPEG (grey, RGB or CMYK) into RGB8,
 /// refusing from its header one over [`MAX_IMAGE_PIXELS`] or empty.
+/// The most pixels a JPEG can carry per byte of file. Even a flat image
+/// costs at least a bit per 8×8 block (a progressive DC scan; baseline needs
+/// several), i.e. ≤ 512 pixels a byte; a file claiming more is truncated or
+/// crafted, and decoding it would cost seconds of CPU for a few hundred
+/// bytes (found by the `photo` fuzz target: 622 bytes claiming 4160×16639).
+pub const MAX_JPEG_PIXELS_PER_BYTE: u64 = 4096;
+
 pub fn decode_jpeg(bytes: &[u8]) -> Result<Texture, String> {
     decode_jpeg_limited(bytes, MAX_IMAGE_PIXELS)
 }
@@ -186,6 +193,15 @@ fn decode_jpeg_limited(bytes: &[u8], max_pixels: u64) -> Result<Texture, String>
     let info = dec.info().ok_or("JPEG: no image info")?;
     if let Some(e) = over_limit("JPEG", info.width as u64, info.height as u64, max_pixels) {
         return Err(e);
+    }
+    let claimed = info.width as u64 * info.height as u64;
+    if claimed > MAX_JPEG_PIXELS_PER_BYTE * bytes.len() as u64 {
+        return Err(format!(
+            "JPEG of {}x{} pixels in {} bytes: truncated or crafted (refused before decoding)",
+            info.width,
+            info.height,
+            bytes.len()
+        ));
     }
     let pixels = dec.decode().map_err(|e| format!("JPEG: {e}"))?;
     let (w, h) = (info.width as usize, info.height as usize);
