@@ -741,6 +741,22 @@ fn span(offset: u64, stride: u64, count: u64, elem: u64) -> u64 {
         .saturating_add(elem)
 }
 
+/// Notes an image that could not be used as a texture (the model still
+/// loads without it); always `None`, the texture it leaves.
+fn undecodable(
+    warnings: &mut Vec<Problem>,
+    path: &Path,
+    label: &str,
+    e: impl std::fmt::Display,
+) -> Option<Arc<Texture>> {
+    warnings.push(Problem::new(
+        ProblemKind::UndecodableTexture,
+        path,
+        format!("{label}: {e}"),
+    ));
+    None
+}
+
 fn mul(a: &Mat4, b: &Mat4) -> Mat4 {
     // Column-major: (a·b)[c][r] = Σ_k a[k][r]·b[c][k].
     let mut m = [[0.0f32; 4]; 4];
@@ -1083,25 +1099,11 @@ impl Builder<'_> {
                             .saturating_sub(t.width as u64 * t.height as u64);
                         Some(Arc::new(t))
                     }
-                    Err(e) => {
-                        self.warnings.push(Problem::new(
-                            ProblemKind::UndecodableTexture,
-                            self.path,
-                            format!("{label}: {e}"),
-                        ));
-                        None
-                    }
+                    Err(e) => undecodable(&mut self.warnings, self.path, &label, e),
                 }
             }
             Ok(_) => None,
-            Err(e) => {
-                self.warnings.push(Problem::new(
-                    ProblemKind::UndecodableTexture,
-                    self.path,
-                    format!("{label}: {e}"),
-                ));
-                None
-            }
+            Err(e) => undecodable(&mut self.warnings, self.path, &label, e),
         };
         self.tex_cache.insert(img.index(), tex.clone());
         if let Some(k) = file_key {
