@@ -717,23 +717,15 @@ impl IndexWriter {
         }
         crash_point("commit-after-raw-sync");
         let jp = self.build.join(JOURNAL_FILE);
-        if crash_spec().is_some() {
-            // A torn append: half the batch on disk, then the kill.
-            self.journal
-                .write_all(&rec[..rec.len() / 2])
-                .and_then(|_| self.journal.sync_data())
-                .map_err(io(&jp))?;
-            crash_point("commit-torn-journal");
-            self.journal
-                .write_all(&rec[rec.len() / 2..])
-                .and_then(|_| self.journal.sync_data())
-                .map_err(io(&jp))?;
-        } else {
-            self.journal
-                .write_all(&rec)
-                .and_then(|_| self.journal.sync_data())
-                .map_err(io(&jp))?;
-        }
+        // Two writes with a crash point between: the kill sweep's torn
+        // append (half the batch in the file, then the kill).
+        let (head, tail) = rec.split_at(rec.len() / 2);
+        self.journal.write_all(head).map_err(io(&jp))?;
+        crash_point("commit-torn-journal");
+        self.journal
+            .write_all(tail)
+            .and_then(|_| self.journal.sync_data())
+            .map_err(io(&jp))?;
         crash_point("commit-after-journal");
         for (row, st, extra) in self.batch.drain(..) {
             self.state[row as usize] = st;

@@ -222,7 +222,8 @@ pub fn read_rgb_png(path: &Path) -> Result<RgbImage, ImageIoError> {
 
 /// As [`read_rgb_png`], compositing any alpha over `matte` when given.
 fn read_png_over(path: &Path, matte: Option<[u8; 3]>) -> Result<RgbImage, ImageIoError> {
-    decode_png_over(path, BufReader::new(open_regular(path)?), matte)
+    let bytes = read_bounded(path, MAX_PHOTO_BYTES)?;
+    decode_png_over(path, std::io::Cursor::new(&bytes[..]), matte)
 }
 
 /// Decodes a PNG from `src` (`path` names it in errors).
@@ -257,18 +258,22 @@ pub const MAX_PHOTO_PIXELS: u64 = crate::mesh::texture::MAX_IMAGE_PIXELS;
 /// alpha PNG reads as an object on a plain wall rather than on black.
 pub const PHOTO_MATTE: [u8; 3] = [128, 128, 128];
 
-/// Opens `path` for reading only if it is a regular file, checked before
-/// opening so a FIFO or device never blocks or floods the reader.
-fn open_regular(path: &Path) -> Result<File, ImageIoError> {
-    let io = |source| ImageIoError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let meta = std::fs::metadata(path).map_err(io)?;
-    if !meta.is_file() {
-        return Err(invalid(path, "not a regular file".into()));
-    }
-    File::open(path).map_err(io)
+/// Reads `path` through the loader's one bounded reader for untrusted
+/// files (`mesh::side::read_regular`): regular files only, checked before
+/// opening and on the handle, so a FIFO or device never blocks or floods
+/// the reader; at most `max_bytes`, counted while reading.
+fn read_bounded(path: &Path, max_bytes: u64) -> Result<Vec<u8>, ImageIoError> {
+    use crate::mesh::side::ReadError;
+    crate::mesh::side::read_regular(path, max_bytes, false).map_err(|e| match e {
+        ReadError::Io(source) => ImageIoError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+        ReadError::NotRegular(kind) => invalid(path, format!("not a regular file ({kind})")),
+        ReadError::TooLarge { limit, .. } => {
+            invalid(path, format!("over the limit of {limit} bytes"))
+        }
+    })
 }
 
 /// Reads a photo or crop for `query` / `pose`: PNG or baseline/progressive
@@ -277,24 +282,7 @@ fn open_regular(path: &Path) -> Result<File, ImageIoError> {
 /// orientation is applied, so boxes and intrinsics refer to the picture as
 /// viewers show it. Sizes are checked from the header before allocating.
 pub fn read_photo(path: &Path) -> Result<RgbImage, ImageIoError> {
-    use std::io::Read;
-    let io = |source| ImageIoError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let f = open_regular(path)?;
-    // Bounded by counting: a photo of the largest allowed size is far smaller.
-    let mut bytes = Vec::new();
-    f.take(MAX_PHOTO_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(io)?;
-    if bytes.len() as u64 > MAX_PHOTO_BYTES {
-        return Err(invalid(
-            path,
-            format!("over the limit of {MAX_PHOTO_BYTES} bytes"),
-        ));
-    }
-    decode_photo(path, &bytes)
+    decode_photo(path, &read_bounded(path, MAX_PHOTO_BYTES)?)
 }
 
 /// [`read_photo`] of bytes already in memory (`path` names them in errors).
