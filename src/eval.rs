@@ -19,13 +19,17 @@ use std::time::Instant;
 use nalgebra::Matrix3;
 use serde::Serialize;
 
+use crate::annotation::{AnnotationError, Annotations, QueryRecord};
 use crate::camera::{geodesic, pascal, GridLookup, Viewpoint};
 use crate::index::{search_viewpoints, Index, Method, SearchError};
-use crate::pose::estimate::{PoseError, PoseNet};
+use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
 use crate::pose::pnp::Intrinsics;
-use crate::render::image_io;
+use crate::query::verify_hits;
+use crate::render::{image_io, RgbImage};
 use crate::rerank::{RerankError, Reranker};
 use crate::rng::Rng;
+use crate::silhouette::Bits;
+use crate::verify::{self, VerifyOptions};
 
 /// A retrieval setup of the paper's Table 3.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -60,8 +64,12 @@ impl Setup {
 /// Why an evaluation could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    #[error("{path}: {message}")]
-    Annotations { path: PathBuf, message: String },
+    #[error(transparent)]
+    Annotation(#[from] AnnotationError),
+    #[error("{}: no queries", path.display())]
+    NoQueries { path: PathBuf },
+    #[error("{}: grid: {message}", index.display())]
+    Grid { index: PathBuf, message: String },
     #[error(transparent)]
     Pose(#[from] PoseError),
     #[error(transparent)]
@@ -168,15 +176,15 @@ fn with_mean(per: BTreeMap<String, Vec<f64>>) -> BTreeMap<String, PoseScore> {
     out
 }
 
-fn mat(v: &serde_json::Value) -> Option<Matrix3<f64>> {
-    let r = v.as_array()?;
-    let mut m = Matrix3::zeros();
-    for i in 0..3 {
-        for j in 0..3 {
-            m[(i, j)] = r.get(i)?.get(j)?.as_f64()?;
-        }
-    }
-    Some(m)
+/// Per category means of `per`, plus "mean" over categories.
+fn means(per: &BTreeMap<String, Vec<f64>>) -> BTreeMap<String, f64> {
+    let mut m: BTreeMap<String, f64> = per
+        .iter()
+        .map(|(c, v)| (c.clone(), v.iter().sum::<f64>() / v.len().max(1) as f64))
+        .collect();
+    let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
+    m.insert("mean".into(), mean);
+    m
 }
 
 /// What to evaluate and how.
@@ -193,15 +201,473 @@ pub struct EvalOptions {
     /// the predicted pose, a model scoring its best (the paper: 1).
     pub off_viewpoints: usize,
     /// Off+Sil / GT+Sil: candidates (0 = every model of the category), weight, spans.
-    pub verify: crate::verify::VerifyOptions,
+    pub verify: VerifyOptions,
     /// Refine the pose by silhouettes (needs the reranker's renderer).
     pub refine: bool,
     /// IoU gain below which refinement keeps the network's pose.
     pub refine_min_gain: f32,
 }
 
-/// Evaluates `net` and `index` on the queries of `annotations` (a
-/// `gen-queries` JSONL); `reranker` serves the Pred setup.
+impl EvalOptions {
+    fn wants(&self, s: Setup) -> bool {
+        self.setups.contains(&s)
+    }
+
+    fn wants_silhouette_setup(&self) -> bool {
+        self.wants(Setup::OffSil) || self.wants(Setup::GtSil)
+    }
+}
+
+/// Refuses setups that the networks or the index cannot serve, before any
+/// query runs.
+fn check_setups(
+    index: &Index,
+    net: &PoseNet,
+    opts: &EvalOptions,
+    reranker: Option<&Reranker>,
+) -> Result<(), EvalError> {
+    if (opts.wants(Setup::Pred) || opts.refine) && reranker.is_none() {
+        return Err(EvalError::NoReranker);
+    }
+    if (opts.wants_silhouette_setup() || opts.refine) && net.card.mask.is_none() {
+        return Err(EvalError::NoMask {
+            model: net.model.path().to_path_buf(),
+        });
+    }
+    if opts.wants_silhouette_setup() && index.silhouettes.is_none() {
+        return Err(EvalError::NoSilhouettes {
+            index: index.dir.clone(),
+        });
+    }
+    crate::query::check_pairing(net, index)?;
+    Ok(())
+}
+
+/// Everything counted and timed over the queries.
+#[derive(Default)]
+struct Tally {
+    queries: usize,
+    /// category → pose errors (degrees), specific and agnostic heads, refined.
+    specific: BTreeMap<String, Vec<f64>>,
+    agnostic: BTreeMap<String, Vec<f64>>,
+    refined: BTreeMap<String, Vec<f64>>,
+    mask_ious: BTreeMap<String, Vec<f64>>,
+    /// setup → category → (hits, queries).
+    hits: BTreeMap<Setup, BTreeMap<String, (usize, usize)>>,
+    /// ms: network + PnP, and per stage.
+    latency: Vec<f64>,
+    network: Vec<f64>,
+    pnp: Vec<f64>,
+    search: Vec<f64>,
+    pred: Vec<f64>,
+    verify: Vec<f64>,
+    refine: Vec<f64>,
+    pred_candidates: usize,
+    verify_candidates: usize,
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl Tally {
+    fn report(mut self, off_viewpoints: usize, refine: bool) -> EvalReport {
+        let mut top1 = BTreeMap::new();
+        for (s, per) in &self.hits {
+            let mut m: BTreeMap<String, f64> = per
+                .iter()
+                .map(|(c, (h, t))| (c.clone(), *h as f64 / *t as f64))
+                .collect();
+            let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
+            m.insert("mean".into(), mean);
+            top1.insert(s.name().to_string(), m);
+        }
+        let [p50, p99] = percentiles(&mut self.latency);
+        let mut stage_latency_ms = BTreeMap::new();
+        for (name, v) in [
+            ("network", &mut self.network),
+            ("pnp", &mut self.pnp),
+            ("search", &mut self.search),
+            ("pred", &mut self.pred),
+            ("verify", &mut self.verify),
+            ("refine", &mut self.refine),
+        ] {
+            if !v.is_empty() {
+                stage_latency_ms.insert(name.to_string(), percentiles(v));
+            }
+        }
+        let per_run = |n: usize, runs: usize| {
+            if runs == 0 {
+                0.0
+            } else {
+                n as f64 / runs as f64
+            }
+        };
+        EvalReport {
+            queries: self.queries,
+            categories: self.specific.keys().cloned().collect(),
+            pose_specific: with_mean(self.specific),
+            pose_agnostic: with_mean(self.agnostic),
+            top1,
+            latency_ms_p50: p50,
+            latency_ms_p99: p99,
+            stage_latency_ms,
+            pred_candidates_mean: per_run(self.pred_candidates, self.pred.len()),
+            off_viewpoints,
+            pose_refined: refine.then(|| with_mean(self.refined)),
+            mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
+            verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
+        }
+    }
+}
+
+/// One query's pose: the category-specific head's estimate (the agnostic
+/// head's for a category the network lacks) and the agnostic one; `None`
+/// where PnP failed, a wrong answer rather than a reason to stop.
+struct Posed {
+    specific: Option<PoseEstimate>,
+    agnostic: Option<PoseEstimate>,
+}
+
+/// The evaluation of one index and network, shared by every query.
+struct Evaluator<'a> {
+    index: &'a Index,
+    net: &'a PoseNet,
+    opts: &'a EvalOptions,
+    reranker: Option<&'a Reranker>,
+    lookup: GridLookup,
+    /// The grid viewpoint of the canonical frontal view (Cano).
+    cano: u32,
+}
+
+/// The top rows one query's setups found (refinement starts from them).
+#[derive(Default)]
+struct Tops {
+    off: Option<u64>,
+    sil: Option<u64>,
+}
+
+impl<'a> Evaluator<'a> {
+    fn new(
+        index: &'a Index,
+        net: &'a PoseNet,
+        opts: &'a EvalOptions,
+        reranker: Option<&'a Reranker>,
+    ) -> Result<Self, EvalError> {
+        let grid = index.manifest.params.grid;
+        let lookup =
+            GridLookup::new(&grid, opts.off_viewpoints.max(1)).map_err(|e| EvalError::Grid {
+                index: index.dir.clone(),
+                message: e.to_string(),
+            })?;
+        let frontal = pascal::opencv_rotation(&Viewpoint {
+            azimuth: 0.0,
+            elevation: 0.0,
+            theta: 0.0,
+            distance: grid.distance,
+        });
+        let cano = lookup.nearest(&frontal, 1)[0].0 as u32;
+        Ok(Evaluator {
+            index,
+            net,
+            opts,
+            reranker,
+            lookup,
+            cano,
+        })
+    }
+
+    fn k_off(&self) -> usize {
+        self.opts.off_viewpoints.max(1)
+    }
+
+    /// One network run serves both heads.
+    fn pose(
+        &self,
+        img: &RgbImage,
+        category: &str,
+        cam: &Intrinsics,
+        t: &mut Tally,
+    ) -> Result<Posed, EvalError> {
+        // gen-queries crops are framed like the network's input already.
+        let whole = crate::pose::estimate::framed_box(img.width, img.height);
+        let start = Instant::now();
+        let known = self.net.card.categories.iter().any(|c| c == category);
+        let inf = self.net.infer(img, whole)?;
+        let t_inf = ms_since(start);
+        let solve = |cat: Option<&str>| -> Result<Option<PoseEstimate>, EvalError> {
+            match inf.solve(self.net.head_of(cat)?, cat, cam) {
+                Ok(e) => Ok(Some(e)),
+                Err(PoseError::Pnp(_)) => Ok(None),
+                Err(e) => Err(e.into()),
+            }
+        };
+        let specific = solve(known.then_some(category))?;
+        let total = ms_since(start);
+        t.latency.push(total);
+        t.network.push(t_inf);
+        t.pnp.push(total - t_inf);
+        let agnostic = if known {
+            solve(None)?
+        } else {
+            specific.clone()
+        };
+        Ok(Posed { specific, agnostic })
+    }
+
+    /// Evaluates the query of annotation line `line`.
+    fn one(
+        &self,
+        ann: &Annotations,
+        line: usize,
+        rec: &QueryRecord,
+        rng: &mut Rng,
+        t: &mut Tally,
+    ) -> Result<(), EvalError> {
+        let img = image_io::read_rgb_png(&ann.resolve(&rec.image))
+            .map_err(|e| ann.error(line, e.to_string()))?;
+        let r_gt = rec.rotation();
+        let category = rec.category.as_str();
+        let posed = self.pose(&img, category, &rec.intrinsics(), t)?;
+        let err = |e: &Option<PoseEstimate>| {
+            e.as_ref()
+                .map_or(180.0, |e| geodesic(&e.pose.rotation, &r_gt).to_degrees())
+        };
+        let e = &posed.specific;
+        t.specific.entry(category.into()).or_default().push(err(e));
+        t.agnostic
+            .entry(category.into())
+            .or_default()
+            .push(err(&posed.agnostic));
+        let mask = e.as_ref().and_then(|e| e.silhouette());
+        if self.net.card.mask.is_some() {
+            let iou = self.mask_iou(ann, line, rec, mask.as_ref())?;
+            t.mask_ious.entry(category.into()).or_default().push(iou);
+        }
+        let off: Option<Vec<u32>> = e.as_ref().map(|e| {
+            self.lookup
+                .nearest(&e.pose.rotation, self.k_off())
+                .iter()
+                .map(|v| v.0 as u32)
+                .collect()
+        });
+        let mut tops = Tops::default();
+        for &s in &self.opts.setups {
+            let c = t
+                .hits
+                .entry(s)
+                .or_default()
+                .entry(category.into())
+                .or_default();
+            c.1 += 1;
+            let (Some(e), Some(off)) = (e, &off) else {
+                continue;
+            };
+            let Some(best) =
+                self.setup_top(s, ann, line, rec, e, off, mask.as_ref(), rng, &mut tops, t)?
+            else {
+                continue;
+            };
+            let ok = self.index.models.get(best).map_err(SearchError::from)?.id == rec.model_id;
+            if let Some(c) = t.hits.get_mut(&s).and_then(|m| m.get_mut(category)) {
+                c.0 += ok as usize;
+            }
+        }
+        if self.opts.refine {
+            let err =
+                self.refined_error(e, off.as_deref(), mask.as_ref(), &tops, &r_gt, category, t)?;
+            t.refined.entry(category.into()).or_default().push(err);
+        }
+        t.queries += 1;
+        Ok(())
+    }
+
+    /// Tight-box IoU of the predicted silhouette with the annotation's true one.
+    fn mask_iou(
+        &self,
+        ann: &Annotations,
+        line: usize,
+        rec: &QueryRecord,
+        mask: Option<&Bits>,
+    ) -> Result<f64, EvalError> {
+        let Some(d) = &rec.depth else {
+            return Err(ann.error(line, "no depth image").into());
+        };
+        let truth = image_io::read_depth_png(&ann.resolve(d))
+            .map_err(|e| ann.error(line, e.to_string()))?
+            .0;
+        Ok(match (crate::silhouette::from_depth(&truth), mask) {
+            (Some(t), Some(m)) => crate::silhouette::iou(&t, m) as f64,
+            _ => 0.0,
+        })
+    }
+
+    /// The top row of setup `s` for one query (`None`: nothing found).
+    #[allow(clippy::too_many_arguments)]
+    fn setup_top(
+        &self,
+        s: Setup,
+        ann: &Annotations,
+        line: usize,
+        rec: &QueryRecord,
+        e: &PoseEstimate,
+        off: &[u32],
+        mask: Option<&Bits>,
+        rng: &mut Rng,
+        tops: &mut Tops,
+        t: &mut Tally,
+    ) -> Result<Option<u64>, EvalError> {
+        let index = self.index;
+        let range = index.category_range(&rec.category);
+        let method = self.opts.method;
+        let r_gt = rec.rotation();
+        let one: [u32; 1];
+        let views: &[u32] = match s {
+            Setup::OffSil | Setup::GtSil => {
+                let Some(m) = mask else { return Ok(None) };
+                let top = self.silhouette_top(s, ann, line, rec, e, off, m, t)?;
+                if s == Setup::OffSil {
+                    tops.sil = top;
+                }
+                return Ok(top);
+            }
+            Setup::Pred => return self.pred_top(e, off, range, t),
+            Setup::Gt => {
+                one = [self.lookup.nearest(&r_gt, 1)[0].0 as u32];
+                &one
+            }
+            Setup::Off => off,
+            Setup::Cano => std::slice::from_ref(&self.cano),
+            Setup::Rand => {
+                one = [rng.below(index.manifest.params.grid.len() as u64) as u32];
+                &one
+            }
+        };
+        let start = Instant::now();
+        let top = search_viewpoints(index, &e.descriptor, views, 1, method, range)?
+            .first()
+            .map(|h| h.row);
+        if s == Setup::Off {
+            t.search.push(ms_since(start));
+            tops.off = top;
+        }
+        Ok(top)
+    }
+
+    /// Off+Sil (around the predicted pose) or GT+Sil (around the true one):
+    /// the descriptor's candidates re-scored by silhouette, query's
+    /// [`verify_hits`] stage.
+    #[allow(clippy::too_many_arguments)]
+    fn silhouette_top(
+        &self,
+        s: Setup,
+        ann: &Annotations,
+        line: usize,
+        rec: &QueryRecord,
+        e: &PoseEstimate,
+        off: &[u32],
+        mask: &Bits,
+        t: &mut Tally,
+    ) -> Result<Option<u64>, EvalError> {
+        let index = self.index;
+        let range = index.category_range(&rec.category);
+        let (a, b) = range.unwrap_or((0, index.manifest.n_models));
+        let n = match self.opts.verify.candidates {
+            0 => (b - a) as usize,
+            n => n,
+        };
+        let start = Instant::now();
+        let (views, r_around): (Vec<u32>, Matrix3<f64>) = if s == Setup::OffSil {
+            let r_app = verify::apparent(&e.pose.translation) * e.pose.rotation;
+            (off.to_vec(), r_app)
+        } else {
+            let t_gt = rec
+                .translation()
+                .ok_or_else(|| ann.error(line, "t is not a 3-vector"))?;
+            let r_gt = rec.rotation();
+            (
+                vec![self.lookup.nearest(&r_gt, 1)[0].0 as u32],
+                verify::apparent(&t_gt) * r_gt,
+            )
+        };
+        let mut cands =
+            search_viewpoints(index, &e.descriptor, &views, n, self.opts.method, range)?;
+        let found = cands.len();
+        let ranked = verify_hits(index, &mut cands, found, mask, &r_around, &self.opts.verify)?;
+        if s == Setup::OffSil {
+            t.verify.push(ms_since(start));
+            t.verify_candidates += found;
+        }
+        Ok(ranked.first().map(|x| x.row))
+    }
+
+    /// Pred: every model of the range rendered online under the predicted
+    /// pose, or the best `max_candidates` of the Off search.
+    fn pred_top(
+        &self,
+        e: &PoseEstimate,
+        off: &[u32],
+        range: Option<(u64, u64)>,
+        t: &mut Tally,
+    ) -> Result<Option<u64>, EvalError> {
+        let r = self.reranker.ok_or(EvalError::NoReranker)?;
+        let start = Instant::now();
+        let (a, b) = range.unwrap_or((0, self.index.manifest.n_models));
+        let max = self.opts.pred.max_candidates;
+        let rows: Vec<u64> = if max == 0 || (b - a) as usize <= max {
+            (a..b).collect()
+        } else {
+            search_viewpoints(self.index, &e.descriptor, off, max, self.opts.method, range)?
+                .iter()
+                .map(|h| h.row)
+                .collect()
+        };
+        t.pred_candidates += rows.len();
+        let ranked = r.rank(self.index, &rows, e)?;
+        t.pred.push(ms_since(start));
+        Ok(ranked.first().map(|x| x.row))
+    }
+
+    /// The error of the pose refined against the top model of Off+Sil (Off
+    /// without it; searched here when Off did not run).
+    #[allow(clippy::too_many_arguments)]
+    fn refined_error(
+        &self,
+        e: &Option<PoseEstimate>,
+        off: Option<&[u32]>,
+        mask: Option<&Bits>,
+        tops: &Tops,
+        r_gt: &Matrix3<f64>,
+        category: &str,
+        t: &mut Tally,
+    ) -> Result<f64, EvalError> {
+        let r = self.reranker.ok_or(EvalError::NoReranker)?;
+        let range = self.index.category_range(category);
+        let top = match (tops.sil.or(tops.off), e, off) {
+            (Some(top), _, _) => Some(top),
+            (None, Some(e), Some(off)) => {
+                search_viewpoints(self.index, &e.descriptor, off, 1, self.opts.method, range)?
+                    .first()
+                    .map(|h| h.row)
+            }
+            _ => None,
+        };
+        Ok(match (e, mask, top) {
+            (Some(e), Some(m), Some(row)) => {
+                let start = Instant::now();
+                let f = verify::refine(self.index, r, row, m, &e.pose, self.opts.refine_min_gain)?;
+                t.refine.push(ms_since(start));
+                geodesic(&f.rotation, r_gt).to_degrees()
+            }
+            (Some(e), _, _) => geodesic(&e.pose.rotation, r_gt).to_degrees(),
+            _ => 180.0,
+        })
+    }
+}
+
+/// Evaluates `net` and `index` on the queries of `annotations` (an
+/// annotations JSONL, [`Annotations::read`]); `reranker` serves the Pred
+/// setup and refinement.
 pub fn evaluate(
     index: &Index,
     net: &PoseNet,
@@ -209,344 +675,20 @@ pub fn evaluate(
     opts: &EvalOptions,
     reranker: Option<&Reranker>,
 ) -> Result<EvalReport, EvalError> {
-    let (setups, method, limit, seed, pred) = (
-        &opts.setups[..],
-        opts.method,
-        opts.limit,
-        opts.seed,
-        opts.pred,
-    );
-    if (setups.contains(&Setup::Pred) || opts.refine) && reranker.is_none() {
-        return Err(EvalError::NoReranker);
+    check_setups(index, net, opts, reranker)?;
+    let ann = Annotations::read(annotations, opts.limit)?;
+    let ev = Evaluator::new(index, net, opts, reranker)?;
+    let mut rng = Rng::new(opts.seed);
+    let mut tally = Tally::default();
+    for (line, rec) in &ann.records {
+        ev.one(&ann, *line, rec, &mut rng, &mut tally)?;
     }
-    let wants_sil =
-        setups.contains(&Setup::OffSil) || setups.contains(&Setup::GtSil) || opts.refine;
-    if wants_sil && net.card.mask.is_none() {
-        return Err(EvalError::NoMask {
-            model: net.model.path().to_path_buf(),
+    if tally.queries == 0 {
+        return Err(EvalError::NoQueries {
+            path: ann.path.clone(),
         });
     }
-    if (setups.contains(&Setup::OffSil) || setups.contains(&Setup::GtSil))
-        && index.silhouettes.is_none()
-    {
-        return Err(EvalError::NoSilhouettes {
-            index: index.dir.clone(),
-        });
-    }
-    crate::query::check_pairing(net, index)?;
-    let bad = |message: String| EvalError::Annotations {
-        path: annotations.to_path_buf(),
-        message,
-    };
-    let text =
-        std::fs::read_to_string(annotations).map_err(|e| bad(format!("cannot read: {e}")))?;
-    let dir = annotations.parent().unwrap_or(Path::new("."));
-    let grid = index.manifest.params.grid;
-    let k_off = opts.off_viewpoints.max(1);
-    let lookup = GridLookup::new(&grid, k_off).map_err(|e| bad(format!("index grid: {e}")))?;
-    let cano = lookup.nearest(
-        &pascal::opencv_rotation(&Viewpoint {
-            azimuth: 0.0,
-            elevation: 0.0,
-            theta: 0.0,
-            distance: grid.distance,
-        }),
-        1,
-    )[0]
-    .0 as u32;
-    let mut rng = Rng::new(seed);
-    let (mut spec, mut agn): (BTreeMap<String, Vec<f64>>, BTreeMap<String, Vec<f64>>) =
-        Default::default();
-    let mut hits: BTreeMap<Setup, BTreeMap<String, (usize, usize)>> = BTreeMap::new();
-    let mut latency = Vec::new();
-    let (mut t_net, mut t_pnp, mut t_search, mut t_pred) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut pred_cands = 0usize;
-    let (mut ver_cands, mut ver_runs) = (0usize, 0usize);
-    let mut refined: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    let mut mask_ious: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    let mut t_verify = Vec::new();
-    let mut t_refine = Vec::new();
-    let mut n = 0;
-    for (lineno, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        if limit.is_some_and(|l| n >= l) {
-            break;
-        }
-        let a: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| bad(format!("line {}: {e}", lineno + 1)))?;
-        let field = |k: &str| {
-            a.get(k)
-                .ok_or_else(|| bad(format!("line {}: no field {k:?}", lineno + 1)))
-        };
-        let category = field("category")?.as_str().unwrap_or("").to_string();
-        let model_id = field("model_id")?.as_str().unwrap_or("").to_string();
-        let r_gt =
-            mat(field("R")?).ok_or_else(|| bad(format!("line {}: R is not 3×3", lineno + 1)))?;
-        let k =
-            mat(field("K")?).ok_or_else(|| bad(format!("line {}: K is not 3×3", lineno + 1)))?;
-        let img_path = dir.join(field("image")?.as_str().unwrap_or(""));
-        let img = image_io::read_rgb_png(&img_path)
-            .map_err(|e| bad(format!("line {}: {e}", lineno + 1)))?;
-        let kk = Intrinsics {
-            fx: k[(0, 0)],
-            fy: k[(1, 1)],
-            cx: k[(0, 2)],
-            cy: k[(1, 2)],
-        };
-        // gen-queries crops are framed like the network's input already.
-        let whole = crate::pose::estimate::framed_box(img.width, img.height);
-        let t = Instant::now();
-        let known = net.card.categories.iter().any(|c| c == &category);
-        // One network run serves both heads. A PnP failure (wild corners)
-        // is a wrong answer, not a reason to stop.
-        let inf = net.infer(&img, whole)?;
-        let t_inf = t.elapsed().as_secs_f64() * 1e3;
-        let solve =
-            |cat: Option<&str>| -> Result<Option<crate::pose::estimate::PoseEstimate>, EvalError> {
-                match inf.solve(net.head_of(cat)?, cat, &kk) {
-                    Ok(e) => Ok(Some(e)),
-                    Err(PoseError::Pnp(_)) => Ok(None),
-                    Err(e) => Err(e.into()),
-                }
-            };
-        let e = solve(known.then_some(category.as_str()))?;
-        let total = t.elapsed().as_secs_f64() * 1e3;
-        latency.push(total);
-        t_net.push(t_inf);
-        t_pnp.push(total - t_inf);
-        let ea = if known { solve(None)? } else { e.clone() };
-        let err = |e: &Option<crate::pose::estimate::PoseEstimate>| {
-            e.as_ref()
-                .map_or(180.0, |e| geodesic(&e.pose.rotation, &r_gt).to_degrees())
-        };
-        spec.entry(category.clone()).or_default().push(err(&e));
-        agn.entry(category.clone()).or_default().push(err(&ea));
-        let range = index.category_range(&category);
-        let mask = e.as_ref().and_then(|e| e.silhouette());
-        if net.card.mask.is_some() {
-            let truth = match a.get("depth").and_then(|d| d.as_str()) {
-                Some(d) => {
-                    image_io::read_depth_png(&dir.join(d))
-                        .map_err(|e| bad(format!("line {}: {e}", lineno + 1)))?
-                        .0
-                }
-                None => return Err(bad(format!("line {}: no depth image", lineno + 1))),
-            };
-            let iou = match (crate::silhouette::from_depth(&truth), &mask) {
-                (Some(t), Some(m)) => crate::silhouette::iou(&t, m) as f64,
-                _ => 0.0,
-            };
-            mask_ious.entry(category.clone()).or_default().push(iou);
-        }
-        let mut off_top: Option<u64> = None;
-        let mut sil_top: Option<u64> = None;
-        let off: Option<Vec<u32>> = e.as_ref().map(|e| {
-            lookup
-                .nearest(&e.pose.rotation, k_off)
-                .iter()
-                .map(|v| v.0 as u32)
-                .collect()
-        });
-        for &s in setups {
-            let c = hits
-                .entry(s)
-                .or_default()
-                .entry(category.clone())
-                .or_default();
-            c.1 += 1;
-            let (Some(e), Some(off)) = (&e, &off) else {
-                continue;
-            };
-            let best = if s == Setup::OffSil || s == Setup::GtSil {
-                let (Some(m), Some(table)) = (&mask, &index.silhouettes) else {
-                    continue;
-                };
-                let (a0, b0) = range.unwrap_or((0, index.manifest.n_models));
-                let n_c = if opts.verify.candidates == 0 {
-                    (b0 - a0) as usize
-                } else {
-                    opts.verify.candidates
-                };
-                let tv = Instant::now();
-                let (vs, r_around): (Vec<u32>, Matrix3<f64>) = if s == Setup::OffSil {
-                    (
-                        off.clone(),
-                        crate::verify::apparent(&e.pose.translation) * e.pose.rotation,
-                    )
-                } else {
-                    let t_gt = a
-                        .get("t")
-                        .and_then(|t| t.as_array())
-                        .and_then(|t| {
-                            Some(nalgebra::Vector3::new(
-                                t.first()?.as_f64()?,
-                                t.get(1)?.as_f64()?,
-                                t.get(2)?.as_f64()?,
-                            ))
-                        })
-                        .ok_or_else(|| bad(format!("line {}: t is not a 3-vector", lineno + 1)))?;
-                    (
-                        vec![lookup.nearest(&r_gt, 1)[0].0 as u32],
-                        crate::verify::apparent(&t_gt) * r_gt,
-                    )
-                };
-                let cands = search_viewpoints(index, &e.descriptor, &vs, n_c, method, range)?;
-                let views = crate::verify::neighbourhood(
-                    &grid,
-                    &r_around,
-                    opts.verify.azimuth_span_deg,
-                    opts.verify.elevation_span_deg,
-                );
-                let ranked = crate::verify::verify(table, &cands, m, &views, opts.verify.weight)
-                    .map_err(SearchError::from)?;
-                if s == Setup::OffSil {
-                    t_verify.push(tv.elapsed().as_secs_f64() * 1e3);
-                    ver_cands += cands.len();
-                    ver_runs += 1;
-                    sil_top = ranked.first().map(|x| x.row);
-                }
-                ranked.first().map(|x| x.row)
-            } else if s == Setup::Pred {
-                let r = reranker.ok_or(EvalError::NoReranker)?;
-                let tp = Instant::now();
-                let (a, b) = range.unwrap_or((0, index.manifest.n_models));
-                let rows: Vec<u64> =
-                    if pred.max_candidates == 0 || (b - a) as usize <= pred.max_candidates {
-                        (a..b).collect()
-                    } else {
-                        search_viewpoints(
-                            index,
-                            &e.descriptor,
-                            off,
-                            pred.max_candidates,
-                            method,
-                            range,
-                        )?
-                        .iter()
-                        .map(|h| h.row)
-                        .collect()
-                    };
-                pred_cands += rows.len();
-                let ranked = r.rank(index, &rows, e)?;
-                t_pred.push(tp.elapsed().as_secs_f64() * 1e3);
-                ranked.first().map(|x| x.row)
-            } else {
-                let one: [u32; 1];
-                let v: &[u32] = match s {
-                    Setup::Gt => {
-                        one = [lookup.nearest(&r_gt, 1)[0].0 as u32];
-                        &one
-                    }
-                    Setup::Off => off,
-                    Setup::Cano => std::slice::from_ref(&cano),
-                    Setup::Rand => {
-                        one = [rng.below(grid.len() as u64) as u32];
-                        &one
-                    }
-                    Setup::Pred | Setup::OffSil | Setup::GtSil => unreachable!("handled above"),
-                };
-                let ts = Instant::now();
-                let top = search_viewpoints(index, &e.descriptor, v, 1, method, range)?;
-                if s == Setup::Off {
-                    t_search.push(ts.elapsed().as_secs_f64() * 1e3);
-                    off_top = top.first().map(|h| h.row);
-                }
-                top.first().map(|h| h.row)
-            };
-            let ok = match best {
-                Some(row) => index.models.get(row).map_err(SearchError::from)?.id == model_id,
-                None => false,
-            };
-            if let Some(c) = hits.get_mut(&s).and_then(|m| m.get_mut(&category)) {
-                c.0 += ok as usize;
-            }
-        }
-        if opts.refine {
-            let r = reranker.ok_or(EvalError::NoReranker)?;
-            let top = match (sil_top.or(off_top), &e, &off) {
-                (Some(t), _, _) => Some(t),
-                (None, Some(e), Some(off)) => {
-                    search_viewpoints(index, &e.descriptor, off, 1, method, range)?
-                        .first()
-                        .map(|h| h.row)
-                }
-                _ => None,
-            };
-            let err = match (&e, &mask, top) {
-                (Some(e), Some(m), Some(row)) => {
-                    let tr = Instant::now();
-                    let f = crate::verify::refine(index, r, row, m, &e.pose, opts.refine_min_gain)?;
-                    t_refine.push(tr.elapsed().as_secs_f64() * 1e3);
-                    geodesic(&f.rotation, &r_gt).to_degrees()
-                }
-                (Some(e), _, _) => geodesic(&e.pose.rotation, &r_gt).to_degrees(),
-                _ => 180.0,
-            };
-            refined.entry(category.clone()).or_default().push(err);
-        }
-        n += 1;
-    }
-    if n == 0 {
-        return Err(bad("no queries".into()));
-    }
-    let mut top1 = BTreeMap::new();
-    for (s, per) in hits {
-        let mut m: BTreeMap<String, f64> = per
-            .iter()
-            .map(|(c, (h, t))| (c.clone(), *h as f64 / *t as f64))
-            .collect();
-        let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
-        m.insert("mean".into(), mean);
-        top1.insert(s.name().to_string(), m);
-    }
-    let [p50, p99] = percentiles(&mut latency);
-    let mut stage_latency_ms = BTreeMap::new();
-    for (name, v) in [
-        ("network", &mut t_net),
-        ("pnp", &mut t_pnp),
-        ("search", &mut t_search),
-        ("pred", &mut t_pred),
-        ("verify", &mut t_verify),
-        ("refine", &mut t_refine),
-    ] {
-        if !v.is_empty() {
-            stage_latency_ms.insert(name.to_string(), percentiles(v));
-        }
-    }
-    Ok(EvalReport {
-        queries: n,
-        categories: spec.keys().cloned().collect(),
-        pose_specific: with_mean(spec),
-        pose_agnostic: with_mean(agn),
-        top1,
-        latency_ms_p50: p50,
-        latency_ms_p99: p99,
-        stage_latency_ms,
-        pred_candidates_mean: if t_pred.is_empty() {
-            0.0
-        } else {
-            pred_cands as f64 / t_pred.len() as f64
-        },
-        off_viewpoints: k_off,
-        pose_refined: opts.refine.then(|| with_mean(refined)),
-        mask_iou: (!mask_ious.is_empty()).then(|| {
-            let mut m: BTreeMap<String, f64> = mask_ious
-                .iter()
-                .map(|(c, v)| (c.clone(), v.iter().sum::<f64>() / v.len().max(1) as f64))
-                .collect();
-            let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
-            m.insert("mean".into(), mean);
-            m
-        }),
-        verify_candidates_mean: if ver_runs == 0 {
-            0.0
-        } else {
-            ver_cands as f64 / ver_runs as f64
-        },
-    })
+    Ok(tally.report(ev.k_off(), opts.refine))
 }
 
 /// The report as Markdown tables laid out like the paper's Tables 2 and 3.

@@ -9,6 +9,7 @@
 // Index loops are clearer than iterator chains in the numeric kernels.
 #![allow(clippy::needless_range_loop)]
 
+pub mod annotation;
 pub mod bench;
 pub mod camera;
 pub mod dataset;

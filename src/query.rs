@@ -4,16 +4,20 @@
 //! [`Reranker`] the best `rerank` of those are rendered again under the exact
 //! predicted pose and reordered (the *Pred* setting, `crate::rerank`).
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use nalgebra::Matrix3;
+
 use crate::camera::GridLookup;
-use crate::index::{search_viewpoints, Index, Method, SearchError};
+use crate::index::{search_viewpoints, Index, Method, ModelHit, SearchError};
 use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
 use crate::pose::pnp::Intrinsics;
 use crate::render::RgbImage;
-use crate::rerank::{RerankError, Reranker};
-use crate::verify::{self, Refined, VerifyOptions};
+use crate::rerank::{RerankError, Reranked, Reranker};
+use crate::silhouette::Bits;
+use crate::verify::{self, Refined, Verified, VerifyOptions};
 
 /// Why a query failed.
 #[derive(Debug, thiserror::Error)]
@@ -223,7 +227,192 @@ pub struct QueryResult {
     pub timings: Timings,
 }
 
-/// Runs one query against an open index.
+/// The rows of `category` in `index` (`None`: every row), refusing a
+/// category the index lacks.
+pub fn category_range(
+    index: &Index,
+    category: Option<&str>,
+) -> Result<Option<(u64, u64)>, QueryError> {
+    let Some(c) = category else { return Ok(None) };
+    index.category_range(c).map(Some).ok_or_else(|| {
+        QueryError::Mismatch(format!(
+            "{}: no category {c:?} in this index (it has: {})",
+            index.dir.display(),
+            index
+                .manifest
+                .categories
+                .iter()
+                .map(|c| c.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    })
+}
+
+/// Refuses a descriptor of another length than the index's vectors.
+fn check_descriptor(index: &Index, estimate: &PoseEstimate) -> Result<(), QueryError> {
+    let dim = index.manifest.params.dim as usize;
+    if estimate.descriptor.len() != dim {
+        return Err(QueryError::Mismatch(format!(
+            "the pose network's descriptor has {} values, the index {} holds {dim}: build the index with the matching depth network",
+            estimate.descriptor.len(),
+            index.dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// How many candidates to verify: `opts.verify.candidates`, refused when the
+/// index has no silhouettes or the network gave no mask.
+fn verify_count(
+    index: &Index,
+    net: &PoseNet,
+    mask: Option<&Bits>,
+    opts: &QueryOptions,
+) -> Result<usize, QueryError> {
+    if opts.verify.candidates == 0 {
+        return Ok(0);
+    }
+    if index.silhouettes.is_none() {
+        return Err(QueryError::NoSilhouettes {
+            index: index.dir.clone(),
+        });
+    }
+    if mask.is_none() {
+        return Err(QueryError::NoMask {
+            model: net.model.path().to_path_buf(),
+            refine: false,
+        });
+    }
+    Ok(opts.verify.candidates)
+}
+
+/// Re-scores the best `n` of `hits` by the IoU of `mask` with their
+/// silhouettes in the grid views around `r_around` (an apparent rotation,
+/// [`verify::apparent`]), moving them in their new order to the front.
+/// Returns the scores, best first; none when the index has no silhouettes.
+pub fn verify_hits(
+    index: &Index,
+    hits: &mut Vec<ModelHit>,
+    n: usize,
+    mask: &Bits,
+    r_around: &Matrix3<f64>,
+    opts: &VerifyOptions,
+) -> Result<Vec<Verified>, SearchError> {
+    let Some(table) = &index.silhouettes else {
+        return Ok(Vec::new());
+    };
+    let n = n.min(hits.len());
+    let views = verify::neighbourhood(
+        &index.manifest.params.grid,
+        r_around,
+        opts.azimuth_span_deg,
+        opts.elevation_span_deg,
+    );
+    let verified = verify::verify(table, &hits[..n], mask, &views, opts.weight)?;
+    // Row → hit once: looking each verified row up in the list would be
+    // quadratic in N (a million comparisons at N = 1,000).
+    let by_row: HashMap<u64, ModelHit> = hits[..n].iter().map(|h| (h.row, *h)).collect();
+    let head: Vec<ModelHit> = verified
+        .iter()
+        .filter_map(|x| by_row.get(&x.row).copied())
+        .collect();
+    hits.splice(..n, head);
+    Ok(verified)
+}
+
+/// Renders the best `n` of `hits` again under the predicted pose and moves
+/// them, reordered by the online distance, to the front.
+pub fn rerank_hits(
+    reranker: &Reranker,
+    index: &Index,
+    hits: &mut Vec<ModelHit>,
+    n: usize,
+    estimate: &PoseEstimate,
+) -> Result<Vec<Reranked>, RerankError> {
+    let n = n.min(hits.len());
+    let rows: Vec<u64> = hits[..n].iter().map(|h| h.row).collect();
+    let ranked = reranker.rank(index, &rows, estimate)?;
+    let by_row: HashMap<u64, ModelHit> = hits[..n].iter().map(|h| (h.row, *h)).collect();
+    let head: Vec<ModelHit> = ranked
+        .iter()
+        .filter_map(|x| by_row.get(&x.row).copied())
+        .collect();
+    hits.splice(..n, head);
+    Ok(ranked)
+}
+
+/// The pose refined against the top model's silhouettes, when asked.
+fn refine_top(
+    index: &Index,
+    net: &PoseNet,
+    opts: &QueryOptions,
+    reranker: Option<&Reranker>,
+    mask: Option<&Bits>,
+    estimate: &PoseEstimate,
+    top: Option<&ModelHit>,
+) -> Result<Option<Refined>, QueryError> {
+    if !opts.refine {
+        return Ok(None);
+    }
+    let Some(r) = reranker else {
+        return Err(QueryError::NoReranker);
+    };
+    let Some(m) = mask else {
+        return Err(QueryError::NoMask {
+            model: net.model.path().to_path_buf(),
+            refine: true,
+        });
+    };
+    let Some(top) = top else { return Ok(None) };
+    Ok(Some(verify::refine(
+        index,
+        r,
+        top.row,
+        m,
+        &estimate.pose,
+        opts.refine_min_gain,
+    )?))
+}
+
+/// The hits as answers, with their models' records and the scores of the
+/// later stages.
+fn retrieved(
+    index: &Index,
+    hits: &[ModelHit],
+    online: &[Reranked],
+    verified: &[Verified],
+) -> Result<Vec<Retrieved>, SearchError> {
+    let mut results = Vec::with_capacity(hits.len());
+    for (rank, h) in hits.iter().enumerate() {
+        let m = index.models.get(h.row)?;
+        let category = index
+            .manifest
+            .categories
+            .get(m.category as usize)
+            .map(|c| c.name.clone())
+            .unwrap_or_default();
+        let v = verified.iter().find(|x| x.row == h.row);
+        results.push(Retrieved {
+            rank: rank + 1,
+            model_id: m.id.to_string(),
+            category,
+            source_path: m.source_path.to_string(),
+            distance: h.distance,
+            viewpoint: h.viewpoint,
+            rerank_distance: online.iter().find(|x| x.row == h.row).map(|x| x.distance),
+            iou: v.map(|x| x.iou),
+            verify_score: v.map(|x| x.score),
+        });
+    }
+    Ok(results)
+}
+
+/// Runs one query against an open index: pose (crop, network, PnP), the grid
+/// viewpoints nearest it, their shards searched, then the optional stages
+/// (silhouette verification, online re-ranking, refinement) in that order.
+/// `eval` runs the same stages ([`category_range`] aside: it scores every
+/// category it meets), so its figures are this function's.
 pub fn query(
     index: &Index,
     lookup: &GridLookup,
@@ -235,145 +424,54 @@ pub fn query(
 ) -> Result<QueryResult, QueryError> {
     let t0 = Instant::now();
     check_pairing(net, index)?;
-    let range = match &opts.category {
-        None => None,
-        Some(c) => Some(index.category_range(c).ok_or_else(|| {
-            QueryError::Mismatch(format!(
-                "{}: no category {c:?} in this index (it has: {})",
-                index.dir.display(),
-                index
-                    .manifest
-                    .categories
-                    .iter()
-                    .map(|c| c.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-        })?),
-    };
-    let k = opts.intrinsics;
+    let range = category_range(index, opts.category.as_deref())?;
     let head = net.head_of(opts.category.as_deref())?;
     let inference = net.infer(image, box_px)?;
     let t_net = Instant::now();
-    let estimate = inference.solve(head, opts.category.as_deref(), &k)?;
+    let estimate = inference.solve(head, opts.category.as_deref(), &opts.intrinsics)?;
     let t1 = Instant::now();
-    let dim = index.manifest.params.dim as usize;
-    if estimate.descriptor.len() != dim {
-        return Err(QueryError::Mismatch(format!(
-            "the pose network's descriptor has {} values, the index {} holds {dim}: build the index with the matching depth network",
-            estimate.descriptor.len(),
-            index.dir.display()
-        )));
-    }
+    check_descriptor(index, &estimate)?;
     let near = lookup.nearest(&estimate.pose.rotation, opts.viewpoints.max(1));
     let vps: Vec<u32> = near.iter().map(|&(v, _)| v as u32).collect();
     let t2 = Instant::now();
-    let rerank = if reranker.is_some() { opts.rerank } else { 0 };
+    let n_rerank = if reranker.is_some() { opts.rerank } else { 0 };
     let mask = estimate.silhouette();
-    let n_verify = match (&index.silhouettes, &mask) {
-        (Some(_), Some(_)) => opts.verify.candidates,
-        _ => 0,
-    };
-    if opts.verify.candidates > 0 && n_verify == 0 {
-        return Err(if index.silhouettes.is_none() {
-            QueryError::NoSilhouettes {
-                index: index.dir.clone(),
-            }
-        } else {
-            QueryError::NoMask {
-                model: net.model.path().to_path_buf(),
-                refine: false,
-            }
-        });
-    }
+    let n_verify = verify_count(index, net, mask.as_ref(), opts)?;
+    let wanted = opts.k.max(n_rerank).max(n_verify);
     let mut hits = search_viewpoints(
         index,
         &estimate.descriptor,
         &vps,
-        opts.k.max(rerank).max(n_verify),
+        wanted,
         opts.method,
         range,
     )?;
     let t3 = Instant::now();
-    let mut verified = Vec::new();
-    if let (Some(table), Some(m), true) = (&index.silhouettes, &mask, n_verify > 0) {
-        let n = n_verify.min(hits.len());
-        let r_app = verify::apparent(&estimate.pose.translation) * estimate.pose.rotation;
-        let views = verify::neighbourhood(
-            &index.manifest.params.grid,
-            &r_app,
-            opts.verify.azimuth_span_deg,
-            opts.verify.elevation_span_deg,
-        );
-        verified = verify::verify(table, &hits[..n], m, &views, opts.verify.weight)
-            .map_err(SearchError::from)?;
-        // Row → hit once: looking each verified row up in the list would be
-        // quadratic in N (a million comparisons at N = 1,000).
-        let by_row: std::collections::HashMap<u64, _> =
-            hits[..n].iter().map(|h| (h.row, *h)).collect();
-        let head: Vec<_> = verified
-            .iter()
-            .filter_map(|x| by_row.get(&x.row).copied())
-            .collect();
-        hits.splice(..n, head);
-    }
-    let t_verify = Instant::now();
-    let mut online = Vec::new();
-    if let (Some(r), true) = (reranker, rerank > 0) {
-        let n = rerank.min(hits.len());
-        let rows: Vec<u64> = hits[..n].iter().map(|h| h.row).collect();
-        let ranked = r.rank(index, &rows, &estimate)?;
-        let mut head = Vec::with_capacity(n);
-        for x in &ranked {
-            if let Some(h) = hits[..n].iter().find(|h| h.row == x.row) {
-                head.push(*h);
-            }
+    let verified = match (&mask, n_verify) {
+        (Some(m), 1..) => {
+            let r_app = verify::apparent(&estimate.pose.translation) * estimate.pose.rotation;
+            verify_hits(index, &mut hits, n_verify, m, &r_app, &opts.verify)?
         }
-        hits.splice(..n, head);
-        online = ranked;
-    }
+        _ => Vec::new(),
+    };
+    let t_verify = Instant::now();
+    let online = match (reranker, n_rerank) {
+        (Some(r), 1..) => rerank_hits(r, index, &mut hits, n_rerank, &estimate)?,
+        _ => Vec::new(),
+    };
     hits.truncate(opts.k);
     let t4 = Instant::now();
-    let refined = match (opts.refine, reranker, &mask, hits.first()) {
-        (true, Some(r), Some(m), Some(top)) => Some(verify::refine(
-            index,
-            r,
-            top.row,
-            m,
-            &estimate.pose,
-            opts.refine_min_gain,
-        )?),
-        (true, None, _, _) => return Err(QueryError::NoReranker),
-        (true, _, None, _) => {
-            return Err(QueryError::NoMask {
-                model: net.model.path().to_path_buf(),
-                refine: true,
-            })
-        }
-        _ => None,
-    };
+    let refined = refine_top(
+        index,
+        net,
+        opts,
+        reranker,
+        mask.as_ref(),
+        &estimate,
+        hits.first(),
+    )?;
     let t5 = Instant::now();
-    let mut results = Vec::with_capacity(hits.len());
-    for (rank, h) in hits.iter().enumerate() {
-        let m = index.models.get(h.row).map_err(SearchError::from)?;
-        let category = index
-            .manifest
-            .categories
-            .get(m.category as usize)
-            .map(|c| c.name.clone())
-            .unwrap_or_default();
-        results.push(Retrieved {
-            rank: rank + 1,
-            model_id: m.id.to_string(),
-            category,
-            source_path: m.source_path.to_string(),
-            distance: h.distance,
-            viewpoint: h.viewpoint,
-            rerank_distance: online.iter().find(|x| x.row == h.row).map(|x| x.distance),
-            iou: verified.iter().find(|x| x.row == h.row).map(|x| x.iou),
-            verify_score: verified.iter().find(|x| x.row == h.row).map(|x| x.score),
-        });
-    }
+    let results = retrieved(index, &hits, &online, &verified)?;
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     Ok(QueryResult {
         estimate,

@@ -538,6 +538,17 @@ fn cli_end_to_end() {
             .or_insert(0) += 1;
     }
     assert_eq!(per_cat.values().cloned().collect::<Vec<_>>(), vec![8, 8, 8]);
+    // The consumers' typed reader (eval, demo, bench --e2e) takes every
+    // record gen-queries writes, with the same values.
+    let typed = viewdex::annotation::Annotations::read(&out, None).unwrap();
+    assert_eq!(typed.records.len(), 24);
+    for ((_, r), line) in typed.records.iter().zip(text.lines()) {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(r.model_id, v["model_id"].as_str().unwrap());
+        assert_eq!(r.depth.as_deref(), v["depth"].as_str());
+        assert_eq!(r.intrinsics().fx, v["K"][0][0].as_f64().unwrap());
+        assert_eq!(r.translation().unwrap().z, v["t"][2].as_f64().unwrap());
+    }
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
     assert_eq!(meta["complete"], true);

@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use super::error::{other, BoxError, Context, RunError};
+use crate::annotation::Annotations;
 use crate::camera::GridLookup;
 use crate::embed::BackendChoice;
 use crate::index::{Index, Method};
@@ -105,59 +106,7 @@ pub fn run(c: &E2eConfig, steps: &mut dyn Steps) -> Result<Vec<E2eRow>, RunError
         .context_with(|| format!("loading {}", pose_model.display()))?;
     let mut rows = Vec::new();
     for &n in &c.sizes {
-        let per = n.div_ceil(12).max(1);
-        let models = c.out.join(format!("models-{per}"));
-        let index = c
-            .out
-            .join(format!("index-{per}{}", if c.hnsw { "-hnsw" } else { "" }));
-        let crops = c.out.join(format!("queries-{per}"));
-        // A marker written after gen-models succeeded: a half-written
-        // collection from a killed run is generated again, not reused.
-        let done = models.join(".viewdex-bench-complete");
-        if !done.is_file() {
-            if models.exists() {
-                std::fs::remove_dir_all(&models)
-                    .context_with(|| format!("removing the partial {}", models.display()))?;
-            }
-            steps
-                .run(Step::GenModels {
-                    out: &models,
-                    per_category: per,
-                    seed: c.seed,
-                })
-                .map_err(RunError::Other)?;
-            std::fs::write(&done, b"").context_with(|| format!("writing {}", done.display()))?;
-        }
-        let reusable =
-            match reuse::reusable_index(&index, &c.model_dir.join("depth.onnx")).map_err(other)? {
-                Reuse::Reusable => true,
-                Reuse::Missing => false,
-                Reuse::Removed { why } => {
-                    steps.rebuilding(&index, &why);
-                    false
-                }
-            };
-        if !reusable {
-            steps
-                .run(Step::BuildIndex {
-                    models: &models,
-                    index: &index,
-                    model_dir: &c.model_dir,
-                    resume: index.exists(),
-                    hnsw: c.hnsw,
-                })
-                .map_err(RunError::Other)?;
-            reuse::mark_own_index(&index).map_err(other)?;
-        }
-        // gen-queries resumes a killed run and refuses changed settings itself.
-        steps
-            .run(Step::GenQueries {
-                models: &models,
-                crops: &crops,
-                count: c.queries,
-                seed: c.seed + 1,
-            })
-            .map_err(RunError::Other)?;
+        let (index, crops) = prepare(c, n, steps)?;
         let idx = Index::open(&index).context_with(|| format!("opening {}", index.display()))?;
         // Check every data block now, so the timed queries are the steady
         // state a server sees, not the first search's one-off check.
@@ -165,118 +114,167 @@ pub fn run(c: &E2eConfig, steps: &mut dyn Steps) -> Result<Vec<E2eRow>, RunError
             .context_with(|| format!("checking {}", index.display()))?;
         let lookup = GridLookup::new(&idx.manifest.params.grid, 1)
             .context_with(|| format!("{}: grid", index.display()))?;
-        let ann = crops.join("annotations.jsonl");
-        let text =
-            std::fs::read_to_string(&ann).context_with(|| format!("reading {}", ann.display()))?;
+        let ann = Annotations::read(&crops, Some(c.queries))
+            .context_with(|| format!("reading the queries of {}", crops.display()))?;
         let methods: Vec<Method> = if c.hnsw {
             vec![Method::Exact, Method::Hnsw { ef: c.ef }]
         } else {
             vec![Method::Exact]
         };
         for method in methods {
-            let (mut net_ms, mut pnp, mut look, mut search, mut total) =
-                (vec![], vec![], vec![], vec![], vec![]);
-            let mut ver = vec![];
-            let verify = if c.verify > 0 && net.card.mask.is_some() && idx.silhouettes.is_some() {
-                c.verify
-            } else {
-                0
-            };
-            let mut hits = 0usize;
-            let mut count = 0usize;
-            for (n, line) in text
-                .lines()
-                .enumerate()
-                .filter(|(_, l)| !l.trim().is_empty())
-                .take(c.queries)
-            {
-                let a: serde_json::Value = serde_json::from_str(line)
-                    .context_with(|| format!("{}:{}: not JSON", ann.display(), n + 1))?;
-                let img_path = crops.join(a["image"].as_str().unwrap_or_default());
-                let img = image_io::read_rgb_png(&img_path)
-                    .context_with(|| format!("reading {}", img_path.display()))?;
-                // The crop's own camera, so that PnP sees the true one.
-                let kk = |i: usize, j: usize| a["K"][i][j].as_f64();
-                let (Some(fx), Some(fy), Some(cx), Some(cy)) =
-                    (kk(0, 0), kk(1, 1), kk(0, 2), kk(1, 2))
-                else {
-                    return Err(RunError::Failed(format!(
-                        "{}: a record without a 3×3 K",
-                        ann.display()
-                    )));
-                };
-                let opts = QueryOptions {
-                    k: 1,
-                    viewpoints: 1,
-                    method,
-                    category: a["category"].as_str().map(str::to_string),
-                    intrinsics: crate::pose::pnp::Intrinsics { fx, fy, cx, cy },
-                    rerank: 0,
-                    verify: crate::verify::VerifyOptions {
-                        candidates: verify,
-                        ..Default::default()
-                    },
-                    refine: false,
-                    refine_min_gain: 0.0,
-                };
-                let whole = crate::pose::estimate::framed_box(img.width, img.height);
-                let r = match query(&idx, &lookup, &net, &img, whole, &opts, None) {
-                    Ok(r) => r,
-                    // A PnP failure is a wrong answer here, not a reason to stop.
-                    Err(crate::query::QueryError::Pose(crate::pose::estimate::PoseError::Pnp(
-                        _,
-                    ))) => {
-                        count += 1;
-                        continue;
-                    }
-                    Err(e) => {
-                        return Err(e).context_with(|| format!("querying {}", img_path.display()))
-                    }
-                };
-                count += 1;
-                hits += r
-                    .results
-                    .first()
-                    .is_some_and(|h| Some(h.model_id.as_str()) == a["model_id"].as_str())
-                    as usize;
-                let t = &r.timings;
-                net_ms.push(t.network_ms);
-                pnp.push(t.pnp_ms);
-                look.push(t.lookup_ms);
-                search.push(t.search_ms);
-                ver.push(t.verify_ms);
-                total.push(t.total_ms);
-            }
-            if total.is_empty() {
-                return Err(RunError::Failed(format!(
-                    "{}: no query could be answered",
-                    ann.display()
-                )));
-            }
-            rows.push(E2eRow {
-                models: idx.manifest.n_models,
-                viewpoints: idx.manifest.n_viewpoints,
-                vectors: idx.manifest.n_models * idx.manifest.n_viewpoints as u64,
-                method: match method {
-                    Method::Exact => "exact".into(),
-                    Method::Hnsw { ef } => format!("hnsw ef={ef}"),
-                },
-                queries: count,
-                network_p50_ms: pct(&mut net_ms, 0.5),
-                pnp_p50_ms: pct(&mut pnp, 0.5),
-                lookup_p50_ms: pct(&mut look, 0.5),
-                search_p50_ms: pct(&mut search, 0.5),
-                search_p99_ms: pct(&mut search, 0.99),
-                verify_candidates: verify,
-                verify_p50_ms: pct(&mut ver, 0.5),
-                verify_p99_ms: pct(&mut ver, 0.99),
-                total_p50_ms: pct(&mut total, 0.5),
-                total_p99_ms: pct(&mut total, 0.99),
-                top1_off: hits as f64 / count.max(1) as f64,
-            });
+            rows.push(measure(c, &net, &idx, &lookup, &ann, method)?);
         }
     }
     Ok(rows)
+}
+
+/// Makes (or reuses) the collection, index and crops of size `n`; returns
+/// the index and crop folders.
+fn prepare(c: &E2eConfig, n: usize, steps: &mut dyn Steps) -> Result<(PathBuf, PathBuf), RunError> {
+    let per = n.div_ceil(12).max(1);
+    let models = c.out.join(format!("models-{per}"));
+    let index = c
+        .out
+        .join(format!("index-{per}{}", if c.hnsw { "-hnsw" } else { "" }));
+    let crops = c.out.join(format!("queries-{per}"));
+    // A marker written after gen-models succeeded: a half-written
+    // collection from a killed run is generated again, not reused.
+    let done = models.join(".viewdex-bench-complete");
+    if !done.is_file() {
+        if models.exists() {
+            std::fs::remove_dir_all(&models)
+                .context_with(|| format!("removing the partial {}", models.display()))?;
+        }
+        steps
+            .run(Step::GenModels {
+                out: &models,
+                per_category: per,
+                seed: c.seed,
+            })
+            .map_err(RunError::Other)?;
+        std::fs::write(&done, b"").context_with(|| format!("writing {}", done.display()))?;
+    }
+    let reusable =
+        match reuse::reusable_index(&index, &c.model_dir.join("depth.onnx")).map_err(other)? {
+            Reuse::Reusable => true,
+            Reuse::Missing => false,
+            Reuse::Removed { why } => {
+                steps.rebuilding(&index, &why);
+                false
+            }
+        };
+    if !reusable {
+        steps
+            .run(Step::BuildIndex {
+                models: &models,
+                index: &index,
+                model_dir: &c.model_dir,
+                resume: index.exists(),
+                hnsw: c.hnsw,
+            })
+            .map_err(RunError::Other)?;
+        reuse::mark_own_index(&index).map_err(other)?;
+    }
+    // gen-queries resumes a killed run and refuses changed settings itself.
+    steps
+        .run(Step::GenQueries {
+            models: &models,
+            crops: &crops,
+            count: c.queries,
+            seed: c.seed + 1,
+        })
+        .map_err(RunError::Other)?;
+    Ok((index, crops))
+}
+
+/// Runs every crop of `ann` through [`query`] with `method`: one row.
+fn measure(
+    c: &E2eConfig,
+    net: &PoseNet,
+    idx: &Index,
+    lookup: &GridLookup,
+    ann: &Annotations,
+    method: Method,
+) -> Result<E2eRow, RunError> {
+    let (mut net_ms, mut pnp, mut look, mut search, mut total) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let mut ver = vec![];
+    let verify = if c.verify > 0 && net.card.mask.is_some() && idx.silhouettes.is_some() {
+        c.verify
+    } else {
+        0
+    };
+    let mut hits = 0usize;
+    let mut count = 0usize;
+    for (_, rec) in &ann.records {
+        let img_path = ann.resolve(&rec.image);
+        let img = image_io::read_rgb_png(&img_path)
+            .context_with(|| format!("reading {}", img_path.display()))?;
+        let opts = QueryOptions {
+            k: 1,
+            viewpoints: 1,
+            method,
+            category: Some(rec.category.clone()),
+            // The crop's own camera, so that PnP sees the true one.
+            intrinsics: rec.intrinsics(),
+            rerank: 0,
+            verify: crate::verify::VerifyOptions {
+                candidates: verify,
+                ..Default::default()
+            },
+            refine: false,
+            refine_min_gain: 0.0,
+        };
+        let whole = crate::pose::estimate::framed_box(img.width, img.height);
+        let r = match query(idx, lookup, net, &img, whole, &opts, None) {
+            Ok(r) => r,
+            // A PnP failure is a wrong answer here, not a reason to stop.
+            Err(crate::query::QueryError::Pose(crate::pose::estimate::PoseError::Pnp(_))) => {
+                count += 1;
+                continue;
+            }
+            Err(e) => return Err(e).context_with(|| format!("querying {}", img_path.display())),
+        };
+        count += 1;
+        hits += r
+            .results
+            .first()
+            .is_some_and(|h| h.model_id == rec.model_id) as usize;
+        let t = &r.timings;
+        net_ms.push(t.network_ms);
+        pnp.push(t.pnp_ms);
+        look.push(t.lookup_ms);
+        search.push(t.search_ms);
+        ver.push(t.verify_ms);
+        total.push(t.total_ms);
+    }
+    if total.is_empty() {
+        return Err(RunError::Failed(format!(
+            "{}: no query could be answered",
+            ann.path.display()
+        )));
+    }
+    Ok(E2eRow {
+        models: idx.manifest.n_models,
+        viewpoints: idx.manifest.n_viewpoints,
+        vectors: idx.manifest.n_models * idx.manifest.n_viewpoints as u64,
+        method: match method {
+            Method::Exact => "exact".into(),
+            Method::Hnsw { ef } => format!("hnsw ef={ef}"),
+        },
+        queries: count,
+        network_p50_ms: pct(&mut net_ms, 0.5),
+        pnp_p50_ms: pct(&mut pnp, 0.5),
+        lookup_p50_ms: pct(&mut look, 0.5),
+        search_p50_ms: pct(&mut search, 0.5),
+        search_p99_ms: pct(&mut search, 0.99),
+        verify_candidates: verify,
+        verify_p50_ms: pct(&mut ver, 0.5),
+        verify_p99_ms: pct(&mut ver, 0.99),
+        total_p50_ms: pct(&mut total, 0.5),
+        total_p99_ms: pct(&mut total, 0.99),
+        top1_off: hits as f64 / count.max(1) as f64,
+    })
 }
 
 /// The Markdown table of `rows` (printed, and written as `e2e.md`).

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use super::{arg as s, run_step};
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 
 /// Flags of `viewdex demo`.
 #[derive(clap::Args, Debug)]
@@ -27,31 +27,15 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<i32> {
-    let ann = a.queries.join("annotations.jsonl");
-    let text = std::fs::read_to_string(&ann)
-        .with_context(|| format!("reading the demo queries {}", ann.display()))?;
+    let ann = viewdex::annotation::Annotations::read(&a.queries, None)
+        .context("reading the demo queries")?;
     // Three crops of different categories for `query`.
     // (image, category, focal, principal point) of each pick.
     let mut picks: Vec<(String, String, f64, [f64; 2])> = Vec::new();
-    for (n, line) in text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-    {
-        let v: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{}:{}: not JSON", ann.display(), n + 1))?;
-        let k = |i: usize, j: usize| v["K"][i][j].as_f64();
-        let (Some(img), Some(cat), Some(f), Some(cx), Some(cy)) = (
-            v["image"].as_str(),
-            v["category"].as_str(),
-            k(0, 0),
-            k(0, 2),
-            k(1, 2),
-        ) else {
-            bail!("{}:{}: no image, category or K", ann.display(), n + 1);
-        };
-        if picks.len() < 3 && !picks.iter().any(|p| p.1 == cat) {
-            picks.push((img.to_string(), cat.to_string(), f, [cx, cy]));
+    for (_, r) in &ann.records {
+        if picks.len() < 3 && !picks.iter().any(|p| p.1 == r.category) {
+            let k = r.intrinsics();
+            picks.push((r.image.clone(), r.category.clone(), k.fx, [k.cx, k.cy]));
         }
     }
     let index = a.out.join("index");
@@ -106,7 +90,7 @@ pub fn run(a: Args) -> Result<i32> {
         "-i".into(),
         s(&index),
         "--queries".into(),
-        s(&ann),
+        s(&ann.path),
         "--model-dir".into(),
         s(&a.model_dir),
         "--setups".into(),
