@@ -166,11 +166,11 @@ fn score(errs: &[f64]) -> PoseScore {
 fn with_mean(per: BTreeMap<String, Vec<f64>>) -> BTreeMap<String, PoseScore> {
     let mut out: BTreeMap<String, PoseScore> =
         per.iter().map(|(c, e)| (c.clone(), score(e))).collect();
-    let k = out.len().max(1) as f64;
+    let n_cat = out.len().max(1) as f64;
     let mean = PoseScore {
         n: out.values().map(|s| s.n).sum(),
-        med_err_deg: out.values().map(|s| s.med_err_deg).sum::<f64>() / k,
-        acc_pi_6: out.values().map(|s| s.acc_pi_6).sum::<f64>() / k,
+        med_err_deg: out.values().map(|s| s.med_err_deg).sum::<f64>() / n_cat,
+        acc_pi_6: out.values().map(|s| s.acc_pi_6).sum::<f64>() / n_cat,
     };
     out.insert("mean".into(), mean);
     out

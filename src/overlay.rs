@@ -147,12 +147,12 @@ pub fn draw(
 /// found it, in the index's source frame (`frame`), to draw with [`draw`].
 /// `None` when there is no hit or it no longer loads (the reason is logged):
 /// the box alone is drawn then.
-pub fn top_model(r: &crate::query::QueryResult, frame: crate::mesh::FrameSpec) -> Option<Mesh> {
+pub fn top_model(r: &crate::query::QueryResult, axes: crate::mesh::Axes) -> Option<Mesh> {
     r.results.first().and_then(|h| {
         crate::mesh::load(
             std::path::Path::new(&h.source_path),
             &crate::mesh::LoadOptions {
-                frame,
+                axes,
                 ..Default::default()
             },
         )

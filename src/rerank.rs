@@ -125,7 +125,7 @@ impl Reranker {
         })?;
         let path = PathBuf::from(info.source_path.to_string());
         let load = LoadOptions {
-            frame: index.manifest.params.frame(),
+            axes: index.manifest.params.axes(),
             ..self.load.clone()
         };
         let loaded = crate::mesh::load(&path, &load).map_err(|e| RerankError::Model {
@@ -148,7 +148,7 @@ impl Reranker {
         let s = self.card.input_size;
         // The network's crop resized to the depth network's input: a crop
         // frame with no offset.
-        let resize = crate::render::framing::CropFrame {
+        let resize = crate::render::framing::CropTransform {
             scale: s as f64 / e.crop_size.max(1) as f64,
             offset: [0.0; 2],
             size: s,

@@ -309,7 +309,7 @@ fn finish_refuses_a_raw_row_that_changed_under_it() {
     b[10 * DIM * 4] ^= 1;
     std::fs::write(&raw, &b).unwrap();
     let e = w.finish(None).expect_err("finished over a corrupt row");
-    assert!(e.to_string().contains("--resume"), "{e}");
+    assert!(e.to_string().contains("resume the build"), "{e}");
     assert!(!d.path().join("MANIFEST.vdx").exists());
 }
 

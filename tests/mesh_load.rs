@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use base64::Engine as _;
-use viewdex::mesh::{load, Axis, FrameSpec, LoadOptions, ProblemKind};
+use viewdex::mesh::{load, Axes, Axis, LoadOptions, ProblemKind};
 
 fn good(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -66,13 +66,13 @@ fn obj_materials_textures_and_canonical_frame() {
 fn other_source_frames() {
     // Up +x, front +y: canonical z = source x, y = -source y, x = source z.
     let x_up = LoadOptions {
-        frame: FrameSpec::new(Axis::PosX, Axis::PosY).unwrap(),
+        axes: Axes::new(Axis::PosX, Axis::PosY).unwrap(),
         ..Default::default()
     };
     let a = load(&good("cube.obj"), &x_up).unwrap();
     assert!(approx(a.dims, [0.25, 1.0, 0.5]), "{:?}", a.dims);
     let canonical = LoadOptions {
-        frame: FrameSpec::CANONICAL,
+        axes: Axes::CANONICAL,
         ..Default::default()
     };
     let b = load(&good("cube.obj"), &canonical).unwrap();
@@ -365,7 +365,7 @@ fn mirroring_node_keeps_the_facing() {
         let dir = tempfile::tempdir().unwrap();
         let p = write(dir.path(), "m.gltf", &json);
         let opts = LoadOptions {
-            frame: FrameSpec::CANONICAL,
+            axes: Axes::CANONICAL,
             ..Default::default()
         };
         let m = load(&p, &opts).unwrap();

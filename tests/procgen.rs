@@ -4,7 +4,7 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
-use viewdex::mesh::{frame, load, FrameSpec, LoadOptions, Mesh};
+use viewdex::mesh::{axes, load, Axes, LoadOptions, Mesh};
 use viewdex::procgen::{self, generate, mesh_with_triangles, Category, GeneratedModel};
 
 /// Each directed edge exactly once and its reverse exactly once.
@@ -46,8 +46,8 @@ fn area(pos: &[[f32; 3]], t: &[u32; 3]) -> f64 {
 /// does, computed here independently of `GeneratedModel::canonical_mesh`.
 fn canonical(m: &GeneratedModel) -> Mesh {
     let mut mesh = m.mesh.clone();
-    FrameSpec::SHAPENET.to_canonical(&mut mesh);
-    frame::normalise(&mut mesh);
+    Axes::SHAPENET.to_canonical(&mut mesh);
+    axes::normalise(&mut mesh);
     assert_eq!(mesh, m.canonical_mesh());
     mesh
 }

@@ -131,3 +131,38 @@ fn category_filter_returns_only_that_range() {
     }
     assert!(found as f64 >= 0.9 * total as f64, "{found}/{total}");
 }
+
+#[test]
+fn a_small_category_is_scanned_exactly_and_the_graph_walk_still_filters() {
+    let t = tempfile::tempdir().unwrap();
+    let mix = build(t.path(), Dtype::F32, Metric::L2);
+    let idx = Index::open(t.path()).unwrap();
+    let shard = &idx.shards[0];
+    let (a, b) = idx.category_range("cat02").unwrap();
+    assert!(((b - a) as usize) <= viewdex::index::lookup::exact_range_rows(DIM));
+    let rows = shard.rows().unwrap();
+    let graph = shard.graph().unwrap().unwrap();
+    let mut s = Searcher::new();
+    let mut q = vec![0.0; DIM];
+    let (mut found, mut total) = (0, 0);
+    for j in 0..100 {
+        mix.query(j, &mut q);
+        let truth = search_shard(shard, &q, 10, Method::Exact, Some((a, b)), &mut s).unwrap();
+        // Planned: the category's rows scanned, so the exact answer.
+        let planned =
+            search_shard(shard, &q, 10, Method::Hnsw { ef: 16 }, Some((a, b)), &mut s).unwrap();
+        assert_eq!(planned, truth);
+        // The graph's own filtered walk (what larger categories get).
+        let r = (a as usize, b as usize);
+        let walked =
+            viewdex::with_rows!(rows, v => s.search(&graph, &v, Metric::L2, &q, 10, 128, Some(r)))
+                .unwrap();
+        assert!(walked.iter().all(|h| h.row >= a && h.row < b));
+        found += walked
+            .iter()
+            .filter(|h| truth.iter().any(|t| t.row == h.row))
+            .count();
+        total += truth.len();
+    }
+    assert!(found as f64 >= 0.9 * total as f64, "{found}/{total}");
+}

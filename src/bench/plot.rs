@@ -21,6 +21,19 @@ const COLORS: [&str; 12] = [
 
 /// Renders the plot.
 pub fn svg(rows: &[BenchRow]) -> String {
+    let series = collect_series(rows);
+    let frame = Frame::around(&series);
+    let mut s = String::new();
+    frame.draw_axes(&mut s);
+    for (i, (name, p)) in series.iter().enumerate() {
+        frame.draw_series(&mut s, i, name, p);
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The plotted lines by legend name: (n, µs) points sorted by n, one per n.
+fn collect_series(rows: &[BenchRow]) -> BTreeMap<String, Vec<(f64, f64)>> {
     let mut series: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     // HNSW: per implementation and size, the fastest ef reaching recall@10 ≥ 0.95.
     let mut hnsw: BTreeMap<(String, String, u64), f64> = BTreeMap::new();
@@ -61,91 +74,149 @@ pub fn svg(rows: &[BenchRow]) -> String {
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
         v.dedup_by(|a, b| a.0 == b.0);
     }
-    let pts = series.values().flatten();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
+    series
+}
+
+/// The picture's size, margins and log-log axis ranges (whole decades).
+struct Frame {
+    w: f64,
+    h: f64,
+    /// Left and top margins.
+    ml: f64,
+    mt: f64,
+    /// Plot area width and height.
+    pw: f64,
+    ph: f64,
+    /// Decades (log10) at the ends of the x and y axes.
+    lx0: f64,
+    lx1: f64,
+    ly0: f64,
+    ly1: f64,
+}
+
+impl Frame {
+    /// The frame whose decades cover every point of `series`.
+    fn around(series: &BTreeMap<String, Vec<(f64, f64)>>) -> Frame {
+        let pts = series.values().flatten();
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for &(x, y) in pts {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        if x0 > x1 {
+            (x0, x1, y0, y1) = (1.0, 10.0, 1.0, 10.0);
+        }
+        let (lx0, lx1) = (
+            x0.log10().floor(),
+            x1.log10().ceil().max(x0.log10().floor() + 1.0),
+        );
+        let (ly0, ly1) = (
+            y0.log10().floor(),
+            y1.log10().ceil().max(y0.log10().floor() + 1.0),
+        );
+        let (w, h, ml, mr, mt, mb) = (980.0, 600.0, 80.0, 330.0, 40.0, 60.0);
+        Frame {
+            w,
+            h,
+            ml,
+            mt,
+            pw: w - ml - mr,
+            ph: h - mt - mb,
+            lx0,
+            lx1,
+            ly0,
+            ly1,
+        }
     }
-    if x0 > x1 {
-        (x0, x1, y0, y1) = (1.0, 10.0, 1.0, 10.0);
+
+    fn sx(&self, x: f64) -> f64 {
+        self.ml + (x.log10() - self.lx0) / (self.lx1 - self.lx0) * self.pw
     }
-    let (lx0, lx1) = (
-        x0.log10().floor(),
-        x1.log10().ceil().max(x0.log10().floor() + 1.0),
-    );
-    let (ly0, ly1) = (
-        y0.log10().floor(),
-        y1.log10().ceil().max(y0.log10().floor() + 1.0),
-    );
-    let (w, h, ml, mr, mt, mb) = (980.0, 600.0, 80.0, 330.0, 40.0, 60.0);
-    let pw = w - ml - mr;
-    let ph = h - mt - mb;
-    let sx = |x: f64| ml + (x.log10() - lx0) / (lx1 - lx0) * pw;
-    let sy = |y: f64| mt + ph - (y.log10() - ly0) / (ly1 - ly0) * ph;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="22" text-anchor="middle" font-size="15">Search latency (p50, one query at a time unless batched) vs index size</text>"#,
-        ml + pw / 2.0
-    );
-    for d in lx0 as i32..=lx1 as i32 {
-        let x = sx(10f64.powi(d));
+
+    fn sy(&self, y: f64) -> f64 {
+        self.mt + self.ph - (y.log10() - self.ly0) / (self.ly1 - self.ly0) * self.ph
+    }
+
+    /// The header, title, decade grid lines with their labels, the plot
+    /// area's border and the axis titles.
+    fn draw_axes(&self, s: &mut String) {
+        let Frame {
+            w,
+            h,
+            ml,
+            mt,
+            pw,
+            ph,
+            lx0,
+            lx1,
+            ly0,
+            ly1,
+        } = *self;
         let _ = writeln!(
             s,
-            r##"<line x1="{x}" y1="{mt}" x2="{x}" y2="{}" stroke="#ddd"/>"##,
-            mt + ph
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="22" text-anchor="middle" font-size="15">Search latency (p50, one query at a time unless batched) vs index size</text>"#,
+            ml + pw / 2.0
+        );
+        for d in lx0 as i32..=lx1 as i32 {
+            let x = self.sx(10f64.powi(d));
+            let _ = writeln!(
+                s,
+                r##"<line x1="{x}" y1="{mt}" x2="{x}" y2="{}" stroke="#ddd"/>"##,
+                mt + ph
+            );
+            let _ = writeln!(
+                s,
+                r#"<text x="{x}" y="{}" text-anchor="middle">1e{d}</text>"#,
+                mt + ph + 18.0
+            );
+        }
+        for d in ly0 as i32..=ly1 as i32 {
+            let y = self.sy(10f64.powi(d));
+            let _ = writeln!(
+                s,
+                r##"<line x1="{ml}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/>"##,
+                ml + pw
+            );
+            let lab = match d {
+                0 => "1 µs".to_string(),
+                3 => "1 ms".to_string(),
+                6 => "1 s".to_string(),
+                _ => format!("1e{d} µs"),
+            };
+            let _ = writeln!(
+                s,
+                r#"<text x="{}" y="{}" text-anchor="end">{lab}</text>"#,
+                ml - 6.0,
+                y + 4.0
+            );
+        }
+        let _ = writeln!(
+            s,
+            r#"<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#
         );
         let _ = writeln!(
             s,
-            r#"<text x="{x}" y="{}" text-anchor="middle">1e{d}</text>"#,
-            mt + ph + 18.0
+            r#"<text x="{}" y="{}" text-anchor="middle">models per shard (log)</text>"#,
+            ml + pw / 2.0,
+            h - 15.0
         );
-    }
-    for d in ly0 as i32..=ly1 as i32 {
-        let y = sy(10f64.powi(d));
         let _ = writeln!(
             s,
-            r##"<line x1="{ml}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/>"##,
-            ml + pw
-        );
-        let lab = match d {
-            0 => "1 µs".to_string(),
-            3 => "1 ms".to_string(),
-            6 => "1 s".to_string(),
-            _ => format!("1e{d} µs"),
-        };
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="end">{lab}</text>"#,
-            ml - 6.0,
-            y + 4.0
+            r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">latency per query (log)</text>"#,
+            mt + ph / 2.0,
+            mt + ph / 2.0
         );
     }
-    let _ = writeln!(
-        s,
-        r#"<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="{}" text-anchor="middle">models per shard (log)</text>"#,
-        ml + pw / 2.0,
-        h - 15.0
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">latency per query (log)</text>"#,
-        mt + ph / 2.0,
-        mt + ph / 2.0
-    );
-    for (i, (name, p)) in series.iter().enumerate() {
+
+    /// Series `i`: its line, its points and its legend entry.
+    fn draw_series(&self, s: &mut String, i: usize, name: &str, p: &[(f64, f64)]) {
         let c = COLORS[i % COLORS.len()];
         let dash = if name.starts_with("bandwidth") {
             "2,3"
@@ -158,7 +229,7 @@ pub fn svg(rows: &[BenchRow]) -> String {
         };
         let path: Vec<String> = p
             .iter()
-            .map(|&(x, y)| format!("{:.1},{:.1}", sx(x), sy(y)))
+            .map(|&(x, y)| format!("{:.1},{:.1}", self.sx(x), self.sy(y)))
             .collect();
         let _ = writeln!(
             s,
@@ -169,12 +240,12 @@ pub fn svg(rows: &[BenchRow]) -> String {
             let _ = writeln!(
                 s,
                 r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{c}"/>"#,
-                sx(x),
-                sy(y)
+                self.sx(x),
+                self.sy(y)
             );
         }
-        let ly = mt + 10.0 + i as f64 * 18.0;
-        let lx = ml + pw + 15.0;
+        let ly = self.mt + 10.0 + i as f64 * 18.0;
+        let lx = self.ml + self.pw + 15.0;
         let _ = writeln!(
             s,
             r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{c}" stroke-width="2" stroke-dasharray="{dash}"/>"#,
@@ -188,8 +259,6 @@ pub fn svg(rows: &[BenchRow]) -> String {
             xml_escape(name)
         );
     }
-    s.push_str("</svg>\n");
-    s
 }
 
 fn xml_escape(s: &str) -> String {

@@ -83,6 +83,12 @@ pub struct Args {
     /// --e2e: verify the N best candidates by silhouette (query --verify N) and time it.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify: usize,
+    /// Search within a category instead: one shard of the first --sizes rows
+    /// (default 100000) with categories holding these shares of its rows;
+    /// unfiltered HNSW, the filtered graph walk and the planned search
+    /// (`search_shard`) at each --ef, with recall@10 within the category.
+    #[arg(long, value_delimiter = ',', value_name = "SHARES")]
+    pub category_shares: Vec<f64>,
 }
 
 pub fn run(a: Args) -> Result<i32> {
@@ -110,6 +116,9 @@ pub fn run(a: Args) -> Result<i32> {
             seed: a.seed,
             verify: a.verify,
         });
+    }
+    if !a.category_shares.is_empty() {
+        return run_category(a, sizes);
     }
     if !a.plot_only.is_empty() {
         let rows = bench::read_csvs(&a.plot_only).context("reading bench CSVs")?;
@@ -185,6 +194,47 @@ pub fn run(a: Args) -> Result<i32> {
     );
     for f in &rep.files {
         println!("wrote {}", f.display());
+    }
+    Ok(0)
+}
+
+fn run_category(a: Args, sizes: Vec<usize>) -> Result<i32> {
+    let rows = a.sizes.as_ref().map_or(100_000, |_| sizes[0]);
+    let total: f64 = a.category_shares.iter().sum();
+    if a.category_shares.iter().any(|s| !(*s > 0.0 && *s < 1.0)) || total >= 1.0 {
+        bail!("--category-shares must lie in (0, 1) and sum to less than 1");
+    }
+    if rows == 0 || a.dim == 0 || a.queries == 0 || a.ef.contains(&0) {
+        bail!("--sizes, --dim, --queries and --ef must be positive");
+    }
+    let cfg = viewdex::bench::category::CategoryConfig {
+        rows,
+        dim: a.dim,
+        shares: a.category_shares.clone(),
+        efs: a.ef.clone(),
+        k: 10,
+        queries: a.queries,
+        clusters: a.clusters,
+        sigma: a.sigma,
+        seed: a.seed,
+        m: a.m,
+        ef_construction: a.ef_construction,
+        clock: a.clock.into(),
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let dir = a.out.join(format!("category-{rows}"));
+    let out = viewdex::bench::category::run(&dir, &cfg, |l| eprintln!("{l}"))
+        .context("running the category benchmark")?;
+    let md = viewdex::bench::category::markdown(&out, cfg.k);
+    print!("{md}");
+    let json = serde_json::json!({ "config": cfg, "rows": out });
+    for (name, text) in [
+        ("category.md", md),
+        ("category.json", serde_json::to_string_pretty(&json)?),
+    ] {
+        let p = a.out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        println!("wrote {}", p.display());
     }
     Ok(0)
 }

@@ -9,8 +9,8 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use viewdex::camera::GridSpec;
 use viewdex::dataset::DiscoverOptions;
-use viewdex::index::{Dtype, Metric};
-use viewdex::mesh::{Axis, FrameSpec, LoadOptions};
+use viewdex::index::{Dtype, IndexError, Metric};
+use viewdex::mesh::{Axes, Axis, LoadOptions};
 use viewdex::pipeline::{build_index, BuildError, BuildOptions, Setting};
 use viewdex::search::HnswParams;
 
@@ -114,7 +114,7 @@ pub fn run(a: Args) -> Result<i32> {
     };
     let up: Axis = a.up.parse().context("--up")?;
     let front: Axis = a.front.parse().context("--front")?;
-    let frame = FrameSpec::new(up, front).context("--up/--front")?;
+    let axes = Axes::new(up, front).context("--up/--front")?;
     let dtype: Dtype = a.dtype.into();
     let metric: Metric = a.metric.into();
     if !(0.0..0.5).contains(&a.margin) {
@@ -148,7 +148,7 @@ pub fn run(a: Args) -> Result<i32> {
             categories: a.categories.clone(),
         },
         load: LoadOptions {
-            frame,
+            axes,
             root: Some(a.dataset.clone()),
             ..Default::default()
         },
@@ -242,8 +242,9 @@ pub fn run(a: Args) -> Result<i32> {
     Ok(0)
 }
 
-/// A build error in this command's words: the settings a resume must keep
-/// and the render size named by their flags.
+/// A build error in this command's words: the settings a resume must keep,
+/// the render size and the resume that redoes changed raw rows named by
+/// their flags.
 fn in_flags(e: BuildError) -> anyhow::Error {
     let flag = |s: Setting| match s {
         Setting::SourceAxes => "source axes (--up/--front)",
@@ -288,6 +289,15 @@ fn in_flags(e: BuildError) -> anyhow::Error {
             path.display(),
             hnsw(planned),
             hnsw(asked)
+        ),
+        BuildError::Index(IndexError::RawRowsChanged {
+            path,
+            rows,
+            first_row,
+            model,
+        }) => anyhow::anyhow!(
+            "{}: checksum mismatch in {rows} raw rows (first: row {first_row}, model {model}); run build-index --resume to redo them",
+            path.display()
         ),
         e => e.into(),
     }

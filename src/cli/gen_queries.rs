@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
-use viewdex::mesh::{Axis, FrameSpec, LoadOptions};
+use viewdex::mesh::{Axes, Axis, LoadOptions};
 use viewdex::synth::{self, background, Collection, GenOptions, QueryConfig};
 
 /// Flags of `viewdex gen-queries`.
@@ -70,7 +70,7 @@ pub fn run(args: Args) -> Result<i32> {
     }
     let up: Axis = args.up.parse().context("--up")?;
     let front: Axis = args.front.parse().context("--front")?;
-    let frame = FrameSpec::new(up, front).context("--up/--front")?;
+    let axes = Axes::new(up, front).context("--up/--front")?;
     let mut cfg = QueryConfig {
         seed: args.seed,
         size: args.size,
@@ -101,7 +101,7 @@ pub fn run(args: Args) -> Result<i32> {
         .build()
         .context("thread pool")?;
     let load = LoadOptions {
-        frame,
+        axes,
         load_textures: true,
         root: Some(args.collection.clone()),
         ..LoadOptions::default()

@@ -113,8 +113,8 @@ pub fn run(a: Args) -> Result<i32> {
                 let name = path.file_stem().unwrap_or_default().to_string_lossy();
                 o.with_file_name(format!("{stem}-{name}.png"))
             };
-            let frame = index.manifest.params.frame();
-            write_overlay(&dest, &img, &opts.intrinsics, &r, frame)?;
+            let axes = index.manifest.params.axes();
+            write_overlay(&dest, &img, &opts.intrinsics, &r, axes)?;
         }
         out.push((path.clone(), r));
     }
@@ -185,10 +185,10 @@ fn write_overlay(
     img: &viewdex::render::RgbImage,
     k: &viewdex::pose::pnp::Intrinsics,
     r: &viewdex::query::QueryResult,
-    frame: viewdex::mesh::FrameSpec,
+    axes: viewdex::mesh::Axes,
 ) -> Result<()> {
     // Without the top-1 model the box alone is drawn (and the reason logged).
-    let mesh = viewdex::overlay::top_model(r, frame);
+    let mesh = viewdex::overlay::top_model(r, axes);
     let renderer = viewdex::render::CpuRenderer::default();
     let (out, _) = viewdex::overlay::draw_enlarged(
         img,

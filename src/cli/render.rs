@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use viewdex::camera::{GridSpec, Viewpoint};
-use viewdex::mesh::{self, Axis, FrameSpec, LoadOptions};
+use viewdex::mesh::{self, Axes, Axis, LoadOptions};
 use viewdex::render::{
     framing, image_io, select_renderer, Background, CpuRenderer, GpuOptions, Renderer,
     RendererChoice, RgbImage, Shading,
@@ -116,7 +116,7 @@ pub fn make_renderer(choice: RendererChoice, cull_backfaces: bool) -> Result<Box
     .with_context(|| format!("cannot set up the {choice} renderer"))
 }
 
-/// An axis flag (`mesh::frame`'s `Axis::from_str`), in this command's words.
+/// An axis flag (`mesh::axes`'s `Axis::from_str`), in this command's words.
 fn parse_axis(s: &str) -> Result<Axis> {
     s.parse().map_err(|_| {
         anyhow::anyhow!(
@@ -155,7 +155,7 @@ pub fn run(args: Args) -> Result<i32> {
     let grid = GridSpec::parse(&args.grid_spec).context("--grid-spec")?;
     let up = parse_axis(&args.up).context("--up")?;
     let front = parse_axis(&args.front).context("--front")?;
-    let Ok(frame) = FrameSpec::new(up, front) else {
+    let Ok(axes) = Axes::new(up, front) else {
         bail!(
             "--up {} and --front {} must be perpendicular",
             args.up,
@@ -224,7 +224,7 @@ pub fn run(args: Args) -> Result<i32> {
     let model = mesh::load(
         &args.model,
         &LoadOptions {
-            frame,
+            axes,
             load_textures: rgb,
             ..Default::default()
         },

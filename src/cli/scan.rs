@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use viewdex::dataset::{self, DiscoverOptions, ModelReport, ModelStatus, ScanOptions, ScanReport};
-use viewdex::mesh::{Axis, FrameSpec, LoadOptions};
+use viewdex::mesh::{Axes, Axis, LoadOptions};
 
 /// Flags of `viewdex scan`.
 #[derive(clap::Args, Debug)]
@@ -61,9 +61,9 @@ pub struct Args {
 pub fn run(a: Args) -> Result<i32> {
     let up: Axis = a.up.parse().context("--up")?;
     let front: Axis = a.front.parse().context("--front")?;
-    let frame = FrameSpec::new(up, front).context("--up/--front")?;
+    let axes = Axes::new(up, front).context("--up/--front")?;
     let load = LoadOptions {
-        frame,
+        axes,
         max_file_bytes: a.max_file_mb.saturating_mul(1 << 20),
         load_textures: a.check_textures,
         root: Some(a.dataset.clone()),

@@ -46,7 +46,7 @@ pub struct DiscoverOptions {
 
 /// One model found (or a model folder that should have held one).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct ModelEntry {
+pub struct DiscoveredModel {
     /// ShapeNet: the model folder name; trees: the relative path without
     /// extension, `/`-separated.
     pub id: String,
@@ -67,7 +67,7 @@ pub struct Discovered {
     #[serde(serialize_with = "crate::mesh::problem::serialize_path_lossy")]
     pub root: PathBuf,
     pub layout: Layout,
-    pub models: Vec<ModelEntry>,
+    pub models: Vec<DiscoveredModel>,
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> DatasetError + '_ {
@@ -176,7 +176,7 @@ pub fn discover(root: &Path, opts: &DiscoverOptions) -> Result<Discovered, Datas
                     );
                     (dir, Some(pr))
                 };
-                models.push(ModelEntry {
+                models.push(DiscoveredModel {
                     id,
                     category: category.clone(),
                     synset: Some(syn.clone()),
@@ -219,7 +219,7 @@ fn walk_tree(
     dir: &Path,
     depth: usize,
     seen: &mut std::collections::HashSet<PathBuf>,
-    out: &mut Vec<ModelEntry>,
+    out: &mut Vec<DiscoveredModel>,
 ) {
     // Symlinked folders are followed once each (loops would never end).
     if let Ok(real) = std::fs::canonicalize(dir) {
@@ -265,7 +265,7 @@ fn walk_tree(
                     id.truncate(dot);
                 }
             }
-            out.push(ModelEntry {
+            out.push(DiscoveredModel {
                 id,
                 category,
                 synset: None,
@@ -278,7 +278,7 @@ fn walk_tree(
 
 /// `a/x.obj` and `a/x.glb` would share the id `a/x`: such ids keep their
 /// extension so every id stays unique.
-fn disambiguate(root: &Path, models: &mut [ModelEntry]) {
+fn disambiguate(root: &Path, models: &mut [DiscoveredModel]) {
     let mut count = std::collections::HashMap::<String, usize>::new();
     for m in models.iter() {
         *count.entry(m.id.clone()).or_default() += 1;

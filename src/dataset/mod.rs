@@ -8,7 +8,7 @@ pub mod taxonomy;
 
 use std::path::PathBuf;
 
-pub use discover::{discover, DiscoverOptions, Discovered, Layout, ModelEntry};
+pub use discover::{discover, DiscoverOptions, Discovered, DiscoveredModel, Layout};
 pub use scan::{
     scan, scan_discovered, CategoryCounts, ModelReport, ModelStatus, ScanOptions, ScanReport,
     ScanSummary,

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::{discover, DatasetError, DiscoverOptions, Discovered, Layout, ModelEntry};
+use super::{discover, DatasetError, DiscoverOptions, Discovered, DiscoveredModel, Layout};
 use crate::mesh::{self, Aabb, LoadOptions, LoadedModel, Problem, ProblemKind};
 
 /// How to scan.
@@ -112,7 +112,7 @@ pub struct ScanReport {
 
 /// Loads one discovered model; a discovery problem or a load error comes
 /// back as a `Problem`.
-pub fn load_entry(entry: &ModelEntry, opts: &LoadOptions) -> Result<LoadedModel, Problem> {
+pub fn load_entry(entry: &DiscoveredModel, opts: &LoadOptions) -> Result<LoadedModel, Problem> {
     if let Some(p) = &entry.problem {
         return Err(p.clone());
     }
@@ -121,7 +121,7 @@ pub fn load_entry(entry: &ModelEntry, opts: &LoadOptions) -> Result<LoadedModel,
 
 /// The report for one model from its load result.
 pub fn report(
-    entry: &ModelEntry,
+    entry: &DiscoveredModel,
     result: &Result<LoadedModel, Problem>,
     load_ms: f64,
 ) -> ModelReport {
@@ -174,7 +174,7 @@ pub fn report(
     r
 }
 
-fn scan_one(entry: &ModelEntry, opts: &LoadOptions) -> ModelReport {
+fn scan_one(entry: &DiscoveredModel, opts: &LoadOptions) -> ModelReport {
     let t = Instant::now();
     let result = load_entry(entry, opts);
     let ms = t.elapsed().as_secs_f64() * 1e3;

@@ -5,8 +5,20 @@
 //! * **ONNX Runtime** through `ort` (`load-dynamic`): used when its shared
 //!   library is found — `ORT_DYLIB_PATH`, or the copy inside the
 //!   `onnxruntime` Python package (`onnxruntime/capi/libonnxruntime.so.*`).
-//! * **tract** (pure Rust): the fallback; one optimised plan per batch size
-//!   (a fixed input shape runs ~1.7× faster than a symbolic batch here).
+//! * **tract** (pure Rust): the fallback. A batch is cut into pieces of
+//!   [`TractLayout::piece`] images (one image by default) that
+//!   [`TractLayout::workers`] threads (one per inference thread) take in
+//!   turn, each running tract's single-thread executor; the outputs are
+//!   concatenated in order (for the shipped depth network bit for bit those
+//!   of one whole-batch run, which a test checks). A batch
+//!   of one piece (a query's one crop) runs with intra-op threads instead.
+//!   One optimised plan per piece shape, shared by the workers (a fixed input
+//!   shape runs ~1.7× faster than a symbolic batch here). Why pieces of one:
+//!   tract convolves a single image by lazy im2col, any larger batch by
+//!   materialising the patches, which costs more than it saves on these
+//!   small convolutions; and one worker per core keeps every core busy
+//!   through all of each op, where intra-op threads share only its matrix
+//!   product.
 //!
 //! Which backend ran is logged once per model and reported by
 //! [`OnnxModel::backend`]. Preprocessing lives with the model card
@@ -112,12 +124,48 @@ pub struct Output {
 
 type TractPlan = Arc<TypedRunnableModel>;
 
+/// How the tract backend spreads a batch over cores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct TractLayout {
+    /// Threads running pieces at once, each with tract's single-thread executor.
+    pub workers: usize,
+    /// Images per piece (the batch size of the plan each piece runs); a batch
+    /// of at most this many runs whole, with intra-op threads.
+    pub piece: usize,
+}
+
+impl TractLayout {
+    /// Images per piece by default, measured with `bench --networks` on the
+    /// shipped depth network (2-core x86-64, batch 108, two workers): pieces
+    /// of 1 ran 601 images/s, of 2 to 54 256–429, the whole batch on two
+    /// intra-op threads 297 (one run, the machine busy with builds).
+    pub const PIECE: usize = 1;
+
+    /// The default layout for `threads` threads.
+    pub fn for_threads(threads: usize) -> Self {
+        TractLayout {
+            workers: threads.max(1),
+            piece: Self::PIECE,
+        }
+    }
+
+    /// The old layout: the whole batch as one piece, intra-op threads.
+    pub fn whole_batch() -> Self {
+        TractLayout {
+            workers: 1,
+            piece: usize::MAX,
+        }
+    }
+}
+
 enum Engine {
     Ort(Mutex<ort::session::Session>),
     Tract {
         model: InferenceModel,
         plans: Mutex<HashMap<[usize; 4], TractPlan>>,
+        /// Intra-op executor for a batch that is one piece.
         executor: tract_linalg::multithread::Executor,
+        layout: TractLayout,
     },
 }
 
@@ -284,9 +332,12 @@ impl OnnxModel {
         } else {
             tract_linalg::multithread::Executor::SingleThread
         };
+        let layout = TractLayout::for_threads(threads);
         log::info!(
-            "{}: inference with tract (pure Rust, {threads} threads)",
-            path.display()
+            "{}: inference with tract (pure Rust, {threads} threads; batches in pieces of {} on {} workers)",
+            path.display(),
+            layout.piece,
+            layout.workers
         );
         Ok(OnnxModel {
             path: path.to_path_buf(),
@@ -294,9 +345,29 @@ impl OnnxModel {
                 model,
                 plans: Mutex::new(HashMap::new()),
                 executor,
+                layout,
             },
             output_names,
         })
+    }
+
+    /// The tract backend's layout (`None` on ONNX Runtime).
+    pub fn tract_layout(&self) -> Option<TractLayout> {
+        match &self.engine {
+            Engine::Tract { layout, .. } => Some(*layout),
+            Engine::Ort(_) => None,
+        }
+    }
+
+    /// Sets the tract backend's layout (`bench --networks` compares them);
+    /// nothing on ONNX Runtime. Zero workers or piece count as one.
+    pub fn set_tract_layout(&mut self, l: TractLayout) {
+        if let Engine::Tract { layout, .. } = &mut self.engine {
+            *layout = TractLayout {
+                workers: l.workers.max(1),
+                piece: l.piece.max(1),
+            };
+        }
     }
 
     /// The engine this model runs on.
@@ -361,44 +432,107 @@ impl OnnxModel {
                 model,
                 plans,
                 executor,
+                layout,
             } => {
-                let plan = {
+                let plan_for = |shape: [usize; 4]| -> Result<TractPlan, EmbedError> {
                     let mut plans = plans
                         .lock()
                         .map_err(|_| fail("plan cache lock poisoned".into()))?;
-                    match plans.get(&shape) {
-                        Some(p) => p.clone(),
-                        None => {
-                            let p = model
-                                .clone()
-                                .with_input_fact(0, f32::fact(shape).into())
-                                .and_then(|m| m.into_optimized())
-                                .and_then(|m| m.into_runnable())
-                                .map_err(|e| fail(format!("{e:#}")))?;
-                            plans.insert(shape, p.clone());
-                            p
+                    if let Some(p) = plans.get(&shape) {
+                        return Ok(p.clone());
+                    }
+                    let p = model
+                        .clone()
+                        .with_input_fact(0, f32::fact(shape).into())
+                        .and_then(|m| m.into_optimized())
+                        .and_then(|m| m.into_runnable())
+                        .map_err(|e| fail(format!("{e:#}")))?;
+                    plans.insert(shape, p.clone());
+                    Ok(p)
+                };
+                let run_piece = |lo: usize,
+                                 hi: usize,
+                                 exec: &tract_linalg::multithread::Executor|
+                 -> Result<Vec<Output>, EmbedError> {
+                    let piece_shape = [hi - lo, shape[1], shape[2], shape[3]];
+                    let plan = plan_for(piece_shape)?;
+                    let per = shape[1] * shape[2] * shape[3];
+                    let tensor = Tensor::from_shape(&piece_shape, &input[lo * per..hi * per])
+                        .map_err(|e| fail(format!("{e:#}")))?;
+                    let outs =
+                        tract_linalg::multithread::multithread_tract_scope(exec.clone(), || {
+                            plan.run(tvec!(tensor.into()))
+                        })
+                        .map_err(|e| fail(format!("{e:#}")))?;
+                    let mut result = Vec::with_capacity(outs.len());
+                    for (name, t) in self.output_names.iter().zip(outs.iter()) {
+                        let view = t
+                            .to_plain_array_view::<f32>()
+                            .map_err(|e| fail(format!("output {name}: {e:#}")))?;
+                        result.push(Output {
+                            name: name.clone(),
+                            shape: view.shape().to_vec(),
+                            data: view.iter().copied().collect(),
+                        });
+                    }
+                    Ok(result)
+                };
+                let n = shape[0];
+                let piece = layout.piece.max(1);
+                if n <= piece {
+                    return run_piece(0, n, executor);
+                }
+                let ranges: Vec<(usize, usize)> = (0..n)
+                    .step_by(piece)
+                    .map(|lo| (lo, (lo + piece).min(n)))
+                    .collect();
+                let single = tract_linalg::multithread::Executor::SingleThread;
+                let next = std::sync::atomic::AtomicUsize::new(0);
+                let take = || next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                // Each worker takes the next piece until none is left (or one
+                // failed: then the rest are skipped).
+                let work = || -> Result<Vec<(usize, Vec<Output>)>, EmbedError> {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = take();
+                        let Some(&(lo, hi)) = ranges.get(i) else {
+                            return Ok(done);
+                        };
+                        match run_piece(lo, hi, &single) {
+                            Ok(o) => done.push((i, o)),
+                            Err(e) => {
+                                next.store(ranges.len(), std::sync::atomic::Ordering::Relaxed);
+                                return Err(e);
+                            }
                         }
                     }
                 };
-                let tensor = tract_ndarray::Array4::from_shape_vec(shape, input.to_vec())
-                    .map_err(|e| fail(e.to_string()))?;
-                let outs =
-                    tract_linalg::multithread::multithread_tract_scope(executor.clone(), || {
-                        plan.run(tvec!(Tensor::from(tensor).into()))
-                    })
-                    .map_err(|e| fail(format!("{e:#}")))?;
-                let mut result = Vec::with_capacity(outs.len());
-                for (name, t) in self.output_names.iter().zip(outs.iter()) {
-                    let view = t
-                        .to_plain_array_view::<f32>()
-                        .map_err(|e| fail(format!("output {name}: {e:#}")))?;
-                    result.push(Output {
-                        name: name.clone(),
-                        shape: view.shape().to_vec(),
-                        data: view.iter().copied().collect(),
-                    });
+                let workers = layout.workers.clamp(1, ranges.len());
+                let mut pieces: Vec<(usize, Vec<Output>)> = Vec::with_capacity(ranges.len());
+                if workers == 1 {
+                    pieces = work()?;
+                } else {
+                    std::thread::scope(|s| -> Result<(), EmbedError> {
+                        let handles: Vec<_> = (1..workers).map(|_| s.spawn(work)).collect();
+                        let mine = work();
+                        let mut first_err = mine.map(|d| pieces.extend(d)).err();
+                        for h in handles {
+                            match h.join() {
+                                Ok(Ok(d)) => pieces.extend(d),
+                                Ok(Err(e)) => {
+                                    first_err.get_or_insert(e);
+                                }
+                                Err(_) => {
+                                    first_err
+                                        .get_or_insert(fail("inference worker panicked".into()));
+                                }
+                            }
+                        }
+                        first_err.map_or(Ok(()), Err)
+                    })?;
                 }
-                Ok(result)
+                pieces.sort_by_key(|(i, _)| *i);
+                concat_pieces(pieces.into_iter().map(|(_, o)| o), &ranges, n).map_err(fail)
             }
         }
     }
@@ -440,5 +574,127 @@ impl OnnxModel {
                 backend: self.backend(),
                 message: format!("model has no output named {name:?}"),
             })
+    }
+}
+
+/// The outputs of consecutive pieces (`ranges`, covering `n` inputs) as one
+/// batch's: every output's leading dimension must be its piece's length, and
+/// the data are concatenated along it.
+fn concat_pieces(
+    pieces: impl Iterator<Item = Vec<Output>>,
+    ranges: &[(usize, usize)],
+    n: usize,
+) -> Result<Vec<Output>, String> {
+    let mut result: Vec<Output> = Vec::new();
+    for (k, (outs, &(lo, hi))) in pieces.zip(ranges).enumerate() {
+        if k > 0 && outs.len() != result.len() {
+            return Err("pieces of one batch returned different outputs".into());
+        }
+        for (j, o) in outs.into_iter().enumerate() {
+            let batch_major = o.shape.first() == Some(&(hi - lo))
+                && (k == 0 || o.shape[1..] == result[j].shape[1..]);
+            if !batch_major {
+                return Err(format!(
+                    "output {}: shape {:?} for a piece of {} inputs is not batch-major",
+                    o.name,
+                    o.shape,
+                    hi - lo
+                ));
+            }
+            if k == 0 {
+                let mut shape = o.shape;
+                shape[0] = n;
+                let mut data = Vec::with_capacity(o.data.len() / (hi - lo) * n);
+                data.extend_from_slice(&o.data);
+                result.push(Output {
+                    name: o.name,
+                    shape,
+                    data,
+                });
+            } else {
+                result[j].data.extend_from_slice(&o.data);
+            }
+        }
+    }
+    Ok(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn depth_net(threads: usize) -> OnnxModel {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models/depth.onnx");
+        OnnxModel::load(&p, BackendChoice::Tract, threads).unwrap()
+    }
+
+    fn input(n: usize, side: usize) -> Vec<f32> {
+        (0..n * side * side)
+            .map(|i| ((i as f64 * 0.0137).sin() * 1.5) as f32)
+            .collect()
+    }
+
+    /// Data-parallel pieces give the bytes of one whole-batch run (what
+    /// indexes were built with), in order, whatever the piece size.
+    #[test]
+    fn tract_pieces_are_bit_identical_to_the_whole_batch() {
+        let mut net = depth_net(2);
+        let side = 64;
+        let n = 11;
+        let x = input(n, side);
+        net.set_tract_layout(TractLayout::whole_batch());
+        let whole = net.run(&x, [n, 1, side, side]).unwrap();
+        for l in [
+            TractLayout::for_threads(2),
+            TractLayout {
+                workers: 2,
+                piece: 3,
+            },
+            TractLayout {
+                workers: 3,
+                piece: 4,
+            },
+            TractLayout {
+                workers: 1,
+                piece: 2,
+            },
+        ] {
+            net.set_tract_layout(l);
+            let got = net.run(&x, [n, 1, side, side]).unwrap();
+            assert_eq!(got.len(), whole.len());
+            for (g, w) in got.iter().zip(&whole) {
+                assert_eq!((&g.name, &g.shape), (&w.name, &w.shape), "{l:?}");
+                let same = g
+                    .data
+                    .iter()
+                    .zip(&w.data)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{l:?}: output {} differs", g.name);
+            }
+        }
+    }
+
+    #[test]
+    fn outputs_that_are_not_batch_major_are_refused() {
+        let o = |shape: Vec<usize>| Output {
+            name: "x".into(),
+            data: vec![0.0; shape.iter().product()],
+            shape,
+        };
+        let ranges = [(0, 2), (2, 3)];
+        let ok = concat_pieces(
+            [vec![o(vec![2, 5])], vec![o(vec![1, 5])]].into_iter(),
+            &ranges,
+            3,
+        )
+        .unwrap();
+        assert_eq!(ok[0].shape, vec![3, 5]);
+        assert_eq!(ok[0].data.len(), 15);
+        let bad = concat_pieces(
+            [vec![o(vec![1, 5])], vec![o(vec![1, 5])]].into_iter(),
+            &ranges,
+            3,
+        );
+        assert!(bad.unwrap_err().contains("not batch-major"));
     }
 }

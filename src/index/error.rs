@@ -38,6 +38,15 @@ pub enum IndexError {
     },
     #[error("{path}: checksum mismatch in {region}")]
     Checksum { path: PathBuf, region: String },
+    /// At finish, rows journaled done whose raw bytes no longer match their
+    /// sum (`path`: the build's first raw file); resuming the build redoes them.
+    #[error("{path}: checksum mismatch in {rows} raw rows (first: row {first_row}, model {model}); resume the build to redo them")]
+    RawRowsChanged {
+        path: PathBuf,
+        rows: usize,
+        first_row: u32,
+        model: String,
+    },
     /// A data block failed its checksum when first used (shards, model
     /// table and silhouettes are checked lazily, see `index-format.md` §7).
     #[error("{path}: checksum mismatch in {region} block {block} (bytes {start}..{end}): the file is corrupt (`viewdex verify` lists every bad block)")]
@@ -102,6 +111,7 @@ impl IndexError {
             | IndexError::UnsupportedVersion { path, .. }
             | IndexError::Truncated { path, .. }
             | IndexError::Checksum { path, .. }
+            | IndexError::RawRowsChanged { path, .. }
             | IndexError::CorruptBlock { path, .. }
             | IndexError::Inconsistent { path, .. }
             | IndexError::Incomplete { path }

@@ -49,6 +49,24 @@ pub enum SearchError {
     Index(#[from] IndexError),
 }
 
+/// Up to how many rows a category-restricted HNSW search scans the
+/// category's rows exactly instead of walking the shard's graph.
+///
+/// The graph's filtered walk must pass about `ef / share` nodes to fill its
+/// beam with rows of the category, so a small category costs it many times
+/// an unfiltered search; a scan costs one distance per row and is exact.
+/// Measured with `viewdex bench --category-shares` (README, *Search within a
+/// category*: 10⁵ rows × 128, ef 32–128): the scan of 1 %, 3 % and 10 % of
+/// the rows took 17, 50 and 150 µs against 1.3–6 ms, 1.3–3.7 ms and
+/// 0.6–2 ms for the filtered walk; at 30 % (30,000 rows, 15 MB, past the
+/// cache) the walk won. The budget is in values, so longer rows get fewer.
+pub fn exact_range_rows(dim: usize) -> usize {
+    EXACT_RANGE_VALUES / dim.max(1)
+}
+
+/// See [`exact_range_rows`]: 16,384 rows of 128 values.
+pub const EXACT_RANGE_VALUES: usize = 1 << 21;
+
 /// Top-`k` of one query in one shard, optionally within rows `range`.
 pub fn search_shard(
     shard: &Shard,
@@ -84,6 +102,14 @@ pub fn search_shard(
     let range = range.map(|(a, b)| (a as usize, b as usize));
     match method {
         Method::Exact => Ok(exact::search(&rows, shard.metric, q, k, range)),
+        // A small category: its rows, scanned, cost less than the graph's
+        // filtered walk, which must pass ~ef/share nodes to fill its beam,
+        // and give the exact answer.
+        Method::Hnsw { .. }
+            if range.is_some_and(|(a, b)| b - a <= exact_range_rows(shard.dim())) =>
+        {
+            Ok(exact::search(&rows, shard.metric, q, k, range))
+        }
         Method::Hnsw { ef } => {
             let g = shard
                 .graph()?

@@ -38,7 +38,7 @@ pub struct IndexParams {
     /// way. Absent for ShapeNet's own axes and in indexes written before it was
     /// recorded (both read as ShapeNet's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub source_frame: Option<crate::mesh::FrameSpec>,
+    pub source_frame: Option<crate::mesh::Axes>,
     /// Side of the per-view silhouettes stored beside the descriptors
     /// (`silhouettes.vdx`, for render-and-compare verification); absent when
     /// the index has none (every index written before they existed).
@@ -48,9 +48,8 @@ pub struct IndexParams {
 
 impl IndexParams {
     /// The source axes to reload this index's models with.
-    pub fn frame(&self) -> crate::mesh::FrameSpec {
-        self.source_frame
-            .unwrap_or(crate::mesh::FrameSpec::SHAPENET)
+    pub fn axes(&self) -> crate::mesh::Axes {
+        self.source_frame.unwrap_or(crate::mesh::Axes::SHAPENET)
     }
 }
 
@@ -156,7 +155,7 @@ impl IndexParams {
             }
         }
         if let Some(f) = self.source_frame {
-            if let Err(e) = crate::mesh::FrameSpec::new(f.up, f.front) {
+            if let Err(e) = crate::mesh::Axes::new(f.up, f.front) {
                 return Err(format!("params.source_frame: {e}"));
             }
         }

@@ -126,7 +126,7 @@ pub struct IndexWriter {
     batch: Vec<(u32, u8, Vec<u8>)>,
     sync_every: usize,
     /// Held for the writer's lifetime; dropping it releases the lock.
-    _lock: File,
+    lock: File,
 }
 
 fn io(p: &Path) -> impl FnOnce(std::io::Error) -> IndexError + '_ {
@@ -485,7 +485,7 @@ impl IndexWriter {
             redone: Vec::new(),
             batch: Vec::new(),
             sync_every: 256,
-            _lock: lock,
+            lock,
         };
         w.redone = w.bad_rows()?;
         for &r in &w.redone {
@@ -741,46 +741,11 @@ impl IndexWriter {
     /// manifest last, and removes the build directory.
     pub fn finish(mut self, hnsw: Option<HnswParams>) -> Result<IndexSummary> {
         self.commit()?;
-        let pending = self.pending_rows();
-        if let Some(&r) = pending.first() {
-            return Err(IndexError::Usage {
-                path: self.build.clone(),
-                what: format!(
-                    "{} rows not written yet (first: row {r}, model {})",
-                    pending.len(),
-                    self.spec.models[r as usize].id
-                ),
-            });
-        }
-        let bad = self.bad_rows()?;
-        if let Some(&r) = bad.first() {
-            return Err(IndexError::Checksum {
-                path: self.build.join(raw_name(0)),
-                region: format!(
-                    "{} raw rows (first: row {r}, model {}); run build-index --resume to redo them",
-                    bad.len(),
-                    self.spec.models[r as usize].id
-                ),
-            });
-        }
+        self.refuse_unfinished()?;
         let live: Vec<u32> = (0..self.state.len() as u32)
             .filter(|&r| is_done(self.state[r as usize]))
             .collect();
-        let mut categories: Vec<CategoryRange> = Vec::new();
-        let mut cat_of = Vec::with_capacity(live.len());
-        for (i, &r) in live.iter().enumerate() {
-            let c = &self.spec.models[r as usize].category;
-            if categories.last().is_none_or(|l| &l.name != c) {
-                categories.push(CategoryRange {
-                    name: c.clone(),
-                    start: i as u64,
-                    end: i as u64,
-                });
-            }
-            let last = categories.last_mut().expect("pushed above");
-            last.end = i as u64 + 1;
-            cat_of.push(categories.len() as u32 - 1);
-        }
+        let (categories, cat_of) = self.category_ranges(&live);
         let entries: Vec<&ModelEntry> = live
             .iter()
             .map(|&r| &self.spec.models[r as usize])
@@ -788,76 +753,8 @@ impl IndexWriter {
         let mp = self.dir.join(MODELS_FILE);
         let mh = write_models(&mp, &entries, &cat_of, categories.len() as u32)?;
         crash_point("finish-after-models");
-        let p = &self.spec.params;
-        let dim = p.dim as usize;
-        let headers: Vec<_> = (0..self.raw.len())
-            .into_par_iter()
-            .map(|v| -> Result<_> {
-                let rp = self.build.join(raw_name(v));
-                // SAFETY: raw files are private to this build and no longer
-                // written (all rows are committed).
-                let map = unsafe { Mmap::map(&self.raw[v]) }.map_err(io(&rp))?;
-                let raw: &[f32] = if map.is_empty() {
-                    &[]
-                } else {
-                    bytemuck::try_cast_slice(&map[..])
-                        .map_err(|_| IndexError::inconsistent(&rp, "raw shard misaligned"))?
-                };
-                let name = shard_file_name(v);
-                let h = write_shard(
-                    &self.dir.join(&name),
-                    &ShardSpec {
-                        viewpoint: v as u32,
-                        dim,
-                        dtype: p.dtype,
-                        metric: p.metric,
-                        raw,
-                        live: &live,
-                        hnsw,
-                    },
-                )?;
-                crash_point("finish-after-shard");
-                Ok(FileRef {
-                    name,
-                    file_len: h.file_len,
-                    header_crc: h.header_crc,
-                })
-            })
-            .collect::<Result<_>>()?;
-        let silhouettes_file = match &self.raw_sil {
-            None => None,
-            Some(f) => {
-                let rp = self.build.join(RAW_SIL_FILE);
-                // SAFETY: as for the raw shards above.
-                let map = unsafe { Mmap::map(f) }.map_err(io(&rp))?;
-                let raw: &[u8] = if map.is_empty() { &[] } else { &map[..] };
-                let h = write_silhouettes(
-                    &self.dir.join(SILHOUETTES_FILE),
-                    raw,
-                    &live,
-                    self.raw.len() as u32,
-                )?;
-                Some(FileRef {
-                    name: SILHOUETTES_FILE.into(),
-                    file_len: h.file_len,
-                    header_crc: h.header_crc,
-                })
-            }
-        };
-        let skipped: Vec<SkippedModel> = self
-            .state
-            .iter()
-            .enumerate()
-            .filter(|(_, &s)| s == ST_SKIPPED)
-            .map(|(r, _)| SkippedModel {
-                id: self.spec.models[r].id.clone(),
-                reason: self
-                    .skip_reasons
-                    .get(&(r as u32))
-                    .cloned()
-                    .unwrap_or_default(),
-            })
-            .collect();
+        let headers = self.write_shards(&live, hnsw)?;
+        let silhouettes_file = self.write_silhouettes_file(&live)?;
         let bytes = mh.file_len
             + headers.iter().map(|h| h.file_len).sum::<u64>()
             + silhouettes_file.as_ref().map_or(0, |f| f.file_len);
@@ -867,7 +764,7 @@ impl IndexWriter {
             n_models: live.len() as u64,
             n_viewpoints: self.raw.len() as u32,
             categories,
-            skipped,
+            skipped: self.skipped_models(),
             hnsw,
             models_file: FileRef {
                 name: MODELS_FILE.into(),
@@ -889,10 +786,144 @@ impl IndexWriter {
             n_viewpoints: manifest.n_viewpoints,
             bytes,
         };
-        // Retire the build directory in one step before deleting it: a kill
-        // part-way through a recursive delete must not leave a `.build`
-        // without its spec, which would look like a build to resume.
-        // (The lock is held until the end, so no other writer sees it.)
+        self.retire()?;
+        Ok(summary)
+    }
+
+    /// Refuses to finish while a row is pending or a done row's raw bytes
+    /// fail their sum.
+    fn refuse_unfinished(&self) -> Result<()> {
+        let pending = self.pending_rows();
+        if let Some(&r) = pending.first() {
+            return Err(IndexError::Usage {
+                path: self.build.clone(),
+                what: format!(
+                    "{} rows not written yet (first: row {r}, model {})",
+                    pending.len(),
+                    self.spec.models[r as usize].id
+                ),
+            });
+        }
+        let bad = self.bad_rows()?;
+        if let Some(&r) = bad.first() {
+            return Err(IndexError::RawRowsChanged {
+                path: self.build.join(raw_name(0)),
+                rows: bad.len(),
+                first_row: r,
+                model: self.spec.models[r as usize].id.clone(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The category ranges of the `live` rows (which are grouped by
+    /// category), and each live row's category number.
+    fn category_ranges(&self, live: &[u32]) -> (Vec<CategoryRange>, Vec<u32>) {
+        let mut categories: Vec<CategoryRange> = Vec::new();
+        let mut cat_of = Vec::with_capacity(live.len());
+        for (i, &r) in live.iter().enumerate() {
+            let c = &self.spec.models[r as usize].category;
+            if categories.last().is_none_or(|l| &l.name != c) {
+                categories.push(CategoryRange {
+                    name: c.clone(),
+                    start: i as u64,
+                    end: i as u64,
+                });
+            }
+            let last = categories.last_mut().expect("pushed above");
+            last.end = i as u64 + 1;
+            cat_of.push(categories.len() as u32 - 1);
+        }
+        (categories, cat_of)
+    }
+
+    /// Writes one final shard per viewpoint from its raw file (the `live`
+    /// rows, in parallel).
+    fn write_shards(&self, live: &[u32], hnsw: Option<HnswParams>) -> Result<Vec<FileRef>> {
+        let p = &self.spec.params;
+        let dim = p.dim as usize;
+        (0..self.raw.len())
+            .into_par_iter()
+            .map(|v| -> Result<_> {
+                let rp = self.build.join(raw_name(v));
+                // SAFETY: raw files are private to this build and no longer
+                // written (all rows are committed).
+                let map = unsafe { Mmap::map(&self.raw[v]) }.map_err(io(&rp))?;
+                let raw: &[f32] = if map.is_empty() {
+                    &[]
+                } else {
+                    bytemuck::try_cast_slice(&map[..])
+                        .map_err(|_| IndexError::inconsistent(&rp, "raw shard misaligned"))?
+                };
+                let name = shard_file_name(v);
+                let h = write_shard(
+                    &self.dir.join(&name),
+                    &ShardSpec {
+                        viewpoint: v as u32,
+                        dim,
+                        dtype: p.dtype,
+                        metric: p.metric,
+                        raw,
+                        live,
+                        hnsw,
+                    },
+                )?;
+                crash_point("finish-after-shard");
+                Ok(FileRef {
+                    name,
+                    file_len: h.file_len,
+                    header_crc: h.header_crc,
+                })
+            })
+            .collect()
+    }
+
+    /// Writes the final silhouettes file of the `live` rows, when the index
+    /// keeps silhouettes.
+    fn write_silhouettes_file(&self, live: &[u32]) -> Result<Option<FileRef>> {
+        let Some(f) = &self.raw_sil else {
+            return Ok(None);
+        };
+        let rp = self.build.join(RAW_SIL_FILE);
+        // SAFETY: as for the raw shards in `write_shards`.
+        let map = unsafe { Mmap::map(f) }.map_err(io(&rp))?;
+        let raw: &[u8] = if map.is_empty() { &[] } else { &map[..] };
+        let h = write_silhouettes(
+            &self.dir.join(SILHOUETTES_FILE),
+            raw,
+            live,
+            self.raw.len() as u32,
+        )?;
+        Ok(Some(FileRef {
+            name: SILHOUETTES_FILE.into(),
+            file_len: h.file_len,
+            header_crc: h.header_crc,
+        }))
+    }
+
+    /// The skipped rows' models and journaled reasons, in row order.
+    fn skipped_models(&self) -> Vec<SkippedModel> {
+        self.state
+            .iter()
+            .enumerate()
+            .filter(|(_, &s)| s == ST_SKIPPED)
+            .map(|(r, _)| SkippedModel {
+                id: self.spec.models[r].id.clone(),
+                reason: self
+                    .skip_reasons
+                    .get(&(r as u32))
+                    .cloned()
+                    .unwrap_or_default(),
+            })
+            .collect()
+    }
+
+    /// Removes the build directory once the manifest is written. It is
+    /// retired in one step before being deleted: a kill part-way through a
+    /// recursive delete must not leave a `.build` without its spec, which
+    /// would look like a build to resume. (The lock is held until the end,
+    /// so no other writer sees it.)
+    fn retire(self) -> Result<()> {
         let done = self.dir.join(DONE_DIR);
         if done.exists() {
             std::fs::remove_dir_all(&done).map_err(io(&done))?;
@@ -901,7 +932,13 @@ impl IndexWriter {
         fsync_dir(&self.dir)?;
         crash_point("finish-after-retire");
         std::fs::remove_dir_all(&done).map_err(io(&done))?;
-        Ok(summary)
+        // A finished index names no holder, so two builds of the same
+        // collection leave the same bytes (the holder note is for live and
+        // killed writers).
+        self.lock
+            .set_len(0)
+            .map_err(io(&self.dir.join(LOCK_FILE)))?;
+        Ok(())
     }
 }
 

@@ -7,13 +7,13 @@ use std::path::{Path, PathBuf};
 
 use super::problem::{Problem, ProblemKind};
 use super::side::{ReadError, SideFiles};
-use super::{frame::FrameSpec, validate, Aabb, Mesh};
+use super::{axes::Axes, validate, Aabb, Mesh};
 
 /// How to load a model.
 #[derive(Clone, Debug)]
 pub struct LoadOptions {
     /// The source file's up and front axes.
-    pub frame: FrameSpec,
+    pub axes: Axes,
     /// Files larger than this are refused (the model file and each side
     /// file: MTL, texture, glTF buffer or image).
     pub max_file_bytes: u64,
@@ -31,7 +31,7 @@ pub struct LoadOptions {
 impl Default for LoadOptions {
     fn default() -> Self {
         LoadOptions {
-            frame: FrameSpec::SHAPENET,
+            axes: Axes::SHAPENET,
             max_file_bytes: 512 << 20,
             load_textures: false,
             root: None,
@@ -359,8 +359,8 @@ fn load_inner(
         path: path.to_path_buf(),
     })?;
     let mut mesh = parsed.mesh;
-    opts.frame.to_canonical(&mut mesh);
-    super::frame::normalise(&mut mesh);
+    opts.axes.to_canonical(&mut mesh);
+    super::axes::normalise(&mut mesh);
     let dims = mesh.dims();
     Ok(LoadedModel {
         mesh,

@@ -4,7 +4,7 @@
 //! Right-handed, **+Z up, the object's front facing −Y**, +X to the
 //! viewer's right when the front is seen (Pascal3D+'s CAD frame, so that
 //! azimuth 0, elevation 0 looks at the front). Every loaded model is moved
-//! into it from its source convention (`FrameSpec`), centred on its
+//! into it from its source convention (`Axes`), centred on its
 //! axis-aligned bounding box and scaled uniformly so that the longest box
 //! side is 1 (the paper's unit cube). `Mesh::dims()` are then the box
 //! dimensions the pose network predicts, each in [0, 1].
@@ -225,7 +225,7 @@ impl Mesh {
     }
 }
 
-pub mod frame;
+pub mod axes;
 mod gltf;
 pub mod load;
 mod obj;
@@ -234,7 +234,7 @@ pub mod side;
 pub mod texture;
 pub mod validate;
 
-pub use frame::{Axis, FrameSpec};
+pub use axes::{Axes, Axis};
 pub use load::{load, load_bytes, Format, Limits, LoadOptions, LoadedModel, MeshError};
 pub use problem::{Problem, ProblemKind, Severity};
 

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use super::load::{LoadOptions, MeshError, Parsed};
 use super::problem::{Problem, ProblemKind};
-use super::side::{SideError, SideFiles};
+use super::side::{SideError, SideFiles, SidePath};
 use super::{texture, Material, Mesh};
 
 const TOBJ_OPTS: tobj::LoadOptions = tobj::LoadOptions {
@@ -28,31 +28,140 @@ pub(crate) fn parse(
     opts: &LoadOptions,
     side: &SideFiles,
 ) -> Result<Parsed, MeshError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mtl_warnings: RefCell<Vec<Problem>> = RefCell::new(Vec::new());
-    let mtl_dirs: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
-    // Libraries already read: a second `mtllib` of the same file adds
-    // nothing (thousands of them would otherwise each read the file again).
-    let mtl_seen: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
-    let loader = |mtl: &Path| {
+    let cx = Ctx {
+        path,
+        dir: path.parent().unwrap_or(Path::new(".")),
+        opts,
+        side,
+    };
+    let read = cx.read_obj(data)?;
+    let mut textures = Textures {
+        found: Vec::new(),
+        missing: Vec::new(),
+        cache: HashMap::new(),
+        pixel_budget: opts.limits.max_texture_pixels,
+        warnings: read.warnings,
+    };
+    let mut mesh = Mesh::default();
+    for (i, m) in read.materials.iter().enumerate() {
+        let mat = textures.material(&cx, m, read.mtl_dirs.get(i));
+        mesh.materials.push(mat);
+    }
+    append_models(&mut mesh, &read.models);
+    Ok(Parsed {
+        mesh,
+        textures_found: textures.found,
+        textures_missing: textures.missing,
+        warnings: textures.warnings,
+    })
+}
+
+/// The model file being parsed and how.
+struct Ctx<'a> {
+    path: &'a Path,
+    /// The model file's folder: where relative side files start.
+    dir: &'a Path,
+    opts: &'a LoadOptions,
+    side: &'a SideFiles,
+}
+
+/// What `tobj` read.
+struct TobjRead {
+    models: Vec<tobj::Model>,
+    materials: Vec<tobj::Material>,
+    /// The folder of each material's library (its textures' base).
+    mtl_dirs: Vec<PathBuf>,
+    /// Material-library and text-encoding warnings.
+    warnings: Vec<Problem>,
+}
+
+impl Ctx<'_> {
+    /// Runs `tobj` over `data`, again re-encoded when it is not UTF-8 and
+    /// again without nameless `usemtl` lines when `tobj` refuses them.
+    fn read_obj(&self, data: &[u8]) -> Result<TobjRead, MeshError> {
+        let libs = MtlLibraries::default();
+        let loader = |mtl: &Path| libs.load(self, mtl);
+        let mut result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, loader);
+        let mut encoding_warning = None;
+        if matches!(result, Err(tobj::LoadError::ReadError)) {
+            // tobj reads UTF-8 only; real files come in UTF-16 (with a BOM) and
+            // Latin-1 (e.g. `usemtl Terraindæk`): re-encode and try again.
+            if let Some((text, what)) = reencode(data) {
+                libs.clear();
+                result = tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &TOBJ_OPTS, loader);
+                if result.is_ok() {
+                    encoding_warning = Some(Problem::new(
+                        ProblemKind::LegacyTextEncoding,
+                        self.path,
+                        format!("read as {what} (OBJ should be UTF-8)"),
+                    ));
+                }
+            }
+        }
+        if matches!(result, Err(tobj::LoadError::MaterialParseError)) {
+            // tobj refuses `usemtl` without a name (Blender writes it for an
+            // unnamed material): read it as "no material" instead.
+            if let Some(fixed) = drop_empty_usemtl(data) {
+                libs.clear();
+                result = tobj::load_obj_buf(&mut Cursor::new(fixed), &TOBJ_OPTS, loader);
+            }
+        }
+        let (models, materials) = match result {
+            Ok(r) => r,
+            Err(e) => return Err(classify(self.path, data, e)),
+        };
+        let mut warnings = libs.warnings.into_inner();
+        warnings.extend(encoding_warning);
+        Ok(TobjRead {
+            models,
+            materials: materials.unwrap_or_default(),
+            mtl_dirs: libs.dirs.into_inner(),
+            warnings,
+        })
+    }
+}
+
+/// The material libraries one `tobj` pass has read (`tobj`'s loader is a
+/// `Fn`, hence the cells).
+#[derive(Default)]
+struct MtlLibraries {
+    warnings: RefCell<Vec<Problem>>,
+    /// The library folder of each material read, in order.
+    dirs: RefCell<Vec<PathBuf>>,
+    /// Libraries already read: a second `mtllib` of the same file adds
+    /// nothing (thousands of them would otherwise each read the file again).
+    seen: RefCell<Vec<PathBuf>>,
+}
+
+impl MtlLibraries {
+    /// Forgets a failed pass before the next.
+    fn clear(&self) {
+        self.warnings.borrow_mut().clear();
+        self.dirs.borrow_mut().clear();
+        self.seen.borrow_mut().clear();
+    }
+
+    /// `tobj`'s material loader: library `mtl` of the model `cx` parses.
+    fn load(&self, cx: &Ctx, mtl: &Path) -> tobj::MTLLoadResult {
+        let (path, dir, side) = (cx.path, cx.dir, cx.side);
         let checked = match mtl.to_str() {
             Some(name) => side.check(dir, name),
             None => Err(SideError::NotFound(dir.join(mtl))),
         };
         if let Ok(p) = &checked {
-            if mtl_seen.borrow().contains(&p.open) {
+            if self.seen.borrow().contains(&p.open) {
                 return Ok((Vec::new(), Default::default()));
             }
-            mtl_seen.borrow_mut().push(p.open.clone());
+            self.seen.borrow_mut().push(p.open.clone());
         }
         let read = checked.and_then(|p| {
-            super::side::read_regular(&p.open, opts.max_file_bytes, true)
+            super::side::read_regular(&p.open, cx.opts.max_file_bytes, true)
                 .map(|b| (p.shown.clone(), b))
                 .map_err(|e| e.into_side(p.shown))
         });
         match read {
             Err(e) => {
-                mtl_warnings.borrow_mut().push(Problem::new(
+                self.warnings.borrow_mut().push(Problem::new(
                     ProblemKind::MissingMtl,
                     path,
                     format!("material library {}: {}", e.shown().display(), e.describe()),
@@ -64,65 +173,38 @@ pub(crate) fn parse(
                 let r = std::panic::catch_unwind(|| tobj::load_mtl_buf(&mut Cursor::new(bytes)))
                     .unwrap_or(Err(tobj::LoadError::MaterialParseError));
                 match &r {
-                    Err(e) => mtl_warnings.borrow_mut().push(Problem::new(
+                    Err(e) => self.warnings.borrow_mut().push(Problem::new(
                         ProblemKind::BrokenMtl,
                         path,
                         format!("material library {}: {e}", full.display()),
                     )),
                     Ok((mats, _)) => {
                         let d = full.parent().unwrap_or(dir).to_path_buf();
-                        mtl_dirs.borrow_mut().extend(mats.iter().map(|_| d.clone()));
+                        self.dirs
+                            .borrow_mut()
+                            .extend(mats.iter().map(|_| d.clone()));
                     }
                 }
                 r
             }
         }
-    };
-    let mut result = tobj::load_obj_buf(&mut Cursor::new(data), &TOBJ_OPTS, loader);
-    let mut encoding_warning = None;
-    if matches!(result, Err(tobj::LoadError::ReadError)) {
-        // tobj reads UTF-8 only; real files come in UTF-16 (with a BOM) and
-        // Latin-1 (e.g. `usemtl Terraindæk`): re-encode and try again.
-        if let Some((text, what)) = reencode(data) {
-            mtl_warnings.borrow_mut().clear();
-            mtl_dirs.borrow_mut().clear();
-            mtl_seen.borrow_mut().clear();
-            result = tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &TOBJ_OPTS, loader);
-            if result.is_ok() {
-                encoding_warning = Some(Problem::new(
-                    ProblemKind::LegacyTextEncoding,
-                    path,
-                    format!("read as {what} (OBJ should be UTF-8)"),
-                ));
-            }
-        }
     }
-    if matches!(result, Err(tobj::LoadError::MaterialParseError)) {
-        // tobj refuses `usemtl` without a name (Blender writes it for an
-        // unnamed material): read it as "no material" instead.
-        if let Some(fixed) = drop_empty_usemtl(data) {
-            mtl_warnings.borrow_mut().clear();
-            mtl_dirs.borrow_mut().clear();
-            mtl_seen.borrow_mut().clear();
-            result = tobj::load_obj_buf(&mut Cursor::new(fixed), &TOBJ_OPTS, loader);
-        }
-    }
-    let (models, materials) = match result {
-        Ok(r) => r,
-        Err(e) => return Err(classify(path, data, e)),
-    };
-    let mut warnings = mtl_warnings.into_inner();
-    warnings.extend(encoding_warning);
-    let mtl_dirs = mtl_dirs.into_inner();
-    let tmats = materials.unwrap_or_default();
+}
 
-    let mut mesh = Mesh::default();
-    let mut textures_found = Vec::new();
-    let mut textures_missing = Vec::new();
-    let mut cache: HashMap<PathBuf, Option<Arc<super::Texture>>> = HashMap::new();
-    // Decoded pixels left for this model's textures (`Limits::max_texture_pixels`).
-    let mut pixel_budget = opts.limits.max_texture_pixels;
-    for (i, m) in tmats.iter().enumerate() {
+/// The textures of one model's materials: found, missing, decoded.
+struct Textures {
+    found: Vec<PathBuf>,
+    missing: Vec<PathBuf>,
+    cache: HashMap<PathBuf, Option<Arc<super::Texture>>>,
+    /// Decoded pixels left for this model's textures (`Limits::max_texture_pixels`).
+    pixel_budget: u64,
+    warnings: Vec<Problem>,
+}
+
+impl Textures {
+    /// Material `m` (its library in `mtl_dir`), its texture resolved and,
+    /// when asked, decoded.
+    fn material(&mut self, cx: &Ctx, m: &tobj::Material, mtl_dir: Option<&PathBuf>) -> Material {
         let mut mat = Material {
             name: m.name.clone(),
             ..Default::default()
@@ -141,14 +223,14 @@ pub(crate) fn parse(
             .as_deref()
             .filter(|n| !n.trim().is_empty())
         {
-            let tdir = mtl_dirs.get(i).map(PathBuf::as_path).unwrap_or(dir);
-            match texture::resolve(tdir, name, side) {
+            let tdir = mtl_dir.map(PathBuf::as_path).unwrap_or(cx.dir);
+            match texture::resolve(tdir, name, cx.side) {
                 Err(e) => {
                     let missing = e.shown().to_path_buf();
-                    if !textures_missing.contains(&missing) {
-                        warnings.push(Problem::new(
+                    if !self.missing.contains(&missing) {
+                        self.warnings.push(Problem::new(
                             ProblemKind::MissingTexture,
-                            path,
+                            cx.path,
                             format!(
                                 "material {}: texture {} {}",
                                 m.name,
@@ -156,53 +238,58 @@ pub(crate) fn parse(
                                 e.describe()
                             ),
                         ));
-                        textures_missing.push(missing);
+                        self.missing.push(missing);
                     }
                 }
                 Ok(found) => {
-                    if !textures_found.contains(&found.shown) {
-                        textures_found.push(found.shown.clone());
+                    if !self.found.contains(&found.shown) {
+                        self.found.push(found.shown.clone());
                     }
-                    if opts.load_textures {
-                        let tex = cache
-                            .entry(found.open.clone())
-                            .or_insert_with(|| {
-                                let decoded = super::side::read_regular(
-                                    &found.open,
-                                    opts.max_file_bytes,
-                                    true,
-                                )
-                                .map_err(|e| e.into_side(found.shown.clone()).describe())
-                                .and_then(|b| texture::decode_limited(&b, pixel_budget));
-                                match decoded {
-                                    Ok(t) => {
-                                        pixel_budget = pixel_budget
-                                            .saturating_sub(t.width as u64 * t.height as u64);
-                                        Some(Arc::new(t))
-                                    }
-                                    Err(e) => {
-                                        warnings.push(Problem::new(
-                                            ProblemKind::UndecodableTexture,
-                                            path,
-                                            format!("texture {}: {e}", found.shown.display()),
-                                        ));
-                                        None
-                                    }
-                                }
-                            })
-                            .clone();
-                        mat.texture = tex;
+                    if cx.opts.load_textures {
+                        mat.texture = self.decoded(cx, &found);
                     }
                 }
             }
         }
-        mesh.materials.push(mat);
+        mat
     }
 
+    /// The texture at `found`, decoded once per file within the pixel budget.
+    fn decoded(&mut self, cx: &Ctx, found: &SidePath) -> Option<Arc<super::Texture>> {
+        let (budget, warnings) = (&mut self.pixel_budget, &mut self.warnings);
+        self.cache
+            .entry(found.open.clone())
+            .or_insert_with(|| {
+                let decoded = super::side::read_regular(&found.open, cx.opts.max_file_bytes, true)
+                    .map_err(|e| e.into_side(found.shown.clone()).describe())
+                    .and_then(|b| texture::decode_limited(&b, *budget));
+                match decoded {
+                    Ok(t) => {
+                        *budget = budget.saturating_sub(t.width as u64 * t.height as u64);
+                        Some(Arc::new(t))
+                    }
+                    Err(e) => {
+                        warnings.push(Problem::new(
+                            ProblemKind::UndecodableTexture,
+                            cx.path,
+                            format!("texture {}: {e}", found.shown.display()),
+                        ));
+                        None
+                    }
+                }
+            })
+            .clone()
+    }
+}
+
+/// Appends `tobj`'s models to `mesh` (whose materials are in place): one
+/// vertex list, uvs for all when any model has them, and material ids
+/// (an extra default material for faces without a valid one).
+fn append_models(mesh: &mut Mesh, models: &[tobj::Model]) {
     let n_mats = mesh.materials.len();
     let mut default_id: Option<u32> = None;
     let any_uvs = models.iter().any(|m| !m.mesh.texcoords.is_empty());
-    for m in &models {
+    for m in models {
         let tm = &m.mesh;
         let base = mesh.positions.len() as u32;
         let nv = tm.positions.len() / 3;
@@ -233,12 +320,6 @@ pub(crate) fn parse(
             mesh.material_ids.extend(std::iter::repeat_n(id, ntri));
         }
     }
-    Ok(Parsed {
-        mesh,
-        textures_found,
-        textures_missing,
-        warnings,
-    })
 }
 
 /// The OBJ text without its nameless `usemtl` lines; `None` if it has none.

@@ -16,8 +16,8 @@
 
 pub mod reuse;
 
-use std::path::PathBuf;
-use std::sync::mpsc::sync_channel;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
@@ -261,8 +261,7 @@ fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildEr
         dim: card.descriptor_dim as u32,
         dtype: opts.dtype,
         metric: opts.metric,
-        source_frame: (opts.load.frame != crate::mesh::FrameSpec::SHAPENET)
-            .then_some(opts.load.frame),
+        source_frame: (opts.load.axes != crate::mesh::Axes::SHAPENET).then_some(opts.load.axes),
         silhouette_side: opts.silhouettes.then_some(crate::silhouette::SIDE as u32),
     };
 
@@ -292,7 +291,7 @@ fn refuse_differences(
             had.dim != want.dim || had.embedding != want.embedding,
             Setting::DepthNetwork,
         ),
-        (had.frame() != want.frame(), Setting::SourceAxes),
+        (had.axes() != want.axes(), Setting::SourceAxes),
         (
             had.silhouette_side != want.silhouette_side,
             Setting::Silhouettes,
@@ -349,248 +348,22 @@ pub fn build_index(
     let size = params.render_size;
     let net = OnnxModel::load(&opts.depth_model, opts.backend, opts.threads)?;
 
-    // The writer: resumed, or created after a pre-pass that learns box dimensions.
-    let t = Instant::now();
-    let resuming = opts.resume && opts.out.join(crate::index::writer::BUILD_DIR).exists();
-    let mut skipped = Vec::new();
-    let mut writer = if resuming {
-        let w = IndexWriter::resume(&opts.out)?;
-        refuse_differences(opts, w.params(), &params, false)?;
-        if let Some(planned) = w.planned_hnsw() {
-            if planned != opts.hnsw {
-                return Err(BuildError::ResumeHnsw {
-                    path: opts.out.clone(),
-                    planned,
-                    asked: opts.hnsw,
-                });
-            }
-        }
-        stages.discover = t.elapsed().as_secs_f64();
-        w
-    } else {
-        let found = dataset::discover(&opts.dataset, &opts.discover)?;
-        stages.discover = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let loaded: Vec<(dataset::ModelEntry, Result<[f32; 3], String>)> = found
-            .models
-            .into_par_iter()
-            .map(|e| {
-                let r = dataset::scan::load_entry(&e, &opts.load)
-                    .map(|m| m.dims)
-                    .map_err(|p| p.to_string());
-                (e, r)
-            })
-            .collect();
-        stages.prepass_load = t.elapsed().as_secs_f64();
-        let entries: Vec<ModelEntry> = loaded
-            .iter()
-            .map(|(e, r)| ModelEntry {
-                id: e.id.clone(),
-                category: e.category.clone(),
-                source_path: e.path.to_string_lossy().into_owned(),
-                box_dims: *r.as_ref().unwrap_or(&[0.0; 3]),
-            })
-            .collect();
-        let mut w =
-            IndexWriter::create_planned(&opts.out, params.clone(), entries, Some(opts.hnsw))?;
-        let failed: std::collections::HashMap<&str, &String> = loaded
-            .iter()
-            .filter_map(|(e, r)| {
-                r.as_ref()
-                    .err()
-                    .map(|why| (e.path.to_str().unwrap_or(""), why))
-            })
-            .collect();
-        let rows: Vec<(u32, String)> = w
-            .models()
-            .iter()
-            .enumerate()
-            .filter_map(|(i, m)| {
-                failed
-                    .get(m.source_path.as_str())
-                    .map(|why| (i as u32, (*why).clone()))
-            })
-            .collect();
-        for (row, why) in rows {
-            let m = &w.models()[row as usize];
-            skipped.push(SkippedReport {
-                id: m.id.clone(),
-                path: m.source_path.clone(),
-                reason: why.clone(),
-            });
-            w.skip(row, &why)?;
-        }
-        w.commit()?;
-        w
-    };
+    let (mut writer, mut skipped) = open_writer(opts, params, &mut stages)?;
     if let Some(n) = opts.sync_every {
         writer.set_sync_every(n);
     }
-    let models: Vec<ModelEntry> = writer.models().to_vec();
-    // Source files as the creating run saw them, whatever this run's cwd.
-    let sources: Vec<PathBuf> = (0..models.len() as u32)
-        .map(|r| writer.source_path(r))
-        .collect();
-    let redone_rows = writer.redone_rows().len();
-    let pending = writer.pending_rows();
-    let resumed = models.len() - pending.len();
-    let todo: Vec<u32> = match opts.stop_after {
-        Some(n) => pending.iter().copied().take(n).collect(),
-        None => pending.clone(),
+    let plan = Plan::of(&writer, opts.stop_after);
+    let ctx = StageContext {
+        opts,
+        renderer,
+        card: &card,
+        net: &net,
+        size,
+        n_views: opts.grid.len(),
+        dim: card.descriptor_dim,
+        keep_sil: writer.params().silhouette_side.is_some(),
     };
-    let n_views = opts.grid.len();
-    let dim = card.descriptor_dim;
-    let keep_sil = writer.params().silhouette_side.is_some();
-
-    // Stage threads.
-    let run_started = Instant::now();
-    let (tx_r, rx_r) = sync_channel::<Rendered>(2);
-    let (tx_e, rx_e) = sync_channel::<Embedded>(2);
-    let mut render_busy = Duration::ZERO;
-    let mut frame_busy = Duration::ZERO;
-    let mut embed_busy = Duration::ZERO;
-    let mut write_busy = Duration::ZERO;
-    let mut this_run = 0usize;
-    let mut views_done = 0u64;
-    let mut rss_trace = vec![(0usize, rss_mb())];
-    let trace_every = (todo.len() / 20).max(1);
-    let result: Result<(), BuildError> = std::thread::scope(|s| {
-        let todo = &todo;
-        let models = &models;
-        let sources = &sources;
-        let render_busy = &mut render_busy;
-        let frame_busy = &mut frame_busy;
-        let embed_busy = &mut embed_busy;
-        let card = &card;
-        let net = &net;
-        s.spawn(move || {
-            for &row in todo {
-                let m = &models[row as usize];
-                let t = Instant::now();
-                let loaded = crate::mesh::load(&sources[row as usize], &opts.load);
-                let msg = match loaded {
-                    Err(e) => Rendered::Failed {
-                        row,
-                        reason: e.to_string(),
-                    },
-                    Ok(model) => {
-                        let cams: Result<Vec<_>, _> = (0..n_views)
-                            .map(|v| {
-                                framing::frame_viewpoint(
-                                    &model.mesh,
-                                    &opts.grid.viewpoint(v),
-                                    size,
-                                    opts.margin,
-                                )
-                            })
-                            .collect();
-                        *frame_busy += t.elapsed();
-                        match cams {
-                            Err(e) => Rendered::Failed {
-                                row,
-                                reason: format!("{}: framing: {e}", m.source_path),
-                            },
-                            Ok(cams) => {
-                                let t = Instant::now();
-                                let r = renderer.depth(&model.mesh, &cams);
-                                *render_busy += t.elapsed();
-                                match r {
-                                    Ok(views) => Rendered::Ok { row, views },
-                                    Err(e) => Rendered::Failed {
-                                        row,
-                                        reason: format!("{}: render: {e}", m.source_path),
-                                    },
-                                }
-                            }
-                        }
-                    }
-                };
-                if tx_r.send(msg).is_err() {
-                    return;
-                }
-            }
-        });
-        s.spawn(move || {
-            let s2 = size as usize * size as usize;
-            let mut input = Vec::with_capacity(opts.batch * s2);
-            for msg in rx_r {
-                let out = match msg {
-                    Rendered::Failed { row, reason } => Embedded::Failed { row, reason },
-                    Rendered::Ok { row, views } => {
-                        let t = Instant::now();
-                        let mut descriptors = Vec::with_capacity(views.len() * dim);
-                        let mut err = None;
-                        for chunk in views.chunks(opts.batch.max(1)) {
-                            input.clear();
-                            for v in chunk {
-                                card.encode_depth(v, &mut input);
-                            }
-                            match net.depth_descriptors(&input, chunk.len(), size as usize, dim) {
-                                Ok(d) => descriptors.extend_from_slice(&d),
-                                Err(EmbedError::Descriptors { got, n, .. }) => {
-                                    err = Some(format!(
-                                        "network returned {got} values for {n} views of dim {dim}"
-                                    ));
-                                    break;
-                                }
-                                Err(e) => {
-                                    err = Some(e.to_string());
-                                    break;
-                                }
-                            }
-                        }
-                        *embed_busy += t.elapsed();
-                        match err {
-                            None => Embedded::Ok {
-                                row,
-                                descriptors,
-                                silhouettes: keep_sil.then(|| silhouettes_of(&views)),
-                            },
-                            Some(reason) => Embedded::Failed { row, reason },
-                        }
-                    }
-                };
-                if tx_e.send(out).is_err() {
-                    return;
-                }
-            }
-        });
-        for msg in rx_e {
-            let t = Instant::now();
-            match msg {
-                Embedded::Ok {
-                    row,
-                    descriptors,
-                    silhouettes,
-                } => {
-                    writer.put_views(row, &descriptors, silhouettes.as_deref())?;
-                    views_done += n_views as u64;
-                }
-                Embedded::Failed { row, reason } => {
-                    let m = &models[row as usize];
-                    skipped.push(SkippedReport {
-                        id: m.id.clone(),
-                        path: m.source_path.clone(),
-                        reason: reason.clone(),
-                    });
-                    writer.skip(row, &reason)?;
-                }
-            }
-            write_busy += t.elapsed();
-            this_run += 1;
-            if this_run.is_multiple_of(trace_every) || this_run == todo.len() {
-                rss_trace.push((this_run, rss_mb()));
-            }
-            let secs = run_started.elapsed().as_secs_f64().max(1e-9);
-            progress(this_run, todo.len(), views_done as f64 / secs);
-        }
-        Ok(())
-    });
-    result?;
-    let t = Instant::now();
-    writer.commit()?;
-    write_busy += t.elapsed();
-    let run_secs = run_started.elapsed().as_secs_f64();
+    let run = run_stages(&ctx, &plan, &mut writer, &mut skipped, progress)?;
 
     let complete = writer.pending_rows().is_empty();
     let (indexed, bytes) = if complete {
@@ -599,26 +372,27 @@ pub fn build_index(
         stages.finish = t.elapsed().as_secs_f64();
         (summary.n_models, summary.bytes)
     } else {
-        ((models.len() - writer.pending_rows().len()) as u64, 0)
+        ((plan.models.len() - writer.pending_rows().len()) as u64, 0)
     };
-    stages.load_and_frame = frame_busy.as_secs_f64();
-    stages.render = render_busy.as_secs_f64();
-    stages.embed = embed_busy.as_secs_f64();
-    stages.write = write_busy.as_secs_f64();
+    stages.load_and_frame = run.frame_busy.as_secs_f64();
+    stages.render = run.render_busy.as_secs_f64();
+    stages.embed = run.embed_busy.as_secs_f64();
+    stages.write = run.write_busy.as_secs_f64();
+    let views_done = run.views_done;
     let report = BuildReport {
         index: opts.out.clone(),
         dataset: opts.dataset.clone(),
-        models_total: models.len(),
+        models_total: plan.models.len(),
         models_indexed: indexed,
-        models_resumed: resumed,
-        rows_redone: redone_rows,
-        models_this_run: this_run,
+        models_resumed: plan.resumed,
+        rows_redone: plan.redone_rows,
+        models_this_run: run.this_run,
         skipped,
-        viewpoints: n_views,
+        viewpoints: ctx.n_views,
         render_size: size,
         views_this_run: views_done,
         wall_seconds: started.elapsed().as_secs_f64(),
-        views_per_s: views_done as f64 / run_secs.max(1e-9),
+        views_per_s: views_done as f64 / run.run_secs.max(1e-9),
         render_views_per_s: views_done as f64 / stages.render.max(1e-9),
         embed_views_per_s: views_done as f64 / stages.embed.max(1e-9),
         stage_seconds: stages,
@@ -626,19 +400,426 @@ pub fn build_index(
         backend: net.backend().to_string(),
         threads: opts.threads,
         peak_rss_mb: peak_rss_mb(),
-        rss_trace_mb: rss_trace,
+        rss_trace_mb: run.rss_trace,
         bytes_on_disk: bytes,
         complete,
     };
+    write_report(opts, &report)?;
+    Ok(report)
+}
+
+/// Writes `report` as `build-report.json` in the index folder (temp + rename).
+fn write_report(opts: &BuildOptions, report: &BuildReport) -> Result<(), BuildError> {
     let path = opts.out.join("build-report.json");
     let json =
-        serde_json::to_vec_pretty(&report).map_err(|e| BuildError::Pipeline(e.to_string()))?;
+        serde_json::to_vec_pretty(report).map_err(|e| BuildError::Pipeline(e.to_string()))?;
     let tmp = opts.out.join(".build-report.json.tmp");
     std::fs::write(&tmp, json)
         .and_then(|_| std::fs::rename(&tmp, &path))
         .map_err(|e| BuildError::Config {
             path: path.clone(),
             message: format!("cannot write build report: {e}"),
-        })?;
-    Ok(report)
+        })
+}
+
+/// The build's writer: resumed when `opts` resumes an interrupted build,
+/// else created after the pre-pass; with the models the pre-pass skipped.
+fn open_writer(
+    opts: &BuildOptions,
+    params: IndexParams,
+    stages: &mut StageSeconds,
+) -> Result<(IndexWriter, Vec<SkippedReport>), BuildError> {
+    let t = Instant::now();
+    let resuming = opts.resume && opts.out.join(crate::index::writer::BUILD_DIR).exists();
+    if resuming {
+        let w = resume_writer(opts, &params)?;
+        stages.discover = t.elapsed().as_secs_f64();
+        Ok((w, Vec::new()))
+    } else {
+        create_writer(opts, params, t, stages)
+    }
+}
+
+/// Reopens the interrupted build in `opts.out`, refusing other settings
+/// (`params`, the HNSW graphs) than it was started with.
+fn resume_writer(opts: &BuildOptions, params: &IndexParams) -> Result<IndexWriter, BuildError> {
+    let w = IndexWriter::resume(&opts.out)?;
+    refuse_differences(opts, w.params(), params, false)?;
+    if let Some(planned) = w.planned_hnsw() {
+        if planned != opts.hnsw {
+            return Err(BuildError::ResumeHnsw {
+                path: opts.out.clone(),
+                planned,
+                asked: opts.hnsw,
+            });
+        }
+    }
+    Ok(w)
+}
+
+/// A discovered model and the pre-pass's verdict on it: its box dimensions,
+/// or why it cannot be loaded.
+type Prepassed = (dataset::DiscoveredModel, Result<[f32; 3], String>);
+
+/// Loads every model once, in parallel, for its box dimensions; the result
+/// is in the writer's row order (grouped by category, stably, exactly as
+/// [`IndexWriter::create_planned`] orders rows), so item `i` is row `i`.
+fn prepass(models: Vec<dataset::DiscoveredModel>, load: &LoadOptions) -> Vec<Prepassed> {
+    let mut loaded: Vec<Prepassed> = models
+        .into_par_iter()
+        .map(|e| {
+            let r = dataset::scan::load_entry(&e, load)
+                .map(|m| m.dims)
+                .map_err(|p| p.to_string());
+            (e, r)
+        })
+        .collect();
+    loaded.sort_by(|a, b| a.0.category.cmp(&b.0.category));
+    loaded
+}
+
+/// Discovers the collection, runs the pre-pass and creates the writer (its
+/// clock `discover_started`), journaling the models that failed to load as
+/// skipped.
+fn create_writer(
+    opts: &BuildOptions,
+    params: IndexParams,
+    discover_started: Instant,
+    stages: &mut StageSeconds,
+) -> Result<(IndexWriter, Vec<SkippedReport>), BuildError> {
+    let found = dataset::discover(&opts.dataset, &opts.discover)?;
+    stages.discover = discover_started.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let loaded = prepass(found.models, &opts.load);
+    stages.prepass_load = t.elapsed().as_secs_f64();
+    let entries: Vec<ModelEntry> = loaded
+        .iter()
+        .map(|(e, r)| ModelEntry {
+            id: e.id.clone(),
+            category: e.category.clone(),
+            source_path: e.path.to_string_lossy().into_owned(),
+            box_dims: *r.as_ref().unwrap_or(&[0.0; 3]),
+        })
+        .collect();
+    let mut w = IndexWriter::create_planned(&opts.out, params, entries, Some(opts.hnsw))?;
+    let mut skipped = Vec::new();
+    // Row `i` is `loaded[i]` (see `prepass`).
+    for (row, (_, r)) in loaded.iter().enumerate() {
+        let Err(why) = r else { continue };
+        let m = &w.models()[row];
+        skipped.push(SkippedReport {
+            id: m.id.clone(),
+            path: m.source_path.clone(),
+            reason: why.clone(),
+        });
+        w.skip(row as u32, why)?;
+    }
+    w.commit()?;
+    Ok((w, skipped))
+}
+
+/// What this run does, read off the open writer.
+struct Plan {
+    /// Every model, in row order.
+    models: Vec<ModelEntry>,
+    /// Source files as the creating run saw them, whatever this run's cwd.
+    sources: Vec<PathBuf>,
+    /// Rows journaled done that failed their checksum at resume.
+    redone_rows: usize,
+    /// Rows already durable when this run started.
+    resumed: usize,
+    /// Rows this run renders, embeds and writes.
+    todo: Vec<u32>,
+}
+
+impl Plan {
+    fn of(writer: &IndexWriter, stop_after: Option<usize>) -> Self {
+        let models = writer.models().to_vec();
+        let sources = (0..models.len() as u32)
+            .map(|r| writer.source_path(r))
+            .collect();
+        let pending = writer.pending_rows();
+        let resumed = models.len() - pending.len();
+        let todo = match stop_after {
+            Some(n) => pending.into_iter().take(n).collect(),
+            None => pending,
+        };
+        Plan {
+            models,
+            sources,
+            redone_rows: writer.redone_rows().len(),
+            resumed,
+            todo,
+        }
+    }
+}
+
+/// What the render and embed stages share.
+struct StageContext<'a> {
+    opts: &'a BuildOptions,
+    renderer: &'a dyn Renderer,
+    card: &'a ModelCard,
+    net: &'a OnnxModel,
+    /// Render size (= the network's input size).
+    size: u32,
+    n_views: usize,
+    /// Descriptor dimension.
+    dim: usize,
+    /// Whether the index keeps silhouettes.
+    keep_sil: bool,
+}
+
+/// What the stages of one run did.
+struct RunStats {
+    render_busy: Duration,
+    frame_busy: Duration,
+    embed_busy: Duration,
+    write_busy: Duration,
+    /// Models written or skipped by the stages.
+    this_run: usize,
+    views_done: u64,
+    rss_trace: Vec<(usize, f64)>,
+    /// Wall time from the stages' start to the last commit.
+    run_secs: f64,
+}
+
+/// Runs the render and embed threads and the writer over `plan.todo`, then
+/// commits what they wrote.
+fn run_stages(
+    ctx: &StageContext<'_>,
+    plan: &Plan,
+    writer: &mut IndexWriter,
+    skipped: &mut Vec<SkippedReport>,
+    progress: Progress<'_>,
+) -> Result<RunStats, BuildError> {
+    let run_started = Instant::now();
+    let (tx_r, rx_r) = sync_channel::<Rendered>(2);
+    let (tx_e, rx_e) = sync_channel::<Embedded>(2);
+    let mut run = RunStats {
+        render_busy: Duration::ZERO,
+        frame_busy: Duration::ZERO,
+        embed_busy: Duration::ZERO,
+        write_busy: Duration::ZERO,
+        this_run: 0,
+        views_done: 0,
+        rss_trace: vec![(0usize, rss_mb())],
+        run_secs: 0.0,
+    };
+    let result: Result<(), BuildError> = std::thread::scope(|s| {
+        let render_busy = &mut run.render_busy;
+        let frame_busy = &mut run.frame_busy;
+        let embed_busy = &mut run.embed_busy;
+        s.spawn(move || render_stage(ctx, plan, &tx_r, render_busy, frame_busy));
+        s.spawn(move || embed_stage(ctx, rx_r, &tx_e, embed_busy));
+        let mut w = WriteStage {
+            writer,
+            skipped,
+            models: &plan.models,
+            n_views: ctx.n_views,
+            todo: plan.todo.len(),
+            trace_every: (plan.todo.len() / 20).max(1),
+            run_started,
+            progress,
+            write_busy: &mut run.write_busy,
+            this_run: &mut run.this_run,
+            views_done: &mut run.views_done,
+            rss_trace: &mut run.rss_trace,
+        };
+        for msg in rx_e {
+            w.write(msg)?;
+        }
+        Ok(())
+    });
+    result?;
+    let t = Instant::now();
+    writer.commit()?;
+    run.write_busy += t.elapsed();
+    run.run_secs = run_started.elapsed().as_secs_f64();
+    Ok(run)
+}
+
+/// The render stage: loads, frames and renders each row of `plan.todo` in
+/// turn, sending the views (or why there are none) to the embed stage.
+fn render_stage(
+    ctx: &StageContext<'_>,
+    plan: &Plan,
+    tx: &SyncSender<Rendered>,
+    render_busy: &mut Duration,
+    frame_busy: &mut Duration,
+) {
+    for &row in &plan.todo {
+        let msg = render_model(
+            ctx,
+            row,
+            &plan.models[row as usize],
+            &plan.sources[row as usize],
+            render_busy,
+            frame_busy,
+        );
+        if tx.send(msg).is_err() {
+            return;
+        }
+    }
+}
+
+/// Model `row` (`m`, its file `source`) loaded, framed on every viewpoint
+/// and rendered.
+fn render_model(
+    ctx: &StageContext<'_>,
+    row: u32,
+    m: &ModelEntry,
+    source: &Path,
+    render_busy: &mut Duration,
+    frame_busy: &mut Duration,
+) -> Rendered {
+    let opts = ctx.opts;
+    let t = Instant::now();
+    let model = match crate::mesh::load(source, &opts.load) {
+        Err(e) => {
+            return Rendered::Failed {
+                row,
+                reason: e.to_string(),
+            }
+        }
+        Ok(model) => model,
+    };
+    let cams: Result<Vec<_>, _> = (0..ctx.n_views)
+        .map(|v| {
+            framing::frame_viewpoint(&model.mesh, &opts.grid.viewpoint(v), ctx.size, opts.margin)
+        })
+        .collect();
+    *frame_busy += t.elapsed();
+    let cams = match cams {
+        Err(e) => {
+            return Rendered::Failed {
+                row,
+                reason: format!("{}: framing: {e}", m.source_path),
+            }
+        }
+        Ok(cams) => cams,
+    };
+    let t = Instant::now();
+    let r = ctx.renderer.depth(&model.mesh, &cams);
+    *render_busy += t.elapsed();
+    match r {
+        Ok(views) => Rendered::Ok { row, views },
+        Err(e) => Rendered::Failed {
+            row,
+            reason: format!("{}: render: {e}", m.source_path),
+        },
+    }
+}
+
+/// The embed stage: each model's views through the depth network in
+/// batches, sending the descriptors (and silhouettes) to the writer.
+fn embed_stage(
+    ctx: &StageContext<'_>,
+    rx: Receiver<Rendered>,
+    tx: &SyncSender<Embedded>,
+    embed_busy: &mut Duration,
+) {
+    let s2 = ctx.size as usize * ctx.size as usize;
+    let mut input = Vec::with_capacity(ctx.opts.batch * s2);
+    for msg in rx {
+        let out = match msg {
+            Rendered::Failed { row, reason } => Embedded::Failed { row, reason },
+            Rendered::Ok { row, views } => {
+                let t = Instant::now();
+                let r = embed_views(ctx, &views, &mut input);
+                *embed_busy += t.elapsed();
+                match r {
+                    Ok(descriptors) => Embedded::Ok {
+                        row,
+                        descriptors,
+                        silhouettes: ctx.keep_sil.then(|| silhouettes_of(&views)),
+                    },
+                    Err(reason) => Embedded::Failed { row, reason },
+                }
+            }
+        };
+        if tx.send(out).is_err() {
+            return;
+        }
+    }
+}
+
+/// The descriptors of one model's `views`, batch by batch through `input`,
+/// or why the network gave none.
+fn embed_views(
+    ctx: &StageContext<'_>,
+    views: &[DepthImage],
+    input: &mut Vec<f32>,
+) -> Result<Vec<f32>, String> {
+    let (size, dim) = (ctx.size as usize, ctx.dim);
+    let mut descriptors = Vec::with_capacity(views.len() * dim);
+    for chunk in views.chunks(ctx.opts.batch.max(1)) {
+        input.clear();
+        for v in chunk {
+            ctx.card.encode_depth(v, input);
+        }
+        match ctx.net.depth_descriptors(input, chunk.len(), size, dim) {
+            Ok(d) => descriptors.extend_from_slice(&d),
+            Err(EmbedError::Descriptors { got, n, .. }) => {
+                return Err(format!(
+                    "network returned {got} values for {n} views of dim {dim}"
+                ))
+            }
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+    Ok(descriptors)
+}
+
+/// The writer stage (on the caller's thread) and its counters.
+struct WriteStage<'a, 'p> {
+    writer: &'a mut IndexWriter,
+    skipped: &'a mut Vec<SkippedReport>,
+    models: &'a [ModelEntry],
+    n_views: usize,
+    /// Rows this run writes.
+    todo: usize,
+    /// Models between two samples of the resident memory.
+    trace_every: usize,
+    run_started: Instant,
+    progress: Progress<'p>,
+    write_busy: &'a mut Duration,
+    this_run: &'a mut usize,
+    views_done: &'a mut u64,
+    rss_trace: &'a mut Vec<(usize, f64)>,
+}
+
+impl WriteStage<'_, '_> {
+    /// Writes (or skips) one model and reports progress.
+    fn write(&mut self, msg: Embedded) -> Result<(), BuildError> {
+        let t = Instant::now();
+        match msg {
+            Embedded::Ok {
+                row,
+                descriptors,
+                silhouettes,
+            } => {
+                self.writer
+                    .put_views(row, &descriptors, silhouettes.as_deref())?;
+                *self.views_done += self.n_views as u64;
+            }
+            Embedded::Failed { row, reason } => {
+                let m = &self.models[row as usize];
+                self.skipped.push(SkippedReport {
+                    id: m.id.clone(),
+                    path: m.source_path.clone(),
+                    reason: reason.clone(),
+                });
+                self.writer.skip(row, &reason)?;
+            }
+        }
+        *self.write_busy += t.elapsed();
+        *self.this_run += 1;
+        let done = *self.this_run;
+        if done.is_multiple_of(self.trace_every) || done == self.todo {
+            self.rss_trace.push((done, rss_mb()));
+        }
+        let secs = self.run_started.elapsed().as_secs_f64().max(1e-9);
+        (self.progress)(done, self.todo, *self.views_done as f64 / secs);
+        Ok(())
+    }
 }

@@ -11,7 +11,7 @@ use super::pnp::{solve, Intrinsics, PnpError, PnpOptions};
 use crate::camera::{pascal, Pose, Viewpoint};
 use crate::embed::card::ModelCard;
 use crate::embed::{BackendChoice, EmbedError, OnnxModel};
-use crate::render::framing::{fit_box, Box2, CropFrame};
+use crate::render::framing::{fit_box, Box2, CropTransform};
 use crate::render::RgbImage;
 
 /// Outputs per head: 8 corners × (u, v) normalised by the crop size, then 3 dims.
@@ -131,7 +131,7 @@ pub fn crop(
     box_px: [f64; 4],
     size: u32,
     margin: f64,
-) -> Result<(RgbImage, CropFrame), PoseError> {
+) -> Result<(RgbImage, CropTransform), PoseError> {
     let b = Box2 {
         x0: box_px[0],
         y0: box_px[1],
@@ -292,7 +292,7 @@ impl PoseNet {
         Ok(Inference {
             pose,
             descriptor,
-            frame,
+            transform: frame,
             crop_size: s,
             mask,
             mask_size,
@@ -305,7 +305,7 @@ pub struct Inference {
     /// `[heads × 19]`.
     pub pose: Vec<f32>,
     pub descriptor: Vec<f32>,
-    pub frame: CropFrame,
+    pub transform: CropTransform,
     pub crop_size: u32,
     /// Silhouette logits (`mask_size`²), when the network has a mask output.
     pub mask: Option<Vec<f32>>,
@@ -321,7 +321,7 @@ impl Inference {
         category: Option<&str>,
         k: &Intrinsics,
     ) -> Result<PoseEstimate, PoseError> {
-        let frame = &self.frame;
+        let frame = &self.transform;
         let (corners_crop, dims) =
             decode_head(&self.pose, head, self.crop_size).ok_or_else(|| {
                 PoseError::Input(format!(

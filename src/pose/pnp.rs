@@ -27,8 +27,8 @@ pub struct Intrinsics {
 
 impl Intrinsics {
     /// These intrinsics seen through a crop (or resize) `frame`
-    /// ([`CropFrame::crop_intrinsics`](crate::render::framing::CropFrame::crop_intrinsics)).
-    pub fn in_crop(&self, frame: &crate::render::framing::CropFrame) -> Intrinsics {
+    /// ([`CropTransform::crop_intrinsics`](crate::render::framing::CropTransform::crop_intrinsics)).
+    pub fn in_crop(&self, frame: &crate::render::framing::CropTransform) -> Intrinsics {
         let [fx, fy, cx, cy] = frame.crop_intrinsics([self.fx, self.fy, self.cx, self.cy]);
         Intrinsics { fx, fy, cx, cy }
     }

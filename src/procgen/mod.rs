@@ -167,8 +167,8 @@ impl GeneratedModel {
     /// OBJ: canonical frame (+Z up, front −Y), centred, longest side 1.
     pub fn canonical_mesh(&self) -> Mesh {
         let mut mesh = self.mesh.clone();
-        crate::mesh::FrameSpec::SHAPENET.to_canonical(&mut mesh);
-        crate::mesh::frame::normalise(&mut mesh);
+        crate::mesh::Axes::SHAPENET.to_canonical(&mut mesh);
+        crate::mesh::axes::normalise(&mut mesh);
         mesh
     }
 }
@@ -299,7 +299,7 @@ impl Builder {
     /// Moves design-frame parts into ShapeNet's source frame, normalises and rounds.
     fn finish(self, category: Category, model_id: String) -> GeneratedModel {
         // Canonical (x, y, z) → ShapeNet (−x, z, y): a proper rotation, so
-        // winding is kept (see `crate::mesh::frame`).
+        // winding is kept (see `crate::mesh::axes`).
         let to_src = |p: geom::V3| [-p[0], p[2], p[1]];
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];

@@ -54,13 +54,13 @@ impl Box2 {
 /// The similarity p' = scale·p + offset that maps a source plane (pixels of
 /// an image, or normalised image coordinates) into the S×S crop.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CropFrame {
+pub struct CropTransform {
     pub scale: f64,
     pub offset: [f64; 2],
     pub size: u32,
 }
 
-impl CropFrame {
+impl CropTransform {
     /// Source → crop coordinates.
     pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
         [
@@ -90,7 +90,7 @@ impl CropFrame {
         }
     }
     /// Source intrinsics `[fx, fy, cx, cy]` in crop pixels (K' = S·K): the one
-    /// formula behind [`CropFrame::crop_camera`] and the pose side's
+    /// formula behind [`CropTransform::crop_camera`] and the pose side's
     /// `Intrinsics::in_crop`.
     pub fn crop_intrinsics(&self, [fx, fy, cx, cy]: [f64; 4]) -> [f64; 4] {
         [
@@ -105,7 +105,7 @@ impl CropFrame {
 /// Fits `b` (any units) tightly and centred into an S×S crop with `margin`
 /// on each side of its longer dimension. The one framing rule of viewdex:
 /// use it for detection boxes (pixels) and render boxes alike.
-pub fn fit_box(b: &Box2, size: u32, margin: f64) -> Result<CropFrame, FramingError> {
+pub fn fit_box(b: &Box2, size: u32, margin: f64) -> Result<CropTransform, FramingError> {
     if size == 0 || !(0.0..0.5).contains(&margin) {
         return Err(FramingError::Invalid(format!(
             "size {size} must be positive and margin {margin} in [0, 0.5)"
@@ -120,7 +120,7 @@ pub fn fit_box(b: &Box2, size: u32, margin: f64) -> Result<CropFrame, FramingErr
     let s = size as f64;
     let scale = s * (1.0 - 2.0 * margin) / long;
     let c = b.centre();
-    Ok(CropFrame {
+    Ok(CropTransform {
         scale,
         offset: [0.5 * s - scale * c[0], 0.5 * s - scale * c[1]],
         size,

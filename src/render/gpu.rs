@@ -112,86 +112,12 @@ impl GpuRenderer {
     }
 
     async fn new_async(options: GpuOptions) -> Result<Self, RenderError> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        desc.backends = options.backends.unwrap_or_else(|| {
-            wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL)
-        });
-        let instance = wgpu::Instance::new(desc);
-        let adapter = instance
-            .request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                apply_limit_buckets: false,
-            })
-            .await
-            .map_err(|_| RenderError::NoAdapter)?;
-        let ai = adapter.get_info();
-        let info = GpuAdapterInfo {
-            name: ai.name.clone(),
-            backend: format!("{:?}", ai.backend),
-            kind: match ai.device_type {
-                wgpu::DeviceType::DiscreteGpu => GpuKind::Discrete,
-                wgpu::DeviceType::IntegratedGpu => GpuKind::Integrated,
-                wgpu::DeviceType::VirtualGpu => GpuKind::Virtual,
-                wgpu::DeviceType::Cpu => GpuKind::Cpu,
-                wgpu::DeviceType::Other => GpuKind::Other,
-            },
-            driver: format!("{} {}", ai.driver, ai.driver_info)
-                .trim()
-                .to_string(),
-        };
-        log::info!("wgpu adapter: {info}, driver {}", info.driver);
-        let limits = adapter.limits();
-        let (device, queue) = adapter
-            .request_device(&wgpu::DeviceDescriptor {
-                label: Some("viewdex"),
-                required_features: wgpu::Features::empty(),
-                required_limits: limits.clone(),
-                experimental_features: wgpu::ExperimentalFeatures::disabled(),
-                memory_hints: wgpu::MemoryHints::Performance,
-                trace: wgpu::Trace::Off,
-            })
-            .await
-            .map_err(|e| RenderError::Device(format!("{info}: cannot open device: {e}")))?;
+        let (device, queue, info, limits) = open_device(&options).await?;
         // wgpu's default handler panics; errors are caught by scopes instead.
         device.on_uncaptured_error(Arc::new(|e| log::error!("wgpu: {e}")));
 
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let cam_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("camera"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: true,
-                    min_binding_size: wgpu::BufferSize::new(CAM_SIZE),
-                },
-                count: None,
-            }],
-        });
-        let tex_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("texture"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
+        let (cam_layout, tex_layout) = bind_group_layouts(&device);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("nearest-repeat"),
             address_mode_u: wgpu::AddressMode::Repeat,
@@ -200,104 +126,8 @@ impl GpuRenderer {
             min_filter: wgpu::FilterMode::Nearest,
             ..Default::default()
         });
-        let common = include_str!("shaders/common.wgsl");
-        let depth_src = format!("{common}\n{}", include_str!("shaders/depth.wgsl"));
-        let rgb_src = format!("{common}\n{}", include_str!("shaders/rgb.wgsl"));
-        let depth_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("depth.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(depth_src.into()),
-        });
-        let rgb_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("rgb.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(rgb_src.into()),
-        });
-        let primitive = wgpu::PrimitiveState {
-            topology: wgpu::PrimitiveTopology::TriangleList,
-            // Object-frame CCW stays CCW in camera space (a rotation) and, since
-            // NDC y = -camera y compensates the mirrored image plane, in NDC too.
-            front_face: wgpu::FrontFace::Ccw,
-            cull_mode: options.cull_back_faces.then_some(wgpu::Face::Back),
-            ..Default::default()
-        };
-        let depth_stencil = Some(wgpu::DepthStencilState {
-            format: wgpu::TextureFormat::Depth32Float,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Less),
-            stencil: Default::default(),
-            bias: Default::default(),
-        });
-        let depth_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("depth"),
-            bind_group_layouts: &[Some(&cam_layout)],
-            immediate_size: 0,
-        });
-        let depth_attrs = wgpu::vertex_attr_array![0 => Float32x3];
-        let depth_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("depth"),
-            layout: Some(&depth_layout),
-            vertex: wgpu::VertexState {
-                module: &depth_module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: 12,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &depth_attrs,
-                })],
-            },
-            primitive,
-            depth_stencil: depth_stencil.clone(),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &depth_module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: wgpu::TextureFormat::R32Uint,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let rgb_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("rgb"),
-            bind_group_layouts: &[Some(&cam_layout), Some(&tex_layout)],
-            immediate_size: 0,
-        });
-        let rgb_attrs = wgpu::vertex_attr_array![
-            0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Float32x3
-        ];
-        let rgb_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("rgb"),
-            layout: Some(&rgb_layout),
-            vertex: wgpu::VertexState {
-                module: &rgb_module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<RgbVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &rgb_attrs,
-                })],
-            },
-            primitive,
-            depth_stencil,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &rgb_module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let (depth_pipeline, rgb_pipeline) =
+            render_pipelines(&device, &cam_layout, &tex_layout, &options);
         if let Some(e) = scope.pop().await {
             return Err(RenderError::Device(format!(
                 "{info}: cannot build render pipelines: {e}"
@@ -367,7 +197,6 @@ impl GpuRenderer {
         first: &Atlas,
         sink: &mut dyn FnMut(usize, &[u8]),
     ) -> Result<(), RenderError> {
-        let dev = &self.device;
         let geometry = self.upload(mesh, rgb.is_some())?;
         let sphere = bounding_sphere(mesh);
         let format = if rgb.is_some() {
@@ -377,126 +206,30 @@ impl GpuRenderer {
         };
         let targets = self.take_targets(format, first, plan.len().min(2));
         let row_bytes = padded_row_bytes(first.width);
-        let Targets {
-            color,
-            color_view,
-            depth_view,
-            readback,
-            uniforms,
-            cam_group,
-            ..
-        } = &targets;
         let mut pending: Option<(usize, wgpu::SubmissionIndex)> = None;
         for (ai, atlas) in plan.iter().enumerate() {
-            // Per-camera uniforms of this atlas; `None` = nothing in front of the camera.
-            let mut bytes = vec![0u8; (atlas.tiles.len() as u64 * CAM_STRIDE) as usize];
-            let mut visible = Vec::with_capacity(atlas.tiles.len());
-            for (k, tile) in atlas.tiles.iter().enumerate() {
-                let u = camera_uniform(&cameras[tile.camera], sphere, self.options.near, rgb);
-                if let Some(u) = u {
-                    let o = k * CAM_STRIDE as usize;
-                    bytes[o..o + CAM_SIZE as usize].copy_from_slice(bytemuck::cast_slice(&u));
-                }
-                visible.push(u.is_some());
-            }
-            self.queue.write_buffer(uniforms, 0, &bytes);
-            let mut enc = dev.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("views"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: color_view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: depth_view,
-                        depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(1.0),
-                            store: wgpu::StoreOp::Discard,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                if let Some(g) = &geometry {
-                    match g {
-                        Geometry::Depth {
-                            vertices,
-                            indices,
-                            count,
-                        } => {
-                            pass.set_pipeline(&self.depth_pipeline);
-                            pass.set_vertex_buffer(0, vertices.slice(..));
-                            pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
-                            for (k, tile) in atlas.tiles.iter().enumerate() {
-                                if !visible[k] {
-                                    continue;
-                                }
-                                set_tile(&mut pass, tile, &cameras[tile.camera]);
-                                pass.set_bind_group(
-                                    0,
-                                    cam_group,
-                                    &[(k as u64 * CAM_STRIDE) as u32],
-                                );
-                                pass.draw_indexed(0..*count, 0, 0..1);
-                            }
-                        }
-                        Geometry::Rgb { vertices, groups } => {
-                            pass.set_pipeline(&self.rgb_pipeline);
-                            pass.set_vertex_buffer(0, vertices.slice(..));
-                            for (k, tile) in atlas.tiles.iter().enumerate() {
-                                if !visible[k] {
-                                    continue;
-                                }
-                                set_tile(&mut pass, tile, &cameras[tile.camera]);
-                                pass.set_bind_group(
-                                    0,
-                                    cam_group,
-                                    &[(k as u64 * CAM_STRIDE) as u32],
-                                );
-                                for (range, group) in groups {
-                                    pass.set_bind_group(1, group, &[]);
-                                    pass.draw(range.clone(), 0..1);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            let buf = &readback[ai % 2];
-            enc.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: color,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: buf,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(row_bytes as u32),
-                        rows_per_image: Some(atlas.height),
-                    },
-                },
-                wgpu::Extent3d {
-                    width: atlas.width,
-                    height: atlas.height,
-                    depth_or_array_layers: 1,
-                },
+            let visible = self.write_uniforms(&targets.uniforms, atlas, cameras, sphere, rgb);
+            let mut enc = self.device.create_command_encoder(&Default::default());
+            self.draw_atlas(
+                &mut enc,
+                &targets,
+                geometry.as_ref(),
+                atlas,
+                cameras,
+                &visible,
+            );
+            copy_atlas(
+                &mut enc,
+                &targets.color,
+                &targets.readback[ai % 2],
+                row_bytes,
+                atlas,
             );
             let index = self.queue.submit([enc.finish()]);
             // Read the previous atlas while this one renders.
             if let Some((prev, prev_index)) = pending.replace((ai, index)) {
                 self.read_atlas(
-                    &readback[prev % 2],
+                    &targets.readback[prev % 2],
                     &plan[prev],
                     row_bytes,
                     prev_index,
@@ -506,7 +239,7 @@ impl GpuRenderer {
         }
         if let Some((prev, prev_index)) = pending {
             self.read_atlas(
-                &readback[prev % 2],
+                &targets.readback[prev % 2],
                 &plan[prev],
                 row_bytes,
                 prev_index,
@@ -516,6 +249,106 @@ impl GpuRenderer {
         self.return_targets(targets);
         Ok(())
     }
+
+    /// Writes the camera uniforms of `atlas`'s tiles (one per `CAM_STRIDE`)
+    /// and returns which tiles have anything in front of their camera.
+    fn write_uniforms(
+        &self,
+        uniforms: &wgpu::Buffer,
+        atlas: &Atlas,
+        cameras: &[PinholeCamera],
+        sphere: ([f64; 3], f64),
+        rgb: Option<&Shading>,
+    ) -> Vec<bool> {
+        // Per-camera uniforms of this atlas; `None` = nothing in front of the camera.
+        let mut bytes = vec![0u8; (atlas.tiles.len() as u64 * CAM_STRIDE) as usize];
+        let mut visible = Vec::with_capacity(atlas.tiles.len());
+        for (k, tile) in atlas.tiles.iter().enumerate() {
+            let u = camera_uniform(&cameras[tile.camera], sphere, self.options.near, rgb);
+            if let Some(u) = u {
+                let o = k * CAM_STRIDE as usize;
+                bytes[o..o + CAM_SIZE as usize].copy_from_slice(bytemuck::cast_slice(&u));
+            }
+            visible.push(u.is_some());
+        }
+        self.queue.write_buffer(uniforms, 0, &bytes);
+        visible
+    }
+
+    /// Encodes the render pass of one atlas: targets cleared, then the
+    /// geometry (if any) drawn into each `visible` tile.
+    fn draw_atlas(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        targets: &Targets,
+        geometry: Option<&Geometry>,
+        atlas: &Atlas,
+        cameras: &[PinholeCamera],
+        visible: &[bool],
+    ) {
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("views"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &targets.color_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &targets.depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        let Some(geometry) = geometry else {
+            return;
+        };
+        let cam_group = &targets.cam_group;
+        match geometry {
+            Geometry::Depth {
+                vertices,
+                indices,
+                count,
+            } => {
+                pass.set_pipeline(&self.depth_pipeline);
+                pass.set_vertex_buffer(0, vertices.slice(..));
+                pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+                for (k, tile) in atlas.tiles.iter().enumerate() {
+                    if !visible[k] {
+                        continue;
+                    }
+                    set_tile(&mut pass, tile, &cameras[tile.camera]);
+                    pass.set_bind_group(0, cam_group, &[(k as u64 * CAM_STRIDE) as u32]);
+                    pass.draw_indexed(0..*count, 0, 0..1);
+                }
+            }
+            Geometry::Rgb { vertices, groups } => {
+                pass.set_pipeline(&self.rgb_pipeline);
+                pass.set_vertex_buffer(0, vertices.slice(..));
+                for (k, tile) in atlas.tiles.iter().enumerate() {
+                    if !visible[k] {
+                        continue;
+                    }
+                    set_tile(&mut pass, tile, &cameras[tile.camera]);
+                    pass.set_bind_group(0, cam_group, &[(k as u64 * CAM_STRIDE) as u32]);
+                    for (range, group) in groups {
+                        pass.set_bind_group(1, group, &[]);
+                        pass.draw(range.clone(), 0..1);
+                    }
+                }
+            }
+        }
+    }
+
     /// Render targets for atlases of `first`'s size: reused from earlier
     /// calls of the same size (allocating and first-touching hundreds of MB
     /// per call is a large share of a software adapter's time), else new.
@@ -774,6 +607,209 @@ impl GpuRenderer {
         );
         tex.create_view(&Default::default())
     }
+}
+
+/// Finds an adapter of `options.backends` (high performance preferred) and
+/// opens a device with all of its limits.
+async fn open_device(
+    options: &GpuOptions,
+) -> Result<(wgpu::Device, wgpu::Queue, GpuAdapterInfo, wgpu::Limits), RenderError> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    desc.backends = options.backends.unwrap_or_else(|| {
+        wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL)
+    });
+    let instance = wgpu::Instance::new(desc);
+    let adapter = instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        })
+        .await
+        .map_err(|_| RenderError::NoAdapter)?;
+    let info = adapter_info(&adapter.get_info());
+    log::info!("wgpu adapter: {info}, driver {}", info.driver);
+    let limits = adapter.limits();
+    let (device, queue) = adapter
+        .request_device(&wgpu::DeviceDescriptor {
+            label: Some("viewdex"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        })
+        .await
+        .map_err(|e| RenderError::Device(format!("{info}: cannot open device: {e}")))?;
+    Ok((device, queue, info, limits))
+}
+
+/// What the logs and renderer selection know of an adapter.
+fn adapter_info(ai: &wgpu::AdapterInfo) -> GpuAdapterInfo {
+    GpuAdapterInfo {
+        name: ai.name.clone(),
+        backend: format!("{:?}", ai.backend),
+        kind: match ai.device_type {
+            wgpu::DeviceType::DiscreteGpu => GpuKind::Discrete,
+            wgpu::DeviceType::IntegratedGpu => GpuKind::Integrated,
+            wgpu::DeviceType::VirtualGpu => GpuKind::Virtual,
+            wgpu::DeviceType::Cpu => GpuKind::Cpu,
+            wgpu::DeviceType::Other => GpuKind::Other,
+        },
+        driver: format!("{} {}", ai.driver, ai.driver_info)
+            .trim()
+            .to_string(),
+    }
+}
+
+/// The camera uniform's layout (group 0, a dynamic offset per camera) and
+/// the texture + sampler layout of the RGB pipeline (group 1).
+fn bind_group_layouts(device: &wgpu::Device) -> (wgpu::BindGroupLayout, wgpu::BindGroupLayout) {
+    let cam_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("camera"),
+        entries: &[wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::VERTEX,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: true,
+                min_binding_size: wgpu::BufferSize::new(CAM_SIZE),
+            },
+            count: None,
+        }],
+    });
+    let tex_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("texture"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                count: None,
+            },
+        ],
+    });
+    (cam_layout, tex_layout)
+}
+
+/// The depth pipeline (positions → `R32Uint` depth bits) and the RGB one
+/// (expanded vertices → `Rgba8UnormSrgb`).
+fn render_pipelines(
+    device: &wgpu::Device,
+    cam_layout: &wgpu::BindGroupLayout,
+    tex_layout: &wgpu::BindGroupLayout,
+    options: &GpuOptions,
+) -> (wgpu::RenderPipeline, wgpu::RenderPipeline) {
+    let common = include_str!("shaders/common.wgsl");
+    let depth_src = format!("{common}\n{}", include_str!("shaders/depth.wgsl"));
+    let rgb_src = format!("{common}\n{}", include_str!("shaders/rgb.wgsl"));
+    let depth_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("depth.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(depth_src.into()),
+    });
+    let rgb_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("rgb.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(rgb_src.into()),
+    });
+    let depth_pipeline = render_pipeline(
+        device,
+        "depth",
+        &[Some(cam_layout)],
+        &depth_module,
+        wgpu::VertexBufferLayout {
+            array_stride: 12,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![0 => Float32x3],
+        },
+        wgpu::TextureFormat::R32Uint,
+        options.cull_back_faces,
+    );
+    let rgb_pipeline = render_pipeline(
+        device,
+        "rgb",
+        &[Some(cam_layout), Some(tex_layout)],
+        &rgb_module,
+        wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<RgbVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![
+                0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Float32x3
+            ],
+        },
+        wgpu::TextureFormat::Rgba8UnormSrgb,
+        options.cull_back_faces,
+    );
+    (depth_pipeline, rgb_pipeline)
+}
+
+/// A pipeline (and its layout) named `label`: `module`'s `vs_main` over one
+/// `vertex` buffer, `fs_main` into one `format` target, z-tested on
+/// `Depth32Float`.
+fn render_pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    bind_group_layouts: &[Option<&wgpu::BindGroupLayout>],
+    module: &wgpu::ShaderModule,
+    vertex: wgpu::VertexBufferLayout<'_>,
+    format: wgpu::TextureFormat,
+    cull_back_faces: bool,
+) -> wgpu::RenderPipeline {
+    let primitive = wgpu::PrimitiveState {
+        topology: wgpu::PrimitiveTopology::TriangleList,
+        // Object-frame CCW stays CCW in camera space (a rotation) and, since
+        // NDC y = -camera y compensates the mirrored image plane, in NDC too.
+        front_face: wgpu::FrontFace::Ccw,
+        cull_mode: cull_back_faces.then_some(wgpu::Face::Back),
+        ..Default::default()
+    };
+    let depth_stencil = Some(wgpu::DepthStencilState {
+        format: wgpu::TextureFormat::Depth32Float,
+        depth_write_enabled: Some(true),
+        depth_compare: Some(wgpu::CompareFunction::Less),
+        stencil: Default::default(),
+        bias: Default::default(),
+    });
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts,
+        immediate_size: 0,
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(&layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[Some(vertex)],
+        },
+        primitive,
+        depth_stencil,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 impl Renderer for GpuRenderer {
@@ -1068,6 +1104,38 @@ fn camera_uniform(
         u[25] = s.diffuse;
     }
     Some(u)
+}
+
+/// Encodes the copy of an atlas's colour target into readback buffer `buf`
+/// (rows of `row_bytes`).
+fn copy_atlas(
+    enc: &mut wgpu::CommandEncoder,
+    color: &wgpu::Texture,
+    buf: &wgpu::Buffer,
+    row_bytes: u64,
+    atlas: &Atlas,
+) {
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: color,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: buf,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row_bytes as u32),
+                rows_per_image: Some(atlas.height),
+            },
+        },
+        wgpu::Extent3d {
+            width: atlas.width,
+            height: atlas.height,
+            depth_or_array_layers: 1,
+        },
+    );
 }
 
 /// Restricts drawing to one camera's tile of the atlas.

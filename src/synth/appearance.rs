@@ -170,7 +170,30 @@ pub(super) fn compose(
         ..*cam
     };
     let rng = &mut st.appearance;
+    let mut img = backdrop(cfg, coll, r, rng, w);
 
+    // The object (the draws happen even when it is not drawn, so a render
+    // without it differs only where it is).
+    let mesh = jitter_colours(&coll.models[model].mesh, rng);
+    let shade = random_shading(rng);
+    let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
+    if rng.chance(cfg.pattern_prob) {
+        let depth = r.depth(&mesh, &[hi])?.remove(0);
+        surface_pattern(&mut obj, &depth.data, &hi, rng);
+    }
+    if cfg.draw_object {
+        img.paint(&obj, &obj_mask);
+    }
+
+    let occlusion = occlude(cfg, coll, r, &mut st.occluder, &mut img, &obj_mask, w);
+    let out = photo_effects(cfg, &mut st.post, &img, s);
+    Ok((out.to_rgb8(), occlusion))
+}
+
+/// What lies behind the object at w×w: a background (procedural or photo),
+/// clutter of other models painted over it, often out of focus.
+fn backdrop(cfg: &QueryConfig, coll: &Collection, r: &CpuRenderer, rng: &mut Rng, w: usize) -> Img {
+    let ss = cfg.supersample.max(1) as usize;
     // Background.
     let mut img = if !cfg.backgrounds.is_empty() && rng.chance(cfg.photo_prob) {
         let p = &cfg.backgrounds[rng.below(cfg.backgrounds.len() as u64) as usize];
@@ -201,84 +224,103 @@ pub(super) fn compose(
     if rng.chance(0.4) {
         img = img.gaussian_blur(rng.range(0.4, 1.5) as f32 * ss as f32);
     }
+    img
+}
 
-    // The object (the draws happen even when it is not drawn, so a render
-    // without it differs only where it is).
-    let mesh = jitter_colours(&coll.models[model].mesh, rng);
-    let shade = random_shading(rng);
-    let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
-    if rng.chance(cfg.pattern_prob) {
-        let depth = r.depth(&mesh, &[hi])?.remove(0);
-        surface_pattern(&mut obj, &depth.data, &hi, rng);
-    }
-    if cfg.draw_object {
-        img.paint(&obj, &obj_mask);
-    }
-
-    // Occluder in front, hiding at most max_occlusion of the object.
-    let mut occlusion = 0.0;
-    let rng = &mut st.occluder;
+/// Maybe paints an occluder in front of the object (`obj_mask`, w×w),
+/// hiding at most `max_occlusion` of it; returns the fraction hidden.
+fn occlude(
+    cfg: &QueryConfig,
+    coll: &Collection,
+    r: &CpuRenderer,
+    rng: &mut Rng,
+    img: &mut Img,
+    obj_mask: &[bool],
+    w: usize,
+) -> f64 {
     let area = obj_mask.iter().filter(|&&m| m).count();
-    if area > 0 && rng.chance(cfg.occluder_prob) {
-        let (mut x0, mut y0, mut x1, mut y1) = (w, w, 0, 0);
-        for (p, _) in obj_mask.iter().enumerate().filter(|(_, &m)| m) {
-            let (x, y) = (p % w, p / w);
-            x0 = x0.min(x);
-            y0 = y0.min(y);
-            x1 = x1.max(x + 1);
-            y1 = y1.max(y + 1);
-        }
-        let ob = [x0 as f32, y0 as f32, x1 as f32, y1 as f32];
-        let long = (x1 - x0).max(y1 - y0) as f64;
-        let mut best: Option<(Img, Vec<bool>, f64)> = None;
-        for attempt in 0..8 {
-            let shrink = 1.0 - 0.1 * attempt as f64;
-            let layer = if rng.chance(0.6) {
-                let shape = Shape::random(rng, ob, (0.25 * shrink, 0.7 * shrink));
-                let col = photo_colour(rng);
-                let seed = rng.next_u64();
-                let cell = rng.range(0.05, 0.3) as f32 * w as f32;
-                let mut l = Img::new(w, w);
-                shape.fill(&mut l, |x, y| {
-                    let n = 0.7 + 0.6 * fractal_noise(seed, x as f32, y as f32, cell, 3);
-                    [col[0] * n, col[1] * n, col[2] * n]
-                });
-                Some((l, shape.mask(w, w)))
-            } else {
-                let k = rng.below(coll.models.len() as u64) as usize;
-                let centre = [
-                    rng.range(ob[0] as f64, ob[2] as f64),
-                    rng.range(ob[1] as f64, ob[3] as f64),
-                ];
-                let side = rng.range(0.3, 0.8) * shrink * long;
-                let m = jitter_colours(&coll.models[k].mesh, rng);
-                let shade = random_shading(rng);
-                placed_camera(&m, rng, centre, side, w)
-                    .and_then(|c| render_layer(r, &m, &c, &shade).ok())
-            };
-            let Some((l, mask)) = layer else { continue };
-            let hidden = mask
-                .iter()
-                .zip(&obj_mask)
-                .filter(|(a, b)| **a && **b)
-                .count();
-            let frac = hidden as f64 / area as f64;
-            if frac <= cfg.max_occlusion && frac > best.as_ref().map_or(-1.0, |b| b.2) {
-                let good = frac >= 0.03;
-                best = Some((l, mask, frac));
-                if good {
-                    break;
-                }
+    if area == 0 || !rng.chance(cfg.occluder_prob) {
+        return 0.0;
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (w, w, 0, 0);
+    for (p, _) in obj_mask.iter().enumerate().filter(|(_, &m)| m) {
+        let (x, y) = (p % w, p / w);
+        x0 = x0.min(x);
+        y0 = y0.min(y);
+        x1 = x1.max(x + 1);
+        y1 = y1.max(y + 1);
+    }
+    let ob = [x0 as f32, y0 as f32, x1 as f32, y1 as f32];
+    let long = (x1 - x0).max(y1 - y0) as f64;
+    let mut best: Option<(Img, Vec<bool>, f64)> = None;
+    for attempt in 0..8 {
+        let shrink = 1.0 - 0.1 * attempt as f64;
+        let Some((l, mask)) = occluder(coll, r, rng, ob, long, shrink, w) else {
+            continue;
+        };
+        let hidden = mask
+            .iter()
+            .zip(obj_mask)
+            .filter(|(a, b)| **a && **b)
+            .count();
+        let frac = hidden as f64 / area as f64;
+        if frac <= cfg.max_occlusion && frac > best.as_ref().map_or(-1.0, |b| b.2) {
+            let good = frac >= 0.03;
+            best = Some((l, mask, frac));
+            if good {
+                break;
             }
         }
-        if let Some((l, mask, frac)) = best {
-            img.paint(&l, &mask);
-            occlusion = frac;
-        }
     }
+    match best {
+        Some((l, mask, frac)) => {
+            img.paint(&l, &mask);
+            frac
+        }
+        None => 0.0,
+    }
+}
 
-    // Photo effects at the output size.
-    let rng = &mut st.post;
+/// A candidate occluder over the object's box `ob` (longer side `long`),
+/// scaled by `shrink`: a noise-filled shape or another model; `None` when
+/// the model could not be placed or rendered.
+fn occluder(
+    coll: &Collection,
+    r: &CpuRenderer,
+    rng: &mut Rng,
+    ob: [f32; 4],
+    long: f64,
+    shrink: f64,
+    w: usize,
+) -> Option<(Img, Vec<bool>)> {
+    if rng.chance(0.6) {
+        let shape = Shape::random(rng, ob, (0.25 * shrink, 0.7 * shrink));
+        let col = photo_colour(rng);
+        let seed = rng.next_u64();
+        let cell = rng.range(0.05, 0.3) as f32 * w as f32;
+        let mut l = Img::new(w, w);
+        shape.fill(&mut l, |x, y| {
+            let n = 0.7 + 0.6 * fractal_noise(seed, x as f32, y as f32, cell, 3);
+            [col[0] * n, col[1] * n, col[2] * n]
+        });
+        Some((l, shape.mask(w, w)))
+    } else {
+        let k = rng.below(coll.models.len() as u64) as usize;
+        let centre = [
+            rng.range(ob[0] as f64, ob[2] as f64),
+            rng.range(ob[1] as f64, ob[3] as f64),
+        ];
+        let side = rng.range(0.3, 0.8) * shrink * long;
+        let m = jitter_colours(&coll.models[k].mesh, rng);
+        let shade = random_shading(rng);
+        placed_camera(&m, rng, centre, side, w).and_then(|c| render_layer(r, &m, &c, &shade).ok())
+    }
+}
+
+/// Photo effects at the output size `s`: box-filtered down from `img`, then
+/// low resolution, blur, tone and sensor noise at random.
+fn photo_effects(cfg: &QueryConfig, rng: &mut Rng, img: &Img, s: usize) -> Img {
+    let ss = cfg.supersample.max(1) as usize;
     let mut out = img.downsample(ss);
     if rng.chance(cfg.lowres_prob) {
         let factor = rng.range(1.5, 3.0);
@@ -306,5 +348,5 @@ pub(super) fn compose(
         let sigma = rng.range(0.0, cfg.noise_max) as f32;
         out.add_noise(sigma, rng);
     }
-    Ok((out.to_rgb8(), occlusion))
+    out
 }

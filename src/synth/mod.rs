@@ -30,7 +30,7 @@ pub use writer::{generate, generate_with, read_annotations, GenOptions, GenRepor
 
 use crate::camera::{pascal, PinholeCamera, Viewpoint};
 use crate::mesh::Mesh;
-use crate::render::framing::{self, Box2, CropFrame};
+use crate::render::framing::{self, Box2, CropTransform};
 use crate::render::{image_io, CpuRenderer, DepthImage, Renderer, RgbImage};
 use crate::rng::Rng;
 
@@ -344,7 +344,7 @@ pub fn frame_query(
     v: &Viewpoint,
     cfg: &QueryConfig,
     rng: &mut Rng,
-) -> Result<(PinholeCamera, CropFrame, Box2), framing::FramingError> {
+) -> Result<(PinholeCamera, CropTransform, Box2), framing::FramingError> {
     let pose = pascal::pose(v);
     let b = framing::projected_box(mesh, &pose, 1e-6)?;
     let j = &cfg.jitter;

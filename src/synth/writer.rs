@@ -151,10 +151,48 @@ pub fn generate_with(
     cfg.validate()?;
     let start = Instant::now();
     let out = &opts.out;
-    for d in [out.clone(), out.join("images"), out.join("depth")] {
+    prepare_folder(out)?;
+    let meta = Meta {
+        path: out.join("meta.json"),
+        config: config_json(cfg, opts.count),
+        cfg,
+        coll,
+        opts,
+    };
+    meta.check_settings()?;
+    meta.write(false, None)?;
+
+    let ann_path = out.join("annotations.jsonl");
+    let mut done = finished_samples(out, &ann_path, opts.count)?;
+    let resumed = done.len();
+    let todo: Vec<usize> = (0..opts.count).filter(|i| !done.contains_key(i)).collect();
+    let (generated, failed) = make_samples(cfg, coll, opts, &todo, &ann_path, &mut done, progress)?;
+    // Sorted by index: a resumed set equals a clean one byte for byte.
+    write_atomic(&ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;
+
+    let mut per_category = BTreeMap::new();
+    for (a, _) in done.values() {
+        *per_category.entry(a.category.clone()).or_insert(0) += 1;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let report = GenReport {
+        count: opts.count,
+        resumed,
+        generated,
+        failed,
+        per_category,
+        seconds,
+        samples_per_s: generated as f64 / seconds.max(1e-9),
+    };
+    meta.write(done.len() == opts.count, Some(&report))?;
+    Ok(report)
+}
+
+/// Creates the output folders and removes the temporary files of a killed run.
+fn prepare_folder(out: &Path) -> Result<(), SynthError> {
+    for d in [out.to_path_buf(), out.join("images"), out.join("depth")] {
         fs::create_dir_all(&d).map_err(io(&d))?;
     }
-    // Temporary files of a killed run.
     for d in [out.join("images"), out.join("depth")] {
         for e in fs::read_dir(&d).map_err(io(&d))?.flatten() {
             if e.file_name().to_string_lossy().ends_with(".png.tmp") {
@@ -162,33 +200,54 @@ pub fn generate_with(
             }
         }
     }
-    let config = config_json(cfg, opts.count);
-    let meta_path = out.join("meta.json");
-    if let Ok(text) = fs::read_to_string(&meta_path) {
+    Ok(())
+}
+
+/// A run's `meta.json`.
+struct Meta<'a> {
+    path: PathBuf,
+    /// The settings, as [`config_json`] records them.
+    config: serde_json::Value,
+    cfg: &'a QueryConfig,
+    coll: &'a Collection,
+    opts: &'a GenOptions,
+}
+
+impl Meta<'_> {
+    /// Refuses a folder whose `meta.json` was written with other settings
+    /// (a larger count is allowed: it extends the set).
+    fn check_settings(&self) -> Result<(), SynthError> {
+        let Ok(text) = fs::read_to_string(&self.path) else {
+            return Ok(());
+        };
         let old: serde_json::Value = serde_json::from_str(&text).map_err(|e| SynthError::Meta {
-            path: meta_path.clone(),
+            path: self.path.clone(),
             message: format!("unreadable ({e}); remove it or use a fresh folder"),
         })?;
         let mut a = old.get("config").cloned().unwrap_or_default();
-        let mut b = config.clone();
+        let mut b = self.config.clone();
         // Extending a set (a larger --count) is allowed.
         a["count"] = 0.into();
         b["count"] = 0.into();
         if a != b {
             return Err(SynthError::Meta {
-                path: meta_path,
+                path: self.path.clone(),
                 message:
                     "was written with different settings; use a fresh folder or the same flags"
                         .into(),
             });
         }
+        Ok(())
     }
-    let renderer_name = "cpu".to_string();
-    let write_meta = |complete: bool, report: Option<&GenReport>| -> Result<(), SynthError> {
+
+    /// Writes `meta.json`: whether the set is `complete`, and the run's report.
+    fn write(&self, complete: bool, report: Option<&GenReport>) -> Result<(), SynthError> {
+        let (cfg, coll) = (self.cfg, self.coll);
+        let renderer_name = "cpu".to_string();
         let meta = serde_json::json!({
-            "command_line": opts.command_line,
+            "command_line": self.opts.command_line,
             "seed": cfg.seed,
-            "config": config,
+            "config": self.config,
             "renderer": renderer_name,
             "collection": coll.root,
             "models": coll.models.len(),
@@ -199,17 +258,23 @@ pub fn generate_with(
             "written_unix_s": std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
         });
         write_atomic(
-            &meta_path,
+            &self.path,
             serde_json::to_string_pretty(&meta)
                 .expect("meta serialises")
                 .as_bytes(),
         )
-    };
-    write_meta(false, None)?;
+    }
+}
 
-    // What an earlier run finished.
-    let ann_path = out.join("annotations.jsonl");
-    let (old, _torn) = read_lines(&ann_path)?;
+/// The samples below `count` an earlier run finished (their line in
+/// `ann_path` parses and their files exist), by index with their line;
+/// `ann_path` is rewritten to hold just those.
+fn finished_samples(
+    out: &Path,
+    ann_path: &Path,
+    count: usize,
+) -> Result<BTreeMap<usize, (Annotation, String)>, SynthError> {
+    let (old, _torn) = read_lines(ann_path)?;
     let mut done: BTreeMap<usize, (Annotation, String)> = BTreeMap::new();
     for (a, line) in old {
         let files_ok = out.join(&a.image).is_file()
@@ -217,17 +282,27 @@ pub fn generate_with(
             && a.negative_depth
                 .as_ref()
                 .is_none_or(|p| out.join(p).is_file());
-        if a.index < opts.count
-            && files_ok
-            && a.image == format!("images/{}.png", super::stem(a.index))
+        if a.index < count && files_ok && a.image == format!("images/{}.png", super::stem(a.index))
         {
             done.entry(a.index).or_insert((a, line));
         }
     }
-    write_atomic(&ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;
-    let resumed = done.len();
-    let todo: Vec<usize> = (0..opts.count).filter(|i| !done.contains_key(i)).collect();
+    write_atomic(ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;
+    Ok(done)
+}
 
+/// Makes the samples `todo` in parallel batches, appending each batch's
+/// lines to `ann_path` and adding them to `done`; how many were made, and
+/// the (index, reason) of those that failed.
+fn make_samples(
+    cfg: &QueryConfig,
+    coll: &Collection,
+    opts: &GenOptions,
+    todo: &[usize],
+    ann_path: &Path,
+    done: &mut BTreeMap<usize, (Annotation, String)>,
+    progress: Progress<'_>,
+) -> Result<(usize, Vec<(usize, String)>), SynthError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads)
         .build()
@@ -236,8 +311,8 @@ pub fn generate_with(
     let mut file = OpenOptions::new()
         .append(true)
         .create(true)
-        .open(&ann_path)
-        .map_err(io(&ann_path))?;
+        .open(ann_path)
+        .map_err(io(ann_path))?;
     let mut failed = Vec::new();
     let chunk = (pool.current_num_threads() * 4).max(8);
     let mut generated = 0;
@@ -247,7 +322,7 @@ pub fn generate_with(
             part.par_iter()
                 .map(|&i| {
                     let r = sample(cfg, coll, i).and_then(|s| {
-                        write_files(out, &s)?;
+                        write_files(&opts.out, &s)?;
                         Ok(s.annotation)
                     });
                     (i, r)
@@ -270,29 +345,10 @@ pub fn generate_with(
                 }
             }
         }
-        file.write_all(lines.as_bytes()).map_err(io(&ann_path))?;
-        file.flush().map_err(io(&ann_path))?;
+        file.write_all(lines.as_bytes()).map_err(io(ann_path))?;
+        file.flush().map_err(io(ann_path))?;
         ticked += part.len();
         progress(ticked, todo.len());
     }
-    drop(file);
-    // Sorted by index: a resumed set equals a clean one byte for byte.
-    write_atomic(&ann_path, jsonl(done.values().map(|d| &d.1)).as_bytes())?;
-
-    let mut per_category = BTreeMap::new();
-    for (a, _) in done.values() {
-        *per_category.entry(a.category.clone()).or_insert(0) += 1;
-    }
-    let seconds = start.elapsed().as_secs_f64();
-    let report = GenReport {
-        count: opts.count,
-        resumed,
-        generated,
-        failed,
-        per_category,
-        seconds,
-        samples_per_s: generated as f64 / seconds.max(1e-9),
-    };
-    write_meta(done.len() == opts.count, Some(&report))?;
-    Ok(report)
+    Ok((generated, failed))
 }

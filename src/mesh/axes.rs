@@ -29,7 +29,7 @@ impl Axis {
 
 /// Which source axes point up and towards the object's front.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct FrameSpec {
+pub struct Axes {
     pub up: Axis,
     pub front: Axis,
 }
@@ -46,14 +46,14 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-impl FrameSpec {
+impl Axes {
     /// ShapeNetCore's convention: up +Y, front −Z.
-    pub const SHAPENET: FrameSpec = FrameSpec {
+    pub const SHAPENET: Axes = Axes {
         up: Axis::PosY,
         front: Axis::NegZ,
     };
     /// The canonical frame itself: up +Z, front −Y.
-    pub const CANONICAL: FrameSpec = FrameSpec {
+    pub const CANONICAL: Axes = Axes {
         up: Axis::PosZ,
         front: Axis::NegY,
     };
@@ -120,10 +120,10 @@ impl std::fmt::Display for Axis {
     }
 }
 
-impl FrameSpec {
+impl Axes {
     /// A source convention, refusing parallel up and front axes.
     pub fn new(up: Axis, front: Axis) -> Result<Self, FrameError> {
-        let f = FrameSpec { up, front };
+        let f = Axes { up, front };
         f.rows()
             .map(|_| f)
             .ok_or(FrameError::Parallel { up, front })
@@ -154,7 +154,7 @@ mod tests {
             vec![[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]],
             vec![[0, 1, 2]],
         );
-        FrameSpec::SHAPENET.to_canonical(&mut m);
+        Axes::SHAPENET.to_canonical(&mut m);
         // source up (+Y) → canonical +Z; source front (−Z) → canonical −Y.
         assert_eq!(m.positions[0], [0.0, 0.0, 1.0]);
         assert_eq!(m.positions[1], [0.0, -1.0, 0.0]);
@@ -169,11 +169,8 @@ mod tests {
         assert_eq!("-Z".parse::<Axis>().unwrap(), Axis::NegZ);
         assert_eq!("x".parse::<Axis>().unwrap(), Axis::PosX);
         assert!("up".parse::<Axis>().is_err());
-        assert_eq!(
-            FrameSpec::new(Axis::PosY, Axis::NegZ).unwrap(),
-            FrameSpec::SHAPENET
-        );
-        assert!(FrameSpec::new(Axis::PosY, Axis::NegY).is_err());
+        assert_eq!(Axes::new(Axis::PosY, Axis::NegZ).unwrap(), Axes::SHAPENET);
+        assert!(Axes::new(Axis::PosY, Axis::NegY).is_err());
         for a in ["+x", "-x", "+y", "-y", "+z", "-z"] {
             assert_eq!(a.parse::<Axis>().unwrap().to_string(), a);
         }
