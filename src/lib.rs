@@ -26,6 +26,7 @@ pub mod render;
 pub mod rerank;
 pub mod rng;
 pub mod search;
+pub mod serve;
 pub mod silhouette;
 pub mod stats;
 pub mod synth;

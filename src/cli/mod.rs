@@ -18,6 +18,7 @@ mod pose;
 mod query;
 mod render;
 mod scan;
+mod serve;
 mod values;
 mod verify;
 mod words;
@@ -55,6 +56,8 @@ pub enum Command {
     Info(info::Args),
     /// Check every checksum of an index.
     Verify(verify::Args),
+    /// Serve queries over HTTP: POST /v1/query and /v1/pose, GET /v1/info, /healthz, /metrics.
+    Serve(serve::Args),
     /// The quickstart: index the bundled fixture models with the shipped networks, then query and evaluate the bundled crops.
     Demo(demo::Args),
 }
@@ -133,6 +136,7 @@ pub(crate) fn dispatch(command: Command) -> Result<i32> {
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Serve(a) => serve::run(a),
     }
 }
 

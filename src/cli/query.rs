@@ -122,18 +122,10 @@ pub fn run(a: Args) -> Result<i32> {
         let v: Vec<_> = out
             .iter()
             .map(|(p, r)| {
-                serde_json::json!({
-                    "image": p,
-                    "viewpoint": {"azimuth": r.estimate.viewpoint_deg[0], "elevation": r.estimate.viewpoint_deg[1], "theta": r.estimate.viewpoint_deg[2], "distance": r.estimate.distance},
-                    "R": super::pose::rows(&r.estimate.pose.rotation),
-                    "t": [r.estimate.pose.translation.x, r.estimate.pose.translation.y, r.estimate.pose.translation.z],
-                    "dims": r.estimate.dims,
-                    "grid_viewpoints": r.viewpoints,
-                    "results": r.results,
-                    "refined": r.refined,
-                    "mask_area": r.mask_area,
-                    "timings_ms": r.timings,
-                })
+                // The object `viewdex serve` answers `POST /v1/query` with, plus the image.
+                let mut o = viewdex::serve::json::query(r);
+                o["image"] = serde_json::json!(p);
+                o
             })
             .collect();
         println!("{}", serde_json::to_string_pretty(&v)?);
