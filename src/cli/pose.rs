@@ -26,11 +26,6 @@ pub struct Args {
     pub json: bool,
 }
 
-/// A rotation as three rows (JSON readers expect row-major).
-pub fn rows(r: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
-    std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))
-}
-
 pub fn run(a: Args) -> Result<i32> {
     let bbox = a.crop.bbox()?;
     let net = a.net.load()?;
@@ -52,19 +47,9 @@ pub fn run(a: Args) -> Result<i32> {
         let v: Vec<_> = results
             .iter()
             .map(|(p, e)| {
-                let norm = e.descriptor.iter().map(|x| x * x).sum::<f32>().sqrt();
-                serde_json::json!({
-                    "image": p,
-                    "head": e.head,
-                    "R": rows(&e.pose.rotation),
-                    "t": e.pose.translation.iter().collect::<Vec<_>>(),
-                    "dims": e.dims,
-                    "viewpoint": {"azimuth": e.viewpoint_deg[0], "elevation": e.viewpoint_deg[1], "theta": e.viewpoint_deg[2], "distance": e.distance},
-                    "corners_px": e.corners_px,
-                    "reprojection_rms_px": e.reprojection_rms_px,
-                    "outlier_corner": e.outlier_corner,
-                    "descriptor_norm": norm,
-                })
+                let mut v = viewdex::serve::json::pose(e);
+                v["image"] = serde_json::json!(p);
+                v
             })
             .collect();
         println!("{}", serde_json::to_string_pretty(&v)?);
