@@ -20,10 +20,9 @@
 use std::path::Path;
 
 use super::{now_ns, Clock, Mixture};
-use crate::camera::grid::GridSpec;
 use crate::index::error::Result;
 use crate::index::format::{Dtype, Metric};
-use crate::index::manifest::{EmbeddingId, IndexParams, ModelEntry};
+use crate::index::manifest::ModelEntry;
 use crate::index::writer::IndexWriter;
 use crate::index::{search_shard, Index, IndexError, Method};
 use crate::rng::Rng;
@@ -85,29 +84,7 @@ fn category_of(shares: &[f64], seed: u64, i: usize) -> String {
 
 /// Writes the benchmark's one-viewpoint index into `dir`.
 pub fn build(dir: &Path, c: &CategoryConfig, mix: &Mixture) -> Result<Index> {
-    let params = IndexParams {
-        grid: GridSpec {
-            azimuth_step: 360.0,
-            elevation_min: 0.0,
-            elevation_max: 0.0,
-            elevation_step: 10.0,
-            theta_min: 0.0,
-            theta_max: 0.0,
-            theta_step: 10.0,
-            distance: 3.0,
-        },
-        render_size: 128,
-        framing_margin: 0.1,
-        embedding: EmbeddingId {
-            name: "synthetic-gaussian-mixture".into(),
-            checksum: "none".into(),
-        },
-        dim: c.dim as u32,
-        dtype: Dtype::F32,
-        metric: Metric::Cosine,
-        source_frame: None,
-        silhouette_side: None,
-    };
+    let params = super::synthetic_params(c.dim, 1, Dtype::F32, Metric::Cosine);
     let models = (0..c.rows)
         .map(|i| ModelEntry {
             id: format!("m{i:07}"),
