@@ -211,3 +211,90 @@ fn pose_honours_the_principal_point() {
     assert!(moved[0] > centred[0] + 1e-3, "{moved:?} vs {centred:?}");
     assert!(moved[1] < centred[1] - 1e-3, "{moved:?} vs {centred:?}");
 }
+
+#[test]
+fn extreme_boxes_and_cameras_are_refused_naming_the_flag() {
+    // Each of these once ran for minutes (a sub-pixel box scales the crop by
+    // ~1e300 and PnP's sums overflow into an endless decomposition) or
+    // panicked (a box reaching 1e300 px overflowed the crop's pixel index).
+    let crop = root().join("fixtures/queries/images/000005.png");
+    let cases: [(&[&str], &[&str]); 7] = [
+        (
+            &["--bbox", "0,0,1e-300,1e-300"],
+            &["--bbox for", "000005.png", "sides must be at least 1 pixel"],
+        ),
+        (
+            &["--bbox=-1e300,0,1e300,5"],
+            &[
+                "--bbox for",
+                "reaches more than 10 image sizes beyond the 64×64 image",
+            ],
+        ),
+        (
+            &["--bbox", "100,100,200,200"],
+            &["--bbox for", "does not overlap the 64×64 image"],
+        ),
+        (
+            &["--focal", "1e300"],
+            &[
+                "--focal for",
+                "fx=1e300: expected a focal length from 0.64 to 64000 pixels",
+            ],
+        ),
+        (&["--focal", "1e-300"], &["--focal for", "fx=1e-300"]),
+        (
+            &["--principal", "1e300,32"],
+            &[
+                "--principal for",
+                "cx=1e300: the principal point lies more than",
+            ],
+        ),
+        (
+            &["--principal", "32,-1e300"],
+            &["--principal for", "cy=-1e300"],
+        ),
+    ];
+    // A small index for `query` (one category, 4 viewpoints, the untrained
+    // test networks).
+    let dir = tempfile::tempdir().unwrap();
+    let idx = dir.path().join("idx");
+    let o = viewdex()
+        .arg("build-index")
+        .arg(root().join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(&idx)
+        .args([
+            "--grid",
+            "az=90,el=0",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+        ])
+        .args(["--categories", "car", "--depth-model"])
+        .arg(root().join("tests/data/tiny_depth.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (extra, want) in cases {
+        for sub in ["pose", "query"] {
+            let mut c = viewdex();
+            c.current_dir(root()).arg(sub).arg(&crop);
+            if sub == "query" {
+                c.arg("-i").arg(&idx);
+            }
+            let o = c
+                .args(["--backend", "tract", "--pose-model"])
+                .arg(root().join("tests/data/tiny_pose.onnx"))
+                .args(extra)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{sub} {extra:?}: {err}");
+            assert!(!err.contains("panicked"), "{sub} {extra:?}: {err}");
+            for w in want {
+                assert!(err.contains(w), "{sub} {extra:?}: want {w:?} in {err}");
+            }
+        }
+    }
+}

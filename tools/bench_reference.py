@@ -74,7 +74,10 @@ def main():
     ap.add_argument("bench_dir", help="--out directory of a `viewdex bench` run")
     ap.add_argument("--out", help="CSV to write (default BENCH_DIR/reference.csv)")
     ap.add_argument("--skip-flat-above", type=int, default=10**7, help="skip IndexFlatL2 above this size")
+    ap.add_argument("--libs", default="faiss,hnswlib",
+                    help="comma-separated: faiss (IndexFlatL2 and IndexHNSWFlat), hnswlib")
     args = ap.parse_args()
+    libs = set(args.libs.split(","))
 
     import faiss
     import hnswlib
@@ -93,7 +96,7 @@ def main():
         data = np.memmap(s["shard"], dtype="<f4", mode="r", offset=s["offset"], shape=(n, dim))
         data = np.ascontiguousarray(data)
         gt = np.fromfile(s["gt"], dtype="<u4").reshape(nq, k)
-        if n <= args.skip_flat_above:
+        if "faiss" in libs and n <= args.skip_flat_above:
             flat = faiss.IndexFlatL2(dim)
             flat.add(data)
             search = lambda q: flat.search(q, k)[1][0]
@@ -104,39 +107,43 @@ def main():
             del flat
         if not s["hnsw"]:
             continue
-        rss0 = rss_mb()
-        t = time.perf_counter()
-        fh = faiss.IndexHNSWFlat(dim, m)
-        fh.hnsw.efConstruction = efc
-        fh.add(data)
-        fbuild = time.perf_counter() - t
-        frss = rss_mb() - rss0
-        print(f"n={n} faiss hnsw built in {fbuild:.1f} s", file=sys.stderr)
-        for ef in efs:
-            fh.hnsw.efSearch = max(ef, k)
-            search = lambda q: fh.search(q, k)[1][0]
-            timed_queries(search, queries[:10], gt[:10], k)
-            lat, r1, r10 = timed_queries(search, queries, gt, k)
-            print(f"  faiss hnsw ef={ef}: p50 {stats(lat)[0]:.1f} us, recall@10 {r10:.4f}", file=sys.stderr)
-            lines.append(row("faiss", "hnsw", n, dim, ef, nq, lat, r1, r10, fbuild, 0, frss))
-        del fh
-        rss0 = rss_mb()
-        t = time.perf_counter()
-        h = hnswlib.Index(space="l2", dim=dim)
-        h.init_index(max_elements=n, M=m, ef_construction=efc, random_seed=100)
-        h.set_num_threads(1)
-        h.add_items(data, np.arange(n), num_threads=1)
-        hbuild = time.perf_counter() - t
-        hrss = rss_mb() - rss0
-        print(f"n={n} hnswlib built in {hbuild:.1f} s", file=sys.stderr)
-        for ef in efs:
-            h.set_ef(max(ef, k))
-            search = lambda q: h.knn_query(q, k=k, num_threads=1)[0][0]
-            timed_queries(search, queries[:10], gt[:10], k)
-            lat, r1, r10 = timed_queries(search, queries, gt, k)
-            print(f"  hnswlib ef={ef}: p50 {stats(lat)[0]:.1f} us, recall@10 {r10:.4f}", file=sys.stderr)
-            lines.append(row("hnswlib", "hnsw", n, dim, ef, nq, lat, r1, r10, hbuild, 0, hrss))
-        del h
+        if "faiss" in libs:
+            rss0 = rss_mb()
+            t = time.perf_counter()
+            fh = faiss.IndexHNSWFlat(dim, m)
+            fh.hnsw.efConstruction = efc
+            fh.add(data)
+            fbuild = time.perf_counter() - t
+            frss = rss_mb() - rss0
+            fbytes = int(faiss.serialize_index(fh).nbytes)  # as faiss.write_index would store it
+            print(f"n={n} faiss hnsw built in {fbuild:.1f} s, {fbytes} bytes", file=sys.stderr)
+            for ef in efs:
+                fh.hnsw.efSearch = max(ef, k)
+                search = lambda q: fh.search(q, k)[1][0]
+                timed_queries(search, queries[:10], gt[:10], k)
+                lat, r1, r10 = timed_queries(search, queries, gt, k)
+                print(f"  faiss hnsw ef={ef}: p50 {stats(lat)[0]:.1f} us, recall@10 {r10:.4f}", file=sys.stderr)
+                lines.append(row("faiss", "hnsw", n, dim, ef, nq, lat, r1, r10, fbuild, fbytes, frss))
+            del fh
+        if "hnswlib" in libs:
+            rss0 = rss_mb()
+            t = time.perf_counter()
+            h = hnswlib.Index(space="l2", dim=dim)
+            h.init_index(max_elements=n, M=m, ef_construction=efc, random_seed=100)
+            h.set_num_threads(1)
+            h.add_items(data, np.arange(n), num_threads=1)
+            hbuild = time.perf_counter() - t
+            hrss = rss_mb() - rss0
+            hbytes = int(h.index_file_size())  # as save_index would store it
+            print(f"n={n} hnswlib built in {hbuild:.1f} s, {hbytes} bytes", file=sys.stderr)
+            for ef in efs:
+                h.set_ef(max(ef, k))
+                search = lambda q: h.knn_query(q, k=k, num_threads=1)[0][0]
+                timed_queries(search, queries[:10], gt[:10], k)
+                lat, r1, r10 = timed_queries(search, queries, gt, k)
+                print(f"  hnswlib ef={ef}: p50 {stats(lat)[0]:.1f} us, recall@10 {r10:.4f}", file=sys.stderr)
+                lines.append(row("hnswlib", "hnsw", n, dim, ef, nq, lat, r1, r10, hbuild, hbytes, hrss))
+            del h
     out = args.out or os.path.join(args.bench_dir, "reference.csv")
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -36,9 +36,10 @@ pub struct Args {
     /// Which renderer draws the depth images.
     #[arg(long, value_enum, default_value_t = RendererArg::Auto)]
     pub renderer: RendererArg,
-    /// Folder with the networks (`depth.onnx` and its model card `depth.json`).
-    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
-    pub model_dir: PathBuf,
+    /// Folder with the networks (`depth.onnx` and its model card `depth.json`);
+    /// default as for `query` (README, "Install").
+    #[arg(long, value_name = "DIR")]
+    pub model_dir: Option<PathBuf>,
     /// The depth network itself (overrides --model-dir); its card is the .json beside it.
     #[arg(long, value_name = "FILE")]
     pub depth_model: Option<PathBuf>,
@@ -120,16 +121,8 @@ pub fn run(a: Args) -> Result<i32> {
     if !(0.0..0.5).contains(&a.margin) {
         bail!("--margin {} must be in [0, 0.5)", a.margin);
     }
-    let depth_model = a
-        .depth_model
-        .clone()
-        .unwrap_or_else(|| a.model_dir.join("depth.onnx"));
-    if !depth_model.is_file() {
-        bail!(
-            "no depth network at {} (pass --model-dir or --depth-model; the shipped networks are in fixtures/models of the repository, relative to where viewdex runs)",
-            depth_model.display()
-        );
-    }
+    let depth_model =
+        super::network::depth_network(a.depth_model.as_deref(), a.model_dir.as_deref())?;
     let opts = BuildOptions {
         dataset: a.dataset.clone(),
         out: a.output.clone(),
@@ -232,6 +225,10 @@ pub fn run(a: Args) -> Result<i32> {
         report.renderer,
         report.backend
     );
+    println!("  {}", viewdex::pipeline::report::cpu_line(&report.cpu));
+    if let Some(p) = &report.projection {
+        println!("  {}", viewdex::pipeline::report::projection_line(p));
+    }
     for s in &report.skipped {
         println!("  skipped {}: {}", s.id, s.reason);
     }

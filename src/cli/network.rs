@@ -1,19 +1,170 @@
-//! Flags and loading shared by the subcommands that run the pose network
-//! (`pose`, `query`, `eval`).
+//! Flags and loading shared by the subcommands that run the networks
+//! (`pose`, `query`, `eval`, `serve`, `build-index`), and where the networks
+//! are found when no flag names them ([`ModelDir::resolve`]).
 
-use std::path::PathBuf;
+mod shipped;
+
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use viewdex::pose::estimate::PoseNet;
 
 use super::values::BackendArg;
 
+/// The environment variable naming the networks' folder (after `--model-dir`).
+pub const MODEL_DIR_ENV: &str = "VIEWDEX_MODEL_DIR";
+
+/// Where a folder of networks came from, in the order [`ModelDir::resolve`] tries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origin {
+    /// `--model-dir`.
+    Flag,
+    /// `$VIEWDEX_MODEL_DIR`.
+    Env,
+    /// `fixtures/models` in the current directory (a checkout of the repository).
+    Repository,
+    /// `models/` or `../share/viewdex/models` beside the executable.
+    BesideExe,
+    /// The copies built into the binary, unpacked to a cache folder.
+    BuiltIn,
+}
+
+/// The folder the networks are taken from, and why that one.
+#[derive(Clone, Debug)]
+pub struct ModelDir {
+    pub dir: PathBuf,
+    pub origin: Origin,
+}
+
+impl ModelDir {
+    /// The networks' folder: `flag` (`--model-dir`), else `$VIEWDEX_MODEL_DIR`,
+    /// else the first of `./fixtures/models`, `models/` beside the executable
+    /// and `../share/viewdex/models` beside it that holds a network (`pose.onnx`
+    /// or `depth.onnx`), else the shipped networks built into viewdex. A folder
+    /// named by the flag or the variable is used even if empty, so that a typo
+    /// is an error rather than another network.
+    pub fn resolve(flag: Option<&Path>) -> Result<ModelDir> {
+        if let Some(d) = flag {
+            return Ok(ModelDir {
+                dir: d.to_path_buf(),
+                origin: Origin::Flag,
+            });
+        }
+        if let Some(d) = std::env::var_os(MODEL_DIR_ENV).filter(|v| !v.is_empty()) {
+            return Ok(ModelDir::chosen(PathBuf::from(d), Origin::Env));
+        }
+        let candidates = candidates();
+        for (dir, origin) in &candidates {
+            if ["pose.onnx", "depth.onnx"]
+                .iter()
+                .any(|n| dir.join(n).is_file())
+            {
+                return Ok(ModelDir::chosen(dir.clone(), *origin));
+            }
+        }
+        match shipped::dir() {
+            Ok(d) => Ok(ModelDir::chosen(d.to_path_buf(), Origin::BuiltIn)),
+            Err(e) => {
+                let looked: Vec<String> = candidates
+                    .iter()
+                    .map(|(d, _)| d.display().to_string())
+                    .collect();
+                bail!(
+                    "no networks found: --model-dir and {MODEL_DIR_ENV} unset, none in {}, and {e}; pass --model-dir",
+                    looked.join(", ")
+                )
+            }
+        }
+    }
+
+    /// A folder not named by `--model-dir`: says once per process which one
+    /// (`--model-dir` and the repository's own are what they always were).
+    fn chosen(dir: PathBuf, origin: Origin) -> ModelDir {
+        static SAID: std::sync::Once = std::sync::Once::new();
+        let m = ModelDir { dir, origin };
+        if origin != Origin::Repository {
+            SAID.call_once(|| log::info!("networks: {}", m.describe()));
+        }
+        m
+    }
+
+    /// Where the folder came from, for messages: "VIEWDEX_MODEL_DIR=/x" ….
+    pub fn describe(&self) -> String {
+        let d = self.dir.display();
+        match self.origin {
+            Origin::Flag => format!("--model-dir {d}"),
+            Origin::Env => format!("{MODEL_DIR_ENV}={d}"),
+            Origin::Repository => format!("{d} in the current directory"),
+            Origin::BesideExe => format!("{d}, beside the executable"),
+            Origin::BuiltIn => format!("the copies built into viewdex, unpacked to {d}"),
+        }
+    }
+
+    /// The network `name` (`pose.onnx`, `depth.onnx`) in this folder, or an
+    /// error naming where it was looked for and `hint` (what to pass instead).
+    pub fn network(&self, name: &str, hint: &str) -> Result<PathBuf> {
+        let p = self.dir.join(name);
+        if !p.is_file() {
+            bail!("{}", self.missing(name, hint));
+        }
+        Ok(p)
+    }
+
+    fn missing(&self, name: &str, hint: &str) -> String {
+        let what = name.strip_suffix(".onnx").unwrap_or(name);
+        format!(
+            "no {what} network at {} (taken from {}; {hint})",
+            self.dir.join(name).display(),
+            self.describe()
+        )
+    }
+}
+
+/// The folders tried after `--model-dir` and `$VIEWDEX_MODEL_DIR`, in order.
+fn candidates() -> Vec<(PathBuf, Origin)> {
+    let mut c = vec![(PathBuf::from("fixtures/models"), Origin::Repository)];
+    if let Some(bin) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
+        c.push((bin.join("models"), Origin::BesideExe));
+        // `../share/viewdex/models`, as `/usr/local/share/…` rather than `/usr/local/bin/../share/…`.
+        if let Some(prefix) = bin.parent() {
+            c.push((prefix.join("share/viewdex/models"), Origin::BesideExe));
+        }
+    }
+    c
+}
+
+/// A network file named by a flag (`--pose-model`, `--depth-model`), or an
+/// error saying that it is missing.
+fn named_file(path: &Path, what: &str, flag: &str) -> Result<PathBuf> {
+    if !path.is_file() {
+        bail!("no {what} network at {} ({flag})", path.display());
+    }
+    Ok(path.to_path_buf())
+}
+
+/// The depth network of `build-index`: `--depth-model`, else `depth.onnx` in
+/// the folder [`ModelDir::resolve`] finds from `--model-dir`.
+pub fn depth_network(depth_model: Option<&Path>, model_dir: Option<&Path>) -> Result<PathBuf> {
+    match depth_model {
+        Some(p) => named_file(p, "depth", "--depth-model"),
+        None => {
+            ModelDir::resolve(model_dir)?.network("depth.onnx", "pass --model-dir or --depth-model")
+        }
+    }
+}
+
 /// Which pose network to run, and on what.
 #[derive(clap::Args, Debug)]
 pub struct PoseNetArgs {
-    /// Folder with the networks (`pose.onnx` and its model card `pose.json`).
-    #[arg(long, value_name = "DIR", default_value = "fixtures/models")]
-    pub model_dir: PathBuf,
+    /// Folder with the networks (`pose.onnx`, `depth.onnx` and their model cards,
+    /// the `.json` beside each). Default: $VIEWDEX_MODEL_DIR, else
+    /// ./fixtures/models, else models/ or ../share/viewdex/models beside the
+    /// executable, else the shipped networks built into viewdex.
+    #[arg(long, value_name = "DIR")]
+    pub model_dir: Option<PathBuf>,
     /// The pose network itself (overrides --model-dir); its card is the .json beside it.
     #[arg(long, value_name = "FILE")]
     pub pose_model: Option<PathBuf>,
@@ -23,18 +174,19 @@ pub struct PoseNetArgs {
 }
 
 impl PoseNetArgs {
+    /// The networks' folder these flags lead to ([`ModelDir::resolve`]).
+    pub fn models(&self) -> Result<ModelDir> {
+        ModelDir::resolve(self.model_dir.as_deref())
+    }
+
     /// Loads the network (all cores), or says where it was looked for.
     pub fn load(&self) -> Result<PoseNet> {
-        let model = self
-            .pose_model
-            .clone()
-            .unwrap_or_else(|| self.model_dir.join("pose.onnx"));
-        if !model.is_file() {
-            bail!(
-                "no pose network at {} (pass --model-dir or --pose-model; the shipped networks are in fixtures/models of the repository, relative to where viewdex runs)",
-                model.display()
-            );
-        }
+        let model = match &self.pose_model {
+            Some(p) => named_file(p, "pose", "--pose-model")?,
+            None => self
+                .models()?
+                .network("pose.onnx", "pass --model-dir or --pose-model")?,
+        };
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         PoseNet::load(&model, self.backend.into(), threads)
             .with_context(|| format!("loading {}", model.display()))
@@ -125,30 +277,42 @@ impl CropArgs {
 #[derive(clap::Args, Debug)]
 pub struct DepthNetArgs {
     /// The depth network used to embed online renders (default: `depth.onnx` beside
-    /// --pose-model, else in --model-dir).
+    /// --pose-model, else in the networks' folder, see --model-dir).
     #[arg(long, value_name = "FILE")]
     pub depth_model: Option<PathBuf>,
 }
 
 impl DepthNetArgs {
     /// The depth network the flags name: `--depth-model`, else `depth.onnx`
-    /// beside `--pose-model`, else in `--model-dir`.
-    fn named(&self, net: &PoseNetArgs) -> PathBuf {
-        match (&self.depth_model, &net.pose_model) {
+    /// beside `--pose-model`, else in the networks' folder.
+    fn named(&self, net: &PoseNetArgs) -> Result<PathBuf> {
+        Ok(match (&self.depth_model, &net.pose_model) {
             (Some(d), _) => d.clone(),
             (None, Some(p)) => p.with_file_name("depth.onnx"),
-            (None, None) => net.model_dir.join("depth.onnx"),
-        }
+            (None, None) => net.models()?.dir.join("depth.onnx"),
+        })
     }
 
     /// The depth network for re-ranking: the one [`named`](Self::named), or
-    /// the one in `--model-dir` when `--pose-model` has none beside it.
-    pub fn path(&self, net: &PoseNetArgs) -> PathBuf {
-        let named = self.named(net);
-        if self.depth_model.is_none() && net.pose_model.is_some() && !named.is_file() {
-            return net.model_dir.join("depth.onnx");
+    /// the one in the networks' folder when `--pose-model` has none beside it
+    /// (with that folder, to say where it was looked for).
+    fn locate(&self, net: &PoseNetArgs) -> Result<(PathBuf, Option<ModelDir>)> {
+        if self.depth_model.is_none() {
+            if let Some(p) = &net.pose_model {
+                let beside = p.with_file_name("depth.onnx");
+                if beside.is_file() {
+                    return Ok((beside, None));
+                }
+            }
+            let m = net.models()?;
+            return Ok((m.dir.join("depth.onnx"), Some(m)));
         }
-        named
+        Ok((self.named(net)?, None))
+    }
+
+    /// The depth network for re-ranking (see [`locate`](Self::locate)); it may be missing.
+    pub fn path(&self, net: &PoseNetArgs) -> Result<PathBuf> {
+        Ok(self.locate(net)?.0)
     }
 
     /// Refuses an index embedded by another depth network than the pose
@@ -163,7 +327,7 @@ impl DepthNetArgs {
         index: &viewdex::index::Index,
     ) -> Result<()> {
         use viewdex::query::PairingError;
-        match viewdex::query::pair_old_card(pose, index, &self.named(net)) {
+        match viewdex::query::pair_old_card(pose, index, &self.named(net)?) {
             Err(PairingError::NotPaired(e)) if e.card.is_none() => bail!(
                 "{} Rebuild the index with the partner, or pass the --model-dir (or --pose-model) of the networks it was built with",
                 e.what()
@@ -176,7 +340,7 @@ impl DepthNetArgs {
     /// card names its paired depth network, the re-ranker must be that one: its
     /// renders' descriptors are compared with the pose network's.
     pub fn load(&self, net: &PoseNetArgs, pose: &PoseNet) -> Result<viewdex::rerank::Reranker> {
-        let model = self.path(net);
+        let (model, dir) = self.locate(net)?;
         if let (Some(p), true) = (&pose.card.paired_depth, model.is_file()) {
             let have = viewdex::embed::file_checksum(&model)?;
             if have != p.checksum {
@@ -190,10 +354,11 @@ impl DepthNetArgs {
             }
         }
         if !model.is_file() {
-            bail!(
-                "no depth network at {} (pass --depth-model, or --model-dir; eval without the Pred setup needs none: --setups gt,off,cano,rand)",
-                model.display()
-            );
+            let hint = "pass --depth-model, or --model-dir; eval without the Pred setup needs none: --setups gt,off,cano,rand";
+            match dir {
+                Some(d) => bail!("{}", d.missing("depth.onnx", hint)),
+                None => bail!("no depth network at {} ({hint})", model.display()),
+            }
         }
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         viewdex::rerank::Reranker::load(&model, net.backend.into(), threads)

@@ -1,9 +1,11 @@
 //! `viewdex pose`: image crops in; rotation, translation, box dimensions and
 //! the Pascal3D+ viewpoint out.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use viewdex::pose::input::{checked_intrinsics, CropBox, InputError};
+use viewdex::pose::pnp::Intrinsics;
 use viewdex::render::image_io;
 
 use super::network::{CropArgs, PoseNetArgs};
@@ -26,6 +28,33 @@ pub struct Args {
     pub json: bool,
 }
 
+/// The box and camera `crop`'s flags give for `path` (`bbox`: the parsed
+/// `--bbox`), checked against its `width` × `height` as the library checks
+/// them (`viewdex::pose::input`), a refusal naming the flag.
+pub(super) fn checked_crop(
+    crop: &CropArgs,
+    bbox: Option<[f64; 4]>,
+    path: &Path,
+    width: u32,
+    height: u32,
+) -> Result<([f64; 4], Intrinsics)> {
+    let flag = |e: &InputError| match e {
+        InputError::Focal { .. } => "--focal",
+        InputError::Principal { .. } => "--principal",
+        InputError::EmptyImage { .. } => "the image",
+        _ if bbox.is_some() => "--bbox",
+        _ if crop.framed => "--framed",
+        _ => "the whole image as the box",
+    };
+    let named = |e: InputError| {
+        let f = flag(&e);
+        anyhow::Error::new(e).context(format!("{f} for {}", path.display()))
+    };
+    let b = CropBox::new(crop.box_for(bbox, width, height), width, height).map_err(named)?;
+    let k = checked_intrinsics(crop.intrinsics(width, height)?, width, height).map_err(named)?;
+    Ok((b.px(), k))
+}
+
 pub fn run(a: Args) -> Result<i32> {
     let bbox = a.crop.bbox()?;
     let net = a.net.load()?;
@@ -34,9 +63,8 @@ pub fn run(a: Args) -> Result<i32> {
     for path in &a.images {
         let img =
             image_io::read_photo(path).with_context(|| format!("reading {}", path.display()))?;
-        let b = a.crop.box_for(bbox, img.width, img.height);
         // --focal and --principal, as `query` takes them.
-        let k = a.crop.intrinsics(img.width, img.height)?;
+        let (b, k) = checked_crop(&a.crop, bbox, path, img.width, img.height)?;
         let est = net
             .estimate_with_intrinsics(&img, b, &k, a.category.as_deref())
             .map_err(super::words::pose)

@@ -90,18 +90,19 @@ pub fn run(a: Args) -> Result<i32> {
     for path in &a.images {
         let img =
             image_io::read_photo(path).with_context(|| format!("reading {}", path.display()))?;
+        let (b, intrinsics) =
+            super::pose::checked_crop(&a.crop, bbox, path, img.width, img.height)?;
         let opts = QueryOptions {
             k: a.k,
             viewpoints: a.viewpoints.max(1),
             method,
             category: a.category.clone(),
-            intrinsics: a.crop.intrinsics(img.width, img.height)?,
+            intrinsics,
             rerank: a.rerank,
             verify,
             refine: a.sil.refine,
             refine_min_gain: a.sil.refine_min_gain,
         };
-        let b = a.crop.box_for(bbox, img.width, img.height);
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
             .map_err(super::words::query)
             .with_context(|| format!("querying with {}", path.display()))?;

@@ -138,7 +138,7 @@ pub fn run(a: Args) -> Result<i32> {
         net.old_card_partner = pose[0].old_card_partner.clone();
         pose.push(net);
     }
-    let depth_path = a.depth.path(&a.net);
+    let depth_path = a.depth.path(&a.net)?;
     let depth = if depth_path.is_file() {
         Some(DepthSource {
             path: depth_path,

@@ -14,6 +14,7 @@
 //! writer's journal says which rows are durable, and only the others are
 //! rendered again.
 
+pub mod report;
 pub mod reuse;
 
 use std::path::{Path, PathBuf};
@@ -191,6 +192,12 @@ pub struct BuildReport {
     pub bytes_on_disk: u64,
     /// False when the run stopped early (`stop_after`): resume it.
     pub complete: bool,
+    /// CPU seconds and cores used, per stage and in all (`report::cpu_use`).
+    pub cpu: report::CpuUse,
+    /// A ShapeNetCore v2-size build (52,472 models × this run's viewpoints)
+    /// at this run's measured rates on this machine: a projection, not a
+    /// measurement (`report::project`); `None` when this run embedded no view.
+    pub projection: Option<report::Projection>,
 }
 
 /// Progress callback: (models done, models to do, views/s so far).
@@ -343,6 +350,7 @@ pub fn build_index(
     progress: Progress<'_>,
 ) -> Result<BuildReport, BuildError> {
     let started = Instant::now();
+    let cpu_started = report::process_cpu_s();
     let mut stages = StageSeconds::default();
     let (card, params) = index_params(opts)?;
     let size = params.render_size;
@@ -379,6 +387,17 @@ pub fn build_index(
     stages.embed = run.embed_busy.as_secs_f64();
     stages.write = run.write_busy.as_secs_f64();
     let views_done = run.views_done;
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let measured = report::Measured {
+        viewpoints: ctx.n_views,
+        views: views_done,
+        stages_s: run.run_secs,
+        load_and_frame_s: stages.load_and_frame,
+        render_s: stages.render,
+        embed_s: stages.embed,
+        write_s: stages.write,
+        prepass: (stages.prepass_load > 0.0).then_some((plan.models.len(), stages.prepass_load)),
+    };
     let report = BuildReport {
         index: opts.out.clone(),
         dataset: opts.dataset.clone(),
@@ -391,7 +410,7 @@ pub fn build_index(
         viewpoints: ctx.n_views,
         render_size: size,
         views_this_run: views_done,
-        wall_seconds: started.elapsed().as_secs_f64(),
+        wall_seconds,
         views_per_s: views_done as f64 / run.run_secs.max(1e-9),
         render_views_per_s: views_done as f64 / stages.render.max(1e-9),
         embed_views_per_s: views_done as f64 / stages.embed.max(1e-9),
@@ -403,6 +422,13 @@ pub fn build_index(
         rss_trace_mb: run.rss_trace,
         bytes_on_disk: bytes,
         complete,
+        cpu: report::cpu_use(
+            &run.cpu,
+            report::process_cpu_s() - cpu_started,
+            wall_seconds,
+            run.run_secs,
+        ),
+        projection: report::project(&measured, report::SHAPENET_CORE_V2_MODELS),
     };
     write_report(opts, &report)?;
     Ok(report)
@@ -581,6 +607,8 @@ struct RunStats {
     rss_trace: Vec<(usize, f64)>,
     /// Wall time from the stages' start to the last commit.
     run_secs: f64,
+    /// CPU used by the stages' threads and the process meanwhile.
+    cpu: report::StageCpu,
 }
 
 /// Runs the render and embed threads and the writer over `plan.todo`, then
@@ -593,6 +621,8 @@ fn run_stages(
     progress: Progress<'_>,
 ) -> Result<RunStats, BuildError> {
     let run_started = Instant::now();
+    let cpu = report::StageCpu::start();
+    let write_cpu = report::thread_cpu_s();
     let (tx_r, rx_r) = sync_channel::<Rendered>(2);
     let (tx_e, rx_e) = sync_channel::<Embedded>(2);
     let mut run = RunStats {
@@ -604,13 +634,21 @@ fn run_stages(
         views_done: 0,
         rss_trace: vec![(0usize, rss_mb())],
         run_secs: 0.0,
+        cpu,
     };
     let result: Result<(), BuildError> = std::thread::scope(|s| {
         let render_busy = &mut run.render_busy;
         let frame_busy = &mut run.frame_busy;
         let embed_busy = &mut run.embed_busy;
-        s.spawn(move || render_stage(ctx, plan, &tx_r, render_busy, frame_busy));
-        s.spawn(move || embed_stage(ctx, rx_r, &tx_e, embed_busy));
+        let (render_cpu, embed_cpu) = (&mut run.cpu.render_thread_s, &mut run.cpu.embed_thread_s);
+        s.spawn(move || {
+            report::on_thread_cpu(render_cpu, || {
+                render_stage(ctx, plan, &tx_r, render_busy, frame_busy)
+            })
+        });
+        s.spawn(move || {
+            report::on_thread_cpu(embed_cpu, || embed_stage(ctx, rx_r, &tx_e, embed_busy))
+        });
         let mut w = WriteStage {
             writer,
             skipped,
@@ -635,6 +673,10 @@ fn run_stages(
     writer.commit()?;
     run.write_busy += t.elapsed();
     run.run_secs = run_started.elapsed().as_secs_f64();
+    // This thread wrote (the loop above and the commit); the stages' own
+    // threads have ended, so rayon's pool is idle for its reading.
+    run.cpu.write_thread_s = report::thread_cpu_s() - write_cpu;
+    run.cpu.finish();
     Ok(run)
 }
 

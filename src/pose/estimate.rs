@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use super::box_corners;
+use super::input::{checked_intrinsics, CropBox, InputError};
 use super::pnp::{solve, Intrinsics, PnpError, PnpOptions};
 use crate::camera::{pascal, Pose, Viewpoint};
 use crate::embed::card::ModelCard;
@@ -40,6 +41,10 @@ pub enum PoseError {
     /// The object's box cannot be framed as a crop.
     #[error("the object's box: {0}")]
     Box(String),
+    /// The box or the camera is outside what the pose path accepts
+    /// ([`super::input`]).
+    #[error(transparent)]
+    Refused(#[from] InputError),
     #[error("PnP failed: {0}")]
     Pnp(#[from] PnpError),
 }
@@ -126,6 +131,11 @@ pub fn solve_box(
 /// arithmetic but round differently, and each defines bytes already produced
 /// (pose crops the network was validated on, the synthetic query sets), so
 /// neither is rewritten in terms of the other.
+///
+/// Any box `fit_box` frames is cropped without overflow (sample positions
+/// are clamped to ±2⁵², far outside any image, where they read the edge
+/// pixels as before); [`PoseNet::infer`] refuses unreasonable boxes before
+/// this ([`CropBox`]).
 pub fn crop(
     image: &RgbImage,
     box_px: [f64; 4],
@@ -143,6 +153,10 @@ pub fn crop(
         return Err(PoseError::Input("empty image".into()));
     }
     let (w, h) = (image.width as i64, image.height as i64);
+    // From 2⁵² on every f64 is a whole number (weight 0 to the next pixel)
+    // and both neighbours clamp to the edge pixel, so clamping there changes
+    // no sample and keeps `x0 + 1` far from i64's limits.
+    const FAR: f64 = 4_503_599_627_370_496.0;
     let px = |x: i64, y: i64, c: usize| {
         image.data[((y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) * 3) as usize + c] as f64
     };
@@ -150,7 +164,7 @@ pub fn crop(
     for j in 0..size {
         for i in 0..size {
             let p = frame.invert([i as f64 + 0.5, j as f64 + 0.5]);
-            let (fx, fy) = (p[0] - 0.5, p[1] - 0.5);
+            let (fx, fy) = ((p[0] - 0.5).clamp(-FAR, FAR), (p[1] - 0.5).clamp(-FAR, FAR));
             let (x0, y0) = (fx.floor() as i64, fy.floor() as i64);
             let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
             for c in 0..3 {
@@ -248,8 +262,10 @@ impl PoseNet {
     }
 
     /// Runs the network once on the crop of `box_px`; every head can then be
-    /// solved from the same outputs ([`Inference::solve`]).
+    /// solved from the same outputs ([`Inference::solve`]). A box
+    /// [`CropBox::new`] refuses for this image is [`PoseError::Refused`].
     pub fn infer(&self, image: &RgbImage, box_px: [f64; 4]) -> Result<Inference, PoseError> {
+        let box_px = CropBox::new(box_px, image.width, image.height)?.px();
         let s = self.card.input_size;
         let (crop_img, frame) = crop(image, box_px, s, CROP_MARGIN)?;
         let mut input = Vec::with_capacity((3 * s * s) as usize);
@@ -294,6 +310,7 @@ impl PoseNet {
             descriptor,
             transform: frame,
             crop_size: s,
+            image_size: [image.width, image.height],
             mask,
             mask_size,
         })
@@ -307,6 +324,8 @@ pub struct Inference {
     pub descriptor: Vec<f32>,
     pub transform: CropTransform,
     pub crop_size: u32,
+    /// Width and height of the source image (what its camera is checked against).
+    pub image_size: [u32; 2],
     /// Silhouette logits (`mask_size`²), when the network has a mask output.
     pub mask: Option<Vec<f32>>,
     pub mask_size: u32,
@@ -314,13 +333,16 @@ pub struct Inference {
 
 impl Inference {
     /// Decodes `head` (named `category`, `None` = agnostic) and solves PnP in
-    /// the source image's intrinsics `k`.
+    /// the source image's intrinsics `k` (refused, [`PoseError::Refused`],
+    /// when [`checked_intrinsics`] refuses them for the source image).
     pub fn solve(
         &self,
         head: usize,
         category: Option<&str>,
         k: &Intrinsics,
     ) -> Result<PoseEstimate, PoseError> {
+        let [w, h] = self.image_size;
+        let k = &checked_intrinsics(*k, w, h)?;
         let frame = &self.transform;
         let (corners_crop, dims) =
             decode_head(&self.pose, head, self.crop_size).ok_or_else(|| {
@@ -431,6 +453,116 @@ mod tests {
         assert_eq!(at(31, 31), 0);
         assert_eq!(at(3, 16), 255); // inside the 0.05 margin edge (1.6 px)
         assert!(crop(&img, [1.0, 1.0, 1.0, 1.0], 32, 0.05).is_err());
+    }
+
+    /// A network output that is exactly right for `truth` seen by `k` in a
+    /// crop of side 64 (the agnostic head of 13).
+    fn exact_output(truth: &Pose, dims: [f64; 3], k: &Intrinsics) -> Vec<f32> {
+        let mut out = vec![0.0f32; 13 * HEAD_OUTPUTS];
+        for (i, c) in box_corners(dims).iter().enumerate() {
+            let p = truth.transform(c);
+            out[12 * HEAD_OUTPUTS + 2 * i] = ((k.fx * p.x / p.z + k.cx) / 64.0) as f32;
+            out[12 * HEAD_OUTPUTS + 2 * i + 1] = ((k.fy * p.y / p.z + k.cy) / 64.0) as f32;
+        }
+        for d in 0..3 {
+            out[12 * HEAD_OUTPUTS + 16 + d] = dims[d] as f32;
+        }
+        out
+    }
+
+    #[test]
+    fn extreme_boxes_crop_without_overflow() {
+        // What `PoseNet::infer` refuses (`CropBox`), `crop` itself still
+        // survives: edge pixels repeat, no index overflows.
+        let (w, h) = (8u32, 6u32);
+        let data: Vec<u8> = (0..w * h * 3).map(|i| (i * 13 % 256) as u8).collect();
+        let img = RgbImage {
+            width: w,
+            height: h,
+            data,
+        };
+        for b in [
+            [-1e300, 0.0, 1e300, 5.0],
+            [0.0, 0.0, 1e-300, 1e-300],
+            [1e300, 1e300, 2e300, 2e300],
+            [-3e18, -3e18, 3e18, 3e18],
+        ] {
+            let (c, _) = crop(&img, b, 16, CROP_MARGIN).unwrap();
+            assert_eq!(c.data.len(), 16 * 16 * 3, "{b:?}");
+        }
+        // A box far to the right and below reads the bottom-right pixel only.
+        let (c, _) = crop(&img, [1e300, 1e300, 2e300, 2e300], 4, CROP_MARGIN).unwrap();
+        let last = &img.data[img.data.len() - 3..];
+        assert!(c.data.chunks(3).all(|p| p == last));
+        assert!(matches!(
+            crop(&img, [-1e308, 0.0, 1.7e308, 5.0], 16, CROP_MARGIN),
+            Err(PoseError::Box(_))
+        ));
+    }
+
+    #[test]
+    fn inference_refuses_a_camera_outside_the_limits_and_survives_a_degenerate_crop() {
+        let truth = pascal::pose(&Viewpoint {
+            azimuth: 0.7,
+            elevation: 0.3,
+            theta: 0.0,
+            distance: 3.0,
+        });
+        let dims = [0.6, 1.0, 0.4];
+        let k = Intrinsics {
+            fx: 80.0,
+            fy: 80.0,
+            cx: 32.0,
+            cy: 32.0,
+        };
+        let inference = |transform: CropTransform| Inference {
+            pose: exact_output(&truth, dims, &k),
+            descriptor: vec![1.0; 4],
+            transform,
+            crop_size: 64,
+            image_size: [64, 64],
+            mask: None,
+            mask_size: 0,
+        };
+        let identity = CropTransform {
+            scale: 1.0,
+            offset: [0.0, 0.0],
+            size: 64,
+        };
+        let e = inference(identity).solve(12, None, &k).unwrap();
+        assert!(crate::camera::geodesic(&e.pose.rotation, &truth.rotation) < 1e-4);
+        for bad in [
+            Intrinsics { fx: 1e300, ..k },
+            Intrinsics { fy: 1e-300, ..k },
+            Intrinsics { cx: 1e300, ..k },
+            Intrinsics { cy: f64::NAN, ..k },
+        ] {
+            let r = inference(identity).solve(12, None, &bad);
+            assert!(
+                matches!(&r, Err(PoseError::Refused(e)) if !e.is_box()),
+                "{bad:?}: {:?}",
+                r.err()
+            );
+        }
+        // The crop frame of a 1e-300 px box (what `CropBox` refuses): the
+        // crop's camera overflows PnP's range, an error rather than a hang.
+        let tiny = fit_box(
+            &Box2 {
+                x0: 0.0,
+                y0: 0.0,
+                x1: 1e-300,
+                y1: 1e-300,
+            },
+            64,
+            CROP_MARGIN,
+        )
+        .unwrap();
+        let r = inference(tiny).solve(12, None, &k);
+        assert!(
+            matches!(r, Err(PoseError::Pnp(PnpError::OutOfRange { .. }))),
+            "{:?}",
+            r.err()
+        );
     }
 
     #[test]

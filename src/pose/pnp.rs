@@ -45,6 +45,33 @@ pub enum PnpError {
     NonFinite,
     #[error("PnP: degenerate 3D points (all on a plane or a line)")]
     Degenerate,
+    /// A focal length that is not positive, or intrinsics or coordinates
+    /// beyond [`MAX_PIXELS`], where PnP's normal equations would overflow.
+    #[error("PnP: a focal length is not positive, or intrinsics or points lie beyond ±{MAX_PIXELS:e} (fx {fx:?} fy {fy:?} cx {cx:?} cy {cy:?})")]
+    OutOfRange { fx: f64, fy: f64, cx: f64, cy: f64 },
+}
+
+/// Largest magnitude of an intrinsic or an image coordinate PnP takes: the
+/// normal equations square products of them, and this keeps those far from
+/// overflow (real cameras are under 1e6 pixels).
+pub const MAX_PIXELS: f64 = 1e100;
+
+/// Iteration cap of the eigen and singular value decompositions: nalgebra's
+/// defaults iterate until convergence, which never comes on non-finite
+/// entries; converged decompositions take a few dozen iterations.
+const MAX_DECOMPOSITION_ITERATIONS: usize = 10_000;
+
+fn symmetric_eigen<D>(m: nalgebra::OMatrix<f64, D, D>) -> Option<nalgebra::SymmetricEigen<f64, D>>
+where
+    D: nalgebra::Dim + nalgebra::DimSub<nalgebra::U1>,
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<D, D>
+        + nalgebra::allocator::Allocator<nalgebra::DimDiff<D, nalgebra::U1>>
+        + nalgebra::allocator::Allocator<D>,
+{
+    if m.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    m.try_symmetric_eigen(f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)
 }
 
 /// Options of [`solve`].
@@ -82,7 +109,12 @@ pub struct PnpSolution {
     pub outlier: Option<usize>,
 }
 
-fn check(world: &[Vector3<f64>], image: &[[f64; 2]], need: usize) -> Result<(), PnpError> {
+fn check(
+    world: &[Vector3<f64>],
+    image: &[[f64; 2]],
+    k: &Intrinsics,
+    need: usize,
+) -> Result<(), PnpError> {
     if world.len() != image.len() {
         return Err(PnpError::LengthMismatch(world.len(), image.len()));
     }
@@ -93,9 +125,24 @@ fn check(world: &[Vector3<f64>], image: &[[f64; 2]], need: usize) -> Result<(), 
         });
     }
     let finite = world.iter().all(|p| p.iter().all(|v| v.is_finite()))
-        && image.iter().all(|p| p[0].is_finite() && p[1].is_finite());
+        && image.iter().all(|p| p[0].is_finite() && p[1].is_finite())
+        && [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite());
     if !finite {
         return Err(PnpError::NonFinite);
+    }
+    let in_range = |v: f64| v.abs() <= MAX_PIXELS;
+    let usable = k.fx > 0.0
+        && k.fy > 0.0
+        && [k.fx, k.fy, k.cx, k.cy].into_iter().all(in_range)
+        && world.iter().all(|p| p.iter().all(|&v| in_range(v)))
+        && image.iter().all(|p| in_range(p[0]) && in_range(p[1]));
+    if !usable {
+        return Err(PnpError::OutOfRange {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+        });
     }
     Ok(())
 }
@@ -127,7 +174,7 @@ fn rms(r: &[f64]) -> f64 {
 }
 
 /// Rigid transform (no scale) taking `a` onto `b` in the least-squares sense (Kabsch).
-fn absolute_orientation(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Pose {
+fn absolute_orientation(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Option<Pose> {
     let n = a.len() as f64;
     let ca = a.iter().sum::<Vector3<f64>>() / n;
     let cb = b.iter().sum::<Vector3<f64>>() / n;
@@ -135,15 +182,18 @@ fn absolute_orientation(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Pose {
     for (p, q) in a.iter().zip(b) {
         h += (p - ca) * (q - cb).transpose();
     }
-    let svd = h.svd(true, true);
-    let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+    if h.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let svd = h.try_svd(true, true, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+    let (u, v_t) = (svd.u?, svd.v_t?);
     let mut v = v_t.transpose();
     let mut r = v * u.transpose();
     if r.determinant() < 0.0 {
         v.column_mut(2).neg_mut();
         r = v * u.transpose();
     }
-    Pose::new(r, cb - r * ca)
+    Some(Pose::new(r, cb - r * ca))
 }
 
 /// The EPnP closed-form solution (best of N = 1…4 after Gauss–Newton).
@@ -158,7 +208,7 @@ fn epnp_candidates(
     image: &[[f64; 2]],
     k: &Intrinsics,
 ) -> Result<Vec<(f64, Pose)>, PnpError> {
-    check(world, image, 4)?;
+    check(world, image, k, 4)?;
     let n = world.len();
     // Control points: centroid plus the principal axes scaled by their spread.
     let c0 = world.iter().sum::<Vector3<f64>>() / n as f64;
@@ -166,7 +216,7 @@ fn epnp_candidates(
     for p in world {
         cov += (p - c0) * (p - c0).transpose();
     }
-    let eig = cov.symmetric_eigen();
+    let eig = symmetric_eigen(cov).ok_or(PnpError::Degenerate)?;
     let scale = eig.eigenvalues.max().max(1e-300);
     if eig.eigenvalues.min() < 1e-10 * scale {
         return Err(PnpError::Degenerate);
@@ -196,7 +246,7 @@ fn epnp_candidates(
         }
     }
     let mtm: SMatrix<f64, 12, 12> = SMatrix::from_iterator((m.transpose() * &m).iter().copied());
-    let e = mtm.symmetric_eigen();
+    let e = symmetric_eigen(mtm).ok_or(PnpError::Degenerate)?;
     let mut order: Vec<usize> = (0..12).collect();
     order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
     let v: [SVector<f64, 12>; 4] =
@@ -246,7 +296,10 @@ fn epnp_candidates(
             }
         }
         let b = DMatrix::from_column_slice(6, 1, &rho);
-        let svd = l.svd(true, true);
+        if l.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let svd = l.try_svd(true, true, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
         let x = svd.solve(&b, 1e-12).ok()?;
         Some(x.column(0).iter().copied().collect())
     };
@@ -282,7 +335,9 @@ fn epnp_candidates(
         if pc.iter().map(|p| p.z).sum::<f64>() < 0.0 {
             pc.iter_mut().for_each(|p| *p = -*p);
         }
-        let pose = absolute_orientation(world, &pc);
+        let Some(pose) = absolute_orientation(world, &pc) else {
+            continue;
+        };
         let err = rms(&residuals(world, image, k, &pose));
         if err.is_finite() {
             out.push((err, pose));
@@ -465,7 +520,7 @@ pub fn solve(
     k: &Intrinsics,
     opts: &PnpOptions,
 ) -> Result<PnpSolution, PnpError> {
-    check(world, image, 4)?;
+    check(world, image, k, 4)?;
     let pose = fit(world, image, k, opts.refine)?;
     let best_all = pose;
     let r_all = residuals(world, image, k, &pose);
@@ -650,5 +705,51 @@ mod tests {
             epnp(&w, &[[0.0; 2]; 8], &k).unwrap_err(),
             PnpError::NonFinite
         );
+    }
+
+    #[test]
+    fn extreme_intrinsics_and_points_end_in_an_error_not_a_hang() {
+        let mut rng = Rng::new(7);
+        let (world, truth, k) = scene(&mut rng);
+        let image = project(&world, &truth, &k);
+        let with = |fx: f64, cx: f64| Intrinsics {
+            fx,
+            fy: fx,
+            cx,
+            cy: 240.0,
+        };
+        // Focal lengths and principal points whose products overflow (the
+        // crop's camera for a 1e-300 px box: fx ≈ 1e303), non-finite ones and
+        // non-positive focal lengths are refused before any decomposition.
+        for k in [
+            with(1e303, 320.0),
+            with(500.0, 1e300),
+            with(f64::INFINITY, 320.0),
+            with(500.0, f64::NAN),
+            with(0.0, 320.0),
+            with(-500.0, 320.0),
+        ] {
+            let e = solve(&world, &image, &k, &PnpOptions::default()).unwrap_err();
+            assert!(
+                matches!(e, PnpError::OutOfRange { .. } | PnpError::NonFinite),
+                "{k:?}: {e}"
+            );
+        }
+        let mut far = image.clone();
+        far[3][0] = 1e300;
+        assert!(matches!(
+            solve(&world, &far, &k, &PnpOptions::default()),
+            Err(PnpError::OutOfRange { .. })
+        ));
+        // Large but in range: the sums stay finite and PnP returns (whatever
+        // it finds); the decompositions are capped, so nothing spins.
+        let big = with(1e99, 320.0);
+        let _ = solve(&world, &image, &big, &PnpOptions::default());
+        // Non-finite matrices never reach nalgebra's unbounded iterations.
+        let mut m = Matrix3::identity();
+        m[(1, 1)] = f64::NAN;
+        assert!(symmetric_eigen(m).is_none());
+        let inf = vec![Vector3::new(f64::INFINITY, 0.0, 1.0); 4];
+        assert!(absolute_orientation(&world[..4], &inf).is_none());
     }
 }

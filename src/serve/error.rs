@@ -66,12 +66,14 @@ impl ApiError {
         }
     }
 
-    /// A failed pose estimate: a box that cannot be framed is 400, PnP
+    /// A failed pose estimate: a box that cannot be framed (or a box or
+    /// camera `pose::input` refuses) is 400, PnP
     /// failing on this crop 422, the network failing 500.
     pub fn from_pose(e: crate::pose::estimate::PoseError) -> Self {
         use crate::pose::estimate::PoseError;
         match e {
             PoseError::Box(m) => Self::bad(format!("box: {m}")),
+            PoseError::Refused(e) => Self::bad(e.to_string()),
             e @ PoseError::Pnp(_) => Self::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()),
             e => Self::internal(e.to_string()),
         }

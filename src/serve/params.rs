@@ -4,6 +4,7 @@
 //! amount of work the server cannot give.
 
 use crate::index::Method;
+use crate::pose::input::{checked_intrinsics, CropBox};
 use crate::pose::pnp::Intrinsics;
 
 use super::error::ApiError;
@@ -19,12 +20,9 @@ pub const MAX_RERANK: usize = 100;
 pub const MAX_VERIFY: usize = 10_000;
 /// Largest HNSW beam width.
 pub const MAX_EF: usize = 10_000;
-/// How far outside the image (in image sizes) a box's corners and the
-/// principal point may lie.
-pub const BOX_REACH: f64 = 10.0;
-/// Focal lengths accepted, in multiples of the image's longer side (the
-/// default is 1.2).
-pub const FOCAL_RANGE: (f64, f64) = (0.01, 1000.0);
+/// The library's limits on boxes and cameras (`pose::input`), which every
+/// pose caller shares.
+pub use crate::pose::input::{BOX_REACH, FOCAL_RANGE};
 
 /// Where the object is in the image, and the image's camera: the same
 /// defaults as `viewdex query` / `viewdex pose` (`--bbox`, `--framed`,
@@ -56,59 +54,22 @@ impl CropParams {
     }
 
     /// [`box_for`](Self::box_for), refusing a box the crop cannot sensibly
-    /// be taken from: sides under one pixel, no overlap with the image, or
-    /// corners more than [`BOX_REACH`] image sizes away from it (such boxes
-    /// only frame padding, and extreme ones overflow the crop's arithmetic).
+    /// be taken from ([`CropBox::new`]: sides under one pixel, no overlap
+    /// with the image, corners more than [`BOX_REACH`] image sizes away);
+    /// the library refuses the same boxes, this names them before any work.
     pub fn checked_box(&self, width: u32, height: u32) -> Result<[f64; 4], ApiError> {
-        let b = self.box_for(width, height);
-        let (w, h) = (width as f64, height as f64);
-        let reach = BOX_REACH * w.max(h);
-        let fmt = || format!("box={:?},{:?},{:?},{:?}", b[0], b[1], b[2], b[3]);
-        if b[2] - b[0] < 1.0 || b[3] - b[1] < 1.0 {
-            return Err(ApiError::bad(format!(
-                "{}: sides must be at least 1 pixel",
-                fmt()
-            )));
-        }
-        if b[2] <= 0.0 || b[3] <= 0.0 || b[0] >= w || b[1] >= h {
-            return Err(ApiError::bad(format!(
-                "{}: does not overlap the {width}×{height} image",
-                fmt()
-            )));
-        }
-        if b.iter().any(|&x| x < -reach || x > reach + w.max(h)) {
-            return Err(ApiError::bad(format!(
-                "{}: reaches more than {BOX_REACH} image sizes beyond the {width}×{height} image",
-                fmt()
-            )));
-        }
-        Ok(b)
+        CropBox::new(self.box_for(width, height), width, height)
+            .map(CropBox::px)
+            .map_err(|e| ApiError::bad(e.to_string()))
     }
 
     /// [`intrinsics`](Self::intrinsics), refusing a camera far from any real
-    /// one for this image (focal lengths outside [`FOCAL_RANGE`] times its
-    /// longer side, a principal point more than [`BOX_REACH`] image sizes
+    /// one for this image ([`checked_intrinsics`]: focal lengths outside
+    /// [`FOCAL_RANGE`] times its longer side, a principal point too far
     /// away), where PnP's arithmetic degenerates.
     pub fn checked_intrinsics(&self, width: u32, height: u32) -> Result<Intrinsics, ApiError> {
-        let k = self.intrinsics(width, height);
-        let long = width.max(height) as f64;
-        let (lo, hi) = (FOCAL_RANGE.0 * long, FOCAL_RANGE.1 * long);
-        for (name, f) in [("fx", k.fx), ("fy", k.fy)] {
-            if !(lo..=hi).contains(&f) {
-                return Err(ApiError::bad(format!(
-                    "{name}={f:?}: expected a focal length from {lo} to {hi} pixels for this {width}×{height} image"
-                )));
-            }
-        }
-        let reach = BOX_REACH * long;
-        for (name, c) in [("cx", k.cx), ("cy", k.cy)] {
-            if !(-reach..=reach + long).contains(&c) {
-                return Err(ApiError::bad(format!(
-                    "{name}={c:?}: the principal point lies more than {BOX_REACH} image sizes beyond the {width}×{height} image"
-                )));
-            }
-        }
-        Ok(k)
+        checked_intrinsics(self.intrinsics(width, height), width, height)
+            .map_err(|e| ApiError::bad(e.to_string()))
     }
 
     /// The camera of an image of `width` × `height`.
