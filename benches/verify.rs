@@ -49,6 +49,7 @@ fn bench(c: &mut Criterion) {
             category: "chair".into(),
             source_path: String::new(),
             box_dims: [1.0; 3],
+            source_sum: None,
         })
         .collect();
     let mut w = IndexWriter::create(t.path(), params, models).unwrap();
@@ -62,8 +63,7 @@ fn bench(c: &mut Criterion) {
     }
     w.finish(None).unwrap();
     let index = Index::open(t.path()).unwrap();
-    let table = index.silhouettes.as_ref().unwrap();
-    let mask = rect(&mut rng);
+        let mask = rect(&mut rng);
     let r = viewdex::camera::pascal::opencv_rotation(&viewdex::camera::Viewpoint {
         azimuth: 0.7,
         elevation: 0.3,
@@ -81,7 +81,7 @@ fn bench(c: &mut Criterion) {
             })
             .collect();
         c.bench_function(&format!("verify {n} candidates x 108 views"), |b| {
-            b.iter(|| viewdex::verify::verify(table, &hits, &mask, &views, 0.1).unwrap())
+            b.iter(|| viewdex::verify::verify(&index, &hits, &mask, &views, 0.1).unwrap())
         });
     }
 }

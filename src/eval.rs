@@ -234,7 +234,7 @@ fn check_setups(
             model: net.model.path().to_path_buf(),
         });
     }
-    if opts.wants_silhouette_setup() && index.silhouettes.is_none() {
+    if opts.wants_silhouette_setup() && !index.has_silhouettes() {
         return Err(EvalError::NoSilhouettes {
             index: index.dir.clone(),
         });
@@ -468,7 +468,7 @@ impl<'a> Evaluator<'a> {
             else {
                 continue;
             };
-            let ok = self.index.models.get(best).map_err(SearchError::from)?.id == rec.model_id;
+            let ok = self.index.model(best).map_err(SearchError::from)?.id == rec.model_id;
             if let Some(c) = t.hits.get_mut(&s).and_then(|m| m.get_mut(category)) {
                 c.0 += ok as usize;
             }
@@ -571,7 +571,7 @@ impl<'a> Evaluator<'a> {
     ) -> Result<Option<u64>, EvalError> {
         let index = self.index;
         let range = index.category_range(&rec.category);
-        let (a, b) = range.unwrap_or((0, index.manifest.n_models));
+        let (a, b) = range.unwrap_or((0, index.n_models()));
         let n = match self.opts.verify.candidates {
             0 => (b - a) as usize,
             n => n,
@@ -612,10 +612,10 @@ impl<'a> Evaluator<'a> {
     ) -> Result<Option<u64>, EvalError> {
         let r = self.reranker.ok_or(EvalError::NoReranker)?;
         let start = Instant::now();
-        let (a, b) = range.unwrap_or((0, self.index.manifest.n_models));
+        let (a, b) = range.unwrap_or((0, self.index.n_models()));
         let max = self.opts.pred.max_candidates;
         let rows: Vec<u64> = if max == 0 || (b - a) as usize <= max {
-            (a..b).collect()
+            (a..b).filter(|&r| self.index.is_live(r)).collect()
         } else {
             search_viewpoints(self.index, &e.descriptor, off, max, self.opts.method, range)?
                 .iter()

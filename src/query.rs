@@ -239,8 +239,7 @@ pub fn category_range(
             "{}: no category {c:?} in this index (it has: {})",
             index.dir.display(),
             index
-                .manifest
-                .categories
+                .categories()
                 .iter()
                 .map(|c| c.name.as_str())
                 .collect::<Vec<_>>()
@@ -273,7 +272,7 @@ fn verify_count(
     if opts.verify.candidates == 0 {
         return Ok(0);
     }
-    if index.silhouettes.is_none() {
+    if !index.has_silhouettes() {
         return Err(QueryError::NoSilhouettes {
             index: index.dir.clone(),
         });
@@ -299,9 +298,9 @@ pub fn verify_hits(
     r_around: &Matrix3<f64>,
     opts: &VerifyOptions,
 ) -> Result<Vec<Verified>, SearchError> {
-    let Some(table) = &index.silhouettes else {
+    if !index.has_silhouettes() {
         return Ok(Vec::new());
-    };
+    }
     let n = n.min(hits.len());
     let views = verify::neighbourhood(
         &index.manifest.params.grid,
@@ -309,7 +308,7 @@ pub fn verify_hits(
         opts.azimuth_span_deg,
         opts.elevation_span_deg,
     );
-    let verified = verify::verify(table, &hits[..n], mask, &views, opts.weight)?;
+    let verified = verify::verify(index, &hits[..n], mask, &views, opts.weight)?;
     // Row → hit once: looking each verified row up in the list would be
     // quadratic in N (a million comparisons at N = 1,000).
     let by_row: HashMap<u64, ModelHit> = hits[..n].iter().map(|h| (h.row, *h)).collect();
@@ -385,10 +384,9 @@ fn retrieved(
 ) -> Result<Vec<Retrieved>, SearchError> {
     let mut results = Vec::with_capacity(hits.len());
     for (rank, h) in hits.iter().enumerate() {
-        let m = index.models.get(h.row)?;
+        let m = index.model(h.row)?;
         let category = index
-            .manifest
-            .categories
+            .categories()
             .get(m.category as usize)
             .map(|c| c.name.clone())
             .unwrap_or_default();

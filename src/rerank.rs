@@ -119,7 +119,7 @@ impl Reranker {
         if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Ok(m);
         }
-        let info = index.models.get(row).map_err(|e| RerankError::Model {
+        let info = index.model(row).map_err(|e| RerankError::Model {
             path: index.dir.clone(),
             message: e.to_string(),
         })?;
@@ -194,8 +194,7 @@ impl Reranker {
         let model_err = |row: u64, message: String| RerankError::Model {
             path: PathBuf::from(
                 index
-                    .models
-                    .get(row)
+                    .model(row)
                     .map(|m| m.source_path.to_string())
                     .unwrap_or_default(),
             ),

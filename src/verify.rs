@@ -24,7 +24,6 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
 use crate::camera::grid::GridSpec;
 use crate::camera::{pascal, Pose, Viewpoint};
-use crate::index::silhouettes::SilhouetteTable;
 use crate::index::{Index, IndexError, ModelHit};
 use crate::render::framing::frame_pose;
 use crate::render::Renderer;
@@ -122,12 +121,12 @@ pub fn neighbourhood(grid: &GridSpec, r_cv: &Matrix3<f64>, az_span: f64, el_span
 
 /// The best IoU of `mask` over `views` of `row`, and its view.
 pub fn best_view(
-    table: &SilhouetteTable,
+    index: &Index,
     row: u64,
     mask: &Bits,
     views: &[u32],
 ) -> Result<(f32, u32), IndexError> {
-    let bytes = table.row(row)?;
+    let bytes = index.silhouette_row(row)?;
     let mut best = (-1.0f32, views.first().copied().unwrap_or(0));
     for &v in views {
         let s = v as usize * silhouette::BYTES;
@@ -144,7 +143,7 @@ pub fn best_view(
 
 /// Re-scores `hits` (nearest first) by silhouette; best score first.
 pub fn verify(
-    table: &SilhouetteTable,
+    index: &Index,
     hits: &[ModelHit],
     mask: &Bits,
     views: &[u32],
@@ -157,7 +156,7 @@ pub fn verify(
         .max(1e-6);
     let mut out = Vec::with_capacity(hits.len());
     for h in hits {
-        let (iou, viewpoint) = best_view(table, h.row, mask, views)?;
+        let (iou, viewpoint) = best_view(index, h.row, mask, views)?;
         out.push(Verified {
             row: h.row,
             distance: h.distance,
@@ -220,8 +219,7 @@ pub fn refine(
     let path = || {
         std::path::PathBuf::from(
             index
-                .models
-                .get(row)
+                .model(row)
                 .map(|m| m.source_path.to_string())
                 .unwrap_or_default(),
         )
@@ -251,9 +249,9 @@ pub fn refine(
     let predicted_iou = score(&r_app)?;
     let mut best = (predicted_iou, pred);
     let mut grid_iou = 0.0;
-    if let Some(table) = &index.silhouettes {
+    if index.has_silhouettes() {
         let views = neighbourhood(&grid, &r_app, 30.0, 10.0);
-        let (iou, v) = best_view(table, row, mask, &views).map_err(|e| RerankError::Model {
+        let (iou, v) = best_view(index, row, mask, &views).map_err(|e| RerankError::Model {
             path: index.dir.clone(),
             message: e.to_string(),
         })?;

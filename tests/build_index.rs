@@ -154,7 +154,7 @@ fn stop_resume_and_kill_resume_equal_a_one_go_build_and_gt_search_finds_the_mode
     let renderer = CpuRenderer::default();
     let mut searcher = Searcher::new();
     for row in [0u64, 7, 17] {
-        let info = index.models.get(row).unwrap();
+        let info = index.model(row).unwrap();
         let model = load(
             Path::new(&info.source_path.to_string()),
             &LoadOptions::default(),
@@ -167,7 +167,7 @@ fn stop_resume_and_kill_resume_equal_a_one_go_build_and_gt_search_finds_the_mode
             card.encode_depth(&depth[0], &mut input);
             let d = net.run_named(&input, [1, 1, 64, 64], "descriptor").unwrap();
             let hits = search_shard(
-                &index.shards[v],
+                &index.segments[0].shards[v],
                 &d.data,
                 3,
                 Method::Exact,

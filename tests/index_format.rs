@@ -62,7 +62,7 @@ fn round_trip_all_dtypes() {
         let mut seen = std::collections::HashSet::new();
         for (ci, c) in m.categories.iter().enumerate() {
             for row in c.start..c.end {
-                let info = idx.models.get(row).unwrap();
+                let info = idx.model(row).unwrap();
                 assert_eq!(info.category as usize, ci);
                 assert!(info
                     .id
@@ -85,10 +85,10 @@ fn round_trip_all_dtypes() {
         let mut buf = vec![0.0; NV * DIM];
         let mut scratch = vec![0.0; DIM];
         for row in 0..m.n_models {
-            let i = synthetic_index_of(idx.models.get(row).unwrap().id);
+            let i = synthetic_index_of(idx.model(row).unwrap().id);
             synthetic_descriptors(&mix, i, NV, &mut buf);
             for v in 0..NV {
-                let view = idx.shards[v].rows().unwrap();
+                let view = idx.segments[0].shards[v].rows().unwrap();
                 viewdex::with_rows!(view, r => {
                     let got = r.row(row as usize, &mut scratch);
                     for j in 0..DIM {
@@ -124,7 +124,7 @@ fn cosine_rows_are_stored_normalised() {
     mix.point(2, &mut q);
     q.iter_mut().for_each(|x| *x *= 10.0);
     let hits = search_shard(
-        &idx.shards[0],
+        &idx.segments[0].shards[0],
         &q,
         1,
         Method::Exact,
@@ -161,13 +161,13 @@ fn try_use(dir: &Path) -> Result<(), String> {
     let idx = Index::open(dir).map_err(|e| e.to_string())?;
     let q = vec![0.1; DIM];
     let mut s = Searcher::new();
-    for sh in &idx.shards {
+    for sh in &idx.segments[0].shards {
         search_shard(sh, &q, 5, Method::Exact, None, &mut s).map_err(|e| e.to_string())?;
         search_shard(sh, &q, 5, Method::Hnsw { ef: 16 }, None, &mut s)
             .map_err(|e| e.to_string())?;
     }
-    for r in 0..idx.models.len() {
-        idx.models.get(r).map_err(|e| e.to_string())?;
+    for r in 0..idx.n_models() {
+        idx.model(r).map_err(|e| e.to_string())?;
     }
     Ok(())
 }
@@ -250,7 +250,7 @@ fn graph_links_out_of_range_give_an_error_not_a_panic() {
     std::fs::write(&p, b).unwrap();
     let idx = Index::open(t.path()).unwrap();
     let e = search_shard(
-        &idx.shards[1],
+        &idx.segments[0].shards[1],
         &[0.1; DIM],
         5,
         Method::Hnsw { ef: 16 },
@@ -396,7 +396,7 @@ fn empty_and_all_skipped_indexes_open_and_search() {
         let mut se = Searcher::new();
         for m in [Method::Exact, Method::Hnsw { ef: 8 }] {
             assert!(
-                search_shard(&idx.shards[0], &[0.0; DIM], 3, m, None, &mut se)
+                search_shard(&idx.segments[0].shards[0], &[0.0; DIM], 3, m, None, &mut se)
                     .unwrap()
                     .is_empty()
             );

@@ -35,6 +35,7 @@ fn models() -> Vec<ModelEntry> {
             category: ["sofa", "chair", "car"][i % 3].to_string(),
             source_path: format!("golden/{i}/model.obj"),
             box_dims: [1.0, i as f32 / 32.0, 0.5],
+            source_sum: None,
         })
         .collect()
 }
@@ -126,7 +127,7 @@ fn golden_index_reads_back_exactly() {
     let mut scratch = vec![0.0; DIM];
     let mut s = Searcher::new();
     for row in 0..20u64 {
-        let info = idx.models.get(row).unwrap();
+        let info = idx.model(row).unwrap();
         let i: usize = info.id[1..].parse().unwrap();
         assert_eq!(info.source_path, format!("golden/{i}/model.obj"));
         assert_eq!(info.box_dims, [1.0, i as f32 / 32.0, 0.5]);
@@ -135,14 +136,14 @@ fn golden_index_reads_back_exactly() {
             ["sofa", "chair", "car"][i % 3]
         );
         for v in 0..NV {
-            let view = idx.shards[v].rows().unwrap();
+            let view = idx.segments[0].shards[v].rows().unwrap();
             let got = viewdex::with_rows!(view, r => r.row(row as usize, &mut scratch).to_vec());
             let want: Vec<f32> = (0..DIM).map(|j| value(i, v, j)).collect();
             assert_eq!(got, want, "row {row} viewpoint {v}");
-            let g = idx.shards[v].graph().unwrap();
+            let g = idx.segments[0].shards[v].graph().unwrap();
             assert!(g.is_some());
             let hits = search_shard(
-                &idx.shards[v],
+                &idx.segments[0].shards[v],
                 &want,
                 1,
                 Method::Hnsw { ef: 8 },
@@ -154,7 +155,7 @@ fn golden_index_reads_back_exactly() {
         }
     }
     let ids: Vec<String> = (0..20)
-        .map(|r| idx.models.get(r).unwrap().id.to_string())
+        .map(|r| idx.model(r).unwrap().id.to_string())
         .collect();
     assert_eq!(ids[..3], ["g02", "g05", "g08"]);
     assert!(verify(&golden_dir()).unwrap().is_clean());
@@ -216,9 +217,12 @@ fn write_golden_silhouettes() {
 fn golden_silhouettes_read_back_and_rebuild_to_the_same_bytes() {
     let idx = Index::open(&golden_sil_dir()).unwrap();
     assert_eq!(idx.manifest.params.silhouette_side, Some(32));
-    let t = idx.silhouettes.as_ref().expect("a silhouette table");
+    let t = idx.segments[0]
+        .silhouettes
+        .as_ref()
+        .expect("a silhouette table");
     for row in 0..20u64 {
-        let i: usize = idx.models.get(row).unwrap().id[1..].parse().unwrap();
+        let i: usize = idx.model(row).unwrap().id[1..].parse().unwrap();
         for v in 0..NV {
             assert_eq!(
                 t.get(row, v as u32).unwrap(),
@@ -243,5 +247,169 @@ fn golden_silhouettes_read_back_and_rebuild_to_the_same_bytes() {
             a == b,
             "{n:?}: the writer no longer produces the golden bytes"
         );
+    }
+}
+
+/// The golden segmented index (`tests/golden/v2-segments`, format 2): a base
+/// segment of g00..g13 and a segment `seg-00001` of g14..g20 plus a new
+/// version of g03, whose base row is deleted; every model with a source sum
+/// (`sources.vdx`). No graphs. Written by `write_golden_segments`:
+///
+///     VIEWDEX_WRITE_GOLDEN=1 cargo test --test integration index_golden::write_golden_segments
+fn golden_seg_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/v2-segments")
+}
+
+/// The descriptors of model `i` (the new g03 is `i = 103`).
+fn seg_values(i: usize) -> Vec<f32> {
+    (0..NV)
+        .flat_map(|v| (0..DIM).map(move |j| value(i, v, j)))
+        .collect()
+}
+
+fn write_segment(dir: &Path, models: Vec<ModelEntry>) {
+    let mut w = IndexWriter::create(dir, params(), models).unwrap();
+    for row in w.pending_rows() {
+        let m = &w.models()[row as usize];
+        let i: usize = if m.source_path.ends_with("v2.obj") {
+            103
+        } else {
+            m.id[1..].parse().unwrap()
+        };
+        w.put(row, &seg_values(i)).unwrap();
+    }
+    w.finish(None).unwrap();
+    let _ = std::fs::remove_file(dir.join(".writer.lock"));
+}
+
+fn write_segments(dir: &Path) {
+    let with_sum = |mut m: ModelEntry, i: usize| {
+        m.source_sum = Some(viewdex::index::sources::SourceSum {
+            len: 100 + i as u64,
+            crc32: 0x1000 + i as u32,
+        });
+        m
+    };
+    let all = models();
+    let base: Vec<ModelEntry> = (0..14).map(|i| with_sum(all[i].clone(), i)).collect();
+    write_segment(dir, base);
+    let mut seg: Vec<ModelEntry> = (14..21).map(|i| with_sum(all[i].clone(), i)).collect();
+    let mut g03 = with_sum(all[3].clone(), 103);
+    g03.source_path = "golden/3/model-v2.obj".into();
+    seg.push(g03);
+    write_segment(&dir.join("seg-00001"), seg);
+    let base_idx = Index::open(dir).unwrap();
+    let row = (0..base_idx.n_models())
+        .find(|&r| base_idx.model(r).unwrap().id == "g03")
+        .unwrap();
+    drop(base_idx);
+    viewdex::index::segment::append_segment(dir, "seg-00001", &[(0, row)]).unwrap();
+    let _ = std::fs::remove_file(dir.join(".writer.lock"));
+}
+
+#[test]
+fn write_golden_segments() {
+    if std::env::var("VIEWDEX_WRITE_GOLDEN").is_err() {
+        return;
+    }
+    let d = golden_seg_dir();
+    let _ = std::fs::remove_dir_all(&d);
+    write_segments(&d);
+}
+
+#[test]
+fn golden_segments_read_back_and_search_as_brute_force() {
+    let idx = Index::open(&golden_seg_dir()).unwrap();
+    assert_eq!(idx.manifest.format_version, 2);
+    assert_eq!(idx.segments.len(), 2);
+    assert_eq!(idx.n_models(), 22);
+    assert_eq!(idx.n_deleted(), 1);
+    let cats: Vec<_> = idx
+        .categories()
+        .iter()
+        .map(|c| (c.name.as_str(), c.start, c.end))
+        .collect();
+    // Base: car 2,5,8,11 · chair 1,4,7,10,13 · sofa 0,3,6,9,12; segment:
+    // car 14,17,20 · chair 16,19 · sofa 15,18 and the new g03.
+    assert_eq!(cats, [("car", 0, 7), ("chair", 7, 14), ("sofa", 14, 22)]);
+    // Every live row reads back with its model's values and sum; g03 once.
+    let mut live = Vec::new();
+    let mut scratch = vec![0.0; DIM];
+    for row in 0..idx.n_models() {
+        let m = idx.model(row).unwrap();
+        let i: usize = if m.source_path.ends_with("v2.obj") {
+            103
+        } else {
+            m.id[1..].parse().unwrap()
+        };
+        assert_eq!(
+            idx.categories()[m.category as usize].name,
+            ["sofa", "chair", "car"][(i % 100) % 3]
+        );
+        let sum = idx.source_sum(row).unwrap().unwrap();
+        assert_eq!(sum.crc32, 0x1000 + i as u32);
+        if !idx.is_live(row) {
+            assert_eq!(i, 3, "only the old g03 is deleted");
+            continue;
+        }
+        let (seg, local) = idx.locate(row).unwrap();
+        let view = seg.shards[1].rows().unwrap();
+        let got = viewdex::with_rows!(view, r => r.row(local as usize, &mut scratch).to_vec());
+        assert_eq!(got, seg_values(i)[DIM..2 * DIM]);
+        live.push((row, i));
+    }
+    assert_eq!(live.len(), 21);
+    // Exact search over both segments = brute force over the live rows,
+    // whole index and per category.
+    for qi in [0usize, 3, 103, 20] {
+        let q = &seg_values(qi)[DIM..2 * DIM];
+        for range in [None, idx.category_range("sofa"), idx.category_range("car")] {
+            let got =
+                viewdex::index::search_viewpoints(&idx, q, &[1], 5, Method::Exact, range).unwrap();
+            let mut want: Vec<(f32, u64)> = live
+                .iter()
+                .filter(|(r, _)| range.is_none_or(|(a, b)| (a..b).contains(r)))
+                .map(|&(r, i)| {
+                    let x = &seg_values(i)[DIM..2 * DIM];
+                    (x.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum(), r)
+                })
+                .collect();
+            want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            want.truncate(5);
+            let got: Vec<(f32, u64)> = got.iter().map(|h| (h.distance, h.row)).collect();
+            assert_eq!(got.len(), want.len());
+            for (g, w) in got.iter().zip(&want) {
+                assert!(
+                    (g.0 - w.0).abs() < 1e-5 && g.1 == w.1,
+                    "{got:?} vs {want:?}"
+                );
+            }
+        }
+    }
+    assert!(verify(&golden_seg_dir()).unwrap().is_clean());
+}
+
+#[test]
+fn segments_rebuild_to_the_golden_bytes() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("g");
+    write_segments(&d);
+    for sub in ["", "seg-00001"] {
+        let mut names: Vec<_> = std::fs::read_dir(golden_seg_dir().join(sub))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.is_file())
+            .map(|p| p.file_name().unwrap().to_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names.len(), 3 + NV, "{sub}: {names:?}");
+        for n in names {
+            let a = std::fs::read(golden_seg_dir().join(sub).join(&n)).unwrap();
+            let b = std::fs::read(d.join(sub).join(&n)).unwrap();
+            assert!(
+                a == b,
+                "{sub}/{n:?}: the writer no longer produces the golden bytes"
+            );
+        }
     }
 }

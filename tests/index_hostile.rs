@@ -296,7 +296,7 @@ fn flipped_matrix_bit_fails_search_with_a_named_error() {
     // ...but no search answers from the bad block, by any method, and the
     // verdict sticks.
     for m in [Method::Exact, Method::Hnsw { ef: 16 }, Method::Exact] {
-        let e = search_shard(&idx.shards[1], &q, 5, m, None, &mut s)
+        let e = search_shard(&idx.segments[0].shards[1], &q, 5, m, None, &mut s)
             .expect_err("searched a corrupt shard")
             .to_string();
         assert!(
@@ -309,9 +309,9 @@ fn flipped_matrix_bit_fails_search_with_a_named_error() {
         .to_string();
     assert!(e.contains("shard-00001.vdx"), "{e}");
     // The clean shards still answer.
-    search_shard(&idx.shards[0], &q, 5, Method::Exact, None, &mut s).unwrap();
+    search_shard(&idx.segments[0].shards[0], &q, 5, Method::Exact, None, &mut s).unwrap();
     search_viewpoints(&idx, &q, &[0, 2, 3], 5, Method::Exact, None).unwrap();
-    assert!(idx.shards[1].rows().is_err() && idx.shards[0].rows().is_ok());
+    assert!(idx.segments[0].shards[1].rows().is_err() && idx.segments[0].shards[0].rows().is_ok());
     assert!(verify_problems(&dir).contains("shard-00001.vdx"));
 }
 
@@ -320,8 +320,8 @@ fn flipped_model_table_bytes_fail_the_lookup() {
     let t = tempfile::tempdir().unwrap();
     let base = copy_golden(t.path(), "v1");
     let m = Index::open(&base).unwrap();
-    let strings_offset = m.models.meta.strings_offset as usize;
-    let want = m.models.get(0).unwrap().id.to_string();
+    let strings_offset = m.segments[0].models.meta.strings_offset as usize;
+    let want = m.model(0).unwrap().id.to_string();
     drop(m);
     // (what, offset): row 0's category field, then the first id byte.
     for (what, off) in [("category", 128 + 16), ("id", strings_offset)] {
@@ -329,7 +329,7 @@ fn flipped_model_table_bytes_fail_the_lookup() {
         let dir = copy_golden(t.path(), "v1");
         flip(&dir.join("models.vdx"), off, 0x01);
         let idx = Index::open(&dir).unwrap();
-        match idx.models.get(0) {
+        match idx.model(0) {
             Ok(info) => panic!("{what}: read row 0 as {info:?} (was {want})"),
             Err(e) => {
                 let e = e.to_string();
@@ -349,7 +349,7 @@ fn flipped_silhouette_bit_fails_the_lookup() {
     let dir = copy_golden(t.path(), "v1-silhouettes");
     flip(&dir.join("silhouettes.vdx"), 128 + 200, 0x04);
     let idx = Index::open(&dir).unwrap();
-    let table = idx.silhouettes.as_ref().unwrap();
+    let table = idx.segments[0].silhouettes.as_ref().unwrap();
     let e = table.get(1, 2).expect_err("read a corrupt silhouette");
     let e = e.to_string();
     assert!(

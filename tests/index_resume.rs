@@ -161,8 +161,8 @@ fn killed_build_resumes_to_the_same_index() {
     }
     let idx = Index::open(killed.path()).unwrap();
     assert_eq!(idx.manifest.n_models as usize, N - 1);
-    let mut ids: Vec<u64> = (0..idx.models.len())
-        .map(|r| synthetic_index_of(idx.models.get(r).unwrap().id))
+    let mut ids: Vec<u64> = (0..idx.n_models())
+        .map(|r| synthetic_index_of(idx.model(r).unwrap().id))
         .collect();
     ids.sort();
     let want: Vec<u64> = (0..N as u64).filter(|&i| i != 7).collect();

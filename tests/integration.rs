@@ -53,6 +53,7 @@ mod scan_dataset;
 mod scan_real;
 mod search_exact;
 mod search_hnsw;
+mod segments;
 mod serve;
 mod shipped_models;
 mod verify;

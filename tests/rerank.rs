@@ -173,7 +173,7 @@ fn rerender_check(collection: &Path, axes: &[&str]) {
         let rows: Vec<u64> = (lo..hi).collect();
         let ranked = r.rank(&index, &rows, &e).unwrap();
         assert_eq!(ranked.len(), rows.len());
-        let best = index.models.get(ranked[0].row).unwrap();
+        let best = index.model(ranked[0].row).unwrap();
         assert_eq!(
             best.id.to_string(),
             a["model_id"].as_str().unwrap(),

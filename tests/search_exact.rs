@@ -24,7 +24,7 @@ fn brute(
         viewdex::search::kernels::normalize(&mut q); // as search_shard does
     }
     let q = &q[..];
-    let view = idx.shards[v].rows().unwrap();
+    let view = idx.segments[0].shards[v].rows().unwrap();
     let mut scratch = vec![0.0; DIM];
     // The same per-row distance the search uses (fused decode for f16/i8;
     // kernels are checked against naive sums in the unit tests).
@@ -74,7 +74,7 @@ fn exact_equals_brute_force_all_dtypes_ranges_and_batches() {
                 for range in [None, Some((cat.start, cat.end)), Some((150, 1000))] {
                     let rr = range.unwrap_or((0, 157));
                     let rr = (rr.0, rr.1.min(157));
-                    let view = idx.shards[1].rows().unwrap();
+                    let view = idx.segments[0].shards[1].rows().unwrap();
                     let normed: Vec<Vec<f32>> = qs
                         .iter()
                         .map(|q| {
@@ -96,7 +96,7 @@ fn exact_equals_brute_force_all_dtypes_ranges_and_batches() {
                     );
                     for (j, q) in qs.iter().enumerate() {
                         let want = brute(&idx, 1, metric, q, k, rr);
-                        let got = search_shard(&idx.shards[1], q, k, Method::Exact, range, &mut s)
+                        let got = search_shard(&idx.segments[0].shards[1], q, k, Method::Exact, range, &mut s)
                             .unwrap();
                         assert_eq!(got, want, "{dtype:?} {metric:?} k={k} {range:?} q{j}");
                         assert_eq!(got.len(), k.min((rr.1 - rr.0) as usize));
@@ -136,7 +136,7 @@ fn ties_are_broken_by_row() {
     let idx = Index::open(t.path()).unwrap();
     let q = vec![1.2; DIM];
     let got = search_shard(
-        &idx.shards[0],
+        &idx.segments[0].shards[0],
         &q,
         15,
         Method::Exact,
@@ -151,7 +151,7 @@ fn ties_are_broken_by_row() {
         rows,
         [1, 6, 11, 16, 21, 26, 31, 36, 41, 46, 2, 7, 12, 17, 22]
     );
-    let view = idx.shards[0].rows().unwrap();
+    let view = idx.segments[0].shards[0].rows().unwrap();
     let b = exact::search_batch(&view, Metric::L2, &[&q, &q], 15, None, false);
     assert_eq!(b[0], want);
     assert_eq!(b[1], want);

@@ -38,7 +38,7 @@ fn every_point_finds_itself_and_recall_at_10_is_high() {
     let t = tempfile::tempdir().unwrap();
     let mix = build(t.path(), Dtype::F32, Metric::L2);
     let idx = Index::open(t.path()).unwrap();
-    let shard = &idx.shards[0];
+    let shard = &idx.segments[0].shards[0];
     let view = shard.rows().unwrap();
     let mut s = Searcher::new();
     let mut scratch = vec![0.0; DIM];
@@ -71,7 +71,7 @@ fn quantised_and_cosine_graphs_find_themselves() {
         let t = tempfile::tempdir().unwrap();
         build(t.path(), dtype, metric);
         let idx = Index::open(t.path()).unwrap();
-        let shard = &idx.shards[0];
+        let shard = &idx.segments[0].shards[0];
         let view = shard.rows().unwrap();
         let mut s = Searcher::new();
         let mut scratch = vec![0.0; DIM];
@@ -112,9 +112,9 @@ fn category_filter_returns_only_that_range() {
     for j in 0..100 {
         mix.query(j, &mut q);
         let truth =
-            search_shard(&idx.shards[0], &q, 10, Method::Exact, Some((a, b)), &mut s).unwrap();
+            search_shard(&idx.segments[0].shards[0], &q, 10, Method::Exact, Some((a, b)), &mut s).unwrap();
         let got = search_shard(
-            &idx.shards[0],
+            &idx.segments[0].shards[0],
             &q,
             10,
             Method::Hnsw { ef: 128 },
@@ -137,7 +137,7 @@ fn a_small_category_is_scanned_exactly_and_the_graph_walk_still_filters() {
     let t = tempfile::tempdir().unwrap();
     let mix = build(t.path(), Dtype::F32, Metric::L2);
     let idx = Index::open(t.path()).unwrap();
-    let shard = &idx.shards[0];
+    let shard = &idx.segments[0].shards[0];
     let (a, b) = idx.category_range("cat02").unwrap();
     assert!(((b - a) as usize) <= viewdex::index::lookup::exact_range_rows(DIM));
     let rows = shard.rows().unwrap();

@@ -38,6 +38,7 @@ fn model(id: &str) -> ModelEntry {
         category: "chair".into(),
         source_path: format!("{id}/model.obj"),
         box_dims: [1.0, 1.0, 1.0],
+        source_sum: None,
     }
 }
 
@@ -91,10 +92,9 @@ fn verification_turns_a_wrong_top1_into_the_right_one() {
     build(&dir);
     let index = Index::open(&dir).unwrap();
     assert!(index.info().has_silhouettes);
-    let table = index.silhouettes.as_ref().unwrap();
-    let q = [1.0f32, 0.0, 0.0, 0.0];
+        let q = [1.0f32, 0.0, 0.0, 0.0];
     let hits = search_viewpoints(&index, &q, &[0], 3, Method::Exact, None).unwrap();
-    let id = |row: u64| index.models.get(row).unwrap().id.to_string();
+    let id = |row: u64| index.model(row).unwrap().id.to_string();
     assert_eq!(
         id(hits[0].row),
         "wrong",
@@ -102,7 +102,7 @@ fn verification_turns_a_wrong_top1_into_the_right_one() {
     );
     let views: Vec<u32> = (0..NV as u32).collect();
     let mask = tall();
-    let v = viewdex::verify::verify(table, &hits, &mask, &views, 0.1).unwrap();
+    let v = viewdex::verify::verify(&index, &hits, &mask, &views, 0.1).unwrap();
     assert_eq!(id(v[0].row), "right");
     assert_eq!(v[0].iou, 1.0);
     // Tall against wide bands (8×32 each in the 32×32 frame): 64 / 448.
@@ -111,7 +111,7 @@ fn verification_turns_a_wrong_top1_into_the_right_one() {
     // score = IoU − w · (d / d_best − 1) with d_best = 0.1: right 1 − 0.1·2.
     assert!((v[0].score - 0.8).abs() < 1e-5, "{}", v[0].score);
     // A heavy distance weight gives the descriptor's order back.
-    let v = viewdex::verify::verify(table, &hits, &mask, &views, 10.0).unwrap();
+    let v = viewdex::verify::verify(&index, &hits, &mask, &views, 10.0).unwrap();
     assert_eq!(id(v[0].row), "wrong");
     // What was written reads back for every view.
     for row in 0..3 {
@@ -121,7 +121,7 @@ fn verification_turns_a_wrong_top1_into_the_right_one() {
             _ => square(),
         };
         for vp in 0..NV as u32 {
-            assert_eq!(table.get(row, vp).unwrap(), want);
+            assert_eq!(index.silhouette(row, vp).unwrap(), want);
         }
     }
 }
@@ -180,7 +180,7 @@ fn a_resumed_build_keeps_every_rows_silhouettes() {
     }
     w.finish(None).unwrap();
     let index = Index::open(&dir).unwrap();
-    let t = index.silhouettes.as_ref().unwrap();
+    let t = index.segments[0].silhouettes.as_ref().unwrap();
     for row in 0..3u64 {
         assert_eq!(t.row(row).unwrap(), &sil(row as usize)[..]);
     }
@@ -191,7 +191,7 @@ fn an_index_without_silhouettes_opens_and_answers_as_before() {
     // The golden index of format 1 predates silhouettes.
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/v1");
     let index = Index::open(&golden).unwrap();
-    assert!(index.silhouettes.is_none());
+    assert!(!index.has_silhouettes());
     assert!(!index.info().has_silhouettes);
     let hits = search_viewpoints(&index, &[0.0; 8], &[0, 1], 3, Method::Exact, None).unwrap();
     assert_eq!(hits.len(), 3);
@@ -211,5 +211,5 @@ fn an_index_without_silhouettes_opens_and_answers_as_before() {
         !text.contains("silhouette"),
         "no silhouette fields in a plain manifest"
     );
-    assert!(Index::open(&dir).unwrap().silhouettes.is_none());
+    assert!(!Index::open(&dir).unwrap().has_silhouettes());
 }

@@ -200,15 +200,15 @@ fn exercise(dir: &Path) {
         let dim = index.manifest.params.dim as usize;
         let q = vec![0.25f32; dim];
         let mut searcher = Searcher::new();
-        for shard in &index.shards {
+        for shard in index.segments.iter().flat_map(|s| s.shards.iter()) {
             let _ = search_shard(shard, &q, 3, Method::Exact, None, &mut searcher);
             let _ = search_shard(shard, &q, 3, Method::Hnsw { ef: 8 }, None, &mut searcher);
             let _ = search_shard(shard, &q, 2, Method::Exact, Some((0, 1)), &mut searcher);
         }
-        for r in 0..index.models.len().min(64) {
-            let _ = index.models.get(r).map(|m| m.id.len());
+        for r in 0..index.n_models().min(64) {
+            let _ = index.model(r).map(|m| m.id.len());
         }
-        if let Some(s) = &index.silhouettes {
+        if let Some(s) = &index.segments[0].silhouettes {
             for r in 0..index.manifest.n_models.min(8) {
                 let _ = s.row(r);
                 let _ = s.get(r, 0);

@@ -91,6 +91,7 @@ pub fn build(dir: &Path, c: &CategoryConfig, mix: &Mixture) -> Result<Index> {
             category: category_of(&c.shares, c.seed, i),
             source_path: format!("synthetic/{i}.obj"),
             box_dims: [1.0, 1.0, 1.0],
+            source_sum: None,
         })
         .collect();
     if dir.exists() {
@@ -134,7 +135,7 @@ pub fn run(dir: &Path, c: &CategoryConfig, mut log: impl FnMut(&str)) -> Result<
         c.rows, c.dim, c.m, c.ef_construction
     ));
     let index = build(dir, c, &mix)?;
-    let shard = &index.shards[0];
+    let shard = &index.segments[0].shards[0];
     let rows = shard.rows()?;
     let usage = |what: String| IndexError::Usage {
         path: dir.to_path_buf(),

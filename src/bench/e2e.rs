@@ -199,7 +199,7 @@ fn measure(
     let (mut net_ms, mut pnp, mut look, mut search, mut total) =
         (vec![], vec![], vec![], vec![], vec![]);
     let mut ver = vec![];
-    let verify = if c.verify > 0 && net.card.mask.is_some() && idx.silhouettes.is_some() {
+    let verify = if c.verify > 0 && net.card.mask.is_some() && idx.has_silhouettes() {
         c.verify
     } else {
         0
@@ -255,9 +255,9 @@ fn measure(
         )));
     }
     Ok(E2eRow {
-        models: idx.manifest.n_models,
+        models: idx.n_models(),
         viewpoints: idx.manifest.n_viewpoints,
-        vectors: idx.manifest.n_models * idx.manifest.n_viewpoints as u64,
+        vectors: idx.n_models() * idx.manifest.n_viewpoints as u64,
         method: match method {
             Method::Exact => "exact".into(),
             Method::Hnsw { ef } => format!("hnsw ef={ef}"),

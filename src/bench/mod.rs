@@ -120,6 +120,7 @@ pub fn synthetic_models(n: usize, n_categories: usize) -> Vec<ModelEntry> {
             category: format!("cat{:02}", i % n_categories.max(1)),
             source_path: format!("synthetic/{i}.obj"),
             box_dims: [1.0, 0.5 + (i % 7) as f32 * 0.05, 0.25],
+            source_sum: None,
         })
         .collect()
 }
@@ -524,7 +525,7 @@ impl Run<'_> {
         }
         let open_ms = stats(opens).0;
         let idx = Index::open(&dir)?;
-        let shard = &idx.shards[0];
+        let shard = &idx.segments[0].shards[0];
         let view = shard.rows()?;
         let qrefs: Vec<&[f32]> = self.queries.iter().map(|q| q.as_slice()).collect();
         if dtype == Dtype::F32 {

@@ -71,6 +71,19 @@ pub struct Args {
     /// Continue an interrupted build in INDEX: finished models are not redone.
     #[arg(long)]
     pub resume: bool,
+    /// Index only the models INDEX lacks (by id) into a new segment, leaving
+    /// its files as they are; models whose source file changed are reported.
+    /// Rerun the same command to continue a killed add.
+    #[arg(long, conflicts_with = "resume")]
+    pub add: bool,
+    /// With --add: also replace the changed models (the new version goes
+    /// into the new segment; the old row is no longer searched).
+    #[arg(long, requires = "add")]
+    pub replace_changed: bool,
+    /// Build only partition I of N (0-based) of the collection: the models
+    /// with crc32(id) mod N = I. Merge the N indexes with `viewdex merge`.
+    #[arg(long, value_name = "I/N")]
+    pub partition: Option<viewdex::pipeline::Partition>,
     /// Worker threads (0 = all cores).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub threads: usize,
@@ -160,6 +173,8 @@ pub fn run(a: Args) -> Result<i32> {
         stop_after: a.stop_after,
         sync_every: a.sync_every,
         silhouettes: !a.no_silhouettes,
+        partition: a.partition,
+        only_ids: None,
     };
     // Re-running a finished job's resume command is a no-op, not an error (a
     // batch script that resumes until done can always end with a success).
@@ -173,6 +188,9 @@ pub fn run(a: Args) -> Result<i32> {
         return Ok(0);
     }
     let renderer = super::render::make_renderer(a.renderer.into(), true)?;
+    if a.add {
+        return add(&a, &opts, renderer.as_ref());
+    }
     let tty = std::io::stderr().is_terminal();
     let bar = indicatif::ProgressBar::hidden();
     if tty {
@@ -242,6 +260,81 @@ pub fn run(a: Args) -> Result<i32> {
     Ok(0)
 }
 
+/// `build-index --add`: the new segment, and what was found in the collection.
+fn add(a: &Args, opts: &BuildOptions, renderer: &dyn viewdex::render::Renderer) -> Result<i32> {
+    let last_log = Mutex::new(Instant::now());
+    let progress = |done: usize, total: usize, vps: f64| {
+        let mut last = last_log.lock().unwrap_or_else(|e| e.into_inner());
+        if last.elapsed().as_secs_f64() >= 5.0 || done == total {
+            *last = Instant::now();
+            log::info!("{done}/{total} models, {vps:.0} views/s");
+        }
+    };
+    let r = viewdex::pipeline::add::add_to_index(opts, a.replace_changed, renderer, &progress)
+        .map_err(in_flags)
+        .with_context(|| format!("adding {} to {}", a.dataset.display(), a.output.display()))?;
+    match (&r.segment, &r.build) {
+        (None, Some(b)) => println!(
+            "built {}: {} models indexed ({} skipped); there was no index to add to",
+            a.output.display(),
+            b.models_indexed,
+            b.skipped.len()
+        ),
+        (None, None) => println!(
+            "nothing to add to {}: {} models already indexed{}",
+            a.output.display(),
+            r.unchanged + r.unknown + r.changed.len(),
+            if r.changed.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", {} changed (pass --replace-changed to replace them)",
+                    r.changed.len()
+                )
+            }
+        ),
+        (Some(seg), b) => {
+            let complete = b.as_ref().is_none_or(|b| b.complete);
+            println!(
+                "{} {}/{seg}: {} models added{}; {} already indexed",
+                if complete {
+                    "added segment"
+                } else {
+                    "partial segment (rerun the same command to continue)"
+                },
+                a.output.display(),
+                r.added,
+                if r.replaced {
+                    format!(", {} changed models replaced", r.changed.len())
+                } else {
+                    String::new()
+                },
+                r.unchanged + r.unknown
+            );
+            if let Some(b) = b {
+                for s in &b.skipped {
+                    println!("  skipped {}: {}", s.id, s.reason);
+                }
+            }
+        }
+    }
+    if !r.replaced {
+        for c in &r.changed {
+            println!(
+                "  changed {} ({}): not replaced (pass --replace-changed)",
+                c.id, c.path
+            );
+        }
+    }
+    if r.unknown > 0 {
+        println!(
+            "  {} indexed models could not be compared: the index records no source sums (built before they were)",
+            r.unknown
+        );
+    }
+    Ok(0)
+}
+
 /// A build error in this command's words: the settings a resume must keep,
 /// the render size and the resume that redoes changed raw rows named by
 /// their flags.
@@ -280,6 +373,19 @@ fn in_flags(e: BuildError) -> anyhow::Error {
                 )
             }
         }
+        BuildError::AddDiffers { path, differs } => {
+            let d = differs.into_iter().map(flag).collect::<Vec<_>>().join(", ");
+            anyhow::anyhow!(
+                "{}: --add with another {d} than the index was built with (an index's segments share its settings)",
+                path.display()
+            )
+        }
+        BuildError::AddHnsw { path, index, asked } => anyhow::anyhow!(
+            "{}: --add with other HNSW settings than the index's ({}; asked: {})",
+            path.display(),
+            hnsw(index),
+            hnsw(asked)
+        ),
         BuildError::ResumeHnsw {
             path,
             planned,

@@ -32,10 +32,31 @@ pub fn run(a: Args) -> Result<i32> {
     println!("index          {}", i.dir);
     println!("format         version {}", m.format_version);
     println!(
-        "models         {} ({} skipped)",
-        m.n_models,
-        m.skipped.len()
+        "models         {} ({} skipped{})",
+        i.n_models,
+        m.skipped.len(),
+        if i.n_deleted > 0 {
+            format!(", {} replaced and not searched", i.n_deleted)
+        } else {
+            String::new()
+        }
     );
+    if i.segments.len() > 1 {
+        println!("segments       {}", i.segments.len());
+        for s in &i.segments {
+            println!(
+                "  {:<20} {} models{} ({})",
+                s.dir,
+                s.n_models,
+                if s.n_deleted > 0 {
+                    format!(", {} deleted", s.n_deleted)
+                } else {
+                    String::new()
+                },
+                mib(s.bytes)
+            );
+        }
+    }
     println!(
         "viewpoints     {} (azimuth step {}°, elevation {}..{}° step {}°, theta {}..{}° step {}°, distance {})",
         m.n_viewpoints,
@@ -79,8 +100,11 @@ pub fn run(a: Args) -> Result<i32> {
             "silhouettes    none (built before them or with --no-silhouettes): no --verify / --refine"
         );
     }
-    println!("categories     {}", m.categories.len());
-    for c in &m.categories {
+    if !i.has_source_sums {
+        println!("sources        no source sums (built before they were recorded): build-index --add cannot tell changed models");
+    }
+    println!("categories     {}", i.categories.len());
+    for c in &i.categories {
         println!(
             "  {:<20} rows {}..{} ({})",
             c.name,

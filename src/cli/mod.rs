@@ -13,6 +13,7 @@ mod eval;
 mod gen_models;
 mod gen_queries;
 mod info;
+mod merge;
 mod network;
 mod pose;
 mod query;
@@ -56,6 +57,8 @@ pub enum Command {
     Info(info::Args),
     /// Check every checksum of an index.
     Verify(verify::Args),
+    /// Join indexes (partitions, segments) built with the same settings into one.
+    Merge(merge::Args),
     /// Serve queries over HTTP: POST /v1/query and /v1/pose, GET /v1/info, /healthz, /metrics.
     Serve(serve::Args),
     /// The quickstart: index the bundled fixture models with the shipped networks, then query and evaluate the bundled crops.
@@ -64,7 +67,23 @@ pub enum Command {
 
 /// Runs the parsed command; returns the process exit code.
 pub fn run() -> Result<i32> {
-    dispatch(Cli::parse().command)
+    let cli = Cli::parse();
+    if !matches!(cli.command, Command::Serve(_)) {
+        default_sigpipe();
+    }
+    dispatch(cli.command)
+}
+
+/// A closed pipe (`viewdex info INDEX | head`) ends the process quietly, as
+/// it does other Unix tools, instead of panicking in `println!` (Rust
+/// ignores SIGPIPE by default). Not for `serve`: a client that hangs up must
+/// not kill the server.
+fn default_sigpipe() {
+    // SAFETY: restores the default disposition of one signal before any
+    // thread is started; no handler is installed.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
 }
 
 /// Runs `viewdex ARGS…` in this process, printing the command line first
@@ -135,6 +154,7 @@ pub(crate) fn dispatch(command: Command) -> Result<i32> {
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Verify(a) => verify::run(a),
+        Command::Merge(a) => merge::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Serve(a) => serve::run(a),
     }

@@ -620,6 +620,7 @@ fn kind_of_magic(m: &[u8; 8]) -> Option<&'static str> {
         m if *m == MAGIC_MODELS => "model table",
         m if *m == MAGIC_SHARD => "shard",
         m if *m == MAGIC_SILHOUETTES => "silhouette table",
+        m if *m == super::sources::MAGIC_SOURCES => "source table",
         b"VDXBUILD" => "build spec",
         _ => return None,
     })

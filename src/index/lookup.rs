@@ -133,7 +133,11 @@ pub struct ModelHit {
 }
 
 /// Searches the shards of `viewpoints` (e.g. the k grid viewpoints nearest a
-/// predicted pose) and returns the top-`k` models by their best distance.
+/// predicted pose) in every segment and returns the top-`k` models by their
+/// best distance. `range` is in global rows ([`super::rows::RowMap`]); each
+/// segment searches its local rows of it, asking for as many more hits as it
+/// has deleted rows there (so the top-`k` of its live rows is exact), and
+/// deleted rows are dropped.
 pub fn search_viewpoints(
     index: &Index,
     q: &[f32],
@@ -142,26 +146,62 @@ pub fn search_viewpoints(
     method: Method,
     range: Option<(u64, u64)>,
 ) -> Result<Vec<ModelHit>, SearchError> {
+    let n_views = index.n_viewpoints() as usize;
     for &v in viewpoints {
-        if v as usize >= index.shards.len() {
+        if v as usize >= n_views {
             return Err(SearchError::Viewpoint {
                 file: index.dir.clone(),
                 viewpoint: v,
-                n: index.shards.len(),
+                n: n_views,
             });
         }
     }
-    let per: Vec<Result<(u32, Vec<Hit>), SearchError>> = viewpoints
+    // One task per (viewpoint, segment, local range): a category is one
+    // local range per segment.
+    let mut tasks: Vec<(u32, u32, (u64, u64))> = Vec::new();
+    for s in 0..index.segments.len() {
+        let ranges = index.rows().local_ranges(s as u32, range);
+        // No range: the whole shard, searched as before (no filter).
+        let whole = range.is_none();
+        for &v in viewpoints {
+            for &r in &ranges {
+                tasks.push((v, s as u32, if whole { (r.0, u64::MAX) } else { r }));
+            }
+        }
+    }
+    let per: Vec<Result<(u32, u32, Vec<Hit>), SearchError>> = tasks
         .par_iter()
-        .map_init(Searcher::new, |s, &v| {
-            search_shard(&index.shards[v as usize], q, k, method, range, s).map(|h| (v, h))
+        .map_init(Searcher::new, |searcher, &(v, s, r)| {
+            let seg = &index.segments[s as usize];
+            let (local, (a, b)) = if r.1 == u64::MAX {
+                (None, (0, seg.n_models()))
+            } else {
+                (Some(r), r)
+            };
+            let extra = seg.deleted_in(a, b);
+            search_shard(
+                &seg.shards[v as usize],
+                q,
+                k + extra,
+                method,
+                local,
+                searcher,
+            )
+            .map(|h| (v, s, h))
         })
         .collect();
     let mut best: HashMap<u64, (f32, u32)> = HashMap::new();
     for r in per {
-        let (v, hits) = r?;
+        let (v, s, hits) = r?;
+        let seg = &index.segments[s as usize];
         for h in hits {
-            let e = best.entry(h.row).or_insert((h.distance, v));
+            if seg.is_deleted(h.row) {
+                continue;
+            }
+            let Some(row) = index.rows().global(s, h.row) else {
+                continue;
+            };
+            let e = best.entry(row).or_insert((h.distance, v));
             if h.distance.total_cmp(&e.0).then(v.cmp(&e.1)).is_lt() {
                 *e = (h.distance, v);
             }

@@ -12,6 +12,12 @@ use std::path::{Path, PathBuf};
 pub const MANIFEST_FILE: &str = "MANIFEST.vdx";
 pub const MODELS_FILE: &str = "models.vdx";
 pub const SILHOUETTES_FILE: &str = "silhouettes.vdx";
+pub const SOURCES_FILE: &str = "sources.vdx";
+
+/// `format_version` of a manifest that lists segments or deleted rows
+/// (`index-format.md` §3a). A reader of version 1 refuses it rather than
+/// answer without the segments' models.
+pub const SEGMENTED_VERSION: u32 = 2;
 
 /// Which embedding network produced the descriptors (supplied by the caller).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -46,7 +52,63 @@ pub struct IndexParams {
     pub silhouette_side: Option<u32>,
 }
 
+/// A build setting that a resume must keep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Setting {
+    Grid,
+    Size,
+    DepthNetwork,
+    SourceAxes,
+    Silhouettes,
+    Margin,
+    Dtype,
+    Metric,
+}
+
+impl Setting {
+    /// Its name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Setting::Grid => "grid",
+            Setting::Size => "size",
+            Setting::DepthNetwork => "depth network",
+            Setting::SourceAxes => "source axes",
+            Setting::Silhouettes => "silhouettes",
+            Setting::Margin => "margin",
+            Setting::Dtype => "dtype",
+            Setting::Metric => "metric",
+        }
+    }
+}
+
 impl IndexParams {
+    /// The settings in which `self` and `other` differ (none: indexes built
+    /// with them can be searched together, added to and merged).
+    pub fn differing(&self, other: &IndexParams) -> Vec<Setting> {
+        [
+            (self.grid != other.grid, Setting::Grid),
+            (self.render_size != other.render_size, Setting::Size),
+            (
+                self.dim != other.dim || self.embedding != other.embedding,
+                Setting::DepthNetwork,
+            ),
+            (self.axes() != other.axes(), Setting::SourceAxes),
+            (
+                self.silhouette_side != other.silhouette_side,
+                Setting::Silhouettes,
+            ),
+            (
+                (self.framing_margin - other.framing_margin).abs() > 1e-6,
+                Setting::Margin,
+            ),
+            (self.dtype != other.dtype, Setting::Dtype),
+            (self.metric != other.metric, Setting::Metric),
+        ]
+        .into_iter()
+        .filter_map(|(d, what)| d.then_some(what))
+        .collect()
+    }
+
     /// The source axes to reload this index's models with.
     pub fn axes(&self) -> crate::mesh::Axes {
         self.source_frame.unwrap_or(crate::mesh::Axes::SHAPENET)
@@ -61,6 +123,9 @@ pub struct ModelEntry {
     pub source_path: String,
     /// Box dimensions (x, y, z) in the canonical frame.
     pub box_dims: [f32; 3],
+    /// The source file's length and CRC-32 when known (`sources.vdx`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_sum: Option<super::sources::SourceSum>,
 }
 
 /// Rows `[start, end)` of one category, the same in every shard.
@@ -102,6 +167,36 @@ pub struct Manifest {
     /// The silhouette table, when `params.silhouette_side` is set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub silhouettes_file: Option<FileRef>,
+    /// Each row's source-file checksum (`sources.vdx`), so that `build-index
+    /// --add` can tell changed models; absent in indexes built before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sources_file: Option<FileRef>,
+    /// Further segments, each a complete index in a sub-folder built with
+    /// the same parameters (`build-index --add`); this manifest's own files
+    /// are the base segment. Empty for a one-segment index.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<SegmentRef>,
+    /// Rows no search returns (models replaced by a later segment).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub deleted: Vec<DeletedRows>,
+}
+
+/// A segment of a segmented index: sub-folder `dir` of the index folder,
+/// holding a complete one-segment index whose manifest is bound by length
+/// and header checksum.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentRef {
+    pub dir: String,
+    pub n_models: u64,
+    pub manifest: FileRef,
+}
+
+/// Rows of one segment (0 = the base, `i` = `segments[i − 1]`) that are
+/// deleted, ascending.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeletedRows {
+    pub segment: u32,
+    pub rows: Vec<u64>,
 }
 
 /// File name of viewpoint `v`'s shard.
@@ -213,14 +308,24 @@ impl Manifest {
     pub fn validate(&self, path: &Path) -> Result<()> {
         let bad = |what: String| Err(IndexError::inconsistent(path, what));
         let p = &self.params;
-        if !(format::MIN_READ_VERSION..=format::FORMAT_VERSION).contains(&self.format_version) {
+        if !(format::MIN_READ_VERSION..=SEGMENTED_VERSION).contains(&self.format_version) {
             return bad(format!(
-                "format_version {} (this reader accepts {}..={})",
+                "format_version {} (this reader accepts {}..={SEGMENTED_VERSION})",
                 self.format_version,
                 format::MIN_READ_VERSION,
-                format::FORMAT_VERSION
             ));
         }
+        let segmented = !self.segments.is_empty() || !self.deleted.is_empty();
+        if segmented != (self.format_version == SEGMENTED_VERSION) {
+            return bad(format!(
+                "format_version {} with {} segments and {} deletion lists (segments and deletions come with version {SEGMENTED_VERSION}, and only with them)",
+                self.format_version,
+                self.segments.len(),
+                self.deleted.len()
+            ));
+        }
+        self.validate_segments()
+            .map_err(|e| IndexError::inconsistent(path, e))?;
         if let Err(e) = p.validate() {
             return bad(e);
         }
@@ -256,6 +361,48 @@ impl Manifest {
         }
         if p.silhouette_side.is_some() != self.silhouettes_file.is_some() {
             return bad("params.silhouette_side and silhouettes_file must come together".into());
+        }
+        Ok(())
+    }
+}
+
+impl Manifest {
+    /// Segment folder names are plain names (as file names are), each
+    /// listed once; deletion lists name an existing segment once, with
+    /// ascending rows inside it.
+    fn validate_segments(&self) -> std::result::Result<(), String> {
+        let mut seen = std::collections::HashSet::new();
+        for s in &self.segments {
+            if let Some(why) = format::file_name_problem(&s.dir) {
+                return Err(format!("segment folder name refused: {why}"));
+            }
+            if !seen.insert(&s.dir) {
+                return Err(format!("segment {} listed twice", s.dir));
+            }
+            if s.n_models >= u32::MAX as u64 {
+                return Err(format!("segment {} holds {} models", s.dir, s.n_models));
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        for d in &self.deleted {
+            let n = match d.segment {
+                0 => self.n_models,
+                i => match self.segments.get(i as usize - 1) {
+                    Some(s) => s.n_models,
+                    None => {
+                        return Err(format!("deleted rows of segment {i}, which is not listed"))
+                    }
+                },
+            };
+            if !seen.insert(d.segment) {
+                return Err(format!("two deletion lists for segment {}", d.segment));
+            }
+            if d.rows.windows(2).any(|w| w[0] >= w[1]) || d.rows.last().is_some_and(|&r| r >= n) {
+                return Err(format!(
+                    "deleted rows of segment {} must ascend and lie below its {n} rows",
+                    d.segment
+                ));
+            }
         }
         Ok(())
     }

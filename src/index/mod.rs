@@ -13,10 +13,14 @@ pub mod graph;
 pub mod info;
 pub mod lookup;
 pub mod manifest;
+pub mod merge;
 pub mod models;
 pub mod reader;
+pub mod rows;
+pub mod segment;
 pub mod shard;
 pub mod silhouettes;
+pub mod sources;
 pub mod writer;
 
 pub use error::IndexError;

@@ -30,11 +30,12 @@
 use super::error::{IndexError, Result};
 use super::manifest::{
     read_json_file, shard_file_name, write_json_file, CategoryRange, FileRef, IndexParams,
-    Manifest, ModelEntry, SkippedModel, MANIFEST_FILE, MODELS_FILE, SILHOUETTES_FILE,
+    Manifest, ModelEntry, SkippedModel, MANIFEST_FILE, MODELS_FILE, SILHOUETTES_FILE, SOURCES_FILE,
 };
 use super::models::write_models;
 use super::shard::{write_shard, ShardSpec};
 use super::silhouettes::write_silhouettes;
+use super::sources::write_sources;
 use crate::search::hnsw::HnswParams;
 use memmap2::Mmap;
 use rayon::prelude::*;
@@ -127,6 +128,9 @@ pub struct IndexWriter {
     sync_every: usize,
     /// Held for the writer's lifetime; dropping it releases the lock.
     lock: File,
+    /// Models skipped by the builds of a merge's inputs, listed with this
+    /// build's own skipped models in the manifest.
+    carried_skipped: Vec<SkippedModel>,
 }
 
 fn io(p: &Path) -> impl FnOnce(std::io::Error) -> IndexError + '_ {
@@ -192,7 +196,7 @@ fn parent_of(dir: &Path) -> PathBuf {
 /// missing, its parent fsynced so the new folder survives a crash) and
 /// records who holds it. Fails at once, naming the holder, when another
 /// process holds it.
-fn lock(dir: &Path) -> Result<File> {
+pub(crate) fn lock(dir: &Path) -> Result<File> {
     if !dir.is_dir() {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         fsync_dir(&parent_of(dir))?;
@@ -486,6 +490,7 @@ impl IndexWriter {
             batch: Vec::new(),
             sync_every: 256,
             lock,
+            carried_skipped: Vec::new(),
         };
         w.redone = w.bad_rows()?;
         for &r in &w.redone {
@@ -755,16 +760,22 @@ impl IndexWriter {
         crash_point("finish-after-models");
         let headers = self.write_shards(&live, hnsw)?;
         let silhouettes_file = self.write_silhouettes_file(&live)?;
+        let sources_file = self.write_sources_file(&entries)?;
         let bytes = mh.file_len
             + headers.iter().map(|h| h.file_len).sum::<u64>()
-            + silhouettes_file.as_ref().map_or(0, |f| f.file_len);
+            + silhouettes_file.as_ref().map_or(0, |f| f.file_len)
+            + sources_file.as_ref().map_or(0, |f| f.file_len);
         let manifest = Manifest {
             format_version: super::format::FORMAT_VERSION,
             params: self.spec.params.clone(),
             n_models: live.len() as u64,
             n_viewpoints: self.raw.len() as u32,
             categories,
-            skipped: self.skipped_models(),
+            skipped: {
+                let mut s = self.skipped_models();
+                s.extend(self.carried_skipped.iter().cloned());
+                s
+            },
             hnsw,
             models_file: FileRef {
                 name: MODELS_FILE.into(),
@@ -773,6 +784,9 @@ impl IndexWriter {
             },
             shards: headers,
             silhouettes_file,
+            sources_file,
+            segments: Vec::new(),
+            deleted: Vec::new(),
         };
         fsync_dir(&self.dir)?;
         crash_point("finish-before-manifest");
@@ -899,6 +913,27 @@ impl IndexWriter {
             file_len: h.file_len,
             header_crc: h.header_crc,
         }))
+    }
+
+    /// Writes the source table of the live rows when the build knows any
+    /// row's source sum (indexes of callers that give none stay as before).
+    fn write_sources_file(&self, entries: &[&ModelEntry]) -> Result<Option<FileRef>> {
+        if entries.iter().all(|m| m.source_sum.is_none()) {
+            return Ok(None);
+        }
+        let sums: Vec<_> = entries.iter().map(|m| m.source_sum).collect();
+        let h = write_sources(&self.dir.join(SOURCES_FILE), &sums)?;
+        Ok(Some(FileRef {
+            name: SOURCES_FILE.into(),
+            file_len: h.file_len,
+            header_crc: h.header_crc,
+        }))
+    }
+
+    /// Lists `skipped` (models the builds of a merge's inputs left out) in
+    /// the manifest after this build's own.
+    pub fn carry_skipped(&mut self, skipped: Vec<SkippedModel>) {
+        self.carried_skipped = skipped;
     }
 
     /// The skipped rows' models and journaled reasons, in row order.

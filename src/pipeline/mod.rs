@@ -14,6 +14,7 @@
 //! writer's journal says which rows are durable, and only the others are
 //! rendered again.
 
+pub mod add;
 pub mod reuse;
 
 use std::path::{Path, PathBuf};
@@ -27,6 +28,7 @@ use crate::camera::GridSpec;
 use crate::dataset::{self, DiscoverOptions};
 use crate::embed::card::ModelCard;
 use crate::embed::{BackendChoice, EmbedError, OnnxModel};
+use crate::index::sources::SourceSum;
 use crate::index::{Dtype, EmbeddingId, IndexError, IndexParams, IndexWriter, Metric, ModelEntry};
 use crate::mesh::LoadOptions;
 use crate::render::{framing, DepthImage, Renderer};
@@ -66,38 +68,24 @@ pub enum BuildError {
         planned: Option<HnswParams>,
         asked: Option<HnswParams>,
     },
+    /// `--add` to an index built with other settings.
+    #[error("{path}: adding to an index built with another {}", differs.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "))]
+    AddDiffers {
+        path: PathBuf,
+        differs: Vec<Setting>,
+    },
+    /// `--add` with other HNSW settings than the index's.
+    #[error("{path}: adding with other HNSW settings than the index's ({}; asked: {})", describe_hnsw(*index), describe_hnsw(*asked))]
+    AddHnsw {
+        path: PathBuf,
+        index: Option<HnswParams>,
+        asked: Option<HnswParams>,
+    },
     #[error("{0}")]
     Pipeline(String),
 }
 
-/// A build setting that a resume must keep.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Setting {
-    Grid,
-    Size,
-    DepthNetwork,
-    SourceAxes,
-    Silhouettes,
-    Margin,
-    Dtype,
-    Metric,
-}
-
-impl Setting {
-    /// Its name in messages.
-    pub fn name(self) -> &'static str {
-        match self {
-            Setting::Grid => "grid",
-            Setting::Size => "size",
-            Setting::DepthNetwork => "depth network",
-            Setting::SourceAxes => "source axes",
-            Setting::Silhouettes => "silhouettes",
-            Setting::Margin => "margin",
-            Setting::Dtype => "dtype",
-            Setting::Metric => "metric",
-        }
-    }
-}
+pub use crate::index::manifest::Setting;
 
 /// The message of [`BuildError::ResumeDiffers`] for the settings `d`.
 fn resume_differs(finished: bool, d: &str) -> String {
@@ -109,6 +97,7 @@ fn resume_differs(finished: bool, d: &str) -> String {
 }
 
 /// Everything `build-index` needs.
+#[derive(Clone, Debug)]
 pub struct BuildOptions {
     pub dataset: PathBuf,
     pub out: PathBuf,
@@ -135,6 +124,50 @@ pub struct BuildOptions {
     pub sync_every: Option<usize>,
     /// Store each view's silhouette (`silhouettes.vdx`) for verification.
     pub silhouettes: bool,
+    /// Only the models of one partition of the collection (`--partition I/N`).
+    pub partition: Option<Partition>,
+    /// Only the models with these ids (`build-index --add` builds a segment
+    /// of the models an index lacks); `None`: every model.
+    pub only_ids: Option<std::collections::HashSet<String>>,
+}
+
+/// Partition `index` of `count` (0-based): the models whose id hashes to it,
+/// `crc32(id) mod count = index` (CRC-32 as in `index-format.md` §2, over
+/// the id's UTF-8 bytes). Stable across machines, runs and collection
+/// changes: a model's partition depends on its id alone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Partition {
+    pub index: u32,
+    pub count: u32,
+}
+
+impl Partition {
+    /// Whether model `id` belongs to this partition.
+    pub fn holds(&self, id: &str) -> bool {
+        crc32fast::hash(id.as_bytes()) % self.count.max(1) == self.index
+    }
+}
+
+impl std::str::FromStr for Partition {
+    type Err = String;
+    /// `I/N` with `0 ≤ I < N`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (i, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("{s:?} is not I/N (e.g. 0/4)"))?;
+        let index: u32 = i
+            .trim()
+            .parse()
+            .map_err(|_| format!("{i:?} is not a partition number"))?;
+        let count: u32 = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("{n:?} is not a partition count"))?;
+        if count == 0 || index >= count {
+            return Err(format!("partition {index}/{count}: need 0 ≤ I < N"));
+        }
+        Ok(Partition { index, count })
+    }
 }
 
 /// One model left out, and why.
@@ -226,7 +259,7 @@ enum Embedded {
 
 /// The parameters a build with `opts` writes (and its depth network's card),
 /// after checking the card against the options.
-fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildError> {
+pub(crate) fn index_params(opts: &BuildOptions) -> Result<(ModelCard, IndexParams), BuildError> {
     let card_file = ModelCard::path_for(&opts.depth_model);
     let card = ModelCard::load(&card_file)?;
     if card.channels != "depth" {
@@ -284,28 +317,7 @@ fn refuse_differences(
     want: &IndexParams,
     finished: bool,
 ) -> Result<(), BuildError> {
-    let differs: Vec<Setting> = [
-        (had.grid != want.grid, Setting::Grid),
-        (had.render_size != want.render_size, Setting::Size),
-        (
-            had.dim != want.dim || had.embedding != want.embedding,
-            Setting::DepthNetwork,
-        ),
-        (had.axes() != want.axes(), Setting::SourceAxes),
-        (
-            had.silhouette_side != want.silhouette_side,
-            Setting::Silhouettes,
-        ),
-        (
-            (had.framing_margin - want.framing_margin).abs() > 1e-6,
-            Setting::Margin,
-        ),
-        (had.dtype != want.dtype, Setting::Dtype),
-        (had.metric != want.metric, Setting::Metric),
-    ]
-    .into_iter()
-    .filter_map(|(d, what)| d.then_some(what))
-    .collect();
+    let differs = had.differing(want);
     if differs.is_empty() {
         return Ok(());
     }
@@ -333,7 +345,7 @@ pub fn finished_index(opts: &BuildOptions) -> Result<Option<(u64, u32)>, BuildEr
     let index = crate::index::Index::open(&opts.out)?;
     let (_, want) = index_params(opts)?;
     refuse_differences(opts, &index.manifest.params, &want, true)?;
-    Ok(Some((index.manifest.n_models, index.manifest.n_viewpoints)))
+    Ok(Some((index.n_models(), index.manifest.n_viewpoints)))
 }
 
 /// Runs a whole build (or the rest of one, with `resume`).
@@ -487,18 +499,28 @@ fn create_writer(
     discover_started: Instant,
     stages: &mut StageSeconds,
 ) -> Result<(IndexWriter, Vec<SkippedReport>), BuildError> {
-    let found = dataset::discover(&opts.dataset, &opts.discover)?;
+    let mut found = dataset::discover(&opts.dataset, &opts.discover)?;
+    found.models.retain(|m| {
+        opts.partition.is_none_or(|p| p.holds(&m.id))
+            && opts.only_ids.as_ref().is_none_or(|ids| ids.contains(&m.id))
+    });
     stages.discover = discover_started.elapsed().as_secs_f64();
     let t = Instant::now();
     let loaded = prepass(found.models, &opts.load);
     stages.prepass_load = t.elapsed().as_secs_f64();
+    // Each source file's sum (read once more, in parallel), so a later
+    // `build-index --add` can tell changed models from unchanged ones.
     let entries: Vec<ModelEntry> = loaded
-        .iter()
+        .par_iter()
         .map(|(e, r)| ModelEntry {
             id: e.id.clone(),
             category: e.category.clone(),
             source_path: e.path.to_string_lossy().into_owned(),
             box_dims: *r.as_ref().unwrap_or(&[0.0; 3]),
+            source_sum: r
+                .is_ok()
+                .then(|| SourceSum::of_file(&e.path).ok())
+                .flatten(),
         })
         .collect();
     let mut w = IndexWriter::create_planned(&opts.out, params, entries, Some(opts.hnsw))?;

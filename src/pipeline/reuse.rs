@@ -61,7 +61,7 @@ pub fn reusable_index(dir: &Path, depth_model: &Path) -> Result<Reuse, ReuseErro
     })?;
     let want = crate::embed::file_checksum(depth_model)?;
     let same_net = index.manifest.params.embedding.checksum == want;
-    if same_net && index.silhouettes.is_some() {
+    if same_net && index.has_silhouettes() {
         return Ok(Reuse::Reusable);
     }
     drop(index);

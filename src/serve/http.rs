@@ -158,7 +158,7 @@ async fn metrics(State(app): State<Arc<App>>) -> Response {
         (
             "viewdex_index_models",
             "Models in the serving index.",
-            loaded.index.manifest.n_models as f64,
+            loaded.index.n_models() as f64,
         ),
         (
             "viewdex_uptime_seconds",

@@ -53,7 +53,8 @@ pub fn index_summary(index: &Index) -> Value {
     let p = &m.params;
     json!({
         "dir": index.dir,
-        "models": m.n_models,
+        "models": index.n_models(),
+        "segments": index.segments.len(),
         "skipped": m.skipped.len(),
         "viewpoints": m.n_viewpoints,
         "grid": p.grid,
@@ -63,7 +64,7 @@ pub fn index_summary(index: &Index) -> Value {
         "render_size": p.render_size,
         "embedding": {"name": p.embedding.name, "checksum": p.embedding.checksum},
         "hnsw": m.hnsw.is_some(),
-        "silhouettes": index.silhouettes.is_some(),
-        "categories": m.categories.iter().map(|c| json!({"name": c.name, "models": c.end - c.start})).collect::<Vec<_>>(),
+        "silhouettes": index.has_silhouettes(),
+        "categories": index.categories().iter().map(|c| json!({"name": c.name, "models": c.end - c.start})).collect::<Vec<_>>(),
     })
 }
