@@ -119,7 +119,7 @@ fn info(index: &Path) -> serde_json::Value {
 }
 
 fn n_models(index: &Path) -> u64 {
-    info(index)["manifest"]["n_models"].as_u64().unwrap()
+    info(index)["n_models"].as_u64().unwrap()
 }
 
 /// A rendered chair crop, as in `tests/query_cli.rs`.
