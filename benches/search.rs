@@ -25,7 +25,17 @@ fn bench(c: &mut Criterion) {
     mix.query(0, &mut q);
     let mut s = Searcher::new();
     c.bench_function("exact 1e4x128 f32", |b| {
-        b.iter(|| search_shard(&idx.segments[0].shards[0], &q, 10, Method::Exact, None, &mut s).unwrap())
+        b.iter(|| {
+            search_shard(
+                &idx.segments[0].shards[0],
+                &q,
+                10,
+                Method::Exact,
+                None,
+                &mut s,
+            )
+            .unwrap()
+        })
     });
     c.bench_function("hnsw ef=64 1e4x128 f32", |b| {
         b.iter(|| {

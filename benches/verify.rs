@@ -63,7 +63,7 @@ fn bench(c: &mut Criterion) {
     }
     w.finish(None).unwrap();
     let index = Index::open(t.path()).unwrap();
-        let mask = rect(&mut rng);
+    let mask = rect(&mut rng);
     let r = viewdex::camera::pascal::opencv_rotation(&viewdex::camera::Viewpoint {
         azimuth: 0.7,
         elevation: 0.3,

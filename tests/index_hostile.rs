@@ -309,7 +309,15 @@ fn flipped_matrix_bit_fails_search_with_a_named_error() {
         .to_string();
     assert!(e.contains("shard-00001.vdx"), "{e}");
     // The clean shards still answer.
-    search_shard(&idx.segments[0].shards[0], &q, 5, Method::Exact, None, &mut s).unwrap();
+    search_shard(
+        &idx.segments[0].shards[0],
+        &q,
+        5,
+        Method::Exact,
+        None,
+        &mut s,
+    )
+    .unwrap();
     search_viewpoints(&idx, &q, &[0, 2, 3], 5, Method::Exact, None).unwrap();
     assert!(idx.segments[0].shards[1].rows().is_err() && idx.segments[0].shards[0].rows().is_ok());
     assert!(verify_problems(&dir).contains("shard-00001.vdx"));

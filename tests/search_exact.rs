@@ -96,8 +96,15 @@ fn exact_equals_brute_force_all_dtypes_ranges_and_batches() {
                     );
                     for (j, q) in qs.iter().enumerate() {
                         let want = brute(&idx, 1, metric, q, k, rr);
-                        let got = search_shard(&idx.segments[0].shards[1], q, k, Method::Exact, range, &mut s)
-                            .unwrap();
+                        let got = search_shard(
+                            &idx.segments[0].shards[1],
+                            q,
+                            k,
+                            Method::Exact,
+                            range,
+                            &mut s,
+                        )
+                        .unwrap();
                         assert_eq!(got, want, "{dtype:?} {metric:?} k={k} {range:?} q{j}");
                         assert_eq!(got.len(), k.min((rr.1 - rr.0) as usize));
                         // Batches use the multi-query kernel: same rows, distances equal to rounding.

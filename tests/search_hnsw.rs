@@ -111,8 +111,15 @@ fn category_filter_returns_only_that_range() {
     let (mut found, mut total) = (0, 0);
     for j in 0..100 {
         mix.query(j, &mut q);
-        let truth =
-            search_shard(&idx.segments[0].shards[0], &q, 10, Method::Exact, Some((a, b)), &mut s).unwrap();
+        let truth = search_shard(
+            &idx.segments[0].shards[0],
+            &q,
+            10,
+            Method::Exact,
+            Some((a, b)),
+            &mut s,
+        )
+        .unwrap();
         let got = search_shard(
             &idx.segments[0].shards[0],
             &q,

@@ -92,7 +92,7 @@ fn verification_turns_a_wrong_top1_into_the_right_one() {
     build(&dir);
     let index = Index::open(&dir).unwrap();
     assert!(index.info().has_silhouettes);
-        let q = [1.0f32, 0.0, 0.0, 0.0];
+    let q = [1.0f32, 0.0, 0.0, 0.0];
     let hits = search_viewpoints(&index, &q, &[0], 3, Method::Exact, None).unwrap();
     let id = |row: u64| index.model(row).unwrap().id.to_string();
     assert_eq!(

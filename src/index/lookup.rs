@@ -132,6 +132,9 @@ pub struct ModelHit {
     pub viewpoint: u32,
 }
 
+/// One task's hits: (viewpoint, segment, hits in local rows).
+type SegmentHits = (u32, u32, Vec<Hit>);
+
 /// Searches the shards of `viewpoints` (e.g. the k grid viewpoints nearest a
 /// predicted pose) in every segment and returns the top-`k` models by their
 /// best distance. `range` is in global rows ([`super::rows::RowMap`]); each
@@ -169,7 +172,7 @@ pub fn search_viewpoints(
             }
         }
     }
-    let per: Vec<Result<(u32, u32, Vec<Hit>), SearchError>> = tasks
+    let per: Vec<Result<SegmentHits, SearchError>> = tasks
         .par_iter()
         .map_init(Searcher::new, |searcher, &(v, s, r)| {
             let seg = &index.segments[s as usize];

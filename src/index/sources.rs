@@ -95,11 +95,7 @@ impl SourceTable {
                 format!("{} rows, manifest says {n_rows}", meta.n_rows),
             ));
         }
-        file.slice(
-            meta.data_offset,
-            n_rows.checked_mul(16).unwrap_or(u64::MAX),
-            "sources",
-        )?;
+        file.slice(meta.data_offset, n_rows.saturating_mul(16), "sources")?;
         Ok(SourceTable { file, meta })
     }
 
