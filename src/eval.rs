@@ -428,7 +428,14 @@ impl<'a> Evaluator<'a> {
             .map_err(|e| ann.error(line, e.to_string()))?;
         let r_gt = rec.rotation();
         let category = rec.category.as_str();
-        let posed = self.pose(&img, category, &rec.intrinsics(), t)?;
+        // A box or camera the pose path refuses is the annotation's fault:
+        // named with its file and line, like any other bad field.
+        let posed = self
+            .pose(&img, category, &rec.intrinsics(), t)
+            .map_err(|e| match e {
+                EvalError::Pose(PoseError::Refused(r)) => ann.error(line, r.to_string()).into(),
+                e => e,
+            })?;
         let err = |e: &Option<PoseEstimate>| {
             e.as_ref()
                 .map_or(180.0, |e| geodesic(&e.pose.rotation, &r_gt).to_degrees())

@@ -119,4 +119,31 @@ fn eval_reports_pose_and_top1_tables() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/depth.onnx"));
+    // A camera the pose path refuses (fx = 1e300 on line 2) names the
+    // annotation file and line, exit 2, no hang.
+    let text = std::fs::read_to_string(q.join("annotations.jsonl")).unwrap();
+    let mut lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    lines[1]["K"][0][0] = serde_json::json!(1e300);
+    let bad = q.join("bad-camera.jsonl");
+    let body: Vec<String> = lines.iter().map(|v| v.to_string()).collect();
+    std::fs::write(&bad, body.join("\n") + "\n").unwrap();
+    let o = viewdex()
+        .arg("eval")
+        .arg("-i")
+        .arg(&idx)
+        .arg("--queries")
+        .arg(&bad)
+        .args(["--backend", "tract", "--setups", "off", "--pose-model"])
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("bad-camera.jsonl") && e.contains("line 2") && e.contains("fx"),
+        "{e}"
+    );
 }
