@@ -58,7 +58,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, progress: MergeProgress<'_>) -> Res
     } else {
         IndexWriter::create_planned(out, params.clone(), entries, Some(hnsw))?
     };
-    w.carry_skipped(skipped_of(&indexes));
+    w.carry_skipped(skipped_of(&indexes, &sources));
     let n_views = params.grid.len();
     let dim = params.dim as usize;
     let pending = w.pending_rows();
@@ -71,11 +71,11 @@ pub fn merge(inputs: &[PathBuf], out: &Path, progress: MergeProgress<'_>) -> Res
         let (seg, local) = idx.locate(s.row)?;
         for (v, shard) in seg.shards.iter().enumerate() {
             let rows = shard.rows()?;
-            let x = crate::with_rows!(&rows, r => {
+            let out = &mut desc[v * dim..(v + 1) * dim];
+            crate::with_rows!(&rows, r => {
                 use crate::search::rows::RowSource;
-                r.row(local as usize, &mut scratch).to_vec()
+                out.copy_from_slice(r.row(local as usize, &mut scratch))
             });
-            desc[v * dim..(v + 1) * dim].copy_from_slice(&x);
         }
         let sil = if params.silhouette_side.is_some() {
             Some(idx.silhouette_row(s.row)?)
@@ -179,20 +179,14 @@ fn collect_rows(inputs: &[PathBuf], indexes: &[Index]) -> Result<Vec<Source>> {
 
 /// The models the inputs' builds skipped, by id (a skipped model indexed
 /// elsewhere among the inputs is not skipped).
-fn skipped_of(indexes: &[Index]) -> Vec<SkippedModel> {
-    let mut indexed = std::collections::HashSet::new();
-    for idx in indexes {
-        for row in 0..idx.n_models() {
-            if let Ok(m) = idx.model(row) {
-                indexed.insert(m.id.to_string());
-            }
-        }
-    }
+fn skipped_of(indexes: &[Index], sources: &[Source]) -> Vec<SkippedModel> {
+    let indexed: std::collections::HashSet<&str> =
+        sources.iter().map(|s| s.entry.id.as_str()).collect();
     let mut out: Vec<SkippedModel> = indexes
         .iter()
         .flat_map(|i| i.segments.iter())
         .flat_map(|s| s.manifest.skipped.iter().cloned())
-        .filter(|s| !indexed.contains(&s.id))
+        .filter(|s| !indexed.contains(s.id.as_str()))
         .collect();
     out.sort_by(|a, b| a.id.cmp(&b.id));
     out.dedup_by(|a, b| a.id == b.id);

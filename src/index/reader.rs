@@ -183,23 +183,23 @@ impl Index {
 
     /// (segment, local row) of global row `row`, or an error naming the index.
     pub fn locate(&self, row: u64) -> Result<(&Segment, u64)> {
-        let (s, r) = self.rows.locate(row).ok_or_else(|| {
+        let (s, r) = self.segment_row(row)?;
+        Ok((&self.segments[s as usize], r))
+    }
+
+    /// (segment number, local row) of global row `row`.
+    fn segment_row(&self, row: u64) -> Result<(u32, u64)> {
+        self.rows.locate(row).ok_or_else(|| {
             IndexError::inconsistent(
                 &self.dir,
                 format!("row {row} out of range ({} rows)", self.n_models()),
             )
-        })?;
-        Ok((&self.segments[s as usize], r))
+        })
     }
 
     /// Global row `row`'s model; its `row` and `category` are global.
     pub fn model(&self, row: u64) -> Result<ModelInfo<'_>> {
-        let (s, r) = self.rows.locate(row).ok_or_else(|| {
-            IndexError::inconsistent(
-                &self.dir,
-                format!("row {row} out of range ({} rows)", self.n_models()),
-            )
-        })?;
+        let (s, r) = self.segment_row(row)?;
         let seg = &self.segments[s as usize];
         let mut m = seg.models.get(r)?;
         m.row = row;
