@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Downloads and unpacks (without installing) the Debian packages that
+# tools/real_collection.py converts, plus the photos tools/blender_crops.py
+# uses as backgrounds. Idempotent; nothing here is committed.
+#
+#   bash tools/real-packages.sh DIR        → DIR/debs/*.deb, DIR/pkgs/<package>/usr/...
+#
+# Debian's sweethome3d-furniture is reserved for an independent evaluation:
+# it is not fetched (the sweethome3d package's own jar holds the default
+# catalogue that real_collection.py reads).
+set -euo pipefail
+DIR="${1:?usage: real-packages.sh DIR}"
+PKGS=(sweethome3d minetest-mod-homedecor torcs-data crrcsim-data gl-117-data
+      plasma-workspace-wallpapers)
+mkdir -p "$DIR/debs" "$DIR/pkgs"
+cd "$DIR/debs"
+for p in "${PKGS[@]}"; do
+  ls "${p}"_*.deb >/dev/null 2>&1 || apt-get download "$p"
+  if [ ! -d "../pkgs/$p/usr" ]; then
+    rm -rf "../pkgs/$p.tmp" && mkdir -p "../pkgs/$p.tmp"
+    dpkg-deb -x "${p}"_*.deb "../pkgs/$p.tmp" && mv "../pkgs/$p.tmp" "../pkgs/$p"
+  fi
+done
+echo "packages unpacked in $DIR/pkgs"
