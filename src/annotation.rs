@@ -35,7 +35,17 @@ pub struct QueryRecord {
     /// The rendered depth of the object (its true silhouette), when written.
     #[serde(default)]
     pub depth: Option<String>,
+    /// The model's symmetry order about its up axis (object +Z):
+    /// 1 none, n an n-fold turn (2, 4, ...), 0 continuous
+    /// ([`crate::synth::symmetry::Order`]). `gen-queries` writes it; absent,
+    /// `eval` finds it by rendering the model.
+    #[serde(default)]
+    pub symmetry: Option<u32>,
 }
+
+/// The largest discrete symmetry order an annotation may give (a larger
+/// one is a corrupt field, not a shape).
+pub const MAX_SYMMETRY_ORDER: u32 = 360;
 
 impl QueryRecord {
     pub fn rotation(&self) -> Matrix3<f64> {
@@ -107,6 +117,15 @@ impl Annotations {
                     line: n + 1,
                     message: e.to_string(),
                 })?;
+            if let Some(o) = r.symmetry.filter(|&o| o > MAX_SYMMETRY_ORDER) {
+                return Err(AnnotationError::Line {
+                    path: path.clone(),
+                    line: n + 1,
+                    message: format!(
+                        "symmetry {o}: not an order (0 continuous, 1 none, 2..={MAX_SYMMETRY_ORDER})"
+                    ),
+                });
+            }
             records.push((n + 1, r));
         }
         Ok(Annotations { path, records })
@@ -158,6 +177,7 @@ mod tests {
         assert_eq!(r.translation().unwrap().z, 2.5);
         assert_eq!(r.rotation(), Matrix3::identity());
         assert!(r.depth.is_none());
+        assert!(r.symmetry.is_none());
         assert_eq!(a.resolve(&r.image), d.path().join("images/0.png"));
         assert_eq!(Annotations::read(&p, Some(1)).unwrap().records.len(), 1);
     }
@@ -175,6 +195,16 @@ mod tests {
         let (_d, p) = write(&bad_k);
         let e = Annotations::read(&p, None).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
+        let sym = LINE.replace(r#""extra":1"#, r#""symmetry":4"#);
+        let (_d, p) = write(&format!("{sym}\n"));
+        assert_eq!(
+            Annotations::read(&p, None).unwrap().records[0].1.symmetry,
+            Some(4)
+        );
+        let bad_sym = LINE.replace(r#""extra":1"#, r#""symmetry":100000"#);
+        let (_d, p) = write(&format!("{LINE}\n{bad_sym}\n"));
+        let e = Annotations::read(&p, None).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("symmetry"), "{e}");
         let e = Annotations::read(Path::new("/nonexistent/a.jsonl"), None).unwrap_err();
         assert!(e.to_string().contains("cannot read"), "{e}");
     }

@@ -11,8 +11,17 @@
 //!   rendered online under the predicted pose and embedded with the depth
 //!   network (`crate::rerank`), which needs no index vectors at all.
 //! * Latency per stage (network, PnP, Off search, Pred re-rendering), p50/p99.
+//! * Beside each raw pose error, the symmetry-aware one
+//!   ([`symmetric_error`]): the error to the nearest of the poses that the
+//!   model's symmetry about its up axis makes look the same, its order from
+//!   the annotation's `symmetry` field or, absent, found by rendering the
+//!   index's mesh of the model ([`crate::synth::symmetry::detect`]).
+//! * The test set per category: crops, the models the index holds (the
+//!   candidates: Top-1 by chance is one over them), crops per symmetry
+//!   order; and crop-weighted means beside the per-category ones.
 
-use std::collections::BTreeMap;
+use std::cell::RefCell;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -20,6 +29,7 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 
 use crate::annotation::{AnnotationError, Annotations, QueryRecord};
+use crate::camera::rotation::rot_z;
 use crate::camera::{geodesic, pascal, GridLookup, Viewpoint};
 use crate::index::{search_viewpoints, Index, Method, SearchError};
 use crate::pose::estimate::{PoseError, PoseEstimate, PoseNet};
@@ -29,6 +39,7 @@ use crate::render::{image_io, RgbImage};
 use crate::rerank::{RerankError, Reranker};
 use crate::rng::Rng;
 use crate::silhouette::Bits;
+use crate::synth::symmetry::Order;
 use crate::verify::{self, VerifyOptions};
 
 /// A retrieval setup of the paper's Table 3.
@@ -100,6 +111,44 @@ pub struct PoseScore {
     pub acc_pi_6: f64,
 }
 
+/// Crop-weighted means over every crop, beside the per-category maps'
+/// "mean" (the unweighted mean over categories, the paper's): MedErr is the
+/// mean of the per-category medians weighted by their crops, Acc_π/6, Top-1
+/// and mask IoU the pooled value over all crops, chance the expected Top-1 of
+/// a random pick among each crop's candidates.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct CropMeans {
+    pub pose_specific: PoseScore,
+    pub pose_specific_sym: PoseScore,
+    pub pose_agnostic: PoseScore,
+    pub pose_agnostic_sym: PoseScore,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_refined: Option<PoseScore>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_refined_sym: Option<PoseScore>,
+    /// setup → Top-1 over all crops.
+    pub top1: BTreeMap<String, f64>,
+    pub chance_top1: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mask_iou: Option<f64>,
+}
+
+/// Where the crops' symmetry orders came from.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SymmetryReport {
+    /// category → order (0 continuous, 1 none, n an n-fold turn) → crops.
+    pub orders: BTreeMap<String, BTreeMap<Order, usize>>,
+    /// Crops whose annotation gave the order.
+    pub annotated: usize,
+    /// Crops whose order was found by rendering the index's mesh of the model.
+    pub detected: usize,
+    /// Crops of a model neither gave: not in the index, or its mesh would not
+    /// load or render; scored as order 1 (symmetry-aware = raw).
+    pub unknown: usize,
+    /// Those crops' model ids.
+    pub unknown_models: Vec<String>,
+}
+
 /// Everything `viewdex eval` reports.
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
@@ -108,6 +157,18 @@ pub struct EvalReport {
     /// category → score, plus "mean" (mean over categories).
     pub pose_specific: BTreeMap<String, PoseScore>,
     pub pose_agnostic: BTreeMap<String, PoseScore>,
+    /// The same, symmetry-aware ([`symmetric_error`]).
+    pub pose_specific_sym: BTreeMap<String, PoseScore>,
+    pub pose_agnostic_sym: BTreeMap<String, PoseScore>,
+    /// category → the distinct live models the index holds there: the
+    /// candidates of its queries (the whole index for a category it lacks).
+    pub models_per_category: BTreeMap<String, usize>,
+    /// category → Top-1 by chance (one over its candidates), plus "mean".
+    pub chance_top1: BTreeMap<String, f64>,
+    /// Means weighted by crops (the maps' "mean" weights categories equally).
+    pub mean_crops: CropMeans,
+    /// The crops' symmetry orders per category, and their sources.
+    pub symmetry: SymmetryReport,
     /// setup → category → Top-1, plus "mean".
     pub top1: BTreeMap<String, BTreeMap<String, f64>>,
     /// Pose network + PnP per query.
@@ -123,6 +184,8 @@ pub struct EvalReport {
     /// without it) by its silhouettes (`--refine`), category-specific head.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pose_refined: Option<BTreeMap<String, PoseScore>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_refined_sym: Option<BTreeMap<String, PoseScore>>,
     /// Tight-box IoU of the predicted silhouette with the true one (the
     /// annotation's depth > 0), per category and "mean" (network with a mask only).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -174,6 +237,92 @@ fn with_mean(per: BTreeMap<String, Vec<f64>>) -> BTreeMap<String, PoseScore> {
     };
     out.insert("mean".into(), mean);
     out
+}
+
+/// The crop-weighted mean of per-category scores (a "mean" entry ignored):
+/// MedErr Σ n_c·med_c / Σ n_c, Acc_π/6 the pooled share Σ n_c·acc_c / Σ n_c.
+fn crop_mean(per: &BTreeMap<String, PoseScore>) -> PoseScore {
+    let cats = || {
+        per.iter()
+            .filter(|(c, s)| *c != "mean" && s.n > 0)
+            .map(|x| x.1)
+    };
+    let n: usize = cats().map(|s| s.n).sum();
+    let w = |f: fn(&PoseScore) -> f64| {
+        if n == 0 {
+            f64::NAN
+        } else {
+            cats().map(|s| s.n as f64 * f(s)).sum::<f64>() / n as f64
+        }
+    };
+    PoseScore {
+        n,
+        med_err_deg: w(|s| s.med_err_deg),
+        acc_pi_6: w(|s| s.acc_pi_6),
+    }
+}
+
+/// The geodesic error (radians) of `r_pred` against `r_gt` (object →
+/// camera) for a model of symmetry `order` about its up axis, object +Z: the
+/// least over the poses that look the same, R_gt·Rz(2πk/n) for k < n (the
+/// object turned about its own up axis, so the turn acts on the right, on
+/// object coordinates). Order 1: the plain geodesic; 0 (continuous): the
+/// least over every angle φ, in closed form.
+pub fn symmetric_error(r_pred: &Matrix3<f64>, r_gt: &Matrix3<f64>, order: Order) -> f64 {
+    let raw = geodesic(r_pred, r_gt);
+    match order {
+        0 => {
+            // With M = R_predᵀ·R_gt, tr(M·Rz(φ)) = (m00 + m11)·cos φ +
+            // (m01 − m10)·sin φ + m22 is largest (the angle least) at
+            // φ = atan2(m01 − m10, m00 + m11).
+            let m = r_pred.transpose() * r_gt;
+            let phi = (m[(0, 1)] - m[(1, 0)]).atan2(m[(0, 0)] + m[(1, 1)]);
+            geodesic(r_pred, &(r_gt * rot_z(phi))).min(raw)
+        }
+        1 => raw,
+        n => (1..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                geodesic(r_pred, &(r_gt * rot_z(a)))
+            })
+            .fold(raw, f64::min),
+    }
+}
+
+/// Pose errors (degrees) per category, raw and symmetry-aware.
+#[derive(Default)]
+struct Errors {
+    raw: BTreeMap<String, Vec<f64>>,
+    sym: BTreeMap<String, Vec<f64>>,
+}
+
+impl Errors {
+    /// The errors of rotation `r` (`None`: no pose, 180°).
+    fn push(&mut self, category: &str, r: Option<&Matrix3<f64>>, r_gt: &Matrix3<f64>, o: Order) {
+        let (raw, sym) = r.map_or((180.0, 180.0), |r| {
+            (
+                geodesic(r, r_gt).to_degrees(),
+                symmetric_error(r, r_gt, o).to_degrees(),
+            )
+        });
+        self.raw.entry(category.into()).or_default().push(raw);
+        self.sym.entry(category.into()).or_default().push(sym);
+    }
+
+    /// (raw, symmetry-aware) scores with "mean", and their crop-weighted means.
+    #[allow(clippy::type_complexity)]
+    fn scores(
+        self,
+    ) -> (
+        BTreeMap<String, PoseScore>,
+        BTreeMap<String, PoseScore>,
+        PoseScore,
+        PoseScore,
+    ) {
+        let (raw, sym) = (with_mean(self.raw), with_mean(self.sym));
+        let (cr, cs) = (crop_mean(&raw), crop_mean(&sym));
+        (raw, sym, cr, cs)
+    }
 }
 
 /// Per category means of `per`, plus "mean" over categories.
@@ -248,9 +397,10 @@ fn check_setups(
 struct Tally {
     queries: usize,
     /// category → pose errors (degrees), specific and agnostic heads, refined.
-    specific: BTreeMap<String, Vec<f64>>,
-    agnostic: BTreeMap<String, Vec<f64>>,
-    refined: BTreeMap<String, Vec<f64>>,
+    specific: Errors,
+    agnostic: Errors,
+    refined: Errors,
+    symmetry: SymmetryReport,
     mask_ious: BTreeMap<String, Vec<f64>>,
     /// setup → category → (hits, queries).
     hits: BTreeMap<Setup, BTreeMap<String, (usize, usize)>>,
@@ -271,8 +421,16 @@ fn ms_since(t: Instant) -> f64 {
 }
 
 impl Tally {
-    fn report(mut self, off_viewpoints: usize, refine: bool) -> EvalReport {
+    /// The report; `models`: category → candidates (see
+    /// [`EvalReport::models_per_category`]).
+    fn report(
+        mut self,
+        off_viewpoints: usize,
+        refine: bool,
+        models: BTreeMap<String, usize>,
+    ) -> EvalReport {
         let mut top1 = BTreeMap::new();
+        let mut top1_crops = BTreeMap::new();
         for (s, per) in &self.hits {
             let mut m: BTreeMap<String, f64> = per
                 .iter()
@@ -281,7 +439,34 @@ impl Tally {
             let mean = m.values().sum::<f64>() / m.len().max(1) as f64;
             m.insert("mean".into(), mean);
             top1.insert(s.name().to_string(), m);
+            let (h, t) = per.values().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            top1_crops.insert(s.name().to_string(), h as f64 / t.max(1) as f64);
         }
+        let categories: Vec<String> = self.specific.raw.keys().cloned().collect();
+        let crops: BTreeMap<&str, usize> = self
+            .specific
+            .raw
+            .iter()
+            .map(|(c, e)| (c.as_str(), e.len()))
+            .collect();
+        let chance = |c: &str| models.get(c).map_or(0.0, |&m| 1.0 / m.max(1) as f64);
+        let mut chance_top1: BTreeMap<String, f64> =
+            categories.iter().map(|c| (c.clone(), chance(c))).collect();
+        let n_crops: usize = crops.values().sum();
+        let chance_crops = crops
+            .iter()
+            .map(|(c, &n)| n as f64 * chance(c))
+            .sum::<f64>()
+            / n_crops.max(1) as f64;
+        let chance_mean = chance_top1.values().sum::<f64>() / chance_top1.len().max(1) as f64;
+        chance_top1.insert("mean".into(), chance_mean);
+        let (pose_specific, pose_specific_sym, cs, css) = self.specific.scores();
+        let (pose_agnostic, pose_agnostic_sym, ca, cas) = self.agnostic.scores();
+        let (refined, refined_sym, cr, crs) = self.refined.scores();
+        let mask_crops = (!self.mask_ious.is_empty()).then(|| {
+            let all: Vec<f64> = self.mask_ious.values().flatten().copied().collect();
+            all.iter().sum::<f64>() / all.len().max(1) as f64
+        });
         let [p50, p99] = percentiles(&mut self.latency);
         let mut stage_latency_ms = BTreeMap::new();
         for (name, v) in [
@@ -305,16 +490,33 @@ impl Tally {
         };
         EvalReport {
             queries: self.queries,
-            categories: self.specific.keys().cloned().collect(),
-            pose_specific: with_mean(self.specific),
-            pose_agnostic: with_mean(self.agnostic),
+            categories,
+            pose_specific,
+            pose_agnostic,
+            pose_specific_sym,
+            pose_agnostic_sym,
+            models_per_category: models,
+            chance_top1,
+            mean_crops: CropMeans {
+                pose_specific: cs,
+                pose_specific_sym: css,
+                pose_agnostic: ca,
+                pose_agnostic_sym: cas,
+                pose_refined: refine.then_some(cr),
+                pose_refined_sym: refine.then_some(crs),
+                top1: top1_crops,
+                chance_top1: chance_crops,
+                mask_iou: mask_crops,
+            },
+            symmetry: self.symmetry,
             top1,
             latency_ms_p50: p50,
             latency_ms_p99: p99,
             stage_latency_ms,
             pred_candidates_mean: per_run(self.pred_candidates, self.pred.len()),
             off_viewpoints,
-            pose_refined: refine.then(|| with_mean(self.refined)),
+            pose_refined: refine.then_some(refined),
+            pose_refined_sym: refine.then_some(refined_sym),
             mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
             verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
         }
@@ -338,6 +540,8 @@ struct Evaluator<'a> {
     lookup: GridLookup,
     /// The grid viewpoint of the canonical frontal view (Cano).
     cano: u32,
+    /// model id → symmetry order found by rendering (`None`: none found).
+    orders: RefCell<HashMap<String, Option<Order>>>,
 }
 
 /// The top rows one query's setups found (refinement starts from them).
@@ -374,6 +578,7 @@ impl<'a> Evaluator<'a> {
             reranker,
             lookup,
             cano,
+            orders: RefCell::new(HashMap::new()),
         })
     }
 
@@ -436,16 +641,12 @@ impl<'a> Evaluator<'a> {
                 EvalError::Pose(PoseError::Refused(r)) => ann.error(line, r.to_string()).into(),
                 e => e,
             })?;
-        let err = |e: &Option<PoseEstimate>| {
-            e.as_ref()
-                .map_or(180.0, |e| geodesic(&e.pose.rotation, &r_gt).to_degrees())
-        };
+        let order = self.order(rec, t)?;
+        let rot = |e: &Option<PoseEstimate>| e.as_ref().map(|e| e.pose.rotation);
         let e = &posed.specific;
-        t.specific.entry(category.into()).or_default().push(err(e));
+        t.specific.push(category, rot(e).as_ref(), &r_gt, order);
         t.agnostic
-            .entry(category.into())
-            .or_default()
-            .push(err(&posed.agnostic));
+            .push(category, rot(&posed.agnostic).as_ref(), &r_gt, order);
         let mask = e.as_ref().and_then(|e| e.silhouette());
         if self.net.card.mask.is_some() {
             let iou = self.mask_iou(ann, line, rec, mask.as_ref())?;
@@ -481,12 +682,73 @@ impl<'a> Evaluator<'a> {
             }
         }
         if self.opts.refine {
-            let err =
-                self.refined_error(e, off.as_deref(), mask.as_ref(), &tops, &r_gt, category, t)?;
-            t.refined.entry(category.into()).or_default().push(err);
+            let r = self.refined_rotation(e, off.as_deref(), mask.as_ref(), &tops, category, t)?;
+            t.refined.push(category, r.as_ref(), &r_gt, order);
         }
         t.queries += 1;
         Ok(())
+    }
+
+    /// The symmetry order of `rec`'s model: the annotation's, else found by
+    /// rendering (once per model), else 1; counted in `t`.
+    fn order(&self, rec: &QueryRecord, t: &mut Tally) -> Result<Order, EvalError> {
+        let s = &mut t.symmetry;
+        let order = match rec.symmetry {
+            Some(o) => {
+                s.annotated += 1;
+                o
+            }
+            None => match self.detected_order(rec)? {
+                Some(o) => {
+                    s.detected += 1;
+                    o
+                }
+                None => {
+                    s.unknown += 1;
+                    if !s.unknown_models.contains(&rec.model_id) {
+                        s.unknown_models.push(rec.model_id.clone());
+                    }
+                    1
+                }
+            },
+        };
+        *s.orders
+            .entry(rec.category.clone())
+            .or_default()
+            .entry(order)
+            .or_default() += 1;
+        Ok(order)
+    }
+
+    /// The order of `rec`'s model found by rendering the index's mesh of it
+    /// ([`crate::synth::symmetry::detect`]), cached; `None` when the index
+    /// lacks the model or its mesh does not load or render.
+    fn detected_order(&self, rec: &QueryRecord) -> Result<Option<Order>, EvalError> {
+        if let Some(&o) = self.orders.borrow().get(&rec.model_id) {
+            return Ok(o);
+        }
+        let index = self.index;
+        let (a, b) = index
+            .category_range(&rec.category)
+            .unwrap_or((0, index.n_models()));
+        let mut path = None;
+        for row in a..b {
+            let m = index.model(row).map_err(SearchError::from)?;
+            if m.id == rec.model_id {
+                path = Some(PathBuf::from(m.source_path));
+                break;
+            }
+        }
+        let load = crate::mesh::LoadOptions {
+            axes: index.manifest.params.axes(),
+            ..Default::default()
+        };
+        let order = path
+            .and_then(|p| crate::mesh::load(&p, &load).ok())
+            .filter(|m| !m.mesh.triangles.is_empty())
+            .and_then(|m| crate::synth::symmetry::detect(&m.mesh).ok());
+        self.orders.borrow_mut().insert(rec.model_id.clone(), order);
+        Ok(order)
     }
 
     /// Tight-box IoU of the predicted silhouette with the annotation's true one.
@@ -635,19 +897,18 @@ impl<'a> Evaluator<'a> {
         Ok(ranked.first().map(|x| x.row))
     }
 
-    /// The error of the pose refined against the top model of Off+Sil (Off
-    /// without it; searched here when Off did not run).
-    #[allow(clippy::too_many_arguments)]
-    fn refined_error(
+    /// The rotation refined against the top model of Off+Sil (Off without
+    /// it; searched here when Off did not run); the network's without a mask
+    /// or a top model, `None` without a pose.
+    fn refined_rotation(
         &self,
         e: &Option<PoseEstimate>,
         off: Option<&[u32]>,
         mask: Option<&Bits>,
         tops: &Tops,
-        r_gt: &Matrix3<f64>,
         category: &str,
         t: &mut Tally,
-    ) -> Result<f64, EvalError> {
+    ) -> Result<Option<Matrix3<f64>>, EvalError> {
         let r = self.reranker.ok_or(EvalError::NoReranker)?;
         let range = self.index.category_range(category);
         let top = match (tops.sil.or(tops.off), e, off) {
@@ -664,10 +925,10 @@ impl<'a> Evaluator<'a> {
                 let start = Instant::now();
                 let f = verify::refine(self.index, r, row, m, &e.pose, self.opts.refine_min_gain)?;
                 t.refine.push(ms_since(start));
-                geodesic(&f.rotation, r_gt).to_degrees()
+                Some(f.rotation)
             }
-            (Some(e), _, _) => geodesic(&e.pose.rotation, r_gt).to_degrees(),
-            _ => 180.0,
+            (Some(e), _, _) => Some(e.pose.rotation),
+            _ => None,
         })
     }
 }
@@ -695,48 +956,142 @@ pub fn evaluate(
             path: ann.path.clone(),
         });
     }
-    Ok(tally.report(ev.k_off(), opts.refine))
+    let mut models = BTreeMap::new();
+    for c in tally.specific.raw.keys() {
+        models.insert(c.clone(), candidates(index, c)?);
+    }
+    Ok(tally.report(ev.k_off(), opts.refine, models))
+}
+
+/// The distinct live models a query of `category` is matched against: those
+/// of the category, or of the whole index when it lacks the category.
+fn candidates(index: &Index, category: &str) -> Result<usize, EvalError> {
+    let (a, b) = index
+        .category_range(category)
+        .unwrap_or((0, index.n_models()));
+    let mut ids = HashSet::new();
+    for row in (a..b).filter(|&r| index.is_live(r)) {
+        ids.insert(index.model(row).map_err(SearchError::from)?.id.to_string());
+    }
+    Ok(ids.len())
+}
+
+/// "2: 1, 4: 3": crops per symmetry order (∞ continuous).
+fn orders_cell(o: &BTreeMap<Order, usize>) -> String {
+    let name = |k: Order| match k {
+        0 => "∞".to_string(),
+        k => k.to_string(),
+    };
+    let v: Vec<String> = o
+        .iter()
+        .map(|(&k, n)| format!("{}: {n}", name(k)))
+        .collect();
+    v.join(", ")
 }
 
 /// The report as Markdown tables laid out like the paper's Tables 2 and 3.
 pub fn markdown(r: &EvalReport) -> String {
-    let mut cols = r.categories.clone();
-    cols.push("mean".into());
+    let cats = &r.categories;
+    // "mean" stays the last column, as before the crop-weighted one came.
     let head = format!(
-        "| | {} |\n|---|{}\n",
-        cols.join(" | "),
-        "---|".repeat(cols.len())
+        "| | {} | mean (crops) | mean |\n|---|{}\n",
+        cats.join(" | "),
+        "---|".repeat(cats.len() + 2)
     );
+    // One row: a cell per category, then the crop-weighted and plain means.
+    let row = |name: &str, per: &dyn Fn(&str) -> String, crops: String, mean: String| {
+        let mut cells: Vec<String> = cats.iter().map(|c| per(c)).collect();
+        cells.extend([crops, mean]);
+        format!("| {name} | {} |\n", cells.join(" | "))
+    };
+    let f2 = |v: Option<&f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
+    let m = &r.mean_crops;
     let mut s = format!(
-        "Pose ({} queries): MedErr (°) / Acc_π/6\n\n{head}",
+        "Test set ({} crops): crops and test models (the index's models of the category, \
+         the candidates: Top-1 by chance is one over them) per category, crops per symmetry \
+         order about the up axis (1 none, ∞ continuous)\n\n{head}",
         r.queries
     );
-    let mut rows = vec![
-        ("category-specific", &r.pose_specific),
-        ("category-agnostic", &r.pose_agnostic),
-    ];
-    if let Some(t) = &r.pose_refined {
-        rows.push(("refined by silhouette", t));
+    let crops = |c: &str| r.pose_specific.get(c).map_or(0, |p| p.n).to_string();
+    s += &row("crops", &crops, r.queries.to_string(), String::new());
+    let models = |c: &str| {
+        r.models_per_category
+            .get(c)
+            .map_or("-".into(), |n| n.to_string())
+    };
+    s += &row("test models", &models, String::new(), String::new());
+    let chance = |c: &str| f2(r.chance_top1.get(c));
+    s += &row(
+        "Top-1 by chance",
+        &chance,
+        f2(Some(&m.chance_top1)),
+        chance("mean"),
+    );
+    let orders = |c: &str| r.symmetry.orders.get(c).map_or("-".into(), orders_cell);
+    s += &row("symmetry", &orders, String::new(), String::new());
+    let sy = &r.symmetry;
+    s += &format!(
+        "\nSymmetry orders: {} crops from the annotation, {} found by rendering the index's mesh",
+        sy.annotated, sy.detected
+    );
+    if sy.unknown > 0 {
+        s += &format!(
+            ", {} unknown and scored as none (models {})",
+            sy.unknown,
+            sy.unknown_models.join(", ")
+        );
     }
-    for (name, t) in rows {
-        let cells: Vec<String> = cols
-            .iter()
-            .map(|c| {
-                t.get(c).map_or("-".into(), |p| {
-                    format!("{:.1} / {:.2}", p.med_err_deg, p.acc_pi_6)
-                })
-            })
-            .collect();
-        s += &format!("| {name} | {} |\n", cells.join(" | "));
+    s += ".\nmean: the unweighted mean over the categories (the paper's); mean (crops): \
+          weighted by crops, MedErr the crop-weighted mean of the per-category medians, \
+          Acc_π/6, Top-1 and IoU the pooled value over all crops.\n";
+    s += &format!(
+        "\nPose ({} queries): MedErr (°) / Acc_π/6, raw and symmetry-aware (the error to \
+         the nearest pose the model's symmetry makes look the same)\n\n{head}",
+        r.queries
+    );
+    let pose = |p: Option<&PoseScore>| {
+        p.map_or("-".into(), |p| {
+            format!("{:.1} / {:.2}", p.med_err_deg, p.acc_pi_6)
+        })
+    };
+    let mut rows = vec![
+        (
+            "category-specific",
+            &r.pose_specific,
+            &m.pose_specific,
+            &r.pose_specific_sym,
+            &m.pose_specific_sym,
+        ),
+        (
+            "category-agnostic",
+            &r.pose_agnostic,
+            &m.pose_agnostic,
+            &r.pose_agnostic_sym,
+            &m.pose_agnostic_sym,
+        ),
+    ];
+    if let (Some(t), Some(ts), Some(c), Some(cs)) = (
+        &r.pose_refined,
+        &r.pose_refined_sym,
+        &m.pose_refined,
+        &m.pose_refined_sym,
+    ) {
+        rows.push(("refined by silhouette", t, c, ts, cs));
+    }
+    for (name, t, c, ts, cs) in rows {
+        for (label, t, c) in [
+            (name.to_string(), t, c),
+            (format!("{name}, symmetry-aware"), ts, cs),
+        ] {
+            let per = |k: &str| pose(t.get(k));
+            s += &row(&label, &per, pose(Some(c)), per("mean"));
+        }
     }
     s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
     for setup in ["GT", "Pred", "Off", "Cano", "Rand", "Off+Sil", "GT+Sil"] {
         let Some(t) = r.top1.get(setup) else { continue };
-        let cells: Vec<String> = cols
-            .iter()
-            .map(|c| t.get(c).map_or("-".into(), |v| format!("{v:.2}")))
-            .collect();
-        s += &format!("| {setup} | {} |\n", cells.join(" | "));
+        let per = |c: &str| f2(t.get(c));
+        s += &row(setup, &per, f2(m.top1.get(setup)), per("mean"));
     }
     s += &format!(
         "\nPose network + PnP latency per query: p50 {:.1} ms, p99 {:.1} ms\n",
@@ -750,14 +1105,11 @@ pub fn markdown(r: &EvalReport) -> String {
     if !stages.is_empty() {
         s += &format!("Per stage, p50 / p99 ms: {}\n", stages.join(", "));
     }
-    if let Some(m) = &r.mask_iou {
-        let cells: Vec<String> = cols
-            .iter()
-            .map(|c| m.get(c).map_or("-".into(), |v| format!("{v:.2}")))
-            .collect();
+    if let Some(t) = &r.mask_iou {
+        let per = |c: &str| f2(t.get(c));
         s += &format!(
-            "\nSilhouette IoU (predicted vs true, tight boxes, 32×32)\n\n{head}| mask IoU | {} |\n",
-            cells.join(" | ")
+            "\nSilhouette IoU (predicted vs true, tight boxes, 32×32)\n\n{head}{}",
+            row("mask IoU", &per, f2(m.mask_iou.as_ref()), per("mean"))
         );
     }
     if r.verify_candidates_mean > 0.0 {
@@ -799,5 +1151,144 @@ mod tests {
         let m = with_mean(per);
         assert_eq!(m["mean"].med_err_deg, 30.0);
         assert_eq!(m["mean"].acc_pi_6, 0.5);
+    }
+
+    fn deg(x: f64) -> f64 {
+        x.to_radians()
+    }
+
+    fn close(a: f64, b_deg: f64) -> bool {
+        (a.to_degrees() - b_deg).abs() < 1e-9
+    }
+
+    /// The true pose of a crop: azimuth 30°, elevation 20°, θ 5°.
+    fn r_gt() -> Matrix3<f64> {
+        pascal::opencv_rotation(&Viewpoint {
+            azimuth: deg(30.0),
+            elevation: deg(20.0),
+            theta: deg(5.0),
+            distance: 3.0,
+        })
+    }
+
+    #[test]
+    fn a_rectangular_table_turned_half_way_scores_zero() {
+        // The same crop's pose from azimuth 210°: the table turned 180°
+        // about its own up axis, which an order-2 model cannot show.
+        let flipped = pascal::opencv_rotation(&Viewpoint {
+            azimuth: deg(210.0),
+            elevation: deg(20.0),
+            theta: deg(5.0),
+            distance: 3.0,
+        });
+        let g = r_gt();
+        assert!(close(geodesic(&flipped, &g), 180.0));
+        assert!(close(symmetric_error(&flipped, &g, 1), 180.0));
+        assert!(symmetric_error(&flipped, &g, 2).to_degrees() < 1e-6);
+        assert!(symmetric_error(&flipped, &g, 4).to_degrees() < 1e-6);
+        assert!(symmetric_error(&flipped, &g, 0).to_degrees() < 1e-6);
+        // A half turn about the camera's optical axis instead (the turn on
+        // the wrong side, an in-plane flip) is a half turn about an axis u
+        // with u_z = ±sin 20° in the object frame: the best turn about the
+        // up axis (α = 180°) leaves cos Δ = 2·u_z² − 1, Δ = 180° − 2·20°.
+        let wrong_side = rot_z(std::f64::consts::PI) * g;
+        assert!(close(symmetric_error(&wrong_side, &g, 1), 180.0));
+        for o in [2, 4, 0] {
+            assert!(close(symmetric_error(&wrong_side, &g, o), 140.0), "{o}");
+        }
+    }
+
+    #[test]
+    fn symmetric_errors_by_hand() {
+        let g = r_gt();
+        let rx = crate::camera::rotation::rot_x;
+        let turned = |a: f64| g * rot_z(deg(a));
+        // 100° about the up axis: raw 100, order 2 min(100, 80), order 4
+        // min(100, 10, 80, 170) = 10, continuous 0.
+        let p = turned(100.0);
+        assert!(close(symmetric_error(&p, &g, 1), 100.0));
+        assert!(close(symmetric_error(&p, &g, 2), 80.0));
+        assert!(close(symmetric_error(&p, &g, 4), 10.0));
+        assert!(symmetric_error(&p, &g, 0).to_degrees() < 1e-6);
+        // 90°: order 2 cannot help, order 4 can.
+        assert!(close(symmetric_error(&turned(90.0), &g, 2), 90.0));
+        assert!(symmetric_error(&turned(90.0), &g, 4).to_degrees() < 1e-6);
+        // A tilt of 20° about the object's x axis after a half turn: raw
+        // 180 (tr = −1), order 2 and continuous leave the tilt, 20.
+        let p = g * rot_z(std::f64::consts::PI) * rx(deg(20.0));
+        assert!(close(symmetric_error(&p, &g, 1), 180.0));
+        assert!(close(symmetric_error(&p, &g, 2), 20.0));
+        assert!(close(symmetric_error(&p, &g, 0), 20.0));
+    }
+
+    #[test]
+    fn continuous_closed_form_matches_a_sweep() {
+        let mut rng = Rng::new(7);
+        for _ in 0..50 {
+            let a = crate::camera::rotation::random_rotation(&mut rng);
+            let b = crate::camera::rotation::random_rotation(&mut rng);
+            let closed = symmetric_error(&a, &b, 0);
+            let sweep = (0..36_000)
+                .map(|k| geodesic(&a, &(b * rot_z(deg(k as f64 / 100.0)))))
+                .fold(f64::INFINITY, f64::min);
+            // A 0.01° step lands within 0.005° of the optimum; the angle
+            // moves at most as fast as φ.
+            assert!(closed <= sweep + 1e-12, "{closed} {sweep}");
+            assert!(sweep - closed < deg(0.005), "{closed} {sweep}");
+            assert!(closed <= symmetric_error(&a, &b, 4) + 1e-12);
+            assert!(symmetric_error(&a, &b, 4) <= symmetric_error(&a, &b, 2));
+            assert!(symmetric_error(&a, &b, 2) <= geodesic(&a, &b));
+        }
+    }
+
+    #[test]
+    fn crop_weighted_means_by_hand() {
+        // a: 3 crops (errors 10, 20, 50: median 20, 2/3 under 30°),
+        // b: 1 crop (40: median 40, none under 30°).
+        let mut per = BTreeMap::new();
+        per.insert("a".to_string(), vec![10.0, 20.0, 50.0]);
+        per.insert("b".to_string(), vec![40.0]);
+        let m = with_mean(per);
+        assert_eq!(m["mean"].med_err_deg, 30.0);
+        assert!((m["mean"].acc_pi_6 - 1.0 / 3.0).abs() < 1e-12);
+        let c = crop_mean(&m);
+        assert_eq!(c.n, 4);
+        assert!((c.med_err_deg - (3.0 * 20.0 + 40.0) / 4.0).abs() < 1e-12);
+        assert!((c.acc_pi_6 - 0.5).abs() < 1e-12, "pooled: 2 of 4");
+
+        // The report: Top-1 pooled over crops, chance weighted by crops.
+        let mut t = Tally::default();
+        let g = Matrix3::identity();
+        for (cat, n) in [("a", 3), ("b", 1)] {
+            for _ in 0..n {
+                t.specific.push(cat, Some(&g), &g, 1);
+                t.agnostic.push(cat, None, &g, 1);
+            }
+        }
+        let hits = t.hits.entry(Setup::Off).or_default();
+        hits.insert("a".into(), (3, 3));
+        hits.insert("b".into(), (0, 1));
+        t.queries = 4;
+        let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 4)]);
+        let r = t.report(1, false, models);
+        assert_eq!(r.top1["Off"]["mean"], 0.5);
+        assert_eq!(r.mean_crops.top1["Off"], 0.75);
+        assert_eq!(r.chance_top1["a"], 0.5);
+        assert_eq!(r.chance_top1["mean"], 0.375);
+        assert!((r.mean_crops.chance_top1 - (3.0 * 0.5 + 0.25) / 4.0).abs() < 1e-12);
+        assert_eq!(r.mean_crops.pose_specific.med_err_deg, 0.0);
+        assert_eq!(r.mean_crops.pose_agnostic_sym.med_err_deg, 180.0);
+        assert_eq!(r.models_per_category["b"], 4);
+        let text = markdown(&r);
+        assert!(text.contains("| test models | 2 | 4 |"), "{text}");
+        assert!(
+            text.contains("| Off | 1.00 | 0.00 | 0.75 | 0.50 |"),
+            "{text}"
+        );
+        assert!(
+            text.contains("| category-specific, symmetry-aware |")
+                && text.contains("mean (crops): weighted by crops"),
+            "{text}"
+        );
     }
 }

@@ -1,5 +1,7 @@
 //! `viewdex eval` end to end on generated queries of fixture models with the
 //! untrained test networks: the tables' shape and bounds, not accuracy.
+//! Dining tables are among the categories for their symmetric models (order
+//! 2 and 4 about the up axis).
 
 use std::path::Path;
 use std::process::Command;
@@ -16,7 +18,7 @@ fn viewdex() -> Command {
 fn eval_reports_pose_and_top1_tables() {
     let dir = tempfile::tempdir().unwrap();
     let idx = dir.path().join("idx");
-    let cats = "chair,car,sofa";
+    let cats = "chair,car,diningtable";
     let o = viewdex()
         .arg("build-index")
         .arg(root().join("fixtures/shapenet"))
@@ -74,8 +76,14 @@ fn eval_reports_pose_and_top1_tables() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["queries"], 12);
-    for t in ["pose_specific", "pose_agnostic"] {
-        for c in ["chair", "car", "sofa", "mean"] {
+    let names = ["chair", "car", "diningtable"];
+    for t in [
+        "pose_specific",
+        "pose_agnostic",
+        "pose_specific_sym",
+        "pose_agnostic_sym",
+    ] {
+        for c in ["chair", "car", "diningtable", "mean"] {
             let e = r[t][c]["med_err_deg"].as_f64().unwrap();
             let a = r[t][c]["acc_pi_6"].as_f64().unwrap();
             assert!(
@@ -95,6 +103,62 @@ fn eval_reports_pose_and_top1_tables() {
         assert!(p50 >= 0.0 && p99 >= p50, "{stage}: {p50} {p99}");
     }
     assert_eq!(r["off_viewpoints"], 1, "the paper's Off: one viewpoint");
+    check_test_set_fields(&r, &idx, &names);
+    // Without the annotations' `symmetry` the orders are found by rendering
+    // the index's meshes, and agree with gen-queries'; a model the index
+    // lacks falls back to none and is counted.
+    let text = std::fs::read_to_string(q.join("annotations.jsonl")).unwrap();
+    let mut lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let mut want = r["symmetry"]["orders"].clone();
+    let gone = &lines[0];
+    let (cat, order) = (
+        gone["category"].as_str().unwrap().to_string(),
+        gone["symmetry"].to_string(),
+    );
+    let n = want[&cat][&order].as_u64().unwrap();
+    if n == 1 {
+        want[&cat].as_object_mut().unwrap().remove(&order);
+    } else {
+        want[&cat][&order] = serde_json::json!(n - 1);
+    }
+    let ones = want[&cat]["1"].as_u64().unwrap_or(0);
+    want[&cat]["1"] = serde_json::json!(ones + 1);
+    lines[0]["model_id"] = serde_json::json!("not-in-index");
+    for l in &mut lines {
+        l.as_object_mut().unwrap().remove("symmetry");
+    }
+    let plain = q.join("no-symmetry.jsonl");
+    let body: Vec<String> = lines.iter().map(|v| v.to_string()).collect();
+    std::fs::write(&plain, body.join("\n") + "\n").unwrap();
+    let o = viewdex()
+        .arg("eval")
+        .arg("-i")
+        .arg(&idx)
+        .arg("--queries")
+        .arg(&plain)
+        .args([
+            "--backend",
+            "tract",
+            "--setups",
+            "off",
+            "--json",
+            "--pose-model",
+        ])
+        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let sym = &d["symmetry"];
+    assert_eq!(sym["annotated"], 0, "{sym}");
+    assert_eq!(sym["detected"], 11, "{sym}");
+    assert_eq!(sym["unknown"], 1, "{sym}");
+    assert_eq!(sym["unknown_models"], serde_json::json!(["not-in-index"]));
+    assert_eq!(sym["orders"], want, "detected against annotated orders");
+    check_test_set_fields(&d, &idx, &names);
     let o = eval(&["--json", "--setups", "off", "--viewpoints", "3"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -105,6 +169,10 @@ fn eval_reports_pose_and_top1_tables() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
         text.contains("| category-specific |")
+            && text.contains("| category-specific, symmetry-aware |")
+            && text.contains("| test models | 6 | 6 | 6 |")
+            && text.contains("| Top-1 by chance | 0.17 |")
+            && text.contains("mean (crops): weighted by crops")
             && text.contains("| GT |")
             && text.contains("| Cano |"),
         "{text}"
@@ -146,4 +214,70 @@ fn eval_reports_pose_and_top1_tables() {
         e.contains("bad-camera.jsonl") && e.contains("line 2") && e.contains("fx"),
         "{e}"
     );
+}
+
+/// The test-set fields of an eval report `r` of index `idx` on crops of
+/// `cats`: counts, chance, symmetry-aware errors no worse than the raw ones,
+/// crop-weighted means.
+fn check_test_set_fields(r: &serde_json::Value, idx: &Path, cats: &[&str]) {
+    let o = viewdex()
+        .arg("info")
+        .arg(idx)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let mut crops = 0;
+    for c in info["categories"].as_array().unwrap() {
+        let name = c["name"].as_str().unwrap();
+        let size = c["end"].as_u64().unwrap() - c["start"].as_u64().unwrap();
+        assert!(cats.contains(&name), "{name}");
+        assert_eq!(r["models_per_category"][name], size, "{name}");
+        let chance = r["chance_top1"][name].as_f64().unwrap();
+        assert!(
+            (chance - 1.0 / size as f64).abs() < 1e-12,
+            "{name}: {chance}"
+        );
+        let n = r["pose_specific"][name]["n"].as_u64().unwrap();
+        let per_order: u64 = r["symmetry"]["orders"][name]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_u64().unwrap())
+            .sum();
+        assert_eq!(per_order, n, "{name}: crops per symmetry order");
+        crops += n;
+    }
+    assert_eq!(r["queries"], crops);
+    let m = &r["mean_crops"];
+    for (raw, sym) in [
+        ("pose_specific", "pose_specific_sym"),
+        ("pose_agnostic", "pose_agnostic_sym"),
+    ] {
+        let f = |t: &str, c: &str, k: &str| r[t][c][k].as_f64().unwrap();
+        for c in cats.iter().copied().chain(["mean"]) {
+            assert!(
+                f(sym, c, "med_err_deg") <= f(raw, c, "med_err_deg")
+                    && f(sym, c, "acc_pi_6") >= f(raw, c, "acc_pi_6"),
+                "{c}: {} against {}",
+                r[sym][c],
+                r[raw][c]
+            );
+        }
+        // Crop-weighted: with equal crops per category, the plain mean.
+        for k in ["med_err_deg", "acc_pi_6"] {
+            for t in [raw, sym] {
+                let w = m[t][k].as_f64().unwrap();
+                assert!((w - f(t, "mean", k)).abs() < 1e-9, "{t} {k}: {w}");
+            }
+        }
+        assert_eq!(m[raw]["n"], crops);
+    }
+    for (s, v) in r["top1"].as_object().unwrap() {
+        let w = m["top1"][s].as_f64().unwrap();
+        assert!((w - v["mean"].as_f64().unwrap()).abs() < 1e-9, "{s}: {w}");
+    }
+    let c = m["chance_top1"].as_f64().unwrap();
+    assert!((c - r["chance_top1"]["mean"].as_f64().unwrap()).abs() < 1e-12);
 }
