@@ -21,6 +21,7 @@ pub fn quiet_device_select() {
 }
 
 mod bench_cli;
+mod blender_crops;
 mod build_index;
 mod camera_grid;
 mod camera_pascal;

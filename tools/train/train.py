@@ -105,8 +105,11 @@ def train_pose(args):
     device = pick_device(args.device)
     tr = load_samples(args.data, split="train")
     va = load_samples(args.val, split="val") if args.val else _maybe_split(args.data, "val")
-    cfg = NetConfig(tr.size, args.width, args.depth, args.dim)
-    net = PoseNet(cfg).to(device)
+    cfg = NetConfig(tr.size, args.width, args.depth, args.dim, arch=args.arch)
+    net = PoseNet(cfg)
+    if args.pretrained:
+        net.backbone.load_imagenet(args.pretrained)
+    net = net.to(device)
     if getattr(args, "init", None):
         # Continue from an earlier checkpoint (its architecture wins over the flags).
         net, _ = load_pose(args.init, device)
@@ -154,6 +157,13 @@ def train_pose(args):
             opt.step()
             run.append(loss.item())
             step += 1
+            if args.max_minutes:
+                spent = time.time() - t0
+                if step == 20:
+                    # Equal-budget runs: the cosine schedule ends when the budget does.
+                    total = max(int(step / spent * args.max_minutes * 60), step + 1)
+                if spent >= args.max_minutes * 60:
+                    args.max_steps = step
             if args.max_steps and step >= args.max_steps:
                 break
         h = {
@@ -401,6 +411,13 @@ def add_common(p):
     p.add_argument("--warmup-steps", type=int, default=200, help="cosine: linear warm-up")
     p.add_argument("--weight-decay", type=float, default=1e-5)
     p.add_argument("--max-steps", type=int, default=0, help="stop after N steps (0: no limit)")
+    p.add_argument(
+        "--max-minutes",
+        type=float,
+        default=0,
+        help="pose stage: stop after N minutes of training, the cosine schedule fitted to it "
+        "from the speed of the first 20 steps (equal-budget comparisons; 0: no limit)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="auto (CUDA if available), cpu, cuda")
     p.add_argument("--no-blur", action="store_true")
@@ -414,6 +431,11 @@ def add_pose_args(p):
     p.add_argument("--alpha", type=float, default=1.0, help="weight of the dimension loss")
     p.add_argument("--no-jitter", action="store_true")
     p.add_argument("--init", help="start from this pose.pt (continue training) instead of random")
+    p.add_argument("--arch", default="resnet", choices=["resnet", "effnet-lite0"], help="backbone")
+    p.add_argument(
+        "--pretrained",
+        help="ImageNet weights for the backbone (effnet-lite0: efficientnet-lite0-57934424.pth)",
+    )
 
 
 def add_descriptor_args(p):
