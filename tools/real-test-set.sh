@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# The real test protocol (issue 15), end to end: real models from Debian packages,
+# split by model, crops of the val and test models drawn by Blender (a renderer that is
+# not ours) and by viewdex's own renderer, one index per split, `viewdex eval`.
+#
+#   tools/real-test-set.sh [DATA_DIR] [RESULTS_DIR]
+#       DATA_DIR     default /var/tmp/viewdex-data (packages, collection, crops, indexes)
+#       RESULTS_DIR  default DATA_DIR/real-eval (eval reports, .md and .json)
+#
+# Needs: a release build (`cargo build --release`), Debian's blender, python3-numpy and
+# assimp-utils (apt-get install -y blender python3-numpy assimp-utils), apt access for
+# `apt-get download`. Every step is skipped when its output exists (Blender crops and
+# gen-queries resume by themselves). ORT_DYLIB_PATH selects ONNX Runtime (faster);
+# without it eval uses tract. Pass VIEWDEX_EVAL_ARGS to add e.g. `--pose-model FILE`.
+# Times on the 2-core VM: packages ~1 min, collection 6 s, Blender ~2.5 min for 300
+# val crops and ~6 min for 600 test crops at 128 px, indexes ~15 s, evals ~1 min each.
+#
+# Debian's sweethome3d-furniture is reserved for an independent evaluation: nothing
+# here fetches or reads it.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+D="$(realpath -m "${1:-/var/tmp/viewdex-data}")"
+R="$(realpath -m "${2:-$D/real-eval}")"
+B="${VIEWDEX_BIN:-target/release/viewdex}"
+[ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
+command -v blender >/dev/null || { echo "blender not found (apt-get install blender python3-numpy)" >&2; exit 2; }
+mkdir -p "$D" "$R"
+
+bash tools/real-packages.sh "$D"
+[ -f "$D/real/manifest.json" ] || python3 tools/real_collection.py "$D" "$D/real"
+
+# The photographs among Plasma's wallpapers (not the paintings or drawings).
+mkdir -p "$D/backgrounds"
+for n in BytheWater ColdRipple DarkestHour EveningGlow FallenLeaf Grey OneStandsOut Path summer_1am; do
+  ln -sf "$D/pkgs/plasma-workspace-wallpapers/usr/share/wallpapers/$n/contents/images/1920x1080.jpg" \
+    "$D/backgrounds/$n.jpg"
+done
+
+blender_crops() {  # SPLIT COUNT SEED
+  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$D/real/$1" "$D/real-q/blender-$1" \
+    --count "$2" --seed "$3" --size 128 --split "$1" --backgrounds "$D/backgrounds"
+}
+blender_crops val 300 21
+blender_crops test 600 22
+"$B" gen-queries "$D/real/test" "$D/real-q/ours-test" --count 600 --seed 22 --split test --quiet
+
+for s in val test; do
+  [ -f "$D/real-index/$s/manifest.json" ] || "$B" build-index "$D/real/$s" -o "$D/real-index/$s"
+done
+
+ev() {  # NAME SPLIT QUERIES
+  # shellcheck disable=SC2086
+  "$B" eval -i "$D/real-index/$2" --queries "$3" --setups gt,pred,off,cano,rand,off-sil,gt-sil \
+    --refine ${VIEWDEX_EVAL_ARGS:-} > "$R/$1.md"
+  # shellcheck disable=SC2086
+  "$B" eval -i "$D/real-index/$2" --queries "$3" --setups gt,pred,off,cano,rand,off-sil,gt-sil \
+    --refine ${VIEWDEX_EVAL_ARGS:-} --json > "$R/$1.json"
+}
+ev blender-val val "$D/real-q/blender-val/annotations.jsonl"
+ev blender-test test "$D/real-q/blender-test/annotations.jsonl"
+ev ours-test test "$D/real-q/ours-test/annotations.jsonl"
+echo "reports in $R: blender-val, blender-test, ours-test (.md, .json)"
