@@ -138,6 +138,14 @@ class EffLiteBackbone(nn.Module):
 
     def __init__(self, in_channels, cfg: NetConfig):
         super().__init__()
+        self.rgb = in_channels == 3
+        if self.rgb:
+            from .card import MEAN, STD
+
+            std, mean = torch.tensor(STD), torch.tensor(MEAN)
+            # x = (v/255 − mean)/std  →  (v − 127)/128 = x·(255·std/128) + (255·mean − 127)/128
+            self.register_buffer("in_scale", (255 * std / 128).view(1, 3, 1, 1), persistent=False)
+            self.register_buffer("in_shift", ((255 * mean - 127) / 128).view(1, 3, 1, 1), persistent=False)
         self._conv_stem = nn.Conv2d(in_channels, 32, 3, 2, 1, bias=False)
         self._bn0 = _bn(32)
         blocks, cin = [], 32
@@ -152,6 +160,12 @@ class EffLiteBackbone(nn.Module):
         self.out_channels = 1280
 
     def forward(self, x):
+        # The published weights were trained on RGB scaled to [-1, 1], (v − 127) / 128
+        # (their stem's batch-norm statistics match that within 1 %, and miss ImageNet's
+        # mean/std scaling by 5× in variance); our inputs carry the card's mean/std, so
+        # undo it here (a per-channel affine, exported with the graph).
+        if self.rgb:
+            x = x * self.in_scale + self.in_shift
         x = nn.functional.relu6(self._bn0(self._conv_stem(x)))
         for b in self._blocks:
             x = b(x)
