@@ -14,8 +14,8 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Matrix3, Vector3};
-use viewdex::camera::{pascal, PinholeCamera, Pose, Viewpoint};
+use nalgebra::Vector3;
+use viewdex::camera::{pascal, Viewpoint};
 use viewdex::mesh::{self, LoadOptions, Mesh};
 use viewdex::render::framing::projected_box;
 use viewdex::render::{image_io, CpuRenderer, DepthImage, Renderer};
@@ -34,19 +34,15 @@ fn data_dir() -> PathBuf {
         .unwrap_or_else(|| repo().join("tests/data/blender"))
 }
 
-fn m3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
-    Matrix3::from_fn(|i, j| a[i][j])
-}
+use crate::gen_queries::{camera_of, m3};
 
-fn camera_of(a: &Annotation) -> PinholeCamera {
-    PinholeCamera {
-        pose: Pose::new(m3(&a.r), Vector3::from(a.t)),
-        fx: a.k[0][0],
-        fy: a.k[1][1],
-        cx: a.k[0][2],
-        cy: a.k[1][2],
-        width: a.image_size,
-        height: a.image_size,
+/// An annotation's viewpoint (degrees) in radians, as `camera::pascal` takes it.
+fn radians(vp: &viewdex::synth::ViewpointDeg) -> Viewpoint {
+    Viewpoint {
+        azimuth: vp.azimuth.to_radians(),
+        elevation: vp.elevation.to_radians(),
+        theta: vp.theta.to_radians(),
+        distance: vp.distance,
     }
 }
 
@@ -117,13 +113,7 @@ fn agreement(a: &Annotation, mesh: &Mesh, blender: &DepthImage) -> Agreement {
 /// t and dims, dims and box from the mesh viewdex loads. `Err` names the
 /// first field that is off.
 fn exact_fields(a: &Annotation, mesh: &Mesh) -> Result<(), String> {
-    let vp = &a.viewpoint;
-    let v = Viewpoint {
-        azimuth: vp.azimuth.to_radians(),
-        elevation: vp.elevation.to_radians(),
-        theta: vp.theta.to_radians(),
-        distance: vp.distance,
-    };
+    let v = radians(&a.viewpoint);
     let r = m3(&a.r);
     let dr = (pascal::opencv_rotation(&v) - r).norm();
     if dr > 1e-9 {
@@ -131,7 +121,7 @@ fn exact_fields(a: &Annotation, mesh: &Mesh) -> Result<(), String> {
             "R differs from opencv_rotation(viewpoint) by {dr:e}"
         ));
     }
-    if a.t != [0.0, 0.0, vp.distance] {
+    if a.t != [0.0, 0.0, a.viewpoint.distance] {
         return Err(format!("t {:?} is not (0, 0, distance)", a.t));
     }
     if a.k[2] != [0.0, 0.0, 1.0] || a.k[0][0] != a.k[1][1] || a.k[0][1] != 0.0 {
@@ -247,13 +237,7 @@ fn a_perturbed_camera_is_caught() {
 
         let mut turned = a.clone();
         turned.viewpoint.theta += 5.0;
-        let vp = &turned.viewpoint;
-        let v = Viewpoint {
-            azimuth: vp.azimuth.to_radians(),
-            elevation: vp.elevation.to_radians(),
-            theta: vp.theta.to_radians(),
-            distance: vp.distance,
-        };
+        let v = radians(&turned.viewpoint);
         let r = pascal::opencv_rotation(&v);
         turned.r = std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]));
         let g = agreement(&turned, mesh, &blender);

@@ -25,14 +25,14 @@ fn collection() -> Collection {
     Collection::load(&fixtures(), &[], &load).unwrap()
 }
 
-fn m3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
+pub(crate) fn m3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::new(
         a[0][0], a[0][1], a[0][2], a[1][0], a[1][1], a[1][2], a[2][0], a[2][1], a[2][2],
     )
 }
 
-/// The crop camera an annotation describes.
-fn camera_of(a: &Annotation) -> PinholeCamera {
+/// The crop camera an annotation describes (also used by `blender_crops`).
+pub(crate) fn camera_of(a: &Annotation) -> PinholeCamera {
     PinholeCamera {
         pose: Pose::new(m3(&a.r), Vector3::new(a.t[0], a.t[1], a.t[2])),
         fx: a.k[0][0],
