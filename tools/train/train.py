@@ -159,8 +159,10 @@ def train_pose(args):
             step += 1
             if args.max_minutes:
                 spent = time.time() - t0
-                if step == 20:
-                    # Equal-budget runs: the cosine schedule ends when the budget does.
+                if step >= 20:
+                    # Equal-budget runs: the cosine schedule ends when the budget does, its
+                    # length re-estimated every step from the speed so far (a machine whose
+                    # load changes would otherwise end the schedule early or late).
                     total = max(int(step / spent * args.max_minutes * 60), step + 1)
                 if spent >= args.max_minutes * 60:
                     args.max_steps = step
@@ -416,7 +418,7 @@ def add_common(p):
         type=float,
         default=0,
         help="pose stage: stop after N minutes of training, the cosine schedule fitted to it "
-        "from the speed of the first 20 steps (equal-budget comparisons; 0: no limit)",
+        "from the speed so far (equal-budget comparisons; 0: no limit)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="auto (CUDA if available), cpu, cuda")
