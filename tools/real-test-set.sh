@@ -24,6 +24,7 @@ R="$(realpath -m "${2:-$D/real-eval}")"
 B="${VIEWDEX_BIN:-target/release/viewdex}"
 [ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
 command -v blender >/dev/null || { echo "blender not found (apt-get install blender python3-numpy)" >&2; exit 2; }
+command -v assimp >/dev/null || { echo "assimp not found (apt-get install assimp-utils)" >&2; exit 2; }
 mkdir -p "$D" "$R"
 
 bash tools/real-packages.sh "$D"

@@ -32,16 +32,17 @@ fetch it).
 Frames. Each source has its own up and front axes (as assimp reads the file); every
 vertex and normal is turned so that up is +Y and the front faces −Z (ShapeNet), so
 that azimuth 0 looks at the object's front as for our generated models. The axes of
-each source were found by rendering every converted model at azimuths 0 and 90
-(`viewdex render --mode rgb`) and looking; per-model exceptions are listed in
+each source were found by rendering every converted model at azimuth 20° (and 0°, 90°,
+180° where unclear; `viewdex render --mode rgb`) and looking; per-model exceptions are listed in
 `OVERRIDES`. "Front" follows Pascal3D+: a car's or aeroplane's nose, the side of a chair
 or sofa one sits down from, a screen's display side; tables and bottles have no
 canonical front (their symmetry is found by rendering, `viewdex eval`).
 
-Split. Within each category the models are ordered by SHA-1 of `package/name`; the
+Split. Within each category the models are ordered by SHA-1 of `package/id`; the
 first round(0.4 n) (at least 1) are test, the next round(0.2 n) (when n >= 4) val, the
-rest train. Models whose normalised geometry equals an earlier model's (liveries, the
-same mesh in two packages) are dropped as duplicates, so no shape is in two splits.
+rest train. Models whose normalised vertex set equals an earlier model's (liveries, the
+same mesh in two packages; rounded to 1e-4) are dropped as duplicates, so no exact shape is
+in two splits (a re-meshed copy would not be caught).
 """
 
 import argparse
@@ -288,7 +289,17 @@ def main():
     a = ap.parse_args()
     if "sweethome3d-furniture" in a.packages.split(","):
         sys.exit("sweethome3d-furniture is reserved for an independent evaluation")
+    unknown = [p for p in a.packages.split(",") if p not in SOURCES]
+    if unknown:
+        sys.exit(f"unknown package(s) {', '.join(unknown)}; known: {', '.join(SOURCES)}")
+    if shutil.which("assimp") is None:
+        sys.exit("assimp not found (Debian: apt-get install assimp-utils)")
     os.makedirs(a.out, exist_ok=True)
+    # The manifest is written last: a run that stops part-way leaves none, so a
+    # script that skips a finished collection (tools/real-test-set.sh) redoes it.
+    manifest = os.path.join(a.out, "manifest.json")
+    if os.path.exists(manifest):
+        os.remove(manifest)
     entries, left_out, seen = [], [], {}
     with tempfile.TemporaryDirectory() as jar_tmp:
         for pkg in a.packages.split(","):
@@ -350,9 +361,12 @@ def main():
             f.write("".join(i + "\n" for i in ids))
     counts = {c: {s: sum(1 for e in es if e["split"] == s) for s in ("train", "val", "test")}
               for c, es in sorted(by_cat.items())}
-    with open(os.path.join(a.out, "manifest.json"), "w") as f:
+    if not entries:
+        sys.exit(f"no model converted ({len(left_out)} left out); nothing written to {a.out}")
+    with open(manifest + ".tmp", "w") as f:
         json.dump({"counts": counts, "models": sorted(entries, key=lambda e: e["id"]),
                    "left_out": left_out}, f, indent=1)
+    os.replace(manifest + ".tmp", manifest)
     for c, n in counts.items():
         print(f"{c:10} train {n['train']:3}  val {n['val']:3}  test {n['test']:3}")
     print(f"{len(entries)} models, {len(left_out)} left out → {a.out}/manifest.json")
