@@ -61,8 +61,7 @@ def main():
                 sys.exit(f"{' '.join(cmd)}: exit {p.returncode}: {p.stderr.strip()[-300:]}")
             res = json.loads(p.stdout)
             res = res[0] if isinstance(res, list) else res
-            top = (res.get("models") or res.get("results") or [{}])[0]
-            top_id = top.get("model_id") or top.get("id") or "?"
+            top_id = res["results"][0]["model_id"] if res["results"] else "?"
             img = cv2.imread(out)
             img = cv2.resize(img, (256, 256), interpolation=cv2.INTER_AREA)
             ok = top_id == r["model_id"]

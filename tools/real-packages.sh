@@ -5,9 +5,9 @@
 #
 #   bash tools/real-packages.sh DIR        → DIR/debs/*.deb, DIR/pkgs/<package>/usr/...
 #
-# Debian's sweethome3d-furniture is reserved for an independent evaluation:
-# it is not fetched (the sweethome3d package's own jar holds the default
-# catalogue that real_collection.py reads).
+# Only these packages are fetched; the furniture package reserved for an
+# independent evaluation (README, "Real test protocol") is not among them (the
+# sweethome3d package's own jar holds the catalogue real_collection.py reads).
 set -euo pipefail
 DIR="${1:?usage: real-packages.sh DIR}"
 PKGS=(sweethome3d minetest-mod-homedecor torcs-data crrcsim-data gl-117-data

@@ -15,8 +15,8 @@
 # Times on the 2-core VM: packages ~1 min, collection 6 s, Blender ~2.5 min for 300
 # val crops and ~6 min for 600 test crops at 128 px, indexes ~15 s, evals ~1 min each.
 #
-# Debian's sweethome3d-furniture is reserved for an independent evaluation: nothing
-# here fetches or reads it.
+# The furniture package reserved for an independent evaluation (README, "Real test
+# protocol") is neither fetched nor read here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 D="$(realpath -m "${1:-/var/tmp/viewdex-data}")"

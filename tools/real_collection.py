@@ -19,15 +19,15 @@ davis, small), a logo (gl-117's `gl-117.3ds`) or trucks (its "pickups") and is l
 
 | package | format | categories |
 |---|---|---|
-| sweethome3d (its jar's default catalogue, NOT sweethome3d-furniture) | OBJ | chair, sofa, diningtable, tvmonitor |
+| sweethome3d (its jar's own default catalogue) | OBJ | chair, sofa, diningtable, tvmonitor |
 | minetest-mod-homedecor | OBJ | chair, sofa, diningtable, bottle, tvmonitor |
 | torcs-data | AC3D `.acc` | car |
 | crrcsim-data | AC3D `.ac` | aeroplane |
 | gl-117-data | 3DS | aeroplane, boat |
 
-Debian's `sweethome3d-furniture` package is reserved for an independent evaluation:
-this script never reads it (it is not in the list, and the download script does not
-fetch it).
+Only the packages listed here are read (any other name is refused); the furniture
+package reserved for an independent evaluation (README, "Real test protocol") is not
+among them, and the download script does not fetch it.
 
 Frames. Each source has its own up and front axes (as assimp reads the file); every
 vertex and normal is turned so that up is +Y and the front faces −Z (ShapeNet), so
@@ -46,6 +46,7 @@ in two splits (a re-meshed copy would not be caught).
 """
 
 import argparse
+import gzip
 import hashlib
 import json
 import math
@@ -196,8 +197,6 @@ def package_version(pkg_dir):
     for name in sorted(os.listdir(doc)) if os.path.isdir(doc) else []:
         cl = os.path.join(doc, name, "changelog.Debian.gz")
         if os.path.isfile(cl):
-            import gzip
-
             with gzip.open(cl, "rt", errors="replace") as f:
                 m = re.match(r"\S+ \(([^)]+)\)", f.readline())
                 if m:
@@ -287,8 +286,6 @@ def main():
     ap.add_argument("out")
     ap.add_argument("--packages", default=",".join(SOURCES), help="comma-separated subset")
     a = ap.parse_args()
-    if "sweethome3d-furniture" in a.packages.split(","):
-        sys.exit("sweethome3d-furniture is reserved for an independent evaluation")
     unknown = [p for p in a.packages.split(",") if p not in SOURCES]
     if unknown:
         sys.exit(f"unknown package(s) {', '.join(unknown)}; known: {', '.join(SOURCES)}")

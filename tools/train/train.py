@@ -136,6 +136,11 @@ def train_pose(args):
         return path, info
 
     total = _total_steps(args, len(tr))
+    out_of_time = False
+
+    def done():
+        return out_of_time or bool(args.max_steps and step >= args.max_steps)
+
     for epoch in range(args.epochs):
         order = rng.permutation(len(tr))
         run = []
@@ -164,9 +169,8 @@ def train_pose(args):
                     # length re-estimated every step from the speed so far (a machine whose
                     # load changes would otherwise end the schedule early or late).
                     total = max(int(step / spent * args.max_minutes * 60), step + 1)
-                if spent >= args.max_minutes * 60:
-                    args.max_steps = step
-            if args.max_steps and step >= args.max_steps:
+                out_of_time = spent >= args.max_minutes * 60
+            if done():
                 break
         h = {
             "epoch": epoch + 1,
@@ -179,7 +183,7 @@ def train_pose(args):
         history.append(h)
         print(json.dumps(h), flush=True)
         save()
-        if args.max_steps and step >= args.max_steps:
+        if done():
             break
     path, info = save()
     print(f"wrote {path} ({info['seconds']} s on {device})")
