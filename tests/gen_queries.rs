@@ -646,3 +646,79 @@ fn bad_models_are_skipped_and_reported() {
         serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
     assert_eq!(meta["skipped_models"].as_array().unwrap().len(), 2);
 }
+
+/// `--lighting rich` and `--jpeg` change the look only: the same seed gives
+/// the same poses, annotations and depth images as the flat look, other
+/// object pixels, and the same bytes again on a second run; the default
+/// stays the flat look (old seeds keep their files).
+#[test]
+fn rich_lighting_and_jpeg_change_the_look_not_the_labels() {
+    let coll = collection();
+    let flat = QueryConfig {
+        seed: 91,
+        negatives: true,
+        ..QueryConfig::default()
+    };
+    assert_eq!(flat.lighting, synth::LightingMode::Flat);
+    assert_eq!(flat.jpeg_prob, 0.0);
+    let rich = QueryConfig {
+        lighting: synth::LightingMode::Rich,
+        jpeg_prob: 1.0,
+        ..flat.clone()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("c"),
+    );
+    gen(&coll, &flat, &a, 12, 2);
+    gen(&coll, &rich, &b, 12, 2);
+    gen(&coll, &rich, &c, 12, 1);
+    let (fa, fb) = (files_of(&a), files_of(&b));
+    assert!(fb == files_of(&c), "rich look is not deterministic");
+    let ann = |d: &Path| synth::read_annotations(&d.join("annotations.jsonl")).unwrap().0;
+    let (aa, ab) = (ann(&a), ann(&b));
+    let mut changed = 0;
+    for (i, (x, y)) in aa.iter().zip(&ab).enumerate() {
+        assert_eq!(
+            (x.r, x.t, x.k, x.corners_2d),
+            (y.r, y.t, y.k, y.corners_2d),
+            "sample {i}"
+        );
+        // Depth images (the labels of the mask head and descriptor) are equal.
+        let depth = |d: &Path, s: &Annotation| std::fs::read(d.join(&s.depth)).unwrap();
+        assert_eq!(depth(&a, x), depth(&b, y), "sample {i} depth");
+        // The object's pixels differ.
+        let img = |d: &Path, s: &Annotation| image_io::read_rgb_png(&d.join(&s.image)).unwrap();
+        let (z, _) = image_io::read_depth_png(&a.join(&x.depth)).unwrap();
+        let (ia, ib) = (img(&a, x), img(&b, y));
+        let diff: u64 = (0..z.data.len())
+            .filter(|&p| z.data[p] > 0.0)
+            .map(|p| {
+                (0..3)
+                    .map(|ch| ia.data[3 * p + ch].abs_diff(ib.data[3 * p + ch]) as u64)
+                    .sum::<u64>()
+            })
+            .sum();
+        changed += (diff > 0) as usize;
+    }
+    assert!(changed >= 10, "only {changed} of 12 crops look different");
+    assert_ne!(fa, fb);
+}
+
+/// `--backgrounds` reads JPEG photos as well as PNG ones.
+#[test]
+fn jpeg_backgrounds_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/crop-000005.jpg"),
+        dir.path().join("photo.jpg"),
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("broken.jpg"), b"\xff\xd8 not a jpeg").unwrap();
+    let (photos, bad) = synth::background::load_photos(dir.path()).unwrap();
+    assert_eq!(photos.len(), 1);
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(bad[0].contains("broken.jpg"), "{bad:?}");
+}

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Downloads and unpacks (without installing) the Debian packages that
 # tools/real_collection.py converts, plus the photos tools/blender_crops.py
-# uses as backgrounds. Idempotent; nothing here is committed.
+# uses as test backgrounds (plasma-workspace-wallpapers) and the different
+# photos training crops get (mate-backgrounds: never in a test crop). Idempotent; nothing here is committed.
 #
 #   bash tools/real-packages.sh DIR        → DIR/debs/*.deb, DIR/pkgs/<package>/usr/...
 #
@@ -11,7 +12,7 @@
 set -euo pipefail
 DIR="${1:?usage: real-packages.sh DIR}"
 PKGS=(sweethome3d minetest-mod-homedecor torcs-data crrcsim-data gl-117-data
-      plasma-workspace-wallpapers)
+      plasma-workspace-wallpapers mate-backgrounds)
 mkdir -p "$DIR/debs" "$DIR/pkgs"
 cd "$DIR/debs"
 for p in "${PKGS[@]}"; do

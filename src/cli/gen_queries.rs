@@ -26,9 +26,21 @@ pub struct Args {
     /// Comma-separated category names or synset ids (default: all).
     #[arg(long, value_delimiter = ',')]
     pub categories: Vec<String>,
-    /// Folder of PNG photos for backgrounds (random crops).
+    /// Folder of PNG or JPEG photos for backgrounds (random crops).
     #[arg(long)]
     pub backgrounds: Option<PathBuf>,
+    /// Probability of a photo background when --backgrounds is given.
+    #[arg(long, default_value_t = 0.7)]
+    pub photo_prob: f64,
+    /// How the object is lit: `flat` (one Lambert light per face, the look
+    /// the shipped networks were trained on) or `rich` (per-pixel normals,
+    /// flat or smooth, one to three coloured lights with highlights, a third
+    /// of the objects in greys).
+    #[arg(long, default_value = "flat")]
+    pub lighting: viewdex::synth::LightingMode,
+    /// Probability of JPEG compression artefacts (quality 25–95).
+    #[arg(long, default_value_t = 0.0)]
+    pub jpeg: f64,
     /// Probability of an occluder in front of the object (0..1).
     #[arg(long, default_value_t = 0.0)]
     pub occluders: f64,
@@ -80,6 +92,9 @@ pub fn run(args: Args) -> Result<i32> {
         negatives: args.negatives,
         canonical_symmetry: !args.no_canonical_symmetry,
         split: args.split.clone(),
+        photo_prob: args.photo_prob,
+        lighting: args.lighting,
+        jpeg_prob: args.jpeg,
         ..QueryConfig::default()
     };
     if let Some(dir) = &args.backgrounds {
@@ -89,7 +104,7 @@ pub fn run(args: Args) -> Result<i32> {
             log::warn!("skipping background {b}");
         }
         if photos.is_empty() {
-            bail!("{}: no readable PNG backgrounds", dir.display());
+            bail!("{}: no readable PNG or JPEG backgrounds", dir.display());
         }
         eprintln!("{} background photos from {}", photos.len(), dir.display());
         cfg.backgrounds = Arc::new(photos);

@@ -5,7 +5,8 @@
 
 use super::background::{self, fractal_noise, photo_colour, Shape};
 use super::image::{hsv_to_rgb, rgb_to_hsv, Img};
-use super::{Collection, QueryConfig, Streams};
+use super::jpeg;
+use super::{lighting, Collection, LightingMode, QueryConfig, Streams};
 use crate::camera::{pascal, PinholeCamera, Viewpoint};
 use crate::mesh::{Material, Mesh};
 use crate::render::{framing, Background, CpuRenderer, RenderError, Renderer, Shading};
@@ -176,8 +177,19 @@ pub(super) fn compose(
     // without it differs only where it is).
     let mesh = jitter_colours(&coll.models[model].mesh, rng);
     let shade = random_shading(rng);
-    let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
-    if rng.chance(cfg.pattern_prob) {
+    let (mut obj, obj_mask) = if cfg.lighting == LightingMode::Rich {
+        rich_object(&mesh, &hi, r, rng)?
+    } else {
+        let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
+        if rng.chance(cfg.pattern_prob) {
+            let depth = r.depth(&mesh, &[hi])?.remove(0);
+            surface_pattern(&mut obj, &depth.data, &hi, rng);
+        }
+        (obj, obj_mask)
+    };
+    if cfg.lighting == LightingMode::Rich && rng.chance(cfg.pattern_prob) {
+        // Over the lit colour (a multiplicative pattern keeps the shading's
+        // gradients, as one drawn into the albedo would).
         let depth = r.depth(&mesh, &[hi])?.remove(0);
         surface_pattern(&mut obj, &depth.data, &hi, rng);
     }
@@ -188,6 +200,41 @@ pub(super) fn compose(
     let occlusion = occlude(cfg, coll, r, &mut st.occluder, &mut img, &obj_mask, w);
     let out = photo_effects(cfg, &mut st.post, &img, s);
     Ok((out.to_rgb8(), occlusion))
+}
+
+/// The object under `--lighting rich`: its albedo (a third of the time in
+/// greys, as many real models are), lit per pixel from its depth render.
+fn rich_object(
+    mesh: &Mesh,
+    cam: &PinholeCamera,
+    r: &CpuRenderer,
+    rng: &mut Rng,
+) -> Result<(Img, Vec<bool>), RenderError> {
+    let mut mesh = std::borrow::Cow::Borrowed(mesh);
+    if rng.chance(0.35) {
+        let m = mesh.to_mut();
+        let v = rng.range(0.06, 0.9) as f32;
+        for mat in m.materials.iter_mut() {
+            let (h, s, _) = rgb_to_hsv(mat.diffuse);
+            let vv = (v * rng.range(0.85, 1.15) as f32).clamp(0.03, 1.0);
+            mat.diffuse = hsv_to_rgb(h, s * 0.12, vv);
+        }
+    }
+    let albedo = Shading {
+        light_dir: [0.0, 0.0, -1.0],
+        diffuse: 0.0,
+        ambient: 1.0,
+        background: Background::Color([0, 0, 0]),
+    };
+    let depth = r.depth(&mesh, &[*cam])?.remove(0);
+    let rgb = r.rgb(&mesh, &[*cam], &albedo)?.remove(0);
+    let lit = lighting::shade(
+        &Img::from_rgb8(&rgb),
+        &depth.data,
+        cam,
+        &lighting::Lighting::random(rng),
+    );
+    Ok((lit, depth.data.iter().map(|&z| z > 0.0).collect()))
 }
 
 /// What lies behind the object at w×w: a background (procedural or photo),
@@ -347,6 +394,11 @@ fn photo_effects(cfg: &QueryConfig, rng: &mut Rng, img: &Img, s: usize) -> Img {
     if cfg.noise_max > 0.0 {
         let sigma = rng.range(0.0, cfg.noise_max) as f32;
         out.add_noise(sigma, rng);
+    }
+    // Drawn only when asked for, so sets made without it keep their bytes.
+    if cfg.jpeg_prob > 0.0 && rng.chance(cfg.jpeg_prob) {
+        let quality = rng.range(25.0, 95.0).round() as u32;
+        out = jpeg::compress(&out, quality, true);
     }
     out
 }

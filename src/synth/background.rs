@@ -243,7 +243,25 @@ impl Shape {
 /// Longer side background photos are reduced to when loaded (memory).
 pub const PHOTO_MAX_SIDE: usize = 384;
 
-/// Loads every `.png` under `dir` (recursively, sorted by path), reduced to
+/// A PNG, or a JPEG through the texture decoder (size-checked before decoding).
+fn read_photo(f: &std::path::Path) -> Result<crate::render::RgbImage, String> {
+    let is_png = f
+        .extension()
+        .and_then(|x| x.to_str())
+        .is_some_and(|x| x.eq_ignore_ascii_case("png"));
+    if is_png {
+        return crate::render::image_io::read_rgb_png(f).map_err(|e| e.to_string());
+    }
+    let bytes = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
+    let t = crate::mesh::texture::decode(&bytes).map_err(|e| format!("{}: {e}", f.display()))?;
+    Ok(crate::render::RgbImage {
+        width: t.width,
+        height: t.height,
+        data: t.rgb,
+    })
+}
+
+/// Loads every `.png`, `.jpg` and `.jpeg` under `dir` (recursively, sorted by path), reduced to
 /// at most `PHOTO_MAX_SIDE`; unreadable files come back as messages.
 pub fn load_photos(dir: &std::path::Path) -> Result<(Vec<Img>, Vec<String>), super::SynthError> {
     let io = |p: &std::path::Path| {
@@ -257,11 +275,11 @@ pub fn load_photos(dir: &std::path::Path) -> Result<(Vec<Img>, Vec<String>), sup
             let p = e.map_err(io(&d))?.path();
             if p.is_dir() {
                 stack.push(p);
-            } else if p
-                .extension()
-                .and_then(|x| x.to_str())
-                .is_some_and(|x| x.eq_ignore_ascii_case("png"))
-            {
+            } else if p.extension().and_then(|x| x.to_str()).is_some_and(|x| {
+                ["png", "jpg", "jpeg"]
+                    .iter()
+                    .any(|e| x.eq_ignore_ascii_case(e))
+            }) {
                 files.push(p);
             }
         }
@@ -270,7 +288,7 @@ pub fn load_photos(dir: &std::path::Path) -> Result<(Vec<Img>, Vec<String>), sup
     let mut photos = Vec::new();
     let mut bad = Vec::new();
     for f in files {
-        match crate::render::image_io::read_rgb_png(&f) {
+        match read_photo(&f) {
             Ok(img) if img.width >= 8 && img.height >= 8 => {
                 let im = Img::from_rgb8(&img);
                 let long = im.w.max(im.h);
@@ -286,7 +304,7 @@ pub fn load_photos(dir: &std::path::Path) -> Result<(Vec<Img>, Vec<String>), sup
                 }
             }
             Ok(_) => bad.push(format!("{}: smaller than 8x8", f.display())),
-            Err(e) => bad.push(e.to_string()),
+            Err(e) => bad.push(e),
         }
     }
     Ok((photos, bad))

@@ -19,6 +19,8 @@ pub mod appearance;
 pub mod background;
 pub mod collection;
 pub mod image;
+pub mod jpeg;
+pub mod lighting;
 pub mod symmetry;
 pub mod writer;
 
@@ -145,6 +147,30 @@ impl Default for Jitter {
     }
 }
 
+/// How `gen-queries` lights the object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LightingMode {
+    /// One Lambert light per face over ambient, the material colours
+    /// jittered (the look of every crop before `rich`; the default, so old
+    /// seeds give the same files).
+    Flat,
+    /// Per-pixel normals (flat or smoothed), one to three coloured lights
+    /// with specular highlights, and a third of the objects in greys.
+    Rich,
+}
+
+impl std::str::FromStr for LightingMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "flat" => Ok(LightingMode::Flat),
+            "rich" => Ok(LightingMode::Rich),
+            _ => Err(format!("lighting {s:?}: choose flat or rich")),
+        }
+    }
+}
+
 /// Everything that decides a query set.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct QueryConfig {
@@ -174,6 +200,11 @@ pub struct QueryConfig {
     pub noise_max: f64,
     /// Probability of a photo background when `backgrounds` is not empty.
     pub photo_prob: f64,
+    /// How the object is lit: flat Lambert per face (what the shipped
+    /// networks saw) or per-pixel rich lighting (`lighting.rs`).
+    pub lighting: LightingMode,
+    /// Probability of JPEG compression artefacts (quality 25–95).
+    pub jpeg_prob: f64,
     /// Also render another model of the same category under the same camera.
     pub negatives: bool,
     /// Draw the azimuth of a symmetric model in its canonical range
@@ -207,6 +238,8 @@ impl Default for QueryConfig {
             blur_prob: 0.25,
             noise_max: 0.025,
             photo_prob: 0.7,
+            lighting: LightingMode::Flat,
+            jpeg_prob: 0.0,
             negatives: false,
             canonical_symmetry: true,
             split: "train".into(),
@@ -262,6 +295,7 @@ impl QueryConfig {
             ("lowres_prob", self.lowres_prob),
             ("blur_prob", self.blur_prob),
             ("photo_prob", self.photo_prob),
+            ("jpeg_prob", self.jpeg_prob),
         ] {
             if !(0.0..=1.0).contains(&p) {
                 return bad(format!("{name} {p} must be in [0, 1]"));

@@ -1,4 +1,5 @@
-"""python -m tools.train {pose,descriptor,mask,average,export,eval,bench,pascal3d,shapenet,all} …"""
+"""python -m tools.train
+{pose,descriptor,mask,average,from-onnx,export,eval,bench,pascal3d,shapenet,all} …"""
 
 import argparse
 import json
@@ -8,9 +9,19 @@ import sys
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in ("average", "export", "eval", "bench", "pascal3d", "shapenet", "mask"):
+    if argv and argv[0] in (
+        "average",
+        "from-onnx",
+        "export",
+        "eval",
+        "bench",
+        "pascal3d",
+        "shapenet",
+        "mask",
+    ):
         mod = {
             "average": "average",
+            "from-onnx": "from_onnx",
             "export": "export",
             "eval": "eval",
             "bench": "bench_onnx",
