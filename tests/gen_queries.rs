@@ -677,7 +677,11 @@ fn rich_lighting_and_jpeg_change_the_look_not_the_labels() {
     gen(&coll, &rich, &c, 12, 1);
     let (fa, fb) = (files_of(&a), files_of(&b));
     assert!(fb == files_of(&c), "rich look is not deterministic");
-    let ann = |d: &Path| synth::read_annotations(&d.join("annotations.jsonl")).unwrap().0;
+    let ann = |d: &Path| {
+        synth::read_annotations(&d.join("annotations.jsonl"))
+            .unwrap()
+            .0
+    };
     let (aa, ab) = (ann(&a), ann(&b));
     let mut changed = 0;
     for (i, (x, y)) in aa.iter().zip(&ab).enumerate() {

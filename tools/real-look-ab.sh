@@ -1,0 +1,107 @@
+#!/usr/bin/env bash
+# Issue 15's appearance experiment, end to end: fine-tune the shipped networks at equal
+# steps on two sets of crops that differ only in their look, and judge both on the real
+# validation split (Blender crops of the 15 real val models) and on generated validation.
+#
+#   tools/real-look-ab.sh [WORK_DIR]
+#
+# Arm A, flat: what the shipped networks saw (procedural backgrounds, one Lambert light).
+# Arm B, rich: `--backgrounds` (Debian mate-backgrounds' photographs, never the test
+# crops' plasma wallpapers), `--lighting rich`, `--jpeg 0.4`.
+# Both: the same seeds, so the same models, poses, boxes and occluders; 20,000 crops of the
+# 600 generated training models of `tools/train-shipped.sh`'s first collection and 8,000 of
+# the 36 real training models (a real model gets ~7× a generated one's crops), with
+# same-category negatives; then 3 joint epochs (1,680 steps, peak lr 3e-4, in-batch
+# negatives) from the shipped weights, recovered from the ONNX files (`tools.train
+# from-onnx`). Needs the data of tools/real-test-set.sh (VIEWDEX_DATA) and a
+# tools/train-shipped.sh work folder's coll-train, coll-test and q-val (VIEWDEX_TRAIN).
+# Every step is skipped when its output exists, so a killed run resumes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W="${1:-/var/tmp/viewdex-ab}"
+D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
+T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
+B="${VIEWDEX_BIN:-target/release/viewdex}"
+PY="${PYTHON:-tools/.venv/bin/python}"
+mkdir -p "$W"
+[ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
+for f in "$D/real/train" "$D/real/val" "$D/real-q/blender-val/annotations.jsonl" \
+  "$T/coll-train" "$T/coll-test" "$T/q-val/annotations.jsonl"; do
+  [ -e "$f" ] || { echo "missing $f (tools/real-test-set.sh, tools/train-shipped.sh)" >&2; exit 2; }
+done
+
+bash tools/real-packages.sh "$D" >/dev/null
+mkdir -p "$D/train-backgrounds"
+for f in "$D"/pkgs/mate-backgrounds/usr/share/backgrounds/mate/nature/*.jpg \
+  "$D/pkgs/mate-backgrounds/usr/share/backgrounds/mate/abstract/Elephants.jpg"; do
+  ln -sf "$f" "$D/train-backgrounds/$(basename "$f")"
+done
+
+RICH=(--backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4)
+q() { "$B" gen-queries "$@" --negatives --occluders 0.1 --quiet; }
+q "$T/coll-train" "$W/qA-gen" --count 20000 --seed 301
+q "$D/real/train" "$W/qA-real" --count 8000 --seed 302
+q "$T/coll-train" "$W/qB-gen" --count 20000 --seed 301 "${RICH[@]}"
+q "$D/real/train" "$W/qB-real" --count 8000 --seed 302 "${RICH[@]}"
+for arm in A B; do
+  [ -f "$W/q$arm/annotations.jsonl" ] || python3 - "$W" "$arm" <<'PY'
+import json, os, sys
+w, arm = sys.argv[1], sys.argv[2]
+os.makedirs(f"{w}/q{arm}", exist_ok=True)
+tmp = f"{w}/q{arm}/annotations.jsonl.tmp"
+with open(tmp, "w") as out:
+    for part in ("gen", "real"):
+        base = os.path.abspath(f"{w}/q{arm}-{part}")
+        for line in open(f"{base}/annotations.jsonl"):
+            r = json.loads(line)
+            for k in ("image", "depth", "negative_depth"):
+                if r.get(k):
+                    r[k] = os.path.join(base, r[k])
+            out.write(json.dumps(r) + "\n")
+os.replace(tmp, f"{w}/q{arm}/annotations.jsonl")
+PY
+done
+
+[ -f "$W/shipped-ck/depth.pt" ] || "$PY" -m tools.train from-onnx --pose fixtures/models/pose.onnx \
+  --depth fixtures/models/depth.onnx --data "$W/qA" --out "$W/shipped-ck" --threads 1
+
+# The two arms side by side, one thread each (equal steps, so load does not favour either).
+train() {
+  [ -f "$W/ft$1/depth.pt" ] && return 0
+  OMP_NUM_THREADS=1 "$PY" -m tools.train descriptor --pose "$W/shipped-ck/pose.pt" \
+    --init-depth "$W/shipped-ck/depth.pt" --data "$W/q$1" --val "$T/q-val" --out "$W/ft$1.tmp" \
+    --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 > "$W/ft$1.log" 2>&1
+  rm -rf "$W/ft$1" && mv "$W/ft$1.tmp" "$W/ft$1"
+}
+train A & train B & wait
+[ -f "$W/ftA/depth.pt" ] && [ -f "$W/ftB/depth.pt" ] || { echo "training failed: $W/ft*.log" >&2; exit 1; }
+
+for arm in A B; do
+  E="$W/ft$arm"
+  [ -f "$E/models/pose.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
+  [ -f "$E/index-real-val/manifest.json" ] || "$B" build-index "$D/real/val" -o "$E/index-real-val" \
+    --model-dir "$E/models"
+  [ -f "$E/index-gen-val/manifest.json" ] || "$B" build-index "$T/coll-test" -o "$E/index-gen-val" \
+    --model-dir "$E/models"
+  "$B" eval -i "$E/index-real-val" --queries "$D/real-q/blender-val/annotations.jsonl" \
+    --setups gt,off --pose-model "$E/models/pose.onnx" > "$E/blender-val.md"
+  "$B" eval -i "$E/index-gen-val" --queries "$T/q-val/annotations.jsonl" --setups gt,off \
+    --pose-model "$E/models/pose.onnx" > "$E/gen-val.md"
+done
+
+# The candidate chosen on validation: the mean of arm B and its start (WiSE-FT), with a new
+# silhouette head (8 epochs over 7,000 crops of each of the four folders; occluded crops
+# skipped), judged with every setup on the Blender val crops. Not shipped: its test figures
+# (README, "Real test protocol") did not confirm the validation gain.
+S="$W/avg-shipped-B"
+[ -f "$S/pose.pt" ] || "$PY" -m tools.train average "$W/shipped-ck" "$W/ftB" --out "$S"
+[ -f "$S/pose.onnx" ] || "$PY" -m tools.train export --ckpt "$S"
+[ -f "$W/mask-S-B/pose.onnx" ] || "$PY" -m tools.train mask --pose "$S/pose.onnx" \
+  --data "$W/qA-gen" "$W/qB-gen" "$W/qA-real" "$W/qB-real" --limit 7000 --val "$T/q-val" \
+  --out "$W/mask-S-B" --epochs 8
+M="$W/mask-S-B"
+[ -f "$M/index-real-val/manifest.json" ] || "$B" build-index "$D/real/val" -o "$M/index-real-val" \
+  --model-dir "$M"
+"$B" eval -i "$M/index-real-val" --queries "$D/real-q/blender-val/annotations.jsonl" \
+  --setups gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$M/pose.onnx" > "$M/blender-val.md"
+echo "reports: $W/ft{A,B}/{blender,gen}-val.md, $M/blender-val.md"
