@@ -449,15 +449,18 @@ impl Tally {
             .iter()
             .map(|(c, e)| (c.as_str(), e.len()))
             .collect();
-        let chance = |c: &str| models.get(c).map_or(0.0, |&m| 1.0 / m.max(1) as f64);
-        let mut chance_top1: BTreeMap<String, f64> =
-            categories.iter().map(|c| (c.clone(), chance(c))).collect();
-        let n_crops: usize = crops.values().sum();
-        let chance_crops = crops
+        // A category without a live model has no chance figure (its crops
+        // cannot be retrieved at all): left out of the map and the means.
+        let chance = |c: &str| models.get(c).filter(|&&m| m > 0).map(|&m| 1.0 / m as f64);
+        let mut chance_top1: BTreeMap<String, f64> = categories
             .iter()
-            .map(|(c, &n)| n as f64 * chance(c))
-            .sum::<f64>()
-            / n_crops.max(1) as f64;
+            .filter_map(|c| chance(c).map(|p| (c.clone(), p)))
+            .collect();
+        let (weighted, n_crops) = crops
+            .iter()
+            .filter_map(|(c, &n)| chance(c).map(|p| (n as f64 * p, n)))
+            .fold((0.0, 0usize), |a, b| (a.0 + b.0, a.1 + b.1));
+        let chance_crops = weighted / n_crops.max(1) as f64;
         let chance_mean = chance_top1.values().sum::<f64>() / chance_top1.len().max(1) as f64;
         chance_top1.insert("mean".into(), chance_mean);
         let (pose_specific, pose_specific_sym, cs, css) = self.specific.scores();
@@ -1257,20 +1260,23 @@ mod tests {
         assert!((c.acc_pi_6 - 0.5).abs() < 1e-12, "pooled: 2 of 4");
 
         // The report: Top-1 pooled over crops, chance weighted by crops.
-        let mut t = Tally::default();
-        let g = Matrix3::identity();
-        for (cat, n) in [("a", 3), ("b", 1)] {
-            for _ in 0..n {
-                t.specific.push(cat, Some(&g), &g, 1);
-                t.agnostic.push(cat, None, &g, 1);
+        let tally = || {
+            let mut t = Tally::default();
+            let g = Matrix3::identity();
+            for (cat, n) in [("a", 3), ("b", 1)] {
+                for _ in 0..n {
+                    t.specific.push(cat, Some(&g), &g, 1);
+                    t.agnostic.push(cat, None, &g, 1);
+                }
             }
-        }
-        let hits = t.hits.entry(Setup::Off).or_default();
-        hits.insert("a".into(), (3, 3));
-        hits.insert("b".into(), (0, 1));
-        t.queries = 4;
+            let hits = t.hits.entry(Setup::Off).or_default();
+            hits.insert("a".into(), (3, 3));
+            hits.insert("b".into(), (0, 1));
+            t.queries = 4;
+            t
+        };
         let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 4)]);
-        let r = t.report(1, false, models);
+        let r = tally().report(1, false, models);
         assert_eq!(r.top1["Off"]["mean"], 0.5);
         assert_eq!(r.mean_crops.top1["Off"], 0.75);
         assert_eq!(r.chance_top1["a"], 0.5);
@@ -1284,6 +1290,18 @@ mod tests {
         assert!(
             text.contains("| Off | 1.00 | 0.00 | 0.75 | 0.50 |"),
             "{text}"
+        );
+        // A category whose models are all gone from the index has no chance
+        // figure (not 1.0), and the means leave it out.
+        let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 0)]);
+        let r0 = tally().report(1, false, models);
+        assert!(!r0.chance_top1.contains_key("b"), "{:?}", r0.chance_top1);
+        assert_eq!(r0.chance_top1["mean"], 0.5);
+        assert!((r0.mean_crops.chance_top1 - 0.5).abs() < 1e-12);
+        assert!(
+            markdown(&r0).contains("| Top-1 by chance | 0.50 | - |"),
+            "{}",
+            markdown(&r0)
         );
         assert!(
             text.contains("| category-specific, symmetry-aware |")

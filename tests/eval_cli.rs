@@ -164,9 +164,20 @@ fn eval_reports_pose_and_top1_tables() {
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["off_viewpoints"], 3);
     assert!(r["top1"]["Off"]["mean"].as_f64().is_some());
-    // Markdown tables by default.
-    let o = eval(&["--setups", "gt,cano"]);
+    // Markdown tables by default; --json-out writes the JSON of the same run beside them.
+    let json_out = dir.path().join("report.json");
+    let o = eval(&[
+        "--setups",
+        "gt,cano",
+        "--json-out",
+        json_out.to_str().unwrap(),
+    ]);
     let text = String::from_utf8_lossy(&o.stdout);
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json_out).unwrap()).unwrap();
+    assert_eq!(j["queries"], 12);
+    assert!(j["top1"]["GT"]["mean"].as_f64().is_some() && j["top1"].get("Off").is_none());
+    assert!(!json_out.with_extension("json.tmp").exists());
     assert!(
         text.contains("| category-specific |")
             && text.contains("| category-specific, symmetry-aware |")

@@ -52,10 +52,7 @@ done
 ev() {  # NAME SPLIT QUERIES
   # shellcheck disable=SC2086
   "$B" eval -i "$D/real-index/$2" --queries "$3" --setups gt,pred,off,cano,rand,off-sil,gt-sil \
-    --refine ${VIEWDEX_EVAL_ARGS:-} > "$R/$1.md"
-  # shellcheck disable=SC2086
-  "$B" eval -i "$D/real-index/$2" --queries "$3" --setups gt,pred,off,cano,rand,off-sil,gt-sil \
-    --refine ${VIEWDEX_EVAL_ARGS:-} --json > "$R/$1.json"
+    --refine ${VIEWDEX_EVAL_ARGS:-} --json-out "$R/$1.json" > "$R/$1.md"
 }
 ev blender-val val "$D/real-q/blender-val/annotations.jsonl"
 ev blender-test test "$D/real-q/blender-test/annotations.jsonl"

@@ -66,6 +66,10 @@ pub struct Args {
     /// Print the report as JSON instead of Markdown tables.
     #[arg(long)]
     pub json: bool,
+    /// Also write the JSON report to this file (written whole, then renamed
+    /// into place), so one run gives both the tables and the JSON.
+    #[arg(long, value_name = "FILE")]
+    pub json_out: Option<std::path::PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<i32> {
@@ -98,6 +102,12 @@ pub fn run(a: Args) -> Result<i32> {
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .map_err(super::words::eval)
         .with_context(|| format!("evaluating on {}", a.queries.display()))?;
+    if let Some(path) = &a.json_out {
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(&report)? + "\n")
+            .and_then(|_| std::fs::rename(&tmp, path))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
