@@ -661,6 +661,13 @@ fn rich_lighting_and_jpeg_change_the_look_not_the_labels() {
     };
     assert_eq!(flat.lighting, synth::LightingMode::Flat);
     assert_eq!(flat.jpeg_prob, 0.0);
+    // At their defaults the new settings stay out of meta.json, so a set
+    // written before they existed still resumes (its settings compare equal).
+    let meta = serde_json::to_value(&flat).unwrap();
+    assert!(
+        meta.get("lighting").is_none() && meta.get("jpeg_prob").is_none(),
+        "{meta}"
+    );
     let rich = QueryConfig {
         lighting: synth::LightingMode::Rich,
         jpeg_prob: 1.0,
@@ -677,6 +684,10 @@ fn rich_lighting_and_jpeg_change_the_look_not_the_labels() {
     gen(&coll, &rich, &c, 12, 1);
     let (fa, fb) = (files_of(&a), files_of(&b));
     assert!(fb == files_of(&c), "rich look is not deterministic");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["config"]["lighting"], "rich", "{meta}");
+    assert_eq!(meta["config"]["jpeg_prob"], 1.0);
     let ann = |d: &Path| {
         synth::read_annotations(&d.join("annotations.jsonl"))
             .unwrap()

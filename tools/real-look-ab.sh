@@ -15,10 +15,12 @@
 # negatives) from the shipped weights, recovered from the ONNX files (`tools.train
 # from-onnx`). Needs the data of tools/real-test-set.sh (VIEWDEX_DATA) and a
 # tools/train-shipped.sh work folder's coll-train, coll-test and q-val (VIEWDEX_TRAIN).
-# Every step is skipped when its output exists, so a killed run resumes.
+# Every step is skipped when its output exists, so a killed run resumes. The Top-1 figures of
+# docs/training.md are means over the categories with >= 2 models, from the JSON reports.
 set -euo pipefail
+shopt -s nullglob
 cd "$(dirname "$0")/.."
-W="${1:-/var/tmp/viewdex-ab}"
+W="${1:-/var/tmp/viewdex-look}"
 D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
 T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
 B="${VIEWDEX_BIN:-target/release/viewdex}"
@@ -83,10 +85,11 @@ for arm in A B; do
     --model-dir "$E/models"
   [ -f "$E/index-gen-val/manifest.json" ] || "$B" build-index "$T/coll-test" -o "$E/index-gen-val" \
     --model-dir "$E/models"
-  "$B" eval -i "$E/index-real-val" --queries "$D/real-q/blender-val/annotations.jsonl" \
-    --setups gt,off --pose-model "$E/models/pose.onnx" > "$E/blender-val.md"
-  "$B" eval -i "$E/index-gen-val" --queries "$T/q-val/annotations.jsonl" --setups gt,off \
-    --pose-model "$E/models/pose.onnx" > "$E/gen-val.md"
+  [ -f "$E/blender-val.json" ] || "$B" eval -i "$E/index-real-val" \
+    --queries "$D/real-q/blender-val/annotations.jsonl" --setups gt,off \
+    --pose-model "$E/models/pose.onnx" --json-out "$E/blender-val.json" > "$E/blender-val.md"
+  [ -f "$E/gen-val.json" ] || "$B" eval -i "$E/index-gen-val" --queries "$T/q-val/annotations.jsonl" \
+    --setups gt,off --pose-model "$E/models/pose.onnx" --json-out "$E/gen-val.json" > "$E/gen-val.md"
 done
 
 # The candidate chosen on validation: the mean of arm B and its start (WiSE-FT), with a new
@@ -96,12 +99,17 @@ done
 S="$W/avg-shipped-B"
 [ -f "$S/pose.pt" ] || "$PY" -m tools.train average "$W/shipped-ck" "$W/ftB" --out "$S"
 [ -f "$S/pose.onnx" ] || "$PY" -m tools.train export --ckpt "$S"
-[ -f "$W/mask-S-B/pose.onnx" ] || "$PY" -m tools.train mask --pose "$S/pose.onnx" \
-  --data "$W/qA-gen" "$W/qB-gen" "$W/qA-real" "$W/qB-real" --limit 7000 --val "$T/q-val" \
-  --out "$W/mask-S-B" --epochs 8
+# mask.py writes pose.onnx before it checks the graft: the folder counts once it is renamed.
 M="$W/mask-S-B"
+if [ ! -d "$M" ]; then
+  rm -rf "$M.tmp"
+  "$PY" -m tools.train mask --pose "$S/pose.onnx" --data "$W/qA-gen" "$W/qB-gen" \
+    "$W/qA-real" "$W/qB-real" --limit 7000 --val "$T/q-val" --out "$M.tmp" --epochs 8
+  mv "$M.tmp" "$M"
+fi
 [ -f "$M/index-real-val/manifest.json" ] || "$B" build-index "$D/real/val" -o "$M/index-real-val" \
   --model-dir "$M"
-"$B" eval -i "$M/index-real-val" --queries "$D/real-q/blender-val/annotations.jsonl" \
-  --setups gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$M/pose.onnx" > "$M/blender-val.md"
-echo "reports: $W/ft{A,B}/{blender,gen}-val.md, $M/blender-val.md"
+[ -f "$M/blender-val.json" ] || "$B" eval -i "$M/index-real-val" \
+  --queries "$D/real-q/blender-val/annotations.jsonl" --setups gt,pred,off,cano,rand,off-sil,gt-sil \
+  --refine --pose-model "$M/pose.onnx" --json-out "$M/blender-val.json" > "$M/blender-val.md"
+echo "reports: $W/ft{A,B}/{blender,gen}-val.{md,json}, $M/blender-val.{md,json}"

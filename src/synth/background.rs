@@ -243,7 +243,7 @@ impl Shape {
 /// Longer side background photos are reduced to when loaded (memory).
 pub const PHOTO_MAX_SIDE: usize = 384;
 
-/// A PNG, or a JPEG through the texture decoder (size-checked before decoding).
+/// A PNG, or a JPEG through `query`'s photo reader (size-checked before decoding).
 fn read_photo(f: &std::path::Path) -> Result<crate::render::RgbImage, String> {
     let is_png = f
         .extension()
@@ -252,13 +252,8 @@ fn read_photo(f: &std::path::Path) -> Result<crate::render::RgbImage, String> {
     if is_png {
         return crate::render::image_io::read_rgb_png(f).map_err(|e| e.to_string());
     }
-    let bytes = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
-    let t = crate::mesh::texture::decode(&bytes).map_err(|e| format!("{}: {e}", f.display()))?;
-    Ok(crate::render::RgbImage {
-        width: t.width,
-        height: t.height,
-        data: t.rgb,
-    })
+    // The photo reader: regular files only, a size cap, EXIF orientation.
+    crate::render::image_io::read_photo(f).map_err(|e| e.to_string())
 }
 
 /// Loads every `.png`, `.jpg` and `.jpeg` under `dir` (recursively, sorted by path), reduced to

@@ -210,6 +210,35 @@ mod tests {
     }
 
     #[test]
+    fn colours_survive_quality_100_with_subsampled_chroma() {
+        // A smooth colour gradient of odd size: at quality 100 only the
+        // 4:2:0 chroma and rounding differ, so every channel comes back.
+        let (w, h) = (21, 13);
+        let mut img = Img::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let (u, v) = (x as f32 / w as f32, y as f32 / h as f32);
+                img.set(x, y, [0.9 * u + 0.05, 0.8 * v + 0.1, 0.9 - 0.6 * u * v]);
+            }
+        }
+        for subsample in [false, true] {
+            let out = compress(&img, 100, subsample);
+            let e = mean_abs(&out, &img);
+            assert!(e < 0.02, "subsample {subsample}: {e}");
+            // A flat colour (not grey) keeps its hue.
+            let mut red = Img::new(9, 9);
+            for p in red.data.chunks_exact_mut(3) {
+                p.copy_from_slice(&[0.8, 0.2, 0.1]);
+            }
+            let r = compress(&red, 60, subsample).px(4, 4);
+            assert!(
+                (r[0] - 0.8).abs() < 0.02 && (r[1] - 0.2).abs() < 0.02 && (r[2] - 0.1).abs() < 0.02,
+                "{r:?}"
+            );
+        }
+    }
+
+    #[test]
     fn flat_images_survive_and_low_quality_loses_more() {
         let mut flat = Img::new(20, 12);
         for v in flat.data.iter_mut() {

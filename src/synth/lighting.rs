@@ -5,8 +5,10 @@
 //! this module lights it per pixel from its depth render:
 //!
 //! * **normals** from the back-projected depth, each axis taking the
-//!   one-sided difference with the smaller depth step, so flat faces stay
-//!   exactly flat and silhouettes do not bleed into the background;
+//!   one-sided difference on the side where the surface continues
+//!   straightest (smaller second difference, else smaller step), so flat
+//!   faces stay exactly flat up to a crease and silhouettes do not bleed
+//!   into the background;
 //! * optional **smooth shading**: a depth-aware Gaussian over the normals
 //!   (neighbours more than 2 % of the depth away do not count), so curved
 //!   meshes lose their facets the way vertex-normal shading does;
@@ -54,7 +56,7 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
 
 impl Lighting {
     /// A key light from the upper hemisphere on the camera's side, up to two
-    /// weaker fill lights from anywhere above the horizon, warm or cool
+    /// weaker fill lights from random directions, mostly above, warm or cool
     /// tints, matte to glossy highlights, flat or smooth normals.
     pub fn random(rng: &mut Rng) -> Lighting {
         let n = 1 + (rng.chance(0.6) as usize) + (rng.chance(0.4) as usize);
@@ -134,12 +136,25 @@ pub fn normals(depth: &[f32], cam: &PinholeCamera) -> Vec<[f32; 3]> {
         })
         .collect();
     let sub = |a: [f32; 3], b: [f32; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-    // The one-sided difference along an axis with the smaller depth step.
-    let diff = |p: usize, prev: Option<usize>, next: Option<usize>| {
+    // The one-sided difference along an axis on the side where the surface
+    // continues straightest: the smaller second difference of depth (a
+    // crease or an edge bends the other side), else the smaller depth step.
+    let diff = |p: usize,
+                prev2: Option<usize>,
+                prev: Option<usize>,
+                next: Option<usize>,
+                next2: Option<usize>| {
         let ok = |q: Option<usize>| q.filter(|&q| depth[q] > 0.0);
         match (ok(prev), ok(next)) {
             (Some(a), Some(b)) => {
-                if (depth[b] - depth[p]).abs() <= (depth[p] - depth[a]).abs() {
+                let bend = |q: Option<usize>, m: usize| {
+                    ok(q).map(|q| (depth[q] - 2.0 * depth[m] + depth[p]).abs())
+                };
+                let forward = match (bend(prev2, a), bend(next2, b)) {
+                    (Some(ea), Some(eb)) if ea != eb => eb < ea,
+                    _ => (depth[b] - depth[p]).abs() <= (depth[p] - depth[a]).abs(),
+                };
+                if forward {
                     Some(sub(pts[b], pts[p]))
                 } else {
                     Some(sub(pts[p], pts[a]))
@@ -156,8 +171,20 @@ pub fn normals(depth: &[f32], cam: &PinholeCamera) -> Vec<[f32; 3]> {
                 return [0.0; 3];
             }
             let (x, y) = (p % w, p / w);
-            let dx = diff(p, (x > 0).then(|| p - 1), (x + 1 < w).then_some(p + 1));
-            let dy = diff(p, (y > 0).then(|| p - w), (y + 1 < h).then_some(p + w));
+            let dx = diff(
+                p,
+                (x > 1).then(|| p - 2),
+                (x > 0).then(|| p - 1),
+                (x + 1 < w).then_some(p + 1),
+                (x + 2 < w).then_some(p + 2),
+            );
+            let dy = diff(
+                p,
+                (y > 1).then(|| p - 2 * w),
+                (y > 0).then(|| p - w),
+                (y + 1 < h).then_some(p + w),
+                (y + 2 < h).then_some(p + 2 * w),
+            );
             let towards_camera = unit([-pts[p][0], -pts[p][1], -pts[p][2]]);
             let n = match (dx, dy) {
                 (Some(a), Some(b)) => [
@@ -335,30 +362,46 @@ mod tests {
 
     #[test]
     fn a_crease_stays_sharp_without_smoothing_and_softens_with_it() {
-        // Two planes meeting along the column x = 12 (a roof ridge seen from the front).
+        // Two planes meeting along a vertical ridge near the image centre
+        // (a roof seen from the front): each pixel, even those beside the
+        // ridge, takes the normal of its own plane.
         let c = cam(24);
-        let left = plane_depth(&c, [0.5, 0.0, -1.0], -3.0);
-        let right = plane_depth(&c, [-0.5, 0.0, -1.0], -3.0);
-        let depth: Vec<f32> = (0..24 * 24).map(|p| left[p].min(right[p])).collect();
-        let flat = normals(&depth, &c);
         let nl = unit([0.5, 0.0, -1.0]);
         let nr = unit([-0.5, 0.0, -1.0]);
+        let left = plane_depth(&c, nl.map(|v| v as f64), -3.0);
+        let right = plane_depth(&c, nr.map(|v| v as f64), -3.0);
+        // The nearer plane is what the camera sees: a ridge pointing at it.
+        let depth: Vec<f32> = (0..24 * 24).map(|p| left[p].min(right[p])).collect();
+        let flat = normals(&depth, &c);
         let row = 12 * 24;
-        // Away from the ridge each side has its plane's normal, even the pixels next to it.
-        for x in [2, 10, 14, 21] {
-            let want = if x < 12 { nl } else { nr };
+        let side = |x: usize| {
+            if left[row + x] <= right[row + x] {
+                nl
+            } else {
+                nr
+            }
+        };
+        for x in 1..23 {
             let got = flat[row + x];
-            // Which plane is nearer decides the side: check against both.
             assert!(
-                dot(got, want) > 0.999 || dot(got, if x < 12 { nr } else { nl }) > 0.999,
-                "x {x}: {got:?}"
+                dot(got, side(x)) > 0.999,
+                "x {x}: {got:?} against {:?}",
+                side(x)
             );
         }
+        let ridge = (1..24).find(|&x| side(x) != side(x - 1)).unwrap();
         let smooth = smooth_normals(&flat, &depth, 24, 2.0);
-        // At the ridge the smoothed normal lies between the two faces'.
-        let ridge = smooth[row + 12];
-        assert!(ridge[0].abs() < 0.3, "{ridge:?}");
-        assert!(dot(ridge, nl) < 0.999 && dot(ridge, nr) < 0.999);
+        // Beside the ridge the smoothed normal lies between the two faces'.
+        for x in [ridge - 1, ridge] {
+            let s = smooth[row + x];
+            assert!(dot(s, nl) < 0.995 && dot(s, nr) < 0.995, "x {x}: {s:?}");
+            assert!(
+                dot(s, flat[row + x]) < 0.995,
+                "smoothing changed nothing at x {x}"
+            );
+        }
+        // Far from it smoothing keeps the face's own normal.
+        assert!(dot(smooth[row + 2], side(2)) > 0.999);
     }
 
     #[test]

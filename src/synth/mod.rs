@@ -160,6 +160,16 @@ pub enum LightingMode {
     Rich,
 }
 
+impl LightingMode {
+    fn is_flat(&self) -> bool {
+        *self == LightingMode::Flat
+    }
+}
+
+fn is_zero(p: &f64) -> bool {
+    *p == 0.0
+}
+
 impl std::str::FromStr for LightingMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -201,9 +211,13 @@ pub struct QueryConfig {
     /// Probability of a photo background when `backgrounds` is not empty.
     pub photo_prob: f64,
     /// How the object is lit: flat Lambert per face (what the shipped
-    /// networks saw) or per-pixel rich lighting (`lighting.rs`).
+    /// networks saw) or per-pixel rich lighting (`lighting.rs`). Left out
+    /// of `meta.json` at its default, so sets written before it resume.
+    #[serde(skip_serializing_if = "LightingMode::is_flat")]
     pub lighting: LightingMode,
-    /// Probability of JPEG compression artefacts (quality 25–95).
+    /// Probability of JPEG compression artefacts (quality 25–95); left out
+    /// of `meta.json` at 0, as `lighting`.
+    #[serde(skip_serializing_if = "is_zero")]
     pub jpeg_prob: f64,
     /// Also render another model of the same category under the same camera.
     pub negatives: bool,
