@@ -737,3 +737,29 @@ fn jpeg_backgrounds_are_read() {
     assert_eq!(bad.len(), 1, "{bad:?}");
     assert!(bad[0].contains("broken.jpg"), "{bad:?}");
 }
+
+/// The flat look's bytes are pinned: `tools/train-shipped.sh` depends on
+/// its seeds giving the crops the shipped networks were trained on, so a
+/// change of the default look, or of the random numbers it draws, must be
+/// deliberate (update the checksum and say why in the commit).
+#[test]
+fn the_default_look_keeps_its_bytes() {
+    let coll = collection();
+    let cfg = QueryConfig {
+        seed: 2026,
+        occluder_prob: 0.4,
+        negatives: true,
+        ..QueryConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    gen(&coll, &cfg, dir.path(), 8, 2);
+    let mut h = crc32fast::Hasher::new();
+    // Images and depth only: the annotations name the models by absolute path.
+    for (name, bytes) in files_of(dir.path()) {
+        if name.starts_with("images/") || name.starts_with("depth/") {
+            h.update(name.as_bytes());
+            h.update(&bytes);
+        }
+    }
+    assert_eq!(format!("{:08x}", h.finalize()), "00ca7a54");
+}

@@ -177,8 +177,14 @@ pub(super) fn compose(
     // without it differs only where it is).
     let mesh = jitter_colours(&coll.models[model].mesh, rng);
     let shade = random_shading(rng);
-    let (mut obj, obj_mask) = if cfg.lighting == LightingMode::Rich {
-        rich_object(&mesh, &hi, r, rng)?
+    let (obj, obj_mask) = if cfg.lighting == LightingMode::Rich {
+        let (mut obj, depth) = rich_object(&mesh, &hi, r, rng)?;
+        if rng.chance(cfg.pattern_prob) {
+            // Over the lit colour (a multiplicative pattern keeps the
+            // shading's gradients, as one drawn into the albedo would).
+            surface_pattern(&mut obj, &depth, &hi, rng);
+        }
+        (obj, depth.iter().map(|&z| z > 0.0).collect())
     } else {
         let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
         if rng.chance(cfg.pattern_prob) {
@@ -187,12 +193,6 @@ pub(super) fn compose(
         }
         (obj, obj_mask)
     };
-    if cfg.lighting == LightingMode::Rich && rng.chance(cfg.pattern_prob) {
-        // Over the lit colour (a multiplicative pattern keeps the shading's
-        // gradients, as one drawn into the albedo would).
-        let depth = r.depth(&mesh, &[hi])?.remove(0);
-        surface_pattern(&mut obj, &depth.data, &hi, rng);
-    }
     if cfg.draw_object {
         img.paint(&obj, &obj_mask);
     }
@@ -203,13 +203,14 @@ pub(super) fn compose(
 }
 
 /// The object under `--lighting rich`: its albedo (a third of the time in
-/// greys, as many real models are), lit per pixel from its depth render.
+/// greys, as many real models are), lit per pixel from its depth render,
+/// and that depth (its coverage is the object's mask).
 fn rich_object(
     mesh: &Mesh,
     cam: &PinholeCamera,
     r: &CpuRenderer,
     rng: &mut Rng,
-) -> Result<(Img, Vec<bool>), RenderError> {
+) -> Result<(Img, Vec<f32>), RenderError> {
     let mut mesh = std::borrow::Cow::Borrowed(mesh);
     if rng.chance(0.35) {
         let m = mesh.to_mut();
@@ -234,7 +235,7 @@ fn rich_object(
         cam,
         &lighting::Lighting::random(rng),
     );
-    Ok((lit, depth.data.iter().map(|&z| z > 0.0).collect()))
+    Ok((lit, depth.data))
 }
 
 /// What lies behind the object at w×w: a background (procedural or photo),
