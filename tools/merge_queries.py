@@ -20,7 +20,9 @@ def main(argv=None):
             sys.exit(f"{out}: the output folder is also a source; pick another OUT")
     os.makedirs(out, exist_ok=True)
     n = 0
-    with open(os.path.join(out, "annotations.jsonl"), "w") as g:
+    # Written whole, then renamed: a killed merge leaves no short annotations.jsonl.
+    final = os.path.join(out, "annotations.jsonl")
+    with open(final + ".tmp", "w") as g:
         for s in srcs:
             base = os.path.abspath(s)
             path = os.path.join(s, "annotations.jsonl")
@@ -41,6 +43,7 @@ def main(argv=None):
                             r[k] = os.path.join(base, r[k])
                     g.write(json.dumps(r) + "\n")
                     n += 1
+    os.replace(final + ".tmp", final)
     print(f"{n} records from {len(srcs)} folders in {out}/annotations.jsonl")
 
 

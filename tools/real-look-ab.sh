@@ -46,22 +46,8 @@ q "$D/real/train" "$W/qA-real" --count 8000 --seed 302
 q "$T/coll-train" "$W/qB-gen" --count 20000 --seed 301 "${RICH[@]}"
 q "$D/real/train" "$W/qB-real" --count 8000 --seed 302 "${RICH[@]}"
 for arm in A B; do
-  [ -f "$W/q$arm/annotations.jsonl" ] || python3 - "$W" "$arm" <<'PY'
-import json, os, sys
-w, arm = sys.argv[1], sys.argv[2]
-os.makedirs(f"{w}/q{arm}", exist_ok=True)
-tmp = f"{w}/q{arm}/annotations.jsonl.tmp"
-with open(tmp, "w") as out:
-    for part in ("gen", "real"):
-        base = os.path.abspath(f"{w}/q{arm}-{part}")
-        for line in open(f"{base}/annotations.jsonl"):
-            r = json.loads(line)
-            for k in ("image", "depth", "negative_depth"):
-                if r.get(k):
-                    r[k] = os.path.join(base, r[k])
-            out.write(json.dumps(r) + "\n")
-os.replace(tmp, f"{w}/q{arm}/annotations.jsonl")
-PY
+  [ -f "$W/q$arm/annotations.jsonl" ] ||
+    python3 tools/merge_queries.py "$W/q$arm" "$W/q$arm-gen" "$W/q$arm-real"
 done
 
 [ -f "$W/shipped-ck/depth.pt" ] || "$PY" -m tools.train from-onnx --pose fixtures/models/pose.onnx \

@@ -64,6 +64,13 @@ pub struct PinholeCamera {
 }
 
 impl PinholeCamera {
+    /// The camera-frame point at camera depth `z` seen at pixel coordinates
+    /// (u, v) (pixel centres at +0.5): the inverse of [`Self::project`] for
+    /// a depth image.
+    pub fn back_project(&self, u: f64, v: f64, z: f64) -> Vector3<f64> {
+        Vector3::new((u - self.cx) / self.fx * z, (v - self.cy) / self.fy * z, z)
+    }
+
     /// Projects an object-frame point to pixel coordinates; `None` behind
     /// (or on) the camera plane.
     pub fn project(&self, p: &Vector3<f64>) -> Option<[f64; 2]> {

@@ -599,26 +599,34 @@ fn srgb_to_linear_lut() -> &'static [f32; 256] {
     LUT.get_or_init(|| {
         let mut t = [0.0f32; 256];
         for (i, v) in t.iter_mut().enumerate() {
-            let c = i as f32 / 255.0;
-            *v = if c <= 0.04045 {
-                c / 12.92
-            } else {
-                ((c + 0.055) / 1.055).powf(2.4)
-            };
+            *v = srgb_to_linear(i as f32 / 255.0);
         }
         t
     })
 }
 
-/// Linear [0, 1] → sRGB byte.
-fn encode(x: f32) -> u8 {
+/// sRGB value in [0, 1] → linear (the IEC 61966-2-1 curve).
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear value → sRGB in [0, 1] (clamped first).
+pub fn linear_to_srgb(x: f32) -> f32 {
     let x = x.clamp(0.0, 1.0);
-    let s = if x <= 0.003_130_8 {
+    if x <= 0.003_130_8 {
         12.92 * x
     } else {
         1.055 * x.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0 + 0.5) as u8
+    }
+}
+
+/// Linear [0, 1] → sRGB byte.
+fn encode(x: f32) -> u8 {
+    (linear_to_srgb(x) * 255.0 + 0.5) as u8
 }
 
 /// Shading parameters prepared once per call.

@@ -69,7 +69,7 @@ fn surface_pattern(img: &mut Img, depth: &[f32], cam: &PinholeCamera, rng: &mut 
         }
         let (u, v) = ((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
         let z = z as f64;
-        let c = nalgebra::Vector3::new((u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z);
+        let c = cam.back_project(u, v, z);
         let x = rt * (c - cam.pose.translation);
         let t = match kind {
             0 => ((x[axis] * freq * std::f64::consts::TAU).sin() > 0.0) as u8 as f32,
@@ -176,7 +176,6 @@ pub(super) fn compose(
     // The object (the draws happen even when it is not drawn, so a render
     // without it differs only where it is).
     let mesh = jitter_colours(&coll.models[model].mesh, rng);
-    let shade = random_shading(rng);
     let (obj, obj_mask) = if cfg.lighting == LightingMode::Rich {
         let (mut obj, depth) = rich_object(&mesh, &hi, r, rng)?;
         if rng.chance(cfg.pattern_prob) {
@@ -186,7 +185,7 @@ pub(super) fn compose(
         }
         (obj, depth.iter().map(|&z| z > 0.0).collect())
     } else {
-        let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &shade)?;
+        let (mut obj, obj_mask) = render_layer(r, &mesh, &hi, &random_shading(rng))?;
         if rng.chance(cfg.pattern_prob) {
             let depth = r.depth(&mesh, &[hi])?.remove(0);
             surface_pattern(&mut obj, &depth.data, &hi, rng);

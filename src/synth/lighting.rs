@@ -17,6 +17,7 @@
 
 use super::image::Img;
 use crate::camera::PinholeCamera;
+use crate::render::cpu::{linear_to_srgb, srgb_to_linear};
 use crate::rng::Rng;
 
 /// A directional light in the camera frame (y down, z forward).
@@ -110,31 +111,33 @@ impl Lighting {
     }
 }
 
-/// Camera-frame point of pixel `p` at depth `z`.
-fn back_project(cam: &PinholeCamera, w: usize, p: usize, z: f32) -> [f32; 3] {
-    let (u, v) = ((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
-    let z64 = z as f64;
-    [
-        ((u - cam.cx) / cam.fx * z64) as f32,
-        ((v - cam.cy) / cam.fy * z64) as f32,
-        z,
-    ]
+/// Camera-frame points of the covered pixels (depth > 0), `[0, 0, 0]` elsewhere.
+fn points(depth: &[f32], cam: &PinholeCamera) -> Vec<[f32; 3]> {
+    let w = cam.width as usize;
+    assert_eq!(depth.len(), w * cam.height as usize, "depth image size");
+    depth
+        .iter()
+        .enumerate()
+        .map(|(p, &z)| {
+            if z > 0.0 {
+                let (u, v) = ((p % w) as f64 + 0.5, (p / w) as f64 + 0.5);
+                cam.back_project(u, v, z as f64).map(|c| c as f32).into()
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect()
 }
 
 /// Unit camera-frame normals of the covered pixels (depth > 0), turned
 /// towards the camera; `[0, 0, 0]` where nothing was drawn.
 pub fn normals(depth: &[f32], cam: &PinholeCamera) -> Vec<[f32; 3]> {
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    assert_eq!(depth.len(), w * h, "depth image size");
-    let pts: Vec<[f32; 3]> = (0..w * h)
-        .map(|p| {
-            if depth[p] > 0.0 {
-                back_project(cam, w, p, depth[p])
-            } else {
-                [0.0; 3]
-            }
-        })
-        .collect();
+    normals_of(&points(depth, cam), depth, cam.width as usize)
+}
+
+/// [`normals`] from the pixels' camera-frame points.
+fn normals_of(pts: &[[f32; 3]], depth: &[f32], w: usize) -> Vec<[f32; 3]> {
+    let h = depth.len() / w;
     let sub = |a: [f32; 3], b: [f32; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
     // The one-sided difference along an axis on the side where the surface
     // continues straightest: the smaller second difference of depth (a
@@ -249,23 +252,6 @@ pub fn smooth_normals(n: &[[f32; 3]], depth: &[f32], w: usize, sigma: f32) -> Ve
         .collect()
 }
 
-fn to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-fn to_srgb(x: f32) -> f32 {
-    let x = x.clamp(0.0, 1.0);
-    if x <= 0.003_130_8 {
-        12.92 * x
-    } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
-    }
-}
-
 /// Lights the albedo render `albedo` (sRGB, the camera's size) where
 /// `depth` > 0; other pixels are left as they are.
 pub fn shade(albedo: &Img, depth: &[f32], cam: &PinholeCamera, l: &Lighting) -> Img {
@@ -275,16 +261,14 @@ pub fn shade(albedo: &Img, depth: &[f32], cam: &PinholeCamera, l: &Lighting) -> 
         (w, cam.height as usize),
         "albedo size"
     );
-    let n = smooth_normals(&normals(depth, cam), depth, w, l.smooth_sigma);
+    let pts = points(depth, cam);
+    let n = smooth_normals(&normals_of(&pts, depth, w), depth, w, l.smooth_sigma);
     let mut out = albedo.clone();
     for (p, &z) in depth.iter().enumerate() {
         if z <= 0.0 {
             continue;
         }
-        let v = {
-            let q = back_project(cam, w, p, z);
-            unit([-q[0], -q[1], -q[2]])
-        };
+        let v = unit([-pts[p][0], -pts[p][1], -pts[p][2]]);
         let mut diffuse = [l.ambient; 3];
         let mut spec = [0.0f32; 3];
         for li in &l.lights {
@@ -301,7 +285,7 @@ pub fn shade(albedo: &Img, depth: &[f32], cam: &PinholeCamera, l: &Lighting) -> 
         }
         let px = &mut out.data[3 * p..3 * p + 3];
         for c in 0..3 {
-            px[c] = to_srgb(to_linear(px[c]) * diffuse[c] + spec[c]);
+            px[c] = linear_to_srgb(srgb_to_linear(px[c]) * diffuse[c] + spec[c]);
         }
     }
     out
@@ -426,14 +410,14 @@ mod tests {
             smooth_sigma: 0.0,
         };
         let out = shade(&albedo, &depth, &c, &l);
-        let want = to_srgb(to_linear(0.5) * 0.7);
+        let want = linear_to_srgb(srgb_to_linear(0.5) * 0.7);
         let centre = out.px(4, 4);
         assert!((centre[0] - want).abs() < 1e-4, "{centre:?} against {want}");
         let mut glossy = l.clone();
         glossy.lights[0].specular = 0.3;
         let g = shade(&albedo, &depth, &c, &glossy).px(4, 4);
         // Pixel (4,4) is at (0.5/50, 0.5/50) off axis: the highlight is ~0.3.
-        let want = to_srgb(to_linear(0.5) * 0.7 + 0.3);
+        let want = linear_to_srgb(srgb_to_linear(0.5) * 0.7 + 0.3);
         assert!((g[0] - want).abs() < 2e-3, "{g:?} against {want}");
         // Background (depth 0) is untouched.
         let mut d2 = depth.clone();

@@ -181,6 +181,11 @@ def _execution_order(net, channels, size):
     return pairs, linears
 
 
+def _card_path(onnx_path, card_path=None):
+    """The model card given, else the ``.json`` beside the ONNX file."""
+    return card_path or os.path.splitext(onnx_path)[0] + ".json"
+
+
 def _load_card(card_path, onnx_path, kind):
     if not os.path.exists(card_path):
         raise Refused(f"{onnx_path}: no model card {card_path} (give it with --{kind}-card)")
@@ -210,7 +215,7 @@ def build_net(onnx_path, kind, card_path=None):
     """The PyTorch network of ``onnx_path``'s card with the graph's weights; BatchNorm not yet
     set (see ``recreate_batchnorm``). Returns (net, conv/bn pairs, fused biases, card, card
     path, the graph's other outputs)."""
-    card_path = card_path or os.path.splitext(onnx_path)[0] + ".json"
+    card_path = _card_path(onnx_path, card_path)
     card, cfg = _load_card(card_path, onnx_path, kind)
     cls, channels, _ = KINDS[kind]
     try:
@@ -447,7 +452,7 @@ def main(argv=None):
         size = None
         for kind, path, card in (("pose", a.pose, a.pose_card), ("depth", a.depth, a.depth_card)):
             if path:
-                _, cfg = _load_card(card or os.path.splitext(path)[0] + ".json", path, kind)
+                _, cfg = _load_card(_card_path(path, card), path, kind)
                 if size is not None and cfg.input_size != size:
                     raise Refused(f"{path}: takes {cfg.input_size} px, the pose network {size}")
                 size = cfg.input_size
@@ -478,7 +483,7 @@ def main(argv=None):
         print("error: verification failed, nothing written", file=sys.stderr)
         return 2
     if a.pose and a.depth:
-        with open(a.pose_card or os.path.splitext(a.pose)[0] + ".json") as f:
+        with open(_card_path(a.pose, a.pose_card)) as f:
             paired = (json.load(f).get("paired_depth") or {}).get("checksum")
         if paired and paired != file_checksum(a.depth):
             print(
