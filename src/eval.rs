@@ -192,6 +192,39 @@ pub struct EvalReport {
     pub mask_iou: Option<BTreeMap<String, f64>>,
     /// Candidates verified per query (Off+Sil / GT+Sil).
     pub verify_candidates_mean: f64,
+    /// One row per query, in file order (`eval --per-query`; not in the JSON report).
+    #[serde(skip)]
+    pub per_query: Vec<QueryRow>,
+}
+
+/// One query's outcome, for looking at errors one by one.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct QueryRow {
+    /// 1-based line of the annotations file.
+    pub line: usize,
+    pub image: String,
+    pub category: String,
+    pub model_id: String,
+    /// Symmetry order about the up axis (0: continuous).
+    pub order: Order,
+    /// Category-specific head: geodesic and symmetry-aware error (degrees;
+    /// `None`: no pose).
+    pub err_deg: Option<f64>,
+    pub err_sym_deg: Option<f64>,
+    /// The agnostic head's symmetry-aware error.
+    pub agnostic_err_sym_deg: Option<f64>,
+    /// The network's Pascal3D+ viewpoint (azimuth, elevation, in-plane; degrees) and the truth's.
+    pub viewpoint_deg: Option<[f64; 3]>,
+    pub true_viewpoint_deg: [f64; 3],
+    /// Tight-box IoU of the predicted silhouette with the true one.
+    pub mask_iou: Option<f64>,
+    /// setup → the model id it ranked first.
+    pub top1: BTreeMap<String, String>,
+    /// The refined pose's symmetry-aware error, and the refinement.
+    pub refined_err_sym_deg: Option<f64>,
+    pub refined: Option<verify::Refined>,
+    /// The model the refinement matched best (of `--refine-models` candidates).
+    pub refined_model_id: Option<String>,
 }
 
 /// How the Pred setup picks its candidates.
@@ -353,8 +386,8 @@ pub struct EvalOptions {
     pub verify: VerifyOptions,
     /// Refine the pose by silhouettes (needs the reranker's renderer).
     pub refine: bool,
-    /// IoU gain below which refinement keeps the network's pose.
-    pub refine_min_gain: f32,
+    /// How to refine (spans, prior, models; the minimum IoU gain).
+    pub refine_with: verify::RefineOptions,
 }
 
 impl EvalOptions {
@@ -414,6 +447,7 @@ struct Tally {
     refine: Vec<f64>,
     pred_candidates: usize,
     verify_candidates: usize,
+    rows: Vec<QueryRow>,
 }
 
 fn ms_since(t: Instant) -> f64 {
@@ -522,6 +556,7 @@ impl Tally {
             pose_refined_sym: refine.then_some(refined_sym),
             mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
             verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
+            per_query: std::mem::take(&mut self.rows),
         }
     }
 }
@@ -551,7 +586,8 @@ struct Evaluator<'a> {
 #[derive(Default)]
 struct Tops {
     off: Option<u64>,
-    sil: Option<u64>,
+    /// Off+Sil's ranking, best first.
+    sil: Vec<u64>,
 }
 
 impl<'a> Evaluator<'a> {
@@ -647,6 +683,24 @@ impl<'a> Evaluator<'a> {
         let order = self.order(rec, t)?;
         let rot = |e: &Option<PoseEstimate>| e.as_ref().map(|e| e.pose.rotation);
         let e = &posed.specific;
+        let vp_deg = |r: &Matrix3<f64>| {
+            let v = pascal::viewpoint_from_opencv_rotation(r, 1.0);
+            [v.azimuth, v.elevation, v.theta].map(f64::to_degrees)
+        };
+        let sym_deg = |r: &Matrix3<f64>| symmetric_error(r, &r_gt, order).to_degrees();
+        let mut row = QueryRow {
+            line,
+            image: rec.image.clone(),
+            category: category.into(),
+            model_id: rec.model_id.clone(),
+            order,
+            err_deg: rot(e).map(|r| geodesic(&r, &r_gt).to_degrees()),
+            err_sym_deg: rot(e).as_ref().map(sym_deg),
+            agnostic_err_sym_deg: rot(&posed.agnostic).as_ref().map(sym_deg),
+            viewpoint_deg: rot(e).as_ref().map(vp_deg),
+            true_viewpoint_deg: vp_deg(&r_gt),
+            ..Default::default()
+        };
         t.specific.push(category, rot(e).as_ref(), &r_gt, order);
         t.agnostic
             .push(category, rot(&posed.agnostic).as_ref(), &r_gt, order);
@@ -654,6 +708,7 @@ impl<'a> Evaluator<'a> {
         if self.net.card.mask.is_some() {
             let iou = self.mask_iou(ann, line, rec, mask.as_ref())?;
             t.mask_ious.entry(category.into()).or_default().push(iou);
+            row.mask_iou = Some(iou);
         }
         let off: Option<Vec<u32>> = e.as_ref().map(|e| {
             self.lookup
@@ -679,16 +734,31 @@ impl<'a> Evaluator<'a> {
             else {
                 continue;
             };
-            let ok = self.index.model(best).map_err(SearchError::from)?.id == rec.model_id;
+            let id = self.index.model(best).map_err(SearchError::from)?.id;
+            row.top1.insert(s.name().into(), id.to_string());
+            let ok = id == rec.model_id;
             if let Some(c) = t.hits.get_mut(&s).and_then(|m| m.get_mut(category)) {
                 c.0 += ok as usize;
             }
         }
         if self.opts.refine {
-            let r = self.refined_rotation(e, off.as_deref(), mask.as_ref(), &tops, category, t)?;
+            let (r, refined) =
+                self.refined_rotation(e, off.as_deref(), mask.as_ref(), &tops, category, t)?;
             t.refined.push(category, r.as_ref(), &r_gt, order);
+            row.refined_err_sym_deg = r.as_ref().map(sym_deg);
+            if let Some(f) = &refined {
+                row.refined_model_id = Some(
+                    self.index
+                        .model(f.row)
+                        .map_err(SearchError::from)?
+                        .id
+                        .to_string(),
+                );
+            }
+            row.refined = refined;
         }
         t.queries += 1;
+        t.rows.push(row);
         Ok(())
     }
 
@@ -797,9 +867,10 @@ impl<'a> Evaluator<'a> {
         let views: &[u32] = match s {
             Setup::OffSil | Setup::GtSil => {
                 let Some(m) = mask else { return Ok(None) };
-                let top = self.silhouette_top(s, ann, line, rec, e, off, m, t)?;
+                let ranked = self.silhouette_top(s, ann, line, rec, e, off, m, t)?;
+                let top = ranked.first().copied();
                 if s == Setup::OffSil {
-                    tops.sil = top;
+                    tops.sil = ranked;
                 }
                 return Ok(top);
             }
@@ -828,7 +899,7 @@ impl<'a> Evaluator<'a> {
 
     /// Off+Sil (around the predicted pose) or GT+Sil (around the true one):
     /// the descriptor's candidates re-scored by silhouette, query's
-    /// [`verify_hits`] stage.
+    /// [`verify_hits`] stage; the rows best first.
     #[allow(clippy::too_many_arguments)]
     fn silhouette_top(
         &self,
@@ -840,7 +911,7 @@ impl<'a> Evaluator<'a> {
         off: &[u32],
         mask: &Bits,
         t: &mut Tally,
-    ) -> Result<Option<u64>, EvalError> {
+    ) -> Result<Vec<u64>, EvalError> {
         let index = self.index;
         let range = index.category_range(&rec.category);
         let (a, b) = range.unwrap_or((0, index.n_models()));
@@ -870,7 +941,7 @@ impl<'a> Evaluator<'a> {
             t.verify.push(ms_since(start));
             t.verify_candidates += found;
         }
-        Ok(ranked.first().map(|x| x.row))
+        Ok(ranked.iter().map(|x| x.row).collect())
     }
 
     /// Pred: every model of the range rendered online under the predicted
@@ -900,9 +971,9 @@ impl<'a> Evaluator<'a> {
         Ok(ranked.first().map(|x| x.row))
     }
 
-    /// The rotation refined against the top model of Off+Sil (Off without
-    /// it; searched here when Off did not run); the network's without a mask
-    /// or a top model, `None` without a pose.
+    /// The rotation refined against the top models of Off+Sil (of Off
+    /// without it, searched here), and the refinement; the network's rotation
+    /// without a mask or a model, `None` without a pose.
     fn refined_rotation(
         &self,
         e: &Option<PoseEstimate>,
@@ -911,27 +982,31 @@ impl<'a> Evaluator<'a> {
         tops: &Tops,
         category: &str,
         t: &mut Tally,
-    ) -> Result<Option<Matrix3<f64>>, EvalError> {
+    ) -> Result<(Option<Matrix3<f64>>, Option<verify::Refined>), EvalError> {
         let r = self.reranker.ok_or(EvalError::NoReranker)?;
         let range = self.index.category_range(category);
-        let top = match (tops.sil.or(tops.off), e, off) {
-            (Some(top), _, _) => Some(top),
-            (None, Some(e), Some(off)) => {
-                search_viewpoints(self.index, &e.descriptor, off, 1, self.opts.method, range)?
-                    .first()
+        let n = self.opts.refine_with.models.max(1);
+        let rows: Vec<u64> = match (e, off) {
+            _ if !tops.sil.is_empty() => tops.sil.iter().copied().take(n).collect(),
+            _ if n == 1 && tops.off.is_some() => tops.off.into_iter().collect(),
+            (Some(e), Some(off)) => {
+                search_viewpoints(self.index, &e.descriptor, off, n, self.opts.method, range)?
+                    .iter()
                     .map(|h| h.row)
+                    .collect()
             }
-            _ => None,
+            _ => Vec::new(),
         };
-        Ok(match (e, mask, top) {
-            (Some(e), Some(m), Some(row)) => {
+        Ok(match (e, mask) {
+            (Some(e), Some(m)) if !rows.is_empty() => {
                 let start = Instant::now();
-                let f = verify::refine(self.index, r, row, m, &e.pose, self.opts.refine_min_gain)?;
+                let f =
+                    verify::refine_any(self.index, r, &rows, m, &e.pose, &self.opts.refine_with)?;
                 t.refine.push(ms_since(start));
-                Some(f.rotation)
+                (Some(f.as_ref().map_or(e.pose.rotation, |f| f.rotation)), f)
             }
-            (Some(e), _, _) => Some(e.pose.rotation),
-            _ => None,
+            (Some(e), _) => (Some(e.pose.rotation), None),
+            _ => (None, None),
         })
     }
 }

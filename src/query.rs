@@ -167,8 +167,8 @@ pub struct QueryOptions {
     /// Refine the pose with the top model's silhouettes (needs a [`Reranker`]
     /// for the online renders, and the mask).
     pub refine: bool,
-    /// IoU gain over the network's pose below which refinement keeps it.
-    pub refine_min_gain: f32,
+    /// How to refine (spans, prior, models; the minimum IoU gain).
+    pub refine_with: verify::RefineOptions,
 }
 
 /// One retrieved model.
@@ -302,12 +302,14 @@ pub fn verify_hits(
         return Ok(Vec::new());
     }
     let n = n.min(hits.len());
-    let views = verify::neighbourhood(
-        &index.manifest.params.grid,
+    let grid = &index.manifest.params.grid;
+    let near = verify::neighbourhood(
+        grid,
         r_around,
         opts.azimuth_span_deg,
         opts.elevation_span_deg,
     );
+    let views = verify::with_prior(grid, r_around, &near, opts.prior_per_deg);
     let verified = verify::verify(index, &hits[..n], mask, &views, opts.weight)?;
     // Row → hit once: looking each verified row up in the list would be
     // quadratic in N (a million comparisons at N = 1,000).
@@ -341,7 +343,7 @@ pub fn rerank_hits(
     Ok(ranked)
 }
 
-/// The pose refined against the top model's silhouettes, when asked.
+/// The pose refined against the top models' silhouettes, when asked.
 fn refine_top(
     index: &Index,
     net: &PoseNet,
@@ -349,7 +351,7 @@ fn refine_top(
     reranker: Option<&Reranker>,
     mask: Option<&Bits>,
     estimate: &PoseEstimate,
-    top: Option<&ModelHit>,
+    top: &[ModelHit],
 ) -> Result<Option<Refined>, QueryError> {
     if !opts.refine {
         return Ok(None);
@@ -363,15 +365,18 @@ fn refine_top(
             refine: true,
         });
     };
-    let Some(top) = top else { return Ok(None) };
-    Ok(Some(verify::refine(
+    let rows: Vec<u64> = top.iter().map(|h| h.row).collect();
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    Ok(verify::refine_any(
         index,
         r,
-        top.row,
+        &rows,
         m,
         &estimate.pose,
-        opts.refine_min_gain,
-    )?))
+        &opts.refine_with,
+    )?)
 }
 
 /// The hits as answers, with their models' records and the scores of the
@@ -459,15 +464,7 @@ pub fn query(
     };
     hits.truncate(opts.k);
     let t4 = Instant::now();
-    let refined = refine_top(
-        index,
-        net,
-        opts,
-        reranker,
-        mask.as_ref(),
-        &estimate,
-        hits.first(),
-    )?;
+    let refined = refine_top(index, net, opts, reranker, mask.as_ref(), &estimate, &hits)?;
     let t5 = Instant::now();
     let results = retrieved(index, &hits, &online, &verified)?;
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;

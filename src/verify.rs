@@ -10,7 +10,8 @@
 //!  candidates (descriptor search, best N) ─► best IoU per model over those views
 //!        score = IoU − weight · (distance / best distance − 1) ─► reordered
 //!
-//!  refine: the top model's best grid view within ±30° azimuth, ±10° elevation,
+//!  refine: the top models' best grid view within ±30° azimuth, ±10° elevation
+//!          (scored by IoU less a prior per degree from the network's pose),
 //!          then online renders around it (coarse 3°, then fine 1.5° and ±3° in-plane)
 //! ```
 //!
@@ -41,6 +42,9 @@ pub struct VerifyOptions {
     pub azimuth_span_deg: f64,
     /// … and within this elevation.
     pub elevation_span_deg: f64,
+    /// IoU taken off a view per degree it lies from the predicted pose, so
+    /// that of two equal silhouettes the view near the network's pose wins.
+    pub prior_per_deg: f32,
 }
 
 impl Default for VerifyOptions {
@@ -51,6 +55,7 @@ impl Default for VerifyOptions {
             weight: 0.05,
             azimuth_span_deg: 180.0,
             elevation_span_deg: 10.0,
+            prior_per_deg: 0.0,
         }
     }
 }
@@ -119,26 +124,57 @@ pub fn neighbourhood(grid: &GridSpec, r_cv: &Matrix3<f64>, az_span: f64, el_span
     out
 }
 
-/// The best IoU of `mask` over `views` of `row`, and its view.
+/// A grid view to compare with, and the IoU its distance from the pose costs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub id: u32,
+    pub penalty: f32,
+}
+
+/// `views` with the penalty of `prior_per_deg` per degree between each
+/// view's rotation and `r_cv` (an apparent rotation).
+pub fn with_prior(
+    grid: &GridSpec,
+    r_cv: &Matrix3<f64>,
+    views: &[u32],
+    prior_per_deg: f32,
+) -> Vec<View> {
+    views
+        .iter()
+        .map(|&id| View {
+            id,
+            penalty: if prior_per_deg == 0.0 {
+                0.0
+            } else {
+                let g = pascal::opencv_rotation(&grid.viewpoint(id as usize));
+                prior_per_deg * crate::camera::geodesic(&g, r_cv).to_degrees() as f32
+            },
+        })
+        .collect()
+}
+
+/// The view of `row` whose IoU with `mask` less its penalty is best:
+/// (IoU, view, IoU less penalty).
 pub fn best_view(
     index: &Index,
     row: u64,
     mask: &Bits,
-    views: &[u32],
-) -> Result<(f32, u32), IndexError> {
+    views: &[View],
+) -> Result<(f32, u32, f32), IndexError> {
     let bytes = index.silhouette_row(row)?;
-    let mut best = (-1.0f32, views.first().copied().unwrap_or(0));
-    for &v in views {
-        let s = v as usize * silhouette::BYTES;
+    let mut best = (0.0f32, views.first().map_or(0, |v| v.id), f32::NEG_INFINITY);
+    for v in views {
+        let s = v.id as usize * silhouette::BYTES;
         let Some(b) = bytes.get(s..s + silhouette::BYTES) else {
             continue;
         };
         let iou = silhouette::iou_bytes(mask, b);
-        if iou > best.0 {
-            best = (iou, v);
+        if iou - v.penalty > best.2 {
+            best = (iou, v.id, iou - v.penalty);
         }
     }
-    Ok((best.0.max(0.0), best.1))
+    let fit = if best.2.is_finite() { best.2 } else { 0.0 };
+    Ok((best.0, best.1, fit))
 }
 
 /// Re-scores `hits` (nearest first) by silhouette; best score first.
@@ -146,7 +182,7 @@ pub fn verify(
     index: &Index,
     hits: &[ModelHit],
     mask: &Bits,
-    views: &[u32],
+    views: &[View],
     weight: f32,
 ) -> Result<Vec<Verified>, IndexError> {
     let d0 = hits
@@ -156,13 +192,13 @@ pub fn verify(
         .max(1e-6);
     let mut out = Vec::with_capacity(hits.len());
     for h in hits {
-        let (iou, viewpoint) = best_view(index, h.row, mask, views)?;
+        let (iou, viewpoint, fit) = best_view(index, h.row, mask, views)?;
         out.push(Verified {
             row: h.row,
             distance: h.distance,
             iou,
             viewpoint,
-            score: iou - weight * (h.distance / d0 - 1.0),
+            score: fit - weight * (h.distance / d0 - 1.0),
         });
     }
     out.sort_by(|a, b| {
@@ -174,9 +210,53 @@ pub fn verify(
     Ok(out)
 }
 
-/// IoU gain over the network's own pose that refinement needs to move it
-/// (chosen on validation crops: README, *Render and compare*).
-pub const DEFAULT_REFINE_MIN_GAIN: f32 = 0.05;
+/// How a pose is refined against a model's silhouettes.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct RefineOptions {
+    /// IoU gain over the network's own pose that refinement needs to move it
+    /// (a noisy mask should not move a good pose).
+    pub min_gain: f32,
+    /// Stored grid views within this azimuth of the network's pose …
+    pub azimuth_span_deg: f64,
+    /// … and within this elevation of its nearest ring.
+    pub elevation_span_deg: f64,
+    /// IoU taken off a view per degree it lies from the network's pose (0: the
+    /// silhouettes alone decide within the spans).
+    pub prior_per_deg: f32,
+    /// Refine against the best this many verified candidates and keep the
+    /// best-scoring result (similar models give similar silhouettes, so a
+    /// wrong top-1 can still give the right pose).
+    pub models: usize,
+}
+
+impl Default for RefineOptions {
+    /// Chosen on validation crops (README, *Render and compare*).
+    fn default() -> Self {
+        RefineOptions {
+            min_gain: 0.05,
+            azimuth_span_deg: 180.0,
+            elevation_span_deg: 10.0,
+            prior_per_deg: 0.0005,
+            models: 1,
+        }
+    }
+}
+
+impl RefineOptions {
+    /// Checks the ranges; the message names the flags.
+    pub fn check(&self) -> Result<(), String> {
+        let ok = (0.0..=1.0).contains(&self.min_gain)
+            && (0.0..=180.0).contains(&self.azimuth_span_deg)
+            && (0.0..=180.0).contains(&self.elevation_span_deg)
+            && (0.0..=1.0).contains(&self.prior_per_deg)
+            && (1..=64).contains(&self.models);
+        if ok {
+            Ok(())
+        } else {
+            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64]".into())
+        }
+    }
+}
 
 /// A pose refined against one model's silhouettes.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -190,6 +270,10 @@ pub struct Refined {
     /// IoU of the best grid view, and of the network's own pose.
     pub grid_iou: f32,
     pub predicted_iou: f32,
+    /// The refined view's IoU less the prior's penalty (what picks among models).
+    pub score: f32,
+    /// The model (index row) refined against.
+    pub row: u64,
     /// Online renders made.
     pub renders: usize,
     /// Whether the silhouettes moved the pose: the best view beat the
@@ -198,18 +282,41 @@ pub struct Refined {
     pub moved: bool,
 }
 
+/// Refines against each of `rows` (best candidate first, at most
+/// `opts.models` of them) and keeps the best-scoring result; `None` without rows.
+pub fn refine_any(
+    index: &Index,
+    reranker: &Reranker,
+    rows: &[u64],
+    mask: &Bits,
+    pose: &Pose,
+    opts: &RefineOptions,
+) -> Result<Option<Refined>, RerankError> {
+    let mut best: Option<Refined> = None;
+    let mut renders = 0;
+    for &row in rows.iter().take(opts.models.max(1)) {
+        let r = refine(index, reranker, row, mask, pose, opts)?;
+        renders += r.renders;
+        if best.as_ref().is_none_or(|b| r.score > b.score) {
+            best = Some(r);
+        }
+    }
+    Ok(best.map(|b| Refined { renders, ..b }))
+}
+
 /// Refines the rotation of `pose` so that `row`'s silhouette matches `mask`:
-/// the best stored grid view within ±30° azimuth / ±10° elevation, then
-/// online renders around it with `reranker`'s renderer and mesh cache. The
-/// network's rotation stays unless the best view's IoU beats its own by
-/// `min_gain` (a noisy mask should not move a good pose).
+/// the best stored grid view within the spans of `opts`, then online renders
+/// around it with `reranker`'s renderer and mesh cache. Each view's IoU is
+/// lowered by `opts.prior_per_deg` per degree from the network's rotation.
+/// The network's rotation stays unless the best view's score beats its own
+/// IoU by `opts.min_gain`.
 pub fn refine(
     index: &Index,
     reranker: &Reranker,
     row: u64,
     mask: &Bits,
     pose: &Pose,
-    min_gain: f32,
+    opts: &RefineOptions,
 ) -> Result<Refined, RerankError> {
     let p = &index.manifest.params;
     let grid = p.grid;
@@ -224,8 +331,12 @@ pub fn refine(
                 .unwrap_or_default(),
         )
     };
+    let rot = |v: &Viewpoint| pascal::opencv_rotation(v);
+    let penalty = |r: &Matrix3<f64>| {
+        opts.prior_per_deg * crate::camera::rotation::geodesic(r, &r_app).to_degrees() as f32
+    };
     let mut renders = 0usize;
-    let mut score = |r: &Matrix3<f64>| -> Result<f32, RerankError> {
+    let mut render_iou = |r: &Matrix3<f64>| -> Result<f32, RerankError> {
         let centred = Pose::new(*r, Vector3::new(0.0, 0.0, grid.distance));
         let cam =
             frame_pose(&mesh, &centred, p.render_size, p.framing_margin as f64).map_err(|e| {
@@ -246,33 +357,43 @@ pub fn refine(
         Ok(silhouette::from_depth(&d).map_or(0.0, |s| silhouette::iou(mask, &s)))
     };
     let pred = pascal::viewpoint_from_opencv_rotation(&r_app, grid.distance);
-    let predicted_iou = score(&r_app)?;
-    let mut best = (predicted_iou, pred);
+    let predicted_iou = render_iou(&r_app)?;
+    // (score, IoU, view)
+    let mut best = (predicted_iou, predicted_iou, pred);
     let mut grid_iou = 0.0;
     if index.has_silhouettes() {
-        let views = neighbourhood(&grid, &r_app, 30.0, 10.0);
-        let (iou, v) = best_view(index, row, mask, &views).map_err(|e| RerankError::Model {
+        let views = neighbourhood(
+            &grid,
+            &r_app,
+            opts.azimuth_span_deg,
+            opts.elevation_span_deg,
+        );
+        let bytes = index.silhouette_row(row).map_err(|e| RerankError::Model {
             path: index.dir.clone(),
             message: e.to_string(),
         })?;
-        grid_iou = iou;
-        if iou > best.0 {
-            let g = grid.viewpoint(v as usize);
+        for &v in &views {
+            let s = v as usize * silhouette::BYTES;
+            let Some(b) = bytes.get(s..s + silhouette::BYTES) else {
+                continue;
+            };
+            let iou = silhouette::iou_bytes(mask, b);
+            grid_iou = f32::max(grid_iou, iou);
             // Keep the network's in-plane angle: the grid has (usually) one.
-            best = (
-                iou,
-                Viewpoint {
-                    theta: pred.theta,
-                    ..g
-                },
-            );
+            let g = Viewpoint {
+                theta: pred.theta,
+                ..grid.viewpoint(v as usize)
+            };
+            let score = iou - penalty(&rot(&g));
+            if score > best.0 {
+                best = (score, iou, g);
+            }
         }
     }
-    let rot = |v: &Viewpoint| pascal::opencv_rotation(v);
-    let centre = best.1;
+    let centre = best.2;
     // Coarse: ±6° in azimuth and elevation, 3° apart; fine: ±1.5° and ±3° in-plane.
     for (steps, da, dt) in [(2i32, 3.0f64, 0.0f64), (1, 1.5, 3.0)] {
-        let c = if steps == 2 { centre } else { best.1 };
+        let c = if steps == 2 { centre } else { best.2 };
         for i in -steps..=steps {
             for j in -steps..=steps {
                 for k in [-1i32, 0, 1] {
@@ -285,17 +406,19 @@ pub fn refine(
                         theta: c.theta + (k as f64 * dt).to_radians(),
                         distance: c.distance,
                     };
-                    let s = score(&rot(&v))?;
-                    if s > best.0 {
-                        best = (s, v);
+                    let r = rot(&v);
+                    let iou = render_iou(&r)?;
+                    let score = iou - penalty(&r);
+                    if score > best.0 {
+                        best = (score, iou, v);
                     }
                 }
             }
         }
     }
-    let moved = best.0 - predicted_iou >= min_gain && best.0 > predicted_iou;
+    let moved = best.0 - predicted_iou >= opts.min_gain && best.0 > predicted_iou;
     let rotation = if moved {
-        to_app.transpose() * rot(&best.1)
+        to_app.transpose() * rot(&best.2)
     } else {
         pose.rotation
     };
@@ -307,9 +430,11 @@ pub fn refine(
             vp.elevation.to_degrees(),
             vp.theta.to_degrees(),
         ],
-        iou: if moved { best.0 } else { predicted_iou },
+        iou: if moved { best.1 } else { predicted_iou },
         grid_iou,
         predicted_iou,
+        score: if moved { best.0 } else { predicted_iou },
+        row,
         renders,
         moved,
     })

@@ -11,6 +11,9 @@ use viewdex::index::{
     ModelEntry,
 };
 use viewdex::silhouette::{self, Bits};
+use viewdex::verify::View;
+
+use nalgebra::{Matrix3, Vector3};
 
 const NV: usize = 4;
 const DIM: usize = 4;
@@ -100,7 +103,12 @@ fn verification_turns_a_wrong_top1_into_the_right_one() {
         "wrong",
         "the descriptor alone ranks the wrong model first"
     );
-    let views: Vec<u32> = (0..NV as u32).collect();
+    let views = viewdex::verify::with_prior(
+        &index.manifest.params.grid,
+        &Matrix3::identity(),
+        &(0..NV as u32).collect::<Vec<_>>(),
+        0.0,
+    );
     let mask = tall();
     let v = viewdex::verify::verify(&index, &hits, &mask, &views, 0.1).unwrap();
     assert_eq!(id(v[0].row), "right");
@@ -212,4 +220,135 @@ fn an_index_without_silhouettes_opens_and_answers_as_before() {
         "no silhouette fields in a plain manifest"
     );
     assert!(!Index::open(&dir).unwrap().has_silhouettes());
+}
+
+#[test]
+fn a_view_far_from_the_pose_pays_the_prior() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("idx");
+    build(&dir);
+    let index = Index::open(&dir).unwrap();
+    // "right" is tall at every view: with view 0 free and the others 0.5 off,
+    // its best fit is view 0 at IoU 1; with view 0 dear, another view wins.
+    let row = (0..3)
+        .find(|&r| index.model(r).unwrap().id == "right")
+        .unwrap();
+    let views = |p0: f32| -> Vec<View> {
+        (0..NV as u32)
+            .map(|id| View {
+                id,
+                penalty: if id == 0 { p0 } else { 0.5 },
+            })
+            .collect()
+    };
+    let (iou, v, fit) = viewdex::verify::best_view(&index, row, &tall(), &views(0.0)).unwrap();
+    assert_eq!((iou, v, fit), (1.0, 0, 1.0));
+    let (iou, v, fit) = viewdex::verify::best_view(&index, row, &tall(), &views(0.8)).unwrap();
+    assert_eq!((iou, v), (1.0, 1));
+    assert!((fit - 0.5).abs() < 1e-6, "{fit}");
+    // The penalty of with_prior is the prior times the angle to the pose:
+    // the grid's views are 90° apart on one ring.
+    let grid = &index.manifest.params.grid;
+    let r0 = viewdex::camera::pascal::opencv_rotation(&grid.viewpoint(0));
+    let w = viewdex::verify::with_prior(grid, &r0, &[0, 1, 2], 0.01);
+    assert!(w[0].penalty.abs() < 1e-4, "{:?}", w);
+    assert!((w[1].penalty - 0.9).abs() < 1e-3, "{:?}", w);
+    assert!((w[2].penalty - 1.8).abs() < 1e-3, "{:?}", w);
+}
+
+/// Refinement against a real fixture model's silhouettes, with the true
+/// silhouette as the mask: a pose 90° off in azimuth is out of reach of a
+/// ±30° search, and comes back within a few degrees when every azimuth is searched.
+#[test]
+fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
+    use viewdex::camera::{pascal, Pose, Viewpoint};
+    use viewdex::embed::BackendChoice;
+    use viewdex::rerank::Reranker;
+    use viewdex::verify::{refine, RefineOptions};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    let idx = tmp.path().join("idx");
+    let depth = root.join("tests/data/tiny_depth.onnx");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("build-index")
+        .arg(root.join("fixtures/shapenet"))
+        .arg("-o")
+        .arg(&idx)
+        .args([
+            "--grid",
+            "az=10,el=0:40:10",
+            "--renderer",
+            "cpu",
+            "--backend",
+            "tract",
+        ])
+        .args(["--categories", "chair", "--depth-model"])
+        .arg(&depth)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let index = Index::open(&idx).unwrap();
+    assert!(index.has_silhouettes());
+    let reranker = Reranker::load(&depth, BackendChoice::Tract, 1).unwrap();
+    let row = 0;
+    let mesh = reranker.mesh(&index, row).unwrap();
+    let p = &index.manifest.params;
+    let vp = |az: f64| Viewpoint {
+        azimuth: az.to_radians(),
+        elevation: 20f64.to_radians(),
+        theta: 0.0,
+        distance: 3.0,
+    };
+    let truth = pascal::opencv_rotation(&vp(40.0));
+    let centred = Pose::new(truth, Vector3::new(0.0, 0.0, 3.0));
+    let cam = viewdex::render::framing::frame_pose(
+        &mesh,
+        &centred,
+        p.render_size,
+        p.framing_margin as f64,
+    )
+    .unwrap();
+    let d = viewdex::render::Renderer::depth(reranker.renderer(), &mesh, &[cam])
+        .unwrap()
+        .remove(0);
+    let mask = silhouette::from_depth(&d).unwrap();
+    let start = Pose::new(
+        pascal::opencv_rotation(&vp(-50.0)),
+        Vector3::new(0.0, 0.0, 3.0),
+    );
+    let err = |r: &Matrix3<f64>| viewdex::camera::geodesic(r, &truth).to_degrees();
+    assert!((err(&start.rotation) - 90.0).abs() < 1e-6);
+    let near = RefineOptions {
+        azimuth_span_deg: 30.0,
+        ..Default::default()
+    };
+    let f = refine(&index, &reranker, row, &mask, &start, &near).unwrap();
+    assert!(
+        err(&f.rotation) > 45.0,
+        "±30° cannot reach it: {}",
+        err(&f.rotation)
+    );
+    let f = refine(
+        &index,
+        &reranker,
+        row,
+        &mask,
+        &start,
+        &RefineOptions::default(),
+    )
+    .unwrap();
+    assert!(f.moved && f.iou > 0.9, "{f:?}");
+    assert!(
+        err(&f.rotation) < 5.0,
+        "every azimuth finds it: {}°",
+        err(&f.rotation)
+    );
+    // A prior too strong for the silhouettes to pay keeps the network's pose.
+    let stiff = RefineOptions {
+        prior_per_deg: 0.05,
+        ..Default::default()
+    };
+    let f = refine(&index, &reranker, row, &mask, &start, &stiff).unwrap();
+    assert!(!f.moved);
+    assert_eq!(f.rotation, start.rotation);
 }

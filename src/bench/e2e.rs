@@ -351,7 +351,7 @@ fn measure(
                 ..Default::default()
             },
             refine: false,
-            refine_min_gain: 0.0,
+            refine_with: crate::verify::RefineOptions::default(),
         };
         let whole = crate::pose::estimate::framed_box(img.width, img.height);
         let r = match query(idx, lookup, net, &img, whole, &opts, None) {

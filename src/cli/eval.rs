@@ -39,8 +39,10 @@ pub struct Args {
     /// Off+Sil / GT+Sil: verify the N best candidates (0: every model of the category).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify_candidates: usize,
-    // --refine refines each pose by the silhouettes of the top model of
-    // Off+Sil (of Off without it): a Table 2 row of its own.
+    /// Refine each pose by the silhouettes of the top model of Off+Sil (of Off
+    /// without it): a Table 2 row of its own.
+    #[arg(long)]
+    pub refine: bool,
     #[command(flatten)]
     pub sil: VerifyArgs,
     /// Evaluate at most N queries.
@@ -70,6 +72,10 @@ pub struct Args {
     /// into place), so one run gives both the tables and the JSON.
     #[arg(long, value_name = "FILE")]
     pub json_out: Option<std::path::PathBuf>,
+    /// Write one JSON line per query to this file (errors, mask IoU, each
+    /// setup's top model, the refinement), to look at failures one by one.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub per_query: Option<std::path::PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<i32> {
@@ -79,7 +85,7 @@ pub fn run(a: Args) -> Result<i32> {
     let mut net = a.net.load()?;
     a.depth.check_index(&a.net, &mut net, &index)?;
     let setups: Vec<Setup> = a.setups.iter().map(|&s| s.into()).collect();
-    let reranker = if setups.contains(&Setup::Pred) || a.sil.refine {
+    let reranker = if setups.contains(&Setup::Pred) || a.refine {
         let mut r = a.depth.load(&a.net, &net)?;
         r.framing = a.pred_framing.into();
         Some(r)
@@ -96,8 +102,8 @@ pub fn run(a: Args) -> Result<i32> {
         },
         off_viewpoints: a.viewpoints,
         verify: a.sil.options(a.verify_candidates)?,
-        refine: a.sil.refine,
-        refine_min_gain: a.sil.refine_min_gain,
+        refine: a.refine,
+        refine_with: a.sil.refine_options()?,
     };
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .map_err(super::words::eval)
@@ -105,6 +111,17 @@ pub fn run(a: Args) -> Result<i32> {
     if let Some(path) = &a.json_out {
         let tmp = path.with_extension("json.tmp");
         std::fs::write(&tmp, serde_json::to_string_pretty(&report)? + "\n")
+            .and_then(|_| std::fs::rename(&tmp, path))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &a.per_query {
+        let mut text = String::new();
+        for r in &report.per_query {
+            text += &serde_json::to_string(r)?;
+            text.push('\n');
+        }
+        let tmp = path.with_extension("jsonl.tmp");
+        std::fs::write(&tmp, text)
             .and_then(|_| std::fs::rename(&tmp, path))
             .with_context(|| format!("writing {}", path.display()))?;
     }

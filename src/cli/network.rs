@@ -380,26 +380,50 @@ pub struct VerifyArgs {
     /// Silhouette verification: … and the elevation rings within this of the nearest one.
     #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().elevation_span_deg)]
     pub verify_elevation: f64,
-    /// Refine the rotation against the top model's silhouettes (its grid views,
-    /// then online renders); reported beside the network's pose.
-    #[arg(long)]
-    pub refine: bool,
-    /// With --refine: keep the network's pose unless the best view's silhouette
+    /// Silhouette verification: IoU taken off a view per degree from the predicted pose.
+    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::VerifyOptions::default().prior_per_deg)]
+    pub verify_prior: f32,
+    /// With refinement: keep the network's pose unless the best view's silhouette
     /// IoU beats its own by this much.
-    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
+    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::RefineOptions::default().min_gain)]
     pub refine_min_gain: f32,
+    /// With refinement: search the stored views within this azimuth of the network's pose.
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::RefineOptions::default().azimuth_span_deg)]
+    pub refine_azimuth: f64,
+    /// With refinement: … and the elevation rings within this of the nearest one.
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::RefineOptions::default().elevation_span_deg)]
+    pub refine_elevation: f64,
+    /// With refinement: IoU taken off a view per degree from the network's pose.
+    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::RefineOptions::default().prior_per_deg)]
+    pub refine_prior: f32,
+    /// With refinement: refine against the best N candidates and keep the best match.
+    #[arg(long, value_name = "N", default_value_t = viewdex::verify::RefineOptions::default().models)]
+    pub refine_models: usize,
 }
 
 impl VerifyArgs {
+    /// The refinement options, after checking the ranges.
+    pub fn refine_options(&self) -> anyhow::Result<viewdex::verify::RefineOptions> {
+        let o = viewdex::verify::RefineOptions {
+            min_gain: self.refine_min_gain,
+            azimuth_span_deg: self.refine_azimuth,
+            elevation_span_deg: self.refine_elevation,
+            prior_per_deg: self.refine_prior,
+            models: self.refine_models,
+        };
+        o.check().map_err(anyhow::Error::msg)?;
+        Ok(o)
+    }
+
     /// The verification options for `candidates`, after checking the ranges.
     pub fn options(&self, candidates: usize) -> anyhow::Result<viewdex::verify::VerifyOptions> {
         if !(0.0..=1e3).contains(&self.verify_weight)
             || !(0.0..=180.0).contains(&self.verify_azimuth)
             || !(0.0..=180.0).contains(&self.verify_elevation)
-            || !(0.0..=1.0).contains(&self.refine_min_gain)
+            || !(0.0..=1.0).contains(&self.verify_prior)
         {
             anyhow::bail!(
-                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --refine-min-gain in [0, 1]"
+                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --verify-prior in [0, 1]"
             );
         }
         Ok(viewdex::verify::VerifyOptions {
@@ -407,6 +431,7 @@ impl VerifyArgs {
             weight: self.verify_weight,
             azimuth_span_deg: self.verify_azimuth,
             elevation_span_deg: self.verify_elevation,
+            prior_per_deg: self.verify_prior,
         })
     }
 }

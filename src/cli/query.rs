@@ -50,6 +50,10 @@ pub struct Args {
     /// compare; needs a pose network with a mask output and an index with silhouettes).
     #[arg(long, value_name = "N", default_value_t = 0, value_parser = super::bounded::<0, 1_000_000>)]
     pub verify: usize,
+    /// Refine the rotation against the top model's silhouettes (its grid views,
+    /// then online renders); reported beside the network's pose.
+    #[arg(long)]
+    pub refine: bool,
     #[command(flatten)]
     pub sil: VerifyArgs,
     #[command(flatten)]
@@ -76,7 +80,7 @@ pub fn run(a: Args) -> Result<i32> {
     let mut net = a.net.load()?;
     a.depth.check_index(&a.net, &mut net, &index)?;
     let verify = a.sil.options(a.verify)?;
-    let reranker = if a.rerank > 0 || a.sil.refine {
+    let reranker = if a.rerank > 0 || a.refine {
         let mut r = a.depth.load(&a.net, &net)?;
         r.framing = a.rerank_framing.into();
         Some(r)
@@ -100,8 +104,8 @@ pub fn run(a: Args) -> Result<i32> {
             intrinsics,
             rerank: a.rerank,
             verify,
-            refine: a.sil.refine,
-            refine_min_gain: a.sil.refine_min_gain,
+            refine: a.refine,
+            refine_with: a.sil.refine_options()?,
         };
         let r = query(&index, &lookup, &net, &img, b, &opts, reranker.as_ref())
             .map_err(super::words::query)

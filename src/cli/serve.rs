@@ -48,18 +48,9 @@ pub struct Args {
     /// Re-ranking's framing of online renders (fit or crop), as `query --rerank-framing`.
     #[arg(long, value_enum, default_value_t = super::values::FramingArg::Fit)]
     pub rerank_framing: super::values::FramingArg,
-    /// Silhouette verification (`verify=N`): weight of the descriptor distance against the IoU.
-    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().weight)]
-    pub verify_weight: f32,
-    /// Silhouette verification: compare views within this azimuth of the pose (180 = all).
-    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().azimuth_span_deg)]
-    pub verify_azimuth: f64,
-    /// Silhouette verification: … and the elevation rings within this of the nearest one.
-    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::VerifyOptions::default().elevation_span_deg)]
-    pub verify_elevation: f64,
-    /// With `refine=1`: keep the network's pose unless the best view's IoU beats its own by this much.
-    #[arg(long, value_name = "IOU", default_value_t = viewdex::verify::DEFAULT_REFINE_MIN_GAIN)]
-    pub refine_min_gain: f32,
+    /// Verification (`verify=N`) and refinement (`refine=1`) settings.
+    #[command(flatten)]
+    pub sil: super::network::VerifyArgs,
     #[command(flatten)]
     pub net: PoseNetArgs,
     #[command(flatten)]
@@ -109,19 +100,8 @@ pub fn run(a: Args) -> Result<i32> {
     });
     // Before the networks load: a refused address is refused at once.
     viewdex::serve::auth::check_listen(&addr, api_key.as_deref()).map_err(anyhow::Error::msg)?;
-    let verify = viewdex::verify::VerifyOptions {
-        candidates: 0,
-        weight: a.verify_weight,
-        azimuth_span_deg: a.verify_azimuth,
-        elevation_span_deg: a.verify_elevation,
-    };
-    if !(0.0..=1e3).contains(&verify.weight)
-        || !(0.0..=180.0).contains(&verify.azimuth_span_deg)
-        || !(0.0..=180.0).contains(&verify.elevation_span_deg)
-        || !(0.0..=1.0).contains(&a.refine_min_gain)
-    {
-        bail!("--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --refine-min-gain in [0, 1]");
-    }
+    let verify = a.sil.options(0)?;
+    let refine_with = a.sil.refine_options()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let workers = a.workers.unwrap_or(cores);
     let index =
@@ -164,7 +144,7 @@ pub fn run(a: Args) -> Result<i32> {
         timeout: Duration::from_secs_f64(a.timeout),
         api_key,
         verify,
-        refine_min_gain: a.refine_min_gain,
+        refine_with,
         test_delay: Duration::from_millis(a.test_delay_ms),
     };
     log::info!(

@@ -305,7 +305,7 @@ async fn query_inner(app: Arc<App>, req: Request, deadline: Instant) -> Result<R
                 ..app.config.verify
             },
             refine: p.refine,
-            refine_min_gain: app.config.refine_min_gain,
+            refine_with: app.config.refine_with,
         };
         let b = p.crop.checked_box(img.width, img.height)?;
         let r = crate::query::query(&loaded.index, &loaded.lookup, net, &img, b, &opts, reranker)

@@ -50,7 +50,7 @@ pub struct Config {
     pub api_key: Option<String>,
     /// Silhouette verification's weights; each request sets `candidates`.
     pub verify: crate::verify::VerifyOptions,
-    pub refine_min_gain: f32,
+    pub refine_with: crate::verify::RefineOptions,
     /// Tests only: each job sleeps this long on its worker first (so that
     /// the queue fills and timeouts fire deterministically).
     pub test_delay: Duration,
@@ -67,7 +67,7 @@ impl Default for Config {
             timeout: Duration::from_secs(30),
             api_key: None,
             verify: crate::verify::VerifyOptions::default(),
-            refine_min_gain: crate::verify::DEFAULT_REFINE_MIN_GAIN,
+            refine_with: crate::verify::RefineOptions::default(),
             test_delay: Duration::ZERO,
         }
     }
