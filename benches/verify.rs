@@ -70,8 +70,10 @@ fn bench(c: &mut Criterion) {
         theta: 0.0,
         distance: 3.0,
     });
-    let views = viewdex::verify::neighbourhood(&index.manifest.params.grid, &r, 180.0, 10.0);
-    assert_eq!(views.len(), 108);
+    let grid = &index.manifest.params.grid;
+    let near = viewdex::verify::neighbourhood(grid, &r, 180.0, 10.0);
+    assert_eq!(near.len(), 108);
+    let views = viewdex::verify::with_prior(grid, &r, &near, 0.0);
     for n in [10usize, 100, 1000] {
         let hits: Vec<ModelHit> = (0..n as u64)
             .map(|row| ModelHit {

@@ -225,3 +225,29 @@ def test_mask_head_grafts_onto_the_pose_graph(trained, synth_dir, tmp_path):
     assert set(golden["outputs"]) == {"pose", "descriptor", "mask"}
     # The depth partner travels along unchanged.
     assert os.path.exists(os.path.join(dest, "depth.onnx"))
+
+
+def test_a_new_mask_head_replaces_a_grafted_one(trained, synth_dir, tmp_path):
+    """A network that already carries a head (the shipped one) gets a new one:
+    the old head is stripped first, so the graph has one mask output and the
+    pose and descriptor outputs stay those of the network underneath."""
+    from tools.train import mask
+
+    out, _ = trained
+    first, second = str(tmp_path / "first"), str(tmp_path / "second")
+    common = ["--data", synth_dir, "--val", synth_dir, "--batch", "16", "--lr", "5e-3"]
+    assert mask.main(["--pose", os.path.join(out, "pose.onnx"), "--out", first, "--epochs", "1"] + common) == 0
+    grafted = onnx.load(os.path.join(first, "pose.onnx"))
+    stripped = mask.strip_mask_head(grafted)
+    assert [o.name for o in stripped.graph.output] == ["pose", "descriptor"]
+    assert not any(i.name.startswith("maskhead/") for i in stripped.graph.initializer)
+    assert mask.main(["--pose", os.path.join(first, "pose.onnx"), "--out", second, "--epochs", "2", "--seed", "1"] + common) == 0
+    m = onnx.load(os.path.join(second, "pose.onnx"))
+    assert [o.name for o in m.graph.output] == ["pose", "descriptor", "mask"]
+    x = golden_input((2, 3, 64, 64))
+    base = run_onnx(os.path.join(out, "pose.onnx"), x)
+    a = run_onnx(os.path.join(first, "pose.onnx"), x)
+    b = run_onnx(os.path.join(second, "pose.onnx"), x)
+    for k in ("pose", "descriptor"):
+        assert np.abs(base[k] - b[k]).max() <= 1e-5
+    assert np.abs(a["mask"] - b["mask"]).max() > 1e-3, "the head is a new one"

@@ -61,6 +61,35 @@ def feature_tensors(model):
     return [last[st] for st in FEATURE_STRIDES], size
 
 
+def strip_mask_head(model):
+    """The pose graph without a silhouette head grafted earlier (its "mask"
+    output, the maskhead/ nodes and weights, the input copy), so that a
+    shipped network can get a new head; a graph without one is returned as is."""
+    if not any(o.name == "mask" for o in model.graph.output):
+        return model
+    m = onnx.ModelProto()
+    m.CopyFrom(model)
+    drop = {"mask", "mask_input_copy"}
+    keep = [
+        n
+        for n in m.graph.node
+        if not any(o in drop or o.startswith("maskhead/") for o in n.output)
+    ]
+    del m.graph.node[:]
+    m.graph.node.extend(keep)
+    outs = [o for o in m.graph.output if o.name not in drop]
+    del m.graph.output[:]
+    m.graph.output.extend(outs)
+    inits = [i for i in m.graph.initializer if not i.name.startswith("maskhead/")]
+    del m.graph.initializer[:]
+    m.graph.initializer.extend(inits)
+    vis = [v for v in m.graph.value_info if not v.name.startswith("maskhead/")]
+    del m.graph.value_info[:]
+    m.graph.value_info.extend(vis)
+    onnx.checker.check_model(m)
+    return m
+
+
 def with_feature_outputs(model, feats):
     """A copy of the pose graph that also outputs the feature maps and its input."""
     m = onnx.ModelProto()
@@ -231,7 +260,7 @@ def main(argv=None):
     torch.manual_seed(a.seed)
     t0 = time.time()
     try:
-        model = onnx.load(a.pose)
+        model = strip_mask_head(onnx.load(a.pose))
         feats, size = feature_tensors(model)
         names = [n for n, _ in feats]
         os.makedirs(a.out, exist_ok=True)
