@@ -56,6 +56,9 @@ pub enum Setup {
     /// GT's candidates re-scored by silhouette around the true pose (the
     /// ceiling of verification with this mask).
     GtSil,
+    /// Off+Sil, then verified again around the pose refined against its top
+    /// models ([`crate::query::reverify`]; needs `--refine`).
+    RefSil,
 }
 
 impl Setup {
@@ -68,6 +71,7 @@ impl Setup {
             Setup::Rand => "Rand",
             Setup::OffSil => "Off+Sil",
             Setup::GtSil => "GT+Sil",
+            Setup::RefSil => "Ref+Sil",
         }
     }
 }
@@ -94,7 +98,7 @@ pub enum EvalError {
     )]
     NoReranker,
     /// A silhouette setup or refinement asked of a pose network without a mask output.
-    #[error("{} has no mask output: Off+Sil, GT+Sil and refinement need a pose network with one", model.display())]
+    #[error("{} has no mask output: Off+Sil, Ref+Sil, GT+Sil and refinement need a pose network with one", model.display())]
     NoMask { model: PathBuf },
     /// A silhouette setup asked of an index without silhouettes.
     #[error("{} has no silhouettes (built before them or without them): rebuild it for Off+Sil / GT+Sil", index.display())]
@@ -396,7 +400,7 @@ impl EvalOptions {
     }
 
     fn wants_silhouette_setup(&self) -> bool {
-        self.wants(Setup::OffSil) || self.wants(Setup::GtSil)
+        self.wants(Setup::OffSil) || self.wants(Setup::GtSil) || self.wants(Setup::RefSil)
     }
 }
 
@@ -408,6 +412,11 @@ fn check_setups(
     opts: &EvalOptions,
     reranker: Option<&Reranker>,
 ) -> Result<(), EvalError> {
+    if opts.wants(Setup::RefSil) && !opts.refine {
+        return Err(EvalError::Verify(
+            "the Ref+Sil setup verifies around the refined pose: it needs --refine".into(),
+        ));
+    }
     if (opts.wants(Setup::Pred) || opts.refine) && reranker.is_none() {
         return Err(EvalError::NoReranker);
     }
@@ -755,6 +764,9 @@ impl<'a> Evaluator<'a> {
                         .to_string(),
                 );
             }
+            if let (true, Some(f), Some(m)) = (self.opts.wants(Setup::RefSil), &refined, &mask) {
+                self.refined_silhouette_top(e, f, m, category, &mut row, t, rec)?;
+            }
             row.refined = refined;
         }
         t.queries += 1;
@@ -875,6 +887,8 @@ impl<'a> Evaluator<'a> {
                 return Ok(top);
             }
             Setup::Pred => return self.pred_top(e, off, range, t),
+            // Scored after refinement (`refined_silhouette_top`).
+            Setup::RefSil => return Ok(None),
             Setup::Gt => {
                 one = [self.lookup.nearest(&r_gt, 1)[0].0 as u32];
                 &one
@@ -969,6 +983,53 @@ impl<'a> Evaluator<'a> {
         let ranked = r.rank(self.index, &rows, e)?;
         t.pred.push(ms_since(start));
         Ok(ranked.first().map(|x| x.row))
+    }
+
+    /// Ref+Sil: the candidates verified again around the refined rotation,
+    /// counted like the other setups.
+    #[allow(clippy::too_many_arguments)]
+    fn refined_silhouette_top(
+        &self,
+        e: &Option<PoseEstimate>,
+        f: &verify::Refined,
+        mask: &Bits,
+        category: &str,
+        row: &mut QueryRow,
+        t: &mut Tally,
+        rec: &QueryRecord,
+    ) -> Result<(), EvalError> {
+        let Some(e) = e else { return Ok(()) };
+        let range = self.index.category_range(category);
+        let (a, b) = range.unwrap_or((0, self.index.n_models()));
+        let n = match self.opts.verify.candidates {
+            0 => (b - a) as usize,
+            n => n,
+        };
+        let (_, ranked) = crate::query::reverify(
+            self.index,
+            &self.lookup,
+            e,
+            &f.rotation,
+            mask,
+            n,
+            self.k_off(),
+            self.opts.method,
+            range,
+            &self.opts.verify,
+            &self.opts.refine_with,
+        )?;
+        if let Some(top) = ranked.first() {
+            let id = self.index.model(top.row).map_err(SearchError::from)?.id;
+            row.top1.insert(Setup::RefSil.name().into(), id.to_string());
+            if let Some(c) = t
+                .hits
+                .get_mut(&Setup::RefSil)
+                .and_then(|m| m.get_mut(category))
+            {
+                c.0 += (id == rec.model_id) as usize;
+            }
+        }
+        Ok(())
     }
 
     /// The rotation refined against the top models of Off+Sil (of Off
@@ -1166,7 +1227,9 @@ pub fn markdown(r: &EvalReport) -> String {
         }
     }
     s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
-    for setup in ["GT", "Pred", "Off", "Cano", "Rand", "Off+Sil", "GT+Sil"] {
+    for setup in [
+        "GT", "Pred", "Off", "Cano", "Rand", "Off+Sil", "Ref+Sil", "GT+Sil",
+    ] {
         let Some(t) = r.top1.get(setup) else { continue };
         let per = |c: &str| f2(t.get(c));
         s += &row(setup, &per, f2(m.top1.get(setup)), per("mean"));

@@ -322,6 +322,42 @@ pub fn verify_hits(
     Ok(verified)
 }
 
+/// Verification again, around the refined rotation `r_refined` of
+/// `estimate`: the descriptor searched at the grid viewpoints nearest it
+/// (`viewpoints` of them, best `n` candidates, within `range`), then those
+/// candidates re-scored by silhouette over the views within
+/// `opts.reverify_azimuth_deg` of it. A pose the silhouettes have corrected
+/// picks better views and better descriptor distances than the network's.
+#[allow(clippy::too_many_arguments)]
+pub fn reverify(
+    index: &Index,
+    lookup: &GridLookup,
+    estimate: &PoseEstimate,
+    r_refined: &Matrix3<f64>,
+    mask: &Bits,
+    n: usize,
+    viewpoints: usize,
+    method: Method,
+    range: Option<(u64, u64)>,
+    opts: &VerifyOptions,
+    refine: &verify::RefineOptions,
+) -> Result<(Vec<ModelHit>, Vec<Verified>), SearchError> {
+    let vps: Vec<u32> = lookup
+        .nearest(r_refined, viewpoints.max(1))
+        .iter()
+        .map(|&(v, _)| v as u32)
+        .collect();
+    let mut hits = search_viewpoints(index, &estimate.descriptor, &vps, n, method, range)?;
+    let r_app = verify::apparent(&estimate.pose.translation) * r_refined;
+    let around = VerifyOptions {
+        azimuth_span_deg: refine.reverify_azimuth_deg,
+        ..*opts
+    };
+    let found = hits.len();
+    let verified = verify_hits(index, &mut hits, found, mask, &r_app, &around)?;
+    Ok((hits, verified))
+}
+
 /// Renders the best `n` of `hits` again under the predicted pose and moves
 /// them, reordered by the online distance, to the front.
 pub fn rerank_hits(
@@ -462,9 +498,30 @@ pub fn query(
         (Some(r), 1..) => rerank_hits(r, index, &mut hits, n_rerank, &estimate)?,
         _ => Vec::new(),
     };
-    hits.truncate(opts.k);
     let t4 = Instant::now();
     let refined = refine_top(index, net, opts, reranker, mask.as_ref(), &estimate, &hits)?;
+    // With verification, the candidates are verified again around the refined pose.
+    let verified = match (&mask, n_verify, &refined) {
+        (Some(m), 1.., Some(f)) if opts.refine_with.reverify_azimuth_deg > 0.0 => {
+            let (h, v) = reverify(
+                index,
+                lookup,
+                &estimate,
+                &f.rotation,
+                m,
+                n_verify.max(opts.k),
+                opts.viewpoints,
+                opts.method,
+                range,
+                &opts.verify,
+                &opts.refine_with,
+            )?;
+            hits = h;
+            v
+        }
+        _ => verified,
+    };
+    hits.truncate(opts.k);
     let t5 = Instant::now();
     let results = retrieved(index, &hits, &online, &verified)?;
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;

@@ -227,6 +227,10 @@ pub struct RefineOptions {
     /// best-scoring result (similar models give similar silhouettes, so a
     /// wrong top-1 can still give the right pose).
     pub models: usize,
+    /// With verification: verify the candidates again around the refined
+    /// pose, over the views within this azimuth of it (0: keep the first
+    /// verification's order).
+    pub reverify_azimuth_deg: f64,
 }
 
 impl Default for RefineOptions {
@@ -238,6 +242,7 @@ impl Default for RefineOptions {
             elevation_span_deg: 10.0,
             prior_per_deg: 0.0005,
             models: 1,
+            reverify_azimuth_deg: 40.0,
         }
     }
 }
@@ -249,11 +254,12 @@ impl RefineOptions {
             && (0.0..=180.0).contains(&self.azimuth_span_deg)
             && (0.0..=180.0).contains(&self.elevation_span_deg)
             && (0.0..=1.0).contains(&self.prior_per_deg)
-            && (1..=64).contains(&self.models);
+            && (1..=64).contains(&self.models)
+            && (0.0..=180.0).contains(&self.reverify_azimuth_deg);
         if ok {
             Ok(())
         } else {
-            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64]".into())
+            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64], --reverify-azimuth in [0, 180]".into())
         }
     }
 }

@@ -189,6 +189,54 @@ fn eval_reports_pose_and_top1_tables() {
         "{text}"
     );
     assert!(!text.contains("| Off |"));
+    // --per-query: one JSON line per query, in file order, with its errors
+    // and each setup's top model.
+    let rows_path = dir.path().join("rows.jsonl");
+    let o = eval(&[
+        "--setups",
+        "gt,off",
+        "--per-query",
+        rows_path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows: Vec<serde_json::Value> = std::fs::read_to_string(&rows_path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 12);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r["line"], i + 1, "{r}");
+        // The untrained network's PnP may fail: then no error and no top model.
+        match (r["err_deg"].as_f64(), r["err_sym_deg"].as_f64()) {
+            (Some(raw), Some(sym)) => {
+                assert!((0.0..=180.0).contains(&raw) && sym <= raw + 1e-9, "{r}");
+                assert!(
+                    r["top1"]["GT"].is_string() && r["top1"]["Off"].is_string(),
+                    "{r}"
+                );
+            }
+            (None, None) => assert!(r["top1"].as_object().unwrap().is_empty(), "{r}"),
+            _ => panic!("raw and symmetry-aware errors come together: {r}"),
+        }
+        assert!(r["refined"].is_null(), "no --refine: {r}");
+    }
+    // The per-query rows agree with the report: Off's hits counted from them.
+    let hits = rows
+        .iter()
+        .filter(|r| r["top1"]["Off"] == r["model_id"])
+        .count();
+    let j: serde_json::Value =
+        serde_json::from_slice(&eval(&["--json", "--setups", "gt,off"]).stdout).unwrap();
+    let pooled = j["mean_crops"]["top1"]["Off"].as_f64().unwrap();
+    assert!(
+        (pooled - hits as f64 / 12.0).abs() < 1e-9,
+        "{pooled} vs {hits}/12"
+    );
+    // Ref+Sil verifies around the refined pose: without --refine it is refused.
+    let o = eval(&["--setups", "off,ref-sil"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("needs --refine"));
     // Pred without a depth network says what is missing.
     let o = eval(&[
         "--setups",

@@ -399,6 +399,10 @@ pub struct VerifyArgs {
     /// With refinement: refine against the best N candidates and keep the best match.
     #[arg(long, value_name = "N", default_value_t = viewdex::verify::RefineOptions::default().models)]
     pub refine_models: usize,
+    /// With refinement and verification: verify the candidates again around the
+    /// refined pose, over the views within this azimuth of it (0: don't).
+    #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::RefineOptions::default().reverify_azimuth_deg)]
+    pub reverify_azimuth: f64,
 }
 
 impl VerifyArgs {
@@ -410,6 +414,7 @@ impl VerifyArgs {
             elevation_span_deg: self.refine_elevation,
             prior_per_deg: self.refine_prior,
             models: self.refine_models,
+            reverify_azimuth_deg: self.reverify_azimuth,
         };
         o.check().map_err(anyhow::Error::msg)?;
         Ok(o)

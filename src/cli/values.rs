@@ -89,6 +89,9 @@ pub enum SetupArg {
     /// GT's candidates re-scored by silhouette around the true pose (the
     /// ceiling of verification with this mask).
     GtSil,
+    /// Off+Sil, then verified again around the pose refined by silhouettes
+    /// (needs --refine).
+    RefSil,
 }
 
 impl From<SetupArg> for Setup {
@@ -101,6 +104,7 @@ impl From<SetupArg> for Setup {
             SetupArg::Rand => Setup::Rand,
             SetupArg::OffSil => Setup::OffSil,
             SetupArg::GtSil => Setup::GtSil,
+            SetupArg::RefSil => Setup::RefSil,
         }
     }
 }

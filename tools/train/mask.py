@@ -205,7 +205,7 @@ def evaluate(dec, feats, t, bs=512):
 
 def graft(pose_path, dec, feats, size, out_path):
     """The pose graph with the decoder's ``mask`` output appended."""
-    model = onnx.load(pose_path)
+    model = strip_mask_head(onnx.load(pose_path))
     fm = with_feature_outputs(model, feats)
     dec = dec.cpu().eval()
     n = GOLDEN_BATCH
@@ -361,7 +361,7 @@ def main(argv=None):
             "data": [os.path.abspath(p) for p in a.data],
             "train_crops": n_train,
             "val_crops": len(tva),
-            "epochs": a.epochs,
+            "epochs": len(history),
             "lr": a.lr,
             "batch": a.batch,
             "seconds": round(t_prev + time.time() - t0, 1),
@@ -387,7 +387,7 @@ def main(argv=None):
 
 
 def _feature_inputs(pose_path, feats, x):
-    m = with_feature_outputs(onnx.load(pose_path), feats)
+    m = with_feature_outputs(strip_mask_head(onnx.load(pose_path)), feats)
     tmp = pose_path + ".features.tmp.onnx"
     onnx.save(m, tmp)
     try:
