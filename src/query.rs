@@ -502,7 +502,7 @@ pub fn query(
     let refined = refine_top(index, net, opts, reranker, mask.as_ref(), &estimate, &hits)?;
     // With verification, the candidates are verified again around the refined pose.
     let verified = match (&mask, n_verify, &refined) {
-        (Some(m), 1.., Some(f)) if opts.refine_with.reverify_azimuth_deg > 0.0 => {
+        (Some(m), 1.., Some(f)) if opts.refine_with.reverify => {
             let (h, v) = reverify(
                 index,
                 lookup,

@@ -228,8 +228,10 @@ pub struct RefineOptions {
     /// wrong top-1 can still give the right pose).
     pub models: usize,
     /// With verification: verify the candidates again around the refined
-    /// pose, over the views within this azimuth of it (0: keep the first
-    /// verification's order).
+    /// pose (eval's *Ref+Sil*). Off by default: its validation gain (+0.02)
+    /// was within the noise and the test sets did not confirm it (README).
+    pub reverify: bool,
+    /// … over the views within this azimuth of the refined pose.
     pub reverify_azimuth_deg: f64,
 }
 
@@ -242,6 +244,7 @@ impl Default for RefineOptions {
             elevation_span_deg: 10.0,
             prior_per_deg: 0.0005,
             models: 1,
+            reverify: false,
             reverify_azimuth_deg: 40.0,
         }
     }

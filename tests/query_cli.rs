@@ -204,6 +204,29 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert!(refined["renders"].as_u64().unwrap() > 0, "{refined}");
     assert!(refined["iou"].as_f64().unwrap() >= refined["predicted_iou"].as_f64().unwrap());
     assert!(v[0]["mask_area"].as_u64().unwrap() > 0);
+    // --reverify: the candidates verified again around the refined pose,
+    // still best score first, the refined pose unchanged.
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(root())
+        .arg("query")
+        .arg("-i")
+        .arg(&shipped)
+        .arg(&img)
+        .args(["--backend", "tract", "--category", "chair", "--json"])
+        .args(["--verify", "3", "--refine", "--reverify", "-k", "3"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let again: Vec<f64> = w[0]["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["verify_score"].as_f64().unwrap())
+        .collect();
+    assert_eq!(again.len(), 3);
+    assert!(again.windows(2).all(|p| p[0] >= p[1]), "{again:?}");
+    assert_eq!(w[0]["refined"]["rotation"], v[0]["refined"]["rotation"]);
     // The tiny test network has no mask output: --verify says so.
     let o = q(&["--verify", "3", "--depth-model", tiny.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

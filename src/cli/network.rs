@@ -400,7 +400,10 @@ pub struct VerifyArgs {
     #[arg(long, value_name = "N", default_value_t = viewdex::verify::RefineOptions::default().models)]
     pub refine_models: usize,
     /// With refinement and verification: verify the candidates again around the
-    /// refined pose, over the views within this azimuth of it (0: don't).
+    /// refined pose (eval: the Ref+Sil setup).
+    #[arg(long)]
+    pub reverify: bool,
+    /// … over the views within this azimuth of the refined pose.
     #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::RefineOptions::default().reverify_azimuth_deg)]
     pub reverify_azimuth: f64,
 }
@@ -414,6 +417,7 @@ impl VerifyArgs {
             elevation_span_deg: self.refine_elevation,
             prior_per_deg: self.refine_prior,
             models: self.refine_models,
+            reverify: self.reverify,
             reverify_azimuth_deg: self.reverify_azimuth,
         };
         o.check().map_err(anyhow::Error::msg)?;
