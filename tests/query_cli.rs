@@ -144,18 +144,20 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rerank = |extra: &[&str]| {
+    // The shipped networks on their chair index, the crop asked as a chair.
+    let shipped_query = |extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_viewdex"))
             .current_dir(root())
             .arg("query")
             .arg("-i")
             .arg(&shipped)
             .arg(&img)
-            .args(["--backend", "tract", "--category", "chair", "--rerank", "2"])
+            .args(["--backend", "tract", "--category", "chair"])
             .args(extra)
             .output()
             .unwrap()
     };
+    let rerank = |extra: &[&str]| shipped_query(&[&["--rerank", "2"], extra].concat());
     let o = rerank(&[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // --rerank-framing reaches the re-ranker: the crop's camera and the model's
@@ -176,16 +178,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert_ne!(fit, crop);
     // Render and compare: the shipped pose network's mask against the index's
     // silhouettes re-scores the candidates and refines the pose.
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .current_dir(root())
-        .arg("query")
-        .arg("-i")
-        .arg(&shipped)
-        .arg(&img)
-        .args(["--backend", "tract", "--category", "chair", "--json"])
-        .args(["--verify", "3", "--refine", "-k", "3"])
-        .output()
-        .unwrap();
+    let o = shipped_query(&["--json", "--verify", "3", "--refine", "-k", "3"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let res = v[0]["results"].as_array().unwrap();
@@ -206,16 +199,15 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert!(v[0]["mask_area"].as_u64().unwrap() > 0);
     // --reverify: the candidates verified again around the refined pose,
     // still best score first, the refined pose unchanged.
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .current_dir(root())
-        .arg("query")
-        .arg("-i")
-        .arg(&shipped)
-        .arg(&img)
-        .args(["--backend", "tract", "--category", "chair", "--json"])
-        .args(["--verify", "3", "--refine", "--reverify", "-k", "3"])
-        .output()
-        .unwrap();
+    let o = shipped_query(&[
+        "--json",
+        "--verify",
+        "3",
+        "--refine",
+        "--reverify",
+        "-k",
+        "3",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let again: Vec<f64> = w[0]["results"]
