@@ -187,10 +187,15 @@ fn write_overlay(
     // Without the top-1 model the box alone is drawn (and the reason logged).
     let mesh = viewdex::overlay::top_model(r, axes);
     let renderer = viewdex::render::CpuRenderer::default();
+    // With --refine, the model and the box are drawn under the refined pose.
+    let estimate = match &r.refined {
+        Some(f) if f.moved => r.estimate.turned(f.rotation, k),
+        _ => r.estimate.clone(),
+    };
     let (out, _) = viewdex::overlay::draw_enlarged(
         img,
         k,
-        &r.estimate,
+        &estimate,
         mesh.as_ref(),
         &renderer,
         &viewdex::overlay::OverlayStyle::default(),

@@ -89,6 +89,32 @@ impl PoseEstimate {
         let m = self.mask.as_ref()?;
         crate::silhouette::from_logits(m, self.mask_size as usize)
     }
+
+    /// This estimate turned to `rotation` (a refined one): the same
+    /// translation and dimensions, the viewpoint recomputed and the box
+    /// corners projected under the new pose with `k`, the source camera (a
+    /// corner behind the camera keeps the network's).
+    pub fn turned(&self, rotation: nalgebra::Matrix3<f64>, k: &Intrinsics) -> PoseEstimate {
+        let pose = Pose::new(rotation, self.pose.translation);
+        let mut corners_px = self.corners_px;
+        for (c, x) in corners_px.iter_mut().zip(box_corners(self.dims)) {
+            let p = pose.rotation * x + pose.translation;
+            if p.z > 1e-9 {
+                *c = [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy];
+            }
+        }
+        // As `solve` reports it: the viewpoint of the pose as the camera sees it.
+        let viewpoint_deg = pascal::viewpoint_from_pose(&pose, k.fx, k.fy)
+            .map_or(self.viewpoint_deg, |(v, _)| {
+                [v.azimuth, v.elevation, v.theta].map(f64::to_degrees)
+            });
+        PoseEstimate {
+            corners_px,
+            pose,
+            viewpoint_deg,
+            ..self.clone()
+        }
+    }
 }
 
 /// Decodes one sample's `pose` output ([heads × 19]) for `head` into crop
@@ -498,6 +524,62 @@ mod tests {
             crop(&img, [-1e308, 0.0, 1.7e308, 5.0], 16, CROP_MARGIN),
             Err(PoseError::Box(_))
         ));
+    }
+
+    #[test]
+    fn a_turned_estimate_projects_its_box_under_the_new_rotation() {
+        let vp = |az: f64| Viewpoint {
+            azimuth: az,
+            elevation: 0.3,
+            theta: 0.0,
+            distance: 3.0,
+        };
+        let (truth, other) = (pascal::pose(&vp(0.7)), pascal::pose(&vp(2.2)));
+        let dims = [0.6, 1.0, 0.4];
+        let k = Intrinsics {
+            fx: 80.0,
+            fy: 80.0,
+            cx: 32.0,
+            cy: 32.0,
+        };
+        let e = Inference {
+            pose: exact_output(&truth, dims, &k),
+            descriptor: vec![1.0; 4],
+            transform: CropTransform {
+                scale: 1.0,
+                offset: [0.0, 0.0],
+                size: 64,
+            },
+            crop_size: 64,
+            image_size: [64, 64],
+            mask: None,
+            mask_size: 0,
+        }
+        .solve(12, None, &k)
+        .unwrap();
+        // Turned to its own rotation nothing moves; turned to another, the
+        // corners are that pose's projections, by hand.
+        let same = e.turned(e.pose.rotation, &k);
+        for (a, b) in same.corners_px.iter().zip(&e.corners_px) {
+            assert!((a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3);
+        }
+        let t = e.turned(other.rotation, &k);
+        assert_eq!(t.pose.translation, e.pose.translation);
+        for (c, x) in t.corners_px.iter().zip(box_corners(dims)) {
+            let p = other.rotation * x + e.pose.translation;
+            assert!((c[0] - (80.0 * p.x / p.z + 32.0)).abs() < 1e-4);
+            assert!((c[1] - (80.0 * p.y / p.z + 32.0)).abs() < 1e-4);
+        }
+        assert!(
+            (t.viewpoint_deg[0] - 2.2f64.to_degrees()).abs() < 0.5,
+            "{:?}",
+            t.viewpoint_deg
+        );
+        assert!(
+            (e.viewpoint_deg[0] - 0.7f64.to_degrees()).abs() < 0.5,
+            "{:?}",
+            e.viewpoint_deg
+        );
     }
 
     #[test]
