@@ -236,12 +236,16 @@ def test_a_new_mask_head_replaces_a_grafted_one(trained, synth_dir, tmp_path):
     out, _ = trained
     first, second = str(tmp_path / "first"), str(tmp_path / "second")
     common = ["--data", synth_dir, "--val", synth_dir, "--batch", "16", "--lr", "5e-3"]
-    assert mask.main(["--pose", os.path.join(out, "pose.onnx"), "--out", first, "--epochs", "1"] + common) == 0
+    rc = mask.main(
+        ["--pose", os.path.join(out, "pose.onnx"), "--out", first, "--epochs", "1"] + common
+    )
+    assert rc == 0
     grafted = onnx.load(os.path.join(first, "pose.onnx"))
     stripped = mask.strip_mask_head(grafted)
     assert [o.name for o in stripped.graph.output] == ["pose", "descriptor"]
     assert not any(i.name.startswith("maskhead/") for i in stripped.graph.initializer)
-    assert mask.main(["--pose", os.path.join(first, "pose.onnx"), "--out", second, "--epochs", "2", "--seed", "1"] + common) == 0
+    again = ["--pose", os.path.join(first, "pose.onnx"), "--out", second, "--epochs", "2"]
+    assert mask.main(again + ["--seed", "1"] + common) == 0
     m = onnx.load(os.path.join(second, "pose.onnx"))
     assert [o.name for o in m.graph.output] == ["pose", "descriptor", "mask"]
     x = golden_input((2, 3, 64, 64))

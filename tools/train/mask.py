@@ -71,9 +71,7 @@ def strip_mask_head(model):
     m.CopyFrom(model)
     drop = {"mask", "mask_input_copy"}
     keep = [
-        n
-        for n in m.graph.node
-        if not any(o in drop or o.startswith("maskhead/") for o in n.output)
+        n for n in m.graph.node if not any(o in drop or o.startswith("maskhead/") for o in n.output)
     ]
     del m.graph.node[:]
     m.graph.node.extend(keep)
