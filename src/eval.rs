@@ -56,8 +56,9 @@ pub enum Setup {
     /// GT's candidates re-scored by silhouette around the true pose (the
     /// ceiling of verification with this mask).
     GtSil,
-    /// Off+Sil, then verified again around the pose refined against its top
-    /// models ([`crate::query::reverify`]; needs `--refine`).
+    /// The candidates verified again around the refined pose
+    /// ([`crate::query::reverify`]; needs `--refine`, which refines against
+    /// Off+Sil's top models when Off+Sil runs, else Off's).
     RefSil,
 }
 
@@ -217,7 +218,9 @@ pub struct QueryRow {
     pub err_sym_deg: Option<f64>,
     /// The agnostic head's symmetry-aware error.
     pub agnostic_err_sym_deg: Option<f64>,
-    /// The network's Pascal3D+ viewpoint (azimuth, elevation, in-plane; degrees) and the truth's.
+    /// The Pascal3D+ viewpoint (azimuth, elevation, in-plane; degrees) of
+    /// the network's rotation and of the true one, as rotations (the object
+    /// turned onto the optical axis; not the off-axis `viewpoint_deg` of `pose`).
     pub viewpoint_deg: Option<[f64; 3]>,
     pub true_viewpoint_deg: [f64; 3],
     /// Tight-box IoU of the predicted silhouette with the true one.
@@ -1011,6 +1014,7 @@ impl<'a> Evaluator<'a> {
             e,
             &f.rotation,
             mask,
+            n,
             n,
             self.k_off(),
             self.opts.method,

@@ -324,10 +324,12 @@ pub fn verify_hits(
 
 /// Verification again, around the refined rotation `r_refined` of
 /// `estimate`: the descriptor searched at the grid viewpoints nearest it
-/// (`viewpoints` of them, best `n` candidates, within `range`), then those
-/// candidates re-scored by silhouette over the views within
-/// `opts.reverify_azimuth_deg` of it. A pose the silhouettes have corrected
+/// (`viewpoints` of them, best `n_search` candidates, within `range`), then
+/// the best `n_verify` of them re-scored by silhouette over the views within
+/// `refine.reverify_azimuth_deg` of it. A pose the silhouettes have corrected
 /// picks better views and better descriptor distances than the network's.
+/// It runs whether or not refinement moved the pose (as measured: then it is
+/// the first verification with the narrower span).
 #[allow(clippy::too_many_arguments)]
 pub fn reverify(
     index: &Index,
@@ -335,7 +337,8 @@ pub fn reverify(
     estimate: &PoseEstimate,
     r_refined: &Matrix3<f64>,
     mask: &Bits,
-    n: usize,
+    n_search: usize,
+    n_verify: usize,
     viewpoints: usize,
     method: Method,
     range: Option<(u64, u64)>,
@@ -347,14 +350,13 @@ pub fn reverify(
         .iter()
         .map(|&(v, _)| v as u32)
         .collect();
-    let mut hits = search_viewpoints(index, &estimate.descriptor, &vps, n, method, range)?;
+    let mut hits = search_viewpoints(index, &estimate.descriptor, &vps, n_search, method, range)?;
     let r_app = verify::apparent(&estimate.pose.translation) * r_refined;
     let around = VerifyOptions {
         azimuth_span_deg: refine.reverify_azimuth_deg,
         ..*opts
     };
-    let found = hits.len();
-    let verified = verify_hits(index, &mut hits, found, mask, &r_app, &around)?;
+    let verified = verify_hits(index, &mut hits, n_verify, mask, &r_app, &around)?;
     Ok((hits, verified))
 }
 
@@ -476,7 +478,12 @@ pub fn query(
     let n_rerank = if reranker.is_some() { opts.rerank } else { 0 };
     let mask = estimate.silhouette();
     let n_verify = verify_count(index, net, mask.as_ref(), opts)?;
-    let wanted = opts.k.max(n_rerank).max(n_verify);
+    let n_refine = if opts.refine {
+        opts.refine_with.models
+    } else {
+        0
+    };
+    let wanted = opts.k.max(n_rerank).max(n_verify).max(n_refine);
     let mut hits = search_viewpoints(
         index,
         &estimate.descriptor,
@@ -500,8 +507,9 @@ pub fn query(
     };
     let t4 = Instant::now();
     let refined = refine_top(index, net, opts, reranker, mask.as_ref(), &estimate, &hits)?;
-    // With verification, the candidates are verified again around the refined pose.
-    let verified = match (&mask, n_verify, &refined) {
+    // With verification, the candidates are verified again around the refined
+    // pose (a new search there), and re-ranked again when asked.
+    let (verified, online) = match (&mask, n_verify, &refined) {
         (Some(m), 1.., Some(f)) if opts.refine_with.reverify => {
             let (h, v) = reverify(
                 index,
@@ -509,7 +517,8 @@ pub fn query(
                 &estimate,
                 &f.rotation,
                 m,
-                n_verify.max(opts.k),
+                wanted,
+                n_verify,
                 opts.viewpoints,
                 opts.method,
                 range,
@@ -517,9 +526,13 @@ pub fn query(
                 &opts.refine_with,
             )?;
             hits = h;
-            v
+            let online = match (reranker, n_rerank) {
+                (Some(r), 1..) => rerank_hits(r, index, &mut hits, n_rerank, &estimate)?,
+                _ => Vec::new(),
+            };
+            (v, online)
         }
-        _ => verified,
+        _ => (verified, online),
     };
     hits.truncate(opts.k);
     let t5 = Instant::now();

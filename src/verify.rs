@@ -10,9 +10,10 @@
 //!  candidates (descriptor search, best N) ─► best IoU per model over those views
 //!        score = IoU − weight · (distance / best distance − 1) ─► reordered
 //!
-//!  refine: the top models' best grid view within ±30° azimuth, ±10° elevation
-//!          (scored by IoU less a prior per degree from the network's pose),
-//!          then online renders around it (coarse 3°, then fine 1.5° and ±3° in-plane)
+//!  refine (RefineOptions): the top models' best grid view over every azimuth,
+//!          ±10° elevation, scored by IoU less 0.0005 per degree from the
+//!          network's pose, then online renders around it (coarse 3°, then
+//!          fine 1.5° and ±3° in-plane); --reverify verifies again around it
 //! ```
 //!
 //! The index renders every view with the object on the optical axis; a crop's
@@ -173,7 +174,8 @@ pub fn best_view(
             best = (iou, v.id, iou - v.penalty);
         }
     }
-    let fit = if best.2.is_finite() { best.2 } else { 0.0 };
+    // A row without a readable view ranks below every real fit, penalised or not.
+    let fit = if best.2.is_finite() { best.2 } else { f32::MIN };
     Ok((best.0, best.1, fit))
 }
 

@@ -219,6 +219,81 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert_eq!(again.len(), 3);
     assert!(again.windows(2).all(|p| p[0] >= p[1]), "{again:?}");
     assert_eq!(w[0]["refined"]["rotation"], v[0]["refined"]["rotation"]);
+    // eval with --refine on the same index: the refined row, the refinement
+    // per query and the Ref+Sil setup, counted like the others.
+    let crops = dir.path().join("crops");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("gen-queries")
+        .arg(root().join("fixtures/shapenet"))
+        .arg(&crops)
+        .args([
+            "--count",
+            "4",
+            "--seed",
+            "3",
+            "--categories",
+            "chair",
+            "--split",
+            "test",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows_path = dir.path().join("rows.jsonl");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(root())
+        .arg("eval")
+        .arg("-i")
+        .arg(&shipped)
+        .arg("--queries")
+        .arg(crops.join("annotations.jsonl"))
+        .args([
+            "--backend",
+            "tract",
+            "--json",
+            "--refine",
+            "--setups",
+            "off,off-sil,ref-sil",
+        ])
+        .arg("--per-query")
+        .arg(&rows_path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        j["pose_refined_sym"]["mean"]["med_err_deg"]
+            .as_f64()
+            .is_some(),
+        "{j}"
+    );
+    let ref_sil = j["mean_crops"]["top1"]["Ref+Sil"].as_f64().unwrap();
+    let rows: Vec<serde_json::Value> = std::fs::read_to_string(&rows_path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    let hits = rows
+        .iter()
+        .filter(|r| r["top1"]["Ref+Sil"] == r["model_id"])
+        .count();
+    assert!(
+        (ref_sil - hits as f64 / 4.0).abs() < 1e-9,
+        "{ref_sil} vs {hits}/4"
+    );
+    for r in &rows {
+        assert!(r["refined"]["renders"].as_u64().unwrap() > 0, "{r}");
+        assert!(r["refined_model_id"].is_string(), "{r}");
+        let (net, refined) = (r["err_sym_deg"].as_f64(), r["refined_err_sym_deg"].as_f64());
+        assert!(net.is_some() && refined.is_some(), "{r}");
+        if r["refined"]["moved"] == false {
+            assert_eq!(
+                net, refined,
+                "an unmoved refinement keeps the network's pose: {r}"
+            );
+        }
+    }
     // The tiny test network has no mask output: --verify says so.
     let o = q(&["--verify", "3", "--depth-model", tiny.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

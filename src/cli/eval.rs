@@ -92,6 +92,11 @@ pub fn run(a: Args) -> Result<i32> {
     } else {
         None
     };
+    if a.sil.reverify {
+        anyhow::bail!(
+            "--reverify is for query and serve; eval measures it as the Ref+Sil setup (--setups …,ref-sil --refine)"
+        );
+    }
     let opts = EvalOptions {
         setups,
         method,

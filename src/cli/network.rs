@@ -366,8 +366,8 @@ impl DepthNetArgs {
     }
 }
 
-/// Render-and-compare flags shared by `query` (`--verify N`) and `eval`
-/// (*Off+Sil*, *GT+Sil*).
+/// Render-and-compare flags shared by `query` (`--verify N`, `--refine`),
+/// `serve` (`verify=N`, `refine=1`) and `eval` (*Off+Sil*, *GT+Sil*, `--refine`).
 #[derive(clap::Args, Debug)]
 pub struct VerifyArgs {
     /// Silhouette verification: weight of the descriptor distance (relative to

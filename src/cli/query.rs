@@ -118,8 +118,7 @@ pub fn run(a: Args) -> Result<i32> {
                 let name = path.file_stem().unwrap_or_default().to_string_lossy();
                 o.with_file_name(format!("{stem}-{name}.png"))
             };
-            let axes = index.manifest.params.axes();
-            write_overlay(&dest, &img, &opts.intrinsics, &r, axes)?;
+            write_overlay(&dest, &img, &opts.intrinsics, &r, &index)?;
         }
         out.push((path.clone(), r));
     }
@@ -182,14 +181,19 @@ fn write_overlay(
     img: &viewdex::render::RgbImage,
     k: &viewdex::pose::pnp::Intrinsics,
     r: &viewdex::query::QueryResult,
-    axes: viewdex::mesh::Axes,
+    index: &Index,
 ) -> Result<()> {
     // Without the top-1 model the box alone is drawn (and the reason logged).
-    let mesh = viewdex::overlay::top_model(r, axes);
+    let mesh = viewdex::overlay::top_model(r, index.manifest.params.axes());
     let renderer = viewdex::render::CpuRenderer::default();
-    // With --refine, the model and the box are drawn under the refined pose.
+    // With --refine, the model and the box are drawn under the refined pose
+    // when it was fitted to the model drawn (the top answer).
+    let refined_top = |f: &viewdex::verify::Refined| {
+        let id = index.model(f.row).map(|m| m.id.to_string()).ok();
+        id.is_some() && id.as_deref() == r.results.first().map(|h| h.model_id.as_str())
+    };
     let estimate = match &r.refined {
-        Some(f) if f.moved => r.estimate.turned(f.rotation, k),
+        Some(f) if f.moved && refined_top(f) => r.estimate.turned(f.rotation, k),
         _ => r.estimate.clone(),
     };
     let (out, _) = viewdex::overlay::draw_enlarged(

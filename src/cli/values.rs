@@ -89,8 +89,8 @@ pub enum SetupArg {
     /// GT's candidates re-scored by silhouette around the true pose (the
     /// ceiling of verification with this mask).
     GtSil,
-    /// Off+Sil, then verified again around the pose refined by silhouettes
-    /// (needs --refine).
+    /// The candidates verified again around the pose refined by silhouettes
+    /// (needs --refine; `query --reverify`).
     RefSil,
 }
 
