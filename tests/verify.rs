@@ -352,3 +352,113 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     assert!(!f.moved);
     assert_eq!(f.rotation, start.rotation);
 }
+
+/// Re-verification around a refined pose can undo a wrong top-1 that every
+/// azimuth let through: "right" is tall only at view 1 (azimuth 90°), "wrong"
+/// only at view 3 (270°) and nearer by descriptor. Over every view both fit a
+/// tall mask perfectly and the descriptor picks "wrong"; around a pose refined
+/// to view 1, only "right" does.
+#[test]
+fn reverification_around_the_refined_pose_picks_the_model_that_fits_there() {
+    use viewdex::camera::{pascal, GridLookup, Pose};
+    use viewdex::pose::estimate::PoseEstimate;
+    use viewdex::pose::pnp::Intrinsics;
+    use viewdex::query::{reverify, verify_hits};
+    use viewdex::verify::{RefineOptions, VerifyOptions};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("idx");
+    let mut w =
+        IndexWriter::create(&dir, params(true), vec![model("right"), model("wrong")]).unwrap();
+    for row in w.pending_rows() {
+        let right = w.models()[row as usize].id == "right";
+        let (d, tall_at) = if right { (0.3f32, 1) } else { (0.1, 3) };
+        let desc: Vec<f32> = (0..NV)
+            .flat_map(|_| [1.0 + d.sqrt(), 0.0, 0.0, 0.0])
+            .collect();
+        let sil: Vec<u8> = (0..NV)
+            .flat_map(|v| silhouette::to_bytes(&if v == tall_at { tall() } else { wide() }))
+            .collect();
+        w.put_views(row, &desc, Some(&sil)).unwrap();
+    }
+    w.finish(None).unwrap();
+    let index = Index::open(&dir).unwrap();
+    let grid = index.manifest.params.grid;
+    let lookup = GridLookup::new(&grid, 4).unwrap();
+    let id = |row: u64| index.model(row).unwrap().id.to_string();
+    let view = |i: usize| pascal::opencv_rotation(&grid.viewpoint(i));
+    let estimate = PoseEstimate {
+        head: "chair".into(),
+        corners_px: [[0.0; 2]; 8],
+        dims: [1.0; 3],
+        pose: Pose::new(view(0), Vector3::new(0.0, 0.0, 3.0)),
+        viewpoint_deg: [0.0; 3],
+        distance: 3.0,
+        reprojection_rms_px: 0.0,
+        outlier_corner: None,
+        descriptor: vec![1.0, 0.0, 0.0, 0.0],
+        crop_k: Intrinsics {
+            fx: 64.0,
+            fy: 64.0,
+            cx: 32.0,
+            cy: 32.0,
+        },
+        crop_size: 64,
+        mask: None,
+        mask_size: 0,
+    };
+    let opts = VerifyOptions {
+        weight: 0.1,
+        ..Default::default()
+    };
+    // The first verification, every azimuth around the network's pose.
+    let mut hits =
+        search_viewpoints(&index, &estimate.descriptor, &[0], 2, Method::Exact, None).unwrap();
+    let first = verify_hits(&index, &mut hits, 2, &tall(), &view(0), &opts).unwrap();
+    assert_eq!(id(first[0].row), "wrong");
+    assert_eq!((first[0].iou, first[1].iou), (1.0, 1.0));
+    // Again around a pose refined to view 1, ±40°: only view 1 counts.
+    let refine = RefineOptions {
+        reverify: true,
+        ..Default::default()
+    };
+    let (hits, again) = reverify(
+        &index,
+        &lookup,
+        &estimate,
+        &view(1),
+        &tall(),
+        2,
+        2,
+        1,
+        Method::Exact,
+        None,
+        &opts,
+        &refine,
+    )
+    .unwrap();
+    assert_eq!(id(again[0].row), "right");
+    assert_eq!(id(hits[0].row), "right");
+    let wrong = again.iter().find(|v| id(v.row) == "wrong").unwrap();
+    assert!((wrong.iou - 64.0 / 448.0).abs() < 1e-6, "{}", wrong.iou);
+    // With a span of every azimuth, re-verification changes nothing.
+    let wide_span = RefineOptions {
+        reverify_azimuth_deg: 180.0,
+        ..refine
+    };
+    let (_, same) = reverify(
+        &index,
+        &lookup,
+        &estimate,
+        &view(1),
+        &tall(),
+        2,
+        2,
+        1,
+        Method::Exact,
+        None,
+        &opts,
+        &wide_span,
+    )
+    .unwrap();
+    assert_eq!(id(same[0].row), "wrong");
+}
