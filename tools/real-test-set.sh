@@ -13,7 +13,8 @@
 # gen-queries resume by themselves). ORT_DYLIB_PATH selects ONNX Runtime (faster);
 # without it eval uses tract. Pass VIEWDEX_EVAL_ARGS to add e.g. `--pose-model FILE`.
 # Times on the 2-core VM: packages ~1 min, collection 6 s, Blender ~2.5 min for 300
-# val crops and ~6 min for 600 test crops at 128 px, indexes ~15 s, evals ~1 min each.
+# val crops and ~6 min for 600 test crops at 128 px (900 more val crops: ~4.5 min on a quiet
+# machine), indexes ~15 s, evals ~1 min each.
 #
 # The furniture package reserved for an independent evaluation (README, "Real test
 # protocol") is neither fetched nor read here.
@@ -37,11 +38,14 @@ for n in BytheWater ColdRipple DarkestHour EveningGlow FallenLeaf Grey OneStands
     "$D/backgrounds/$n.jpg"
 done
 
-blender_crops() {  # SPLIT COUNT SEED
-  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$D/real/$1" "$D/real-q/blender-$1" \
+blender_crops() {  # SPLIT COUNT SEED [FOLDER SUFFIX]
+  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$D/real/$1" "$D/real-q/blender-$1${4:-}" \
     --count "$2" --seed "$3" --size 128 --split "$1" --backgrounds "$D/backgrounds"
 }
 blender_crops val 300 21
+# 900 more val crops of the same 15 models (added 2026-12-17): 300 crops moved settings that
+# should not matter by ±4° of MedErr.
+blender_crops val 900 23 -b
 blender_crops test 600 22
 "$B" gen-queries "$D/real/test" "$D/real-q/ours-test" --count 600 --seed 22 --split test --quiet
 
@@ -55,6 +59,7 @@ ev() {  # NAME SPLIT QUERIES
     --refine ${VIEWDEX_EVAL_ARGS:-} --json-out "$R/$1.json" > "$R/$1.md"
 }
 ev blender-val val "$D/real-q/blender-val/annotations.jsonl"
+ev blender-val-b val "$D/real-q/blender-val-b/annotations.jsonl"
 ev blender-test test "$D/real-q/blender-test/annotations.jsonl"
 ev ours-test test "$D/real-q/ours-test/annotations.jsonl"
-echo "reports in $R: blender-val, blender-test, ours-test (.md, .json)"
+echo "reports in $R: blender-val, blender-val-b, blender-test, ours-test (.md, .json)"
