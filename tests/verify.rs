@@ -421,21 +421,26 @@ fn reverification_around_the_refined_pose_picks_the_model_that_fits_there() {
         reverify: true,
         ..Default::default()
     };
-    let (hits, again) = reverify(
-        &index,
-        &lookup,
-        &estimate,
-        &view(1),
-        &tall(),
-        2,
-        2,
-        1,
-        Method::Exact,
-        None,
-        &opts,
-        &refine,
-    )
-    .unwrap();
+    let around_view_1 = |r: &RefineOptions| {
+        let (n_search, n_verify, viewpoints) = (2, 2, 1);
+        let (mask, range) = (tall(), None);
+        reverify(
+            &index,
+            &lookup,
+            &estimate,
+            &view(1),
+            &mask,
+            n_search,
+            n_verify,
+            viewpoints,
+            Method::Exact,
+            range,
+            &opts,
+            r,
+        )
+        .unwrap()
+    };
+    let (hits, again) = around_view_1(&refine);
     assert_eq!(id(again[0].row), "right");
     assert_eq!(id(hits[0].row), "right");
     let wrong = again.iter().find(|v| id(v.row) == "wrong").unwrap();
@@ -445,20 +450,6 @@ fn reverification_around_the_refined_pose_picks_the_model_that_fits_there() {
         reverify_azimuth_deg: 180.0,
         ..refine
     };
-    let (_, same) = reverify(
-        &index,
-        &lookup,
-        &estimate,
-        &view(1),
-        &tall(),
-        2,
-        2,
-        1,
-        Method::Exact,
-        None,
-        &opts,
-        &wide_span,
-    )
-    .unwrap();
+    let (_, same) = around_view_1(&wide_span);
     assert_eq!(id(same[0].row), "wrong");
 }

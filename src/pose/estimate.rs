@@ -481,6 +481,17 @@ mod tests {
         assert!(crop(&img, [1.0, 1.0, 1.0, 1.0], 32, 0.05).is_err());
     }
 
+    /// The box and the camera of the crop tests: a 64 px crop at focal 80.
+    const DIMS: [f64; 3] = [0.6, 1.0, 0.4];
+    fn camera_80() -> Intrinsics {
+        Intrinsics {
+            fx: 80.0,
+            fy: 80.0,
+            cx: 32.0,
+            cy: 32.0,
+        }
+    }
+
     /// A network output that is exactly right for `truth` seen by `k` in a
     /// crop of side 64 (the agnostic head of 13).
     fn exact_output(truth: &Pose, dims: [f64; 3], k: &Intrinsics) -> Vec<f32> {
@@ -535,13 +546,7 @@ mod tests {
             distance: 3.0,
         };
         let (truth, other) = (pascal::pose(&vp(0.7)), pascal::pose(&vp(2.2)));
-        let dims = [0.6, 1.0, 0.4];
-        let k = Intrinsics {
-            fx: 80.0,
-            fy: 80.0,
-            cx: 32.0,
-            cy: 32.0,
-        };
+        let (dims, k) = (DIMS, camera_80());
         let e = Inference {
             pose: exact_output(&truth, dims, &k),
             descriptor: vec![1.0; 4],
@@ -590,13 +595,7 @@ mod tests {
             theta: 0.0,
             distance: 3.0,
         });
-        let dims = [0.6, 1.0, 0.4];
-        let k = Intrinsics {
-            fx: 80.0,
-            fy: 80.0,
-            cx: 32.0,
-            cy: 32.0,
-        };
+        let (dims, k) = (DIMS, camera_80());
         let inference = |transform: CropTransform| Inference {
             pose: exact_output(&truth, dims, &k),
             descriptor: vec![1.0; 4],
