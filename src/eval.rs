@@ -914,6 +914,16 @@ impl<'a> Evaluator<'a> {
         Ok(top)
     }
 
+    /// Candidates the silhouette setups verify within `range` (the whole
+    /// index without one): `--verify-candidates`, or every row for 0.
+    fn verify_count(&self, range: Option<(u64, u64)>) -> usize {
+        let (a, b) = range.unwrap_or((0, self.index.n_models()));
+        match self.opts.verify.candidates {
+            0 => (b - a) as usize,
+            n => n,
+        }
+    }
+
     /// Off+Sil (around the predicted pose) or GT+Sil (around the true one):
     /// the descriptor's candidates re-scored by silhouette, query's
     /// [`verify_hits`] stage; the rows best first.
@@ -931,11 +941,7 @@ impl<'a> Evaluator<'a> {
     ) -> Result<Vec<u64>, EvalError> {
         let index = self.index;
         let range = index.category_range(&rec.category);
-        let (a, b) = range.unwrap_or((0, index.n_models()));
-        let n = match self.opts.verify.candidates {
-            0 => (b - a) as usize,
-            n => n,
-        };
+        let n = self.verify_count(range);
         let start = Instant::now();
         let (views, r_around): (Vec<u32>, Matrix3<f64>) = if s == Setup::OffSil {
             let r_app = verify::apparent(&e.pose.translation) * e.pose.rotation;
@@ -1003,11 +1009,7 @@ impl<'a> Evaluator<'a> {
     ) -> Result<(), EvalError> {
         let Some(e) = e else { return Ok(()) };
         let range = self.index.category_range(category);
-        let (a, b) = range.unwrap_or((0, self.index.n_models()));
-        let n = match self.opts.verify.candidates {
-            0 => (b - a) as usize,
-            n => n,
-        };
+        let n = self.verify_count(range);
         let (_, ranked) = crate::query::reverify(
             self.index,
             &self.lookup,

@@ -501,16 +501,24 @@ pub fn query(
         _ => Vec::new(),
     };
     let t_verify = Instant::now();
-    let online = match (reranker, n_rerank) {
-        (Some(r), 1..) => rerank_hits(r, index, &mut hits, n_rerank, &estimate)?,
-        _ => Vec::new(),
+    let rerank = |hits: &mut Vec<ModelHit>| match (reranker, n_rerank) {
+        (Some(r), 1..) => rerank_hits(r, index, hits, n_rerank, &estimate),
+        _ => Ok(Vec::new()),
+    };
+    // Re-verification replaces the hits with a new search: re-ranking then
+    // runs once, after it (and refinement starts from the verified order).
+    let reverifies = opts.refine && opts.refine_with.reverify && n_verify > 0;
+    let online = if reverifies {
+        Vec::new()
+    } else {
+        rerank(&mut hits)?
     };
     let t4 = Instant::now();
     let refined = refine_top(index, net, opts, reranker, mask.as_ref(), &estimate, &hits)?;
     // With verification, the candidates are verified again around the refined
-    // pose (a new search there), and re-ranked again when asked.
-    let (verified, online) = match (&mask, n_verify, &refined) {
-        (Some(m), 1.., Some(f)) if opts.refine_with.reverify => {
+    // pose (a new search there), then re-ranked when asked.
+    let (verified, online) = match (&mask, &refined) {
+        (Some(m), Some(f)) if reverifies => {
             let (h, v) = reverify(
                 index,
                 lookup,
@@ -526,11 +534,7 @@ pub fn query(
                 &opts.refine_with,
             )?;
             hits = h;
-            let online = match (reranker, n_rerank) {
-                (Some(r), 1..) => rerank_hits(r, index, &mut hits, n_rerank, &estimate)?,
-                _ => Vec::new(),
-            };
-            (v, online)
+            (v, rerank(&mut hits)?)
         }
         _ => (verified, online),
     };

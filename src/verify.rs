@@ -154,6 +154,15 @@ pub fn with_prior(
         .collect()
 }
 
+/// The IoU of `mask` with view `v` of a stored silhouette row (`bytes`:
+/// every view's 128 bytes); `None` past its end.
+#[inline]
+fn view_iou(bytes: &[u8], mask: &Bits, v: u32) -> Option<f32> {
+    let s = v as usize * silhouette::BYTES;
+    let b = bytes.get(s..s + silhouette::BYTES)?;
+    Some(silhouette::iou_bytes(mask, b))
+}
+
 /// The view of `row` whose IoU with `mask` less its penalty is best:
 /// (IoU, view, IoU less penalty).
 pub fn best_view(
@@ -165,11 +174,9 @@ pub fn best_view(
     let bytes = index.silhouette_row(row)?;
     let mut best = (0.0f32, views.first().map_or(0, |v| v.id), f32::NEG_INFINITY);
     for v in views {
-        let s = v.id as usize * silhouette::BYTES;
-        let Some(b) = bytes.get(s..s + silhouette::BYTES) else {
+        let Some(iou) = view_iou(bytes, mask, v.id) else {
             continue;
         };
-        let iou = silhouette::iou_bytes(mask, b);
         if iou - v.penalty > best.2 {
             best = (iou, v.id, iou - v.penalty);
         }
@@ -384,11 +391,9 @@ pub fn refine(
             message: e.to_string(),
         })?;
         for &v in &views {
-            let s = v as usize * silhouette::BYTES;
-            let Some(b) = bytes.get(s..s + silhouette::BYTES) else {
+            let Some(iou) = view_iou(bytes, mask, v) else {
                 continue;
             };
-            let iou = silhouette::iou_bytes(mask, b);
             grid_iou = f32::max(grid_iou, iou);
             // Keep the network's in-plane angle: the grid has (usually) one.
             let g = Viewpoint {
