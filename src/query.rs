@@ -467,7 +467,8 @@ pub fn query(
     check_pairing(net, index)?;
     let range = category_range(index, opts.category.as_deref())?;
     let head = net.head_of(opts.category.as_deref())?;
-    let inference = net.infer(image, box_px)?;
+    let mask_used = opts.verify.candidates > 0 || opts.refine;
+    let inference = net.infer_with(image, box_px, opts.verify.mirror_mask && mask_used)?;
     let t_net = Instant::now();
     let estimate = inference.solve(head, opts.category.as_deref(), &opts.intrinsics)?;
     let t1 = Instant::now();

@@ -46,6 +46,11 @@ pub struct VerifyOptions {
     /// IoU taken off a view per degree it lies from the predicted pose, so
     /// that of two equal silhouettes the view near the network's pose wins.
     pub prior_per_deg: f32,
+    /// Average the mask logits with those of the mirrored crop (one more
+    /// network run, only where verification or refinement uses the mask):
+    /// on real validation crops the mask's IoU rises by 0.025 and every
+    /// use of it gains (README, *Render and compare*).
+    pub mirror_mask: bool,
 }
 
 impl Default for VerifyOptions {
@@ -57,6 +62,7 @@ impl Default for VerifyOptions {
             azimuth_span_deg: 180.0,
             elevation_span_deg: 10.0,
             prior_per_deg: 0.0,
+            mirror_mask: true,
         }
     }
 }
