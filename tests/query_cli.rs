@@ -197,6 +197,13 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert!(refined["renders"].as_u64().unwrap() > 0, "{refined}");
     assert!(refined["iou"].as_f64().unwrap() >= refined["predicted_iou"].as_f64().unwrap());
     assert!(v[0]["mask_area"].as_u64().unwrap() > 0);
+    // --mirror-mask: the same candidates and pose, another mask (the mean with
+    // the mirrored crop's), so other IoUs.
+    let o = shipped_query(&["--json", "--verify", "3", "-k", "3", "--mirror-mask"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(m[0]["estimate"], v[0]["estimate"]);
+    assert_ne!(m[0]["mask_area"], v[0]["mask_area"]);
     // --reverify: the candidates verified again around the refined pose,
     // still best score first, the refined pose unchanged.
     let o = shipped_query(&[

@@ -92,3 +92,60 @@ fn shipped_cards_describe_the_networks_and_fit_the_budget() {
         .sum();
     assert!(total <= 20 << 20, "fixtures/models is {total} bytes");
 }
+
+/// `infer_with(.., mirror_mask)`: pose and descriptor are the crop's own, and
+/// the mask is the mean of the crop's logits and those of the mirror image
+/// (crop box mirrored too), mirrored back: checked against two separate
+/// one-crop runs.
+#[test]
+fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
+    use viewdex::pose::estimate::PoseNet;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let net = PoseNet::load(&models().join("pose.onnx"), BackendChoice::Tract, 1).unwrap();
+    let img =
+        viewdex::render::image_io::read_photo(&root.join("fixtures/queries/images/000003.png"))
+            .unwrap();
+    let (w, h) = (img.width as usize, img.height as usize);
+    let mut mirror = img.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let (a, b) = (3 * (y * w + x), 3 * (y * w + w - 1 - x));
+            mirror.data[a..a + 3].copy_from_slice(&img.data[b..b + 3]);
+        }
+    }
+    // An off-centre box, so that mirroring moves it.
+    let b = [3.0, 5.0, w as f64 - 9.0, h as f64 - 2.0];
+    let mb = [w as f64 - b[2], b[1], w as f64 - b[0], b[3]];
+    let one = net.infer(&img, b).unwrap();
+    let other = net.infer(&mirror, mb).unwrap();
+    let both = net.infer_with(&img, b, true).unwrap();
+    assert_eq!(both.pose, one.pose);
+    assert_eq!(both.descriptor, one.descriptor);
+    let n = one.mask_size as usize;
+    assert_eq!(n, 32);
+    let (m1, m2, m) = (
+        one.mask.unwrap(),
+        other.mask.unwrap(),
+        both.mask.unwrap(),
+    );
+    let (mut far, mut far_unmirrored) = (0.0f32, 0.0f32);
+    let mut changed = 0;
+    for y in 0..n {
+        for x in 0..n {
+            let want = 0.5 * (m1[y * n + x] + m2[y * n + n - 1 - x]);
+            far = far.max((m[y * n + x] - want).abs());
+            let wrong = 0.5 * (m1[y * n + x] + m2[y * n + x]);
+            far_unmirrored = far_unmirrored.max((m[y * n + x] - wrong).abs());
+            changed += usize::from((m[y * n + x] - m1[y * n + x]).abs() > 0.1);
+        }
+    }
+    // The two crops are sampled from two images, the batch runs as one: a
+    // few hundredths of a logit apart; not mirroring back is units apart.
+    assert!(far < 0.05, "largest difference {far}");
+    assert!(far_unmirrored > 1.0, "{far_unmirrored}");
+    // The mirror image's mask is not the crop's mirrored: averaging does something.
+    assert!(changed > 10, "{changed} logits moved");
+    // With the mirror off the mask is the crop's own.
+    let plain = net.infer_with(&img, b, false).unwrap();
+    assert_eq!(plain.mask, Some(m1));
+}

@@ -37,6 +37,9 @@ pub struct E2eConfig {
     pub seed: u64,
     /// Also time silhouette verification of this many candidates (0 = off).
     pub verify: usize,
+    /// With `verify`: the mask from the crop and its mirror image (`query
+    /// --mirror-mask`).
+    pub mirror_mask: bool,
 }
 
 /// A piece of data the benchmark needs made.
@@ -348,6 +351,7 @@ fn measure(
             rerank: 0,
             verify: crate::verify::VerifyOptions {
                 candidates: verify,
+                mirror_mask: c.mirror_mask,
                 ..Default::default()
             },
             refine: false,

@@ -83,6 +83,9 @@ pub struct Args {
     /// --e2e: verify the N best candidates by silhouette (query --verify N) and time it.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify: usize,
+    /// --e2e --verify: the mask from the crop and its mirror image, as `query --mirror-mask`.
+    #[arg(long)]
+    pub mirror_mask: bool,
     /// Search within a category instead: one shard of the first --sizes rows
     /// (default 100000) with categories holding these shares of its rows;
     /// unfiltered HNSW, the filtered graph walk and the planned search
@@ -115,6 +118,7 @@ pub fn run(a: Args) -> Result<i32> {
             ef: a.ef.first().copied().unwrap_or(64),
             seed: a.seed,
             verify: a.verify,
+            mirror_mask: a.mirror_mask,
         });
     }
     if !a.category_shares.is_empty() {

@@ -406,10 +406,10 @@ pub struct VerifyArgs {
     /// … over the views within this azimuth of the refined pose.
     #[arg(long, value_name = "DEG", default_value_t = viewdex::verify::RefineOptions::default().reverify_azimuth_deg)]
     pub reverify_azimuth: f64,
-    /// Verification and refinement: take the crop's mask alone, not averaged
-    /// with the mirrored crop's (one network run less, a worse mask).
+    /// Verification and refinement: average the mask with the mirrored crop's
+    /// (the two in one batch: +1.2 ms; eval: for every crop, the mask IoU too).
     #[arg(long)]
-    pub one_pass_mask: bool,
+    pub mirror_mask: bool,
 }
 
 impl VerifyArgs {
@@ -445,7 +445,7 @@ impl VerifyArgs {
             azimuth_span_deg: self.verify_azimuth,
             elevation_span_deg: self.verify_elevation,
             prior_per_deg: self.verify_prior,
-            mirror_mask: !self.one_pass_mask,
+            mirror_mask: self.mirror_mask,
         })
     }
 }

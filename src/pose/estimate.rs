@@ -315,7 +315,7 @@ impl PoseNet {
         let mut input = Vec::with_capacity(batch * 3 * side * side);
         self.card.encode_rgb(&crop_img, &mut input);
         if mirror {
-            // One batch of two: on 2 threads it costs 1.4× one crop, not 2×.
+            // One batch of two: 1.7× one crop on 2 threads (`bench --e2e`), not 2×.
             input.extend_from_within(..);
             for row in input[3 * side * side..].chunks_exact_mut(side) {
                 row.reverse();
