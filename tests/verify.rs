@@ -351,6 +351,34 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     let f = refine(&index, &reranker, row, &mask, &start, &stiff).unwrap();
     assert!(!f.moved);
     assert_eq!(f.rotation, start.rotation);
+    // refine_any: of the six chairs, listed with the one the mask was drawn
+    // from last, that one fits best and is kept; every refinement's renders
+    // count; with `models` 1 only the first listed is tried.
+    use viewdex::verify::refine_any;
+    let rows: Vec<u64> = (1..index.n_models()).chain([row]).collect();
+    assert_eq!(rows.len(), 6);
+    let all = RefineOptions {
+        models: rows.len(),
+        ..Default::default()
+    };
+    let each: Vec<_> = rows
+        .iter()
+        .map(|&r| refine(&index, &reranker, r, &mask, &start, &all).unwrap())
+        .collect();
+    let best = refine_any(&index, &reranker, &rows, &mask, &start, &all)
+        .unwrap()
+        .unwrap();
+    assert_eq!(best.row, row);
+    assert!(each.iter().all(|f| f.score <= best.score), "{each:?}");
+    assert_eq!(best.renders, each.iter().map(|f| f.renders).sum::<usize>());
+    assert!(err(&best.rotation) < 5.0);
+    let first = refine_any(&index, &reranker, &rows, &mask, &start, &Default::default())
+        .unwrap()
+        .unwrap();
+    assert_eq!((first.row, first.renders), (rows[0], each[0].renders));
+    assert!(refine_any(&index, &reranker, &[], &mask, &start, &all)
+        .unwrap()
+        .is_none());
 }
 
 /// Re-verification around a refined pose can undo a wrong top-1 that every
