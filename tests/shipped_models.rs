@@ -123,11 +123,7 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     assert_eq!(both.descriptor, one.descriptor);
     let n = one.mask_size as usize;
     assert_eq!(n, 32);
-    let (m1, m2, m) = (
-        one.mask.unwrap(),
-        other.mask.unwrap(),
-        both.mask.unwrap(),
-    );
+    let (m1, m2, m) = (one.mask.unwrap(), other.mask.unwrap(), both.mask.unwrap());
     let (mut far, mut far_unmirrored) = (0.0f32, 0.0f32);
     let mut changed = 0;
     for y in 0..n {

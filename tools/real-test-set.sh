@@ -14,7 +14,7 @@
 # without it eval uses tract. Pass VIEWDEX_EVAL_ARGS to add e.g. `--pose-model FILE`.
 # Times on the 2-core VM: packages ~1 min, collection 6 s, Blender ~2.5 min for 300
 # val crops and ~6 min for 600 test crops at 128 px (900 more val crops: ~4.5 min on a quiet
-# machine), indexes ~15 s, evals ~1 min each.
+# machine; 900 training-model crops ~4.7 min), indexes ~15 s, evals ~1 min each.
 #
 # The furniture package reserved for an independent evaluation (README, "Real test
 # protocol") is neither fetched nor read here.
@@ -47,9 +47,24 @@ blender_crops val 300 21
 # should not matter by ±4° of MedErr.
 blender_crops val 900 23 -b
 blender_crops test 600 22
+# 900 crops of the 36 real training models (added 2026-12-17), which the shipped networks never
+# saw: evaluated with val-b against one index of the 51 training and val models, a selection set
+# with test-like candidate counts for inference settings (README, "A larger real validation
+# set"). A network trained on the real training models makes it void.
+blender_crops train 900 24
 "$B" gen-queries "$D/real/test" "$D/real-q/ours-test" --count 600 --seed 22 --split test --quiet
 
-for s in val test; do
+# The training and val models in one ShapeNet-layout folder, by symbolic links.
+if [ ! -f "$D/real/trainval/models.txt" ]; then
+  for s in train val; do
+    for syn in "$D/real/$s"/*/; do
+      mkdir -p "$D/real/trainval/$(basename "$syn")"
+      for m in "$syn"*; do ln -sfn "$m" "$D/real/trainval/$(basename "$syn")/$(basename "$m")"; done
+    done
+  done
+  cat "$D/real/train/models.txt" "$D/real/val/models.txt" > "$D/real/trainval/models.txt"
+fi
+for s in val test trainval; do
   [ -f "$D/real-index/$s/manifest.json" ] || "$B" build-index "$D/real/$s" -o "$D/real-index/$s"
 done
 
@@ -62,4 +77,6 @@ ev blender-val val "$D/real-q/blender-val/annotations.jsonl"
 ev blender-val-b val "$D/real-q/blender-val-b/annotations.jsonl"
 ev blender-test test "$D/real-q/blender-test/annotations.jsonl"
 ev ours-test test "$D/real-q/ours-test/annotations.jsonl"
-echo "reports in $R: blender-val, blender-val-b, blender-test, ours-test (.md, .json)"
+ev blender-train-51 trainval "$D/real-q/blender-train/annotations.jsonl"
+ev blender-val-b-51 trainval "$D/real-q/blender-val-b/annotations.jsonl"
+echo "reports in $R: blender-val, blender-val-b, blender-test, ours-test, blender-train-51, blender-val-b-51 (.md, .json)"
