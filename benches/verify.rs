@@ -3,6 +3,7 @@
 //! candidates' stored silhouettes compared with a predicted one over every
 //! azimuth of three elevation rings (108 views per candidate). The cost is
 //! N × views popcount IoUs; it does not depend on the index's other rows.
+//! Also the mask's refinement by the crop's colours, which a verified query runs once.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use viewdex::camera::grid::GridSpec;
@@ -88,5 +89,33 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// The mask refined by the crop's colours (`query --mask-colour`, on by
+/// default): a 64 px crop and its 32×32 logits, a disc of object colours on a
+/// noisy background.
+fn colour(c: &mut Criterion) {
+    let side = 64usize;
+    let mut rng = Rng::new(5);
+    let mut data = vec![0u8; 3 * side * side];
+    let mut logits = vec![0.0f32; 32 * 32];
+    for y in 0..side {
+        for x in 0..side {
+            let d = ((x as f32 - 32.0).powi(2) + (y as f32 - 30.0).powi(2)).sqrt();
+            let base = if d < 18.0 { [200u32, 60, 40] } else { [60, 120, 200] };
+            for (k, b) in base.iter().enumerate() {
+                data[3 * (y * side + x) + k] = (b + rng.below(40) as u32).min(255) as u8;
+            }
+            logits[(y / 2) * 32 + x / 2] = (18.0 - d) / 3.0;
+        }
+    }
+    let crop = viewdex::render::RgbImage {
+        width: side as u32,
+        height: side as u32,
+        data,
+    };
+    c.bench_function("mask colour refinement, 64 px crop", |b| {
+        b.iter(|| viewdex::pose::mask::colour_refine(&crop, &logits, 32, 1.0).unwrap())
+    });
+}
+
+criterion_group!(benches, bench, colour);
 criterion_main!(benches);

@@ -649,9 +649,7 @@ impl<'a> Evaluator<'a> {
         let whole = crate::pose::estimate::framed_box(img.width, img.height);
         let start = Instant::now();
         let known = self.net.card.categories.iter().any(|c| c == category);
-        let inf = self
-            .net
-            .infer_with(img, whole, self.opts.verify.mirror_mask)?;
+        let inf = self.net.infer_with(img, whole, self.opts.verify.mask)?;
         let t_inf = ms_since(start);
         let solve = |cat: Option<&str>| -> Result<Option<PoseEstimate>, EvalError> {
             match inf.solve(self.net.head_of(cat)?, cat, cam) {

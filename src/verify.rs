@@ -47,12 +47,11 @@ pub struct VerifyOptions {
     /// IoU taken off a view per degree it lies from the predicted pose, so
     /// that of two equal silhouettes the view near the network's pose wins.
     pub prior_per_deg: f32,
-    /// Average the mask logits with those of the mirrored crop (the crop and
-    /// its mirror image in one batch, where verification or refinement uses
-    /// the mask). Off by default: the mask's IoU rises on every set, and
-    /// verification and refinement gained on the real validation crops,
-    /// but on the real test crops both lost (README, *Render and compare*).
-    pub mirror_mask: bool,
+    /// How the mask is made where verification or refinement uses it. The
+    /// mirror image is off by default: the mask's IoU rises on every set, and
+    /// verification and refinement gained on the real validation crops, but
+    /// on the real test crops both lost (README, *Render and compare*).
+    pub mask: crate::pose::mask::MaskOptions,
 }
 
 impl Default for VerifyOptions {
@@ -64,7 +63,10 @@ impl Default for VerifyOptions {
             azimuth_span_deg: 180.0,
             elevation_span_deg: 10.0,
             prior_per_deg: 0.0,
-            mirror_mask: false,
+            mask: crate::pose::mask::MaskOptions {
+                mirror: false,
+                colour_weight: 1.0,
+            },
         }
     }
 }

@@ -97,6 +97,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         (&["-k", "1000000000000"][..], "1000000000000"),
         (&["--rerank", "1000000000000"][..], "1000000000000"),
         (&["--verify", "1000000000000"][..], "1000000000000"),
+        (&["--mask-colour", "11"][..], "--mask-colour in [0, 10]"),
     ] {
         let o = q(extra);
         assert_eq!(o.status.code(), Some(2));
@@ -204,6 +205,13 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(m[0]["estimate"], v[0]["estimate"]);
     assert_ne!(m[0]["mask_area"], v[0]["mask_area"]);
+    // --mask-colour 0: the network's mask without the crop's colours (the
+    // default weighs them 1), again the same pose and another mask.
+    let o = shipped_query(&["--json", "--verify", "3", "-k", "3", "--mask-colour", "0"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(c[0]["estimate"], v[0]["estimate"]);
+    assert_ne!(c[0]["mask_area"], v[0]["mask_area"]);
     // --reverify: the candidates verified again around the refined pose,
     // still best score first, the refined pose unchanged.
     let o = shipped_query(&[

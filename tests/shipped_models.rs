@@ -100,6 +100,7 @@ fn shipped_cards_describe_the_networks_and_fit_the_budget() {
 #[test]
 fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     use viewdex::pose::estimate::PoseNet;
+    use viewdex::pose::mask::MaskOptions;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let net = PoseNet::load(&models().join("pose.onnx"), BackendChoice::Tract, 1).unwrap();
     let img =
@@ -118,7 +119,11 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     let mb = [w as f64 - b[2], b[1], w as f64 - b[0], b[3]];
     let one = net.infer(&img, b).unwrap();
     let other = net.infer(&mirror, mb).unwrap();
-    let both = net.infer_with(&img, b, true).unwrap();
+    let mirror = MaskOptions {
+        mirror: true,
+        colour_weight: 0.0,
+    };
+    let both = net.infer_with(&img, b, mirror).unwrap();
     assert_eq!(both.pose, one.pose);
     assert_eq!(both.descriptor, one.descriptor);
     let n = one.mask_size as usize;
@@ -142,6 +147,27 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     // The mirror image's mask is not the crop's mirrored: averaging does something.
     assert!(changed > 10, "{changed} logits moved");
     // With the mirror off the mask is the crop's own.
-    let plain = net.infer_with(&img, b, false).unwrap();
-    assert_eq!(plain.mask, Some(m1));
+    let plain = net.infer_with(&img, b, MaskOptions::default()).unwrap();
+    assert_eq!(plain.mask.as_ref(), Some(&m1));
+    // With a colour weight: the crop's own mask refined by its colours, at
+    // the crop's resolution, as `colour_refine` makes it from the crop.
+    let colour = MaskOptions {
+        mirror: false,
+        colour_weight: 1.0,
+    };
+    let c = net.infer_with(&img, b, colour).unwrap();
+    let side = net.card.input_size;
+    assert_eq!(c.mask_size, side);
+    assert_eq!(c.pose, one.pose);
+    let (crop, _) = viewdex::pose::estimate::crop(
+        &img,
+        b,
+        side,
+        viewdex::pose::estimate::CROP_MARGIN,
+    )
+    .unwrap();
+    let want = viewdex::pose::mask::colour_refine(&crop, &m1, n, 1.0).unwrap();
+    assert_eq!(c.mask.as_ref(), Some(&want));
+    let sil = |m: &[f32], n: usize| viewdex::silhouette::from_logits(m, n).unwrap();
+    assert_ne!(sil(&want, side as usize), sil(&m1, n), "the colours move the silhouette");
 }

@@ -351,7 +351,10 @@ fn measure(
             rerank: 0,
             verify: crate::verify::VerifyOptions {
                 candidates: verify,
-                mirror_mask: c.mirror_mask,
+                mask: crate::pose::mask::MaskOptions {
+                    mirror: c.mirror_mask,
+                    ..Default::default()
+                },
                 ..Default::default()
             },
             refine: false,

@@ -410,6 +410,10 @@ pub struct VerifyArgs {
     /// (the two in one batch: +1.2 ms; eval: for every crop, the mask IoU too).
     #[arg(long)]
     pub mirror_mask: bool,
+    /// Verification and refinement: refine the mask by the crop's colours with
+    /// this weight (0 = the network's mask alone; eval: the mask IoU too).
+    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().mask.colour_weight)]
+    pub mask_colour: f32,
 }
 
 impl VerifyArgs {
@@ -434,9 +438,10 @@ impl VerifyArgs {
             || !(0.0..=180.0).contains(&self.verify_azimuth)
             || !(0.0..=180.0).contains(&self.verify_elevation)
             || !(0.0..=1.0).contains(&self.verify_prior)
+            || !(0.0..=10.0).contains(&self.mask_colour)
         {
             anyhow::bail!(
-                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --verify-prior in [0, 1]"
+                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --verify-prior in [0, 1], --mask-colour in [0, 10]"
             );
         }
         Ok(viewdex::verify::VerifyOptions {
@@ -445,7 +450,10 @@ impl VerifyArgs {
             azimuth_span_deg: self.verify_azimuth,
             elevation_span_deg: self.verify_elevation,
             prior_per_deg: self.verify_prior,
-            mirror_mask: self.mirror_mask,
+            mask: viewdex::pose::mask::MaskOptions {
+                mirror: self.mirror_mask,
+                colour_weight: self.mask_colour,
+            },
         })
     }
 }

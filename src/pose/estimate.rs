@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use super::box_corners;
 use super::input::{checked_intrinsics, CropBox, InputError};
+use super::mask::MaskOptions;
 use super::pnp::{solve, Intrinsics, PnpError, PnpOptions};
 use crate::camera::{pascal, Pose, Viewpoint};
 use crate::embed::card::ModelCard;
@@ -291,26 +292,27 @@ impl PoseNet {
     /// solved from the same outputs ([`Inference::solve`]). A box
     /// [`CropBox::new`] refuses for this image is [`PoseError::Refused`].
     pub fn infer(&self, image: &RgbImage, box_px: [f64; 4]) -> Result<Inference, PoseError> {
-        self.infer_with(image, box_px, false)
+        self.infer_with(image, box_px, MaskOptions::default())
     }
 
-    /// [`PoseNet::infer`]; with `mirror_mask` (and a mask output) the network
-    /// also sees the mirrored crop, in the same batch, and the mask is the
-    /// mean of the two crops' logits, the second mirrored back. A mirrored object is
-    /// as plausible as the object, so the two runs' errors are partly
-    /// independent and their mean is a better mask (pose and descriptor stay
-    /// the first run's).
+    /// [`PoseNet::infer`], the mask made as `mask` says (with a mask output):
+    /// with `mirror` the network also sees the mirrored crop, in the same
+    /// batch, and the mask is the mean of the two crops' logits, the second
+    /// mirrored back (pose and descriptor stay the first crop's); with a
+    /// colour weight the mask is refined by the crop's colours, at the crop's
+    /// resolution ([`super::mask::colour_refine`]).
     pub fn infer_with(
         &self,
         image: &RgbImage,
         box_px: [f64; 4],
-        mirror_mask: bool,
+        mask: MaskOptions,
     ) -> Result<Inference, PoseError> {
+        let mask_opts = mask;
         let box_px = CropBox::new(box_px, image.width, image.height)?.px();
         let s = self.card.input_size;
         let (crop_img, frame) = crop(image, box_px, s, CROP_MARGIN)?;
         let side = s as usize;
-        let mirror = mirror_mask && self.card.mask.is_some();
+        let mirror = mask_opts.mirror && self.card.mask.is_some();
         let batch = if mirror { 2 } else { 1 };
         let mut input = Vec::with_capacity(batch * 3 * side * side);
         self.card.encode_rgb(&crop_img, &mut input);
@@ -363,13 +365,15 @@ impl PoseNet {
                 let mut data = data;
                 let mirrored = data.split_off(n * n);
                 if mirror {
-                    for (row, other) in data.chunks_exact_mut(n).zip(mirrored.chunks_exact(n)) {
-                        for (v, w) in row.iter_mut().zip(other.iter().rev()) {
-                            *v = 0.5 * (*v + w);
-                        }
-                    }
+                    super::mask::mirror_mean(&mut data, &mirrored, n);
                 }
-                (Some(data), m.size)
+                match mask_opts.colour_weight {
+                    w if w > 0.0 => match super::mask::colour_refine(&crop_img, &data, n, w) {
+                        Some(fine) => (Some(fine), s),
+                        None => (Some(data), m.size),
+                    },
+                    _ => (Some(data), m.size),
+                }
             }
         };
         Ok(Inference {

@@ -10,6 +10,7 @@
 
 pub mod estimate;
 pub mod input;
+pub mod mask;
 pub mod pnp;
 
 use nalgebra::Vector3;
