@@ -100,7 +100,11 @@ fn colour(c: &mut Criterion) {
     for y in 0..side {
         for x in 0..side {
             let d = ((x as f32 - 32.0).powi(2) + (y as f32 - 30.0).powi(2)).sqrt();
-            let base = if d < 18.0 { [200u32, 60, 40] } else { [60, 120, 200] };
+            let base = if d < 18.0 {
+                [200u32, 60, 40]
+            } else {
+                [60, 120, 200]
+            };
             for (k, b) in base.iter().enumerate() {
                 data[3 * (y * side + x) + k] = (b + rng.below(40) as u32).min(255) as u8;
             }

@@ -159,15 +159,14 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     let side = net.card.input_size;
     assert_eq!(c.mask_size, side);
     assert_eq!(c.pose, one.pose);
-    let (crop, _) = viewdex::pose::estimate::crop(
-        &img,
-        b,
-        side,
-        viewdex::pose::estimate::CROP_MARGIN,
-    )
-    .unwrap();
+    let (crop, _) =
+        viewdex::pose::estimate::crop(&img, b, side, viewdex::pose::estimate::CROP_MARGIN).unwrap();
     let want = viewdex::pose::mask::colour_refine(&crop, &m1, n, 1.0).unwrap();
     assert_eq!(c.mask.as_ref(), Some(&want));
     let sil = |m: &[f32], n: usize| viewdex::silhouette::from_logits(m, n).unwrap();
-    assert_ne!(sil(&want, side as usize), sil(&m1, n), "the colours move the silhouette");
+    assert_ne!(
+        sil(&want, side as usize),
+        sil(&m1, n),
+        "the colours move the silhouette"
+    );
 }

@@ -353,7 +353,7 @@ fn measure(
                 candidates: verify,
                 mask: crate::pose::mask::MaskOptions {
                     mirror: c.mirror_mask,
-                    ..Default::default()
+                    ..crate::verify::VerifyOptions::default().mask
                 },
                 ..Default::default()
             },

@@ -20,6 +20,8 @@
 use crate::render::RgbImage;
 
 /// How the mask is made (`query`/`eval`/`serve` flags `--mirror-mask`, `--mask-colour`).
+/// `Default` is the network's mask as it is; verification's default
+/// (`VerifyOptions::default().mask`) refines it by colour.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct MaskOptions {
     /// Also run the mirrored crop (in the same batch) and take the mean logits.
