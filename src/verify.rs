@@ -222,8 +222,9 @@ pub fn verify(
             score: fit - weight * (h.distance / d0 - 1.0),
         })
     };
-    // Each candidate costs views × 15 ns; past a few hundred candidates the
-    // work (2 ms at 1,000 × 108 views) outweighs handing it to the pool.
+    // Each candidate costs views × 15 ns; from 16k IoUs (about 150 candidates
+    // of 108 views) the work outweighs handing it to the pool (2 ms → 1.1 ms
+    // at 1,000 candidates).
     let mut out = if hits.len() * views.len() >= PARALLEL_IOUS {
         hits.par_chunks(64)
             .map(|c| c.iter().map(one).collect::<Result<Vec<_>, _>>())

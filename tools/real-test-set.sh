@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The real test protocol (issue 15), end to end: real models from Debian packages,
 # split by model, crops of the val and test models drawn by Blender (a renderer that is
-# not ours) and by viewdex's own renderer, one index per split, `viewdex eval`.
+# not ours) and by viewdex's own renderer, one index per split, `viewdex eval`; and Blender
+# crops of the training models against one index of the training and val models (a larger
+# validation set for networks not trained on those models).
 #
 #   tools/real-test-set.sh [DATA_DIR] [RESULTS_DIR]
 #       DATA_DIR     default /var/tmp/viewdex-data (packages, collection, crops, indexes)
@@ -54,7 +56,11 @@ blender_crops test 600 22
 blender_crops train 900 24
 "$B" gen-queries "$D/real/test" "$D/real-q/ours-test" --count 600 --seed 22 --split test --quiet
 
-# The training and val models in one ShapeNet-layout folder, by symbolic links.
+# The training and val models in one ShapeNet-layout folder, by symbolic links; made again
+# (with its index) when the collection is newer.
+if [ "$D/real/manifest.json" -nt "$D/real/trainval/models.txt" ]; then
+  rm -rf "$D/real/trainval" "$D/real-index/trainval"
+fi
 if [ ! -f "$D/real/trainval/models.txt" ]; then
   for s in train val; do
     for syn in "$D/real/$s"/*/; do

@@ -109,6 +109,9 @@ pub fn run(a: Args) -> Result<i32> {
         if sizes.contains(&0) || a.queries == 0 {
             bail!("--sizes and --queries must be positive");
         }
+        if a.mirror_mask && a.verify == 0 {
+            bail!("--mirror-mask changes only verification's mask: give --verify N too");
+        }
         return super::bench_e2e::run(&viewdex::bench::e2e::E2eConfig {
             sizes,
             queries: a.queries,

@@ -75,8 +75,9 @@ pub struct PoseEstimate {
     pub crop_k: Intrinsics,
     #[serde(skip)]
     pub crop_size: u32,
-    /// The network's silhouette logits over the crop (`mask_size`², when its
-    /// card declares a mask output).
+    /// Silhouette logits over the crop (`mask_size`², when the card declares a
+    /// mask output): the network's, or made from them as `mask::MaskOptions`
+    /// says (then at the crop's side).
     #[serde(skip)]
     pub mask: Option<Vec<f32>>,
     #[serde(skip)]
@@ -353,7 +354,7 @@ impl PoseNet {
                     ))
                 })?;
                 let n = m.size as usize;
-                if data.len() != batch * n * n {
+                if Some(data.len()) != n.checked_mul(n).and_then(|a| a.checked_mul(batch)) {
                     return Err(PoseError::Input(format!(
                         "{}: mask output has {} values, the card says {}×{}",
                         self.model.path().display(),
@@ -397,7 +398,8 @@ pub struct Inference {
     pub crop_size: u32,
     /// Width and height of the source image (what its camera is checked against).
     pub image_size: [u32; 2],
-    /// Silhouette logits (`mask_size`²), when the network has a mask output.
+    /// Silhouette logits (`mask_size`²), when the network has a mask output:
+    /// its own, or made from them as `mask::MaskOptions` says.
     pub mask: Option<Vec<f32>>,
     pub mask_size: u32,
 }

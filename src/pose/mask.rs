@@ -13,9 +13,9 @@
 //!
 //! The network's mask is coarse (half the crop's resolution) and blurred at
 //! the edges; where the object's colours differ from the background's, they
-//! sharpen it. Measured on 300 crops each with the shipped networks (mask IoU
-//! at the tight box, README *Render and compare*): Blender val-b 0.611 →
-//! 0.641, Blender training models 0.652 → 0.679, generated val 0.741 → 0.762.
+//! sharpen it. Through `eval` with the shipped networks at weight 1 (README,
+//! *Render and compare*), the tight-box mask IoU on real val crops rose 0.602 →
+//! 0.640 and on generated ones 0.744 → 0.761, and *Off+Sil* on every val set.
 
 use crate::render::RgbImage;
 
@@ -51,8 +51,12 @@ fn sigmoid(x: f32) -> f32 {
 }
 
 /// `logits` (`n × n` over the crop) resampled bilinearly as probabilities to
-/// the crop's `side × side` pixel centres (edges clamped).
+/// the crop's `side × side` pixel centres (edges clamped); empty unless
+/// `logits` holds `n × n > 0` values.
 pub fn upsample_probabilities(logits: &[f32], n: usize, side: usize) -> Vec<f32> {
+    if n == 0 || logits.len() != n * n {
+        return Vec::new();
+    }
     let p: Vec<f32> = logits.iter().map(|&l| sigmoid(l)).collect();
     let at = |x: i64, y: i64| {
         let (x, y) = (x.clamp(0, n as i64 - 1), y.clamp(0, n as i64 - 1));
@@ -81,7 +85,12 @@ pub fn upsample_probabilities(logits: &[f32], n: usize, side: usize) -> Vec<f32>
 /// size is not `side` (nothing to refine with).
 pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> Option<Vec<f32>> {
     let side = crop.width as usize;
-    if crop.height as usize != side || crop.data.len() != 3 * side * side || logits.len() != n * n {
+    if n == 0
+        || side == 0
+        || crop.height as usize != side
+        || crop.data.len() != 3 * side * side
+        || logits.len() != n * n
+    {
         return None;
     }
     let p = upsample_probabilities(logits, n, side);
@@ -179,6 +188,9 @@ mod tests {
             data: vec![0; 96],
         };
         assert!(colour_refine(&small, &l, side, 0.5).is_none());
+        // A card declaring an empty mask: nothing to refine, no panic.
+        assert!(colour_refine(&crop, &[], 0, 0.5).is_none());
+        assert!(upsample_probabilities(&[], 0, 8).is_empty());
     }
 
     #[test]
