@@ -317,6 +317,12 @@ fn answers_as_the_cli_does_and_names_every_bad_request() {
     assert_eq!(info["embedding"]["name"], "depth.onnx");
     assert_eq!(info["silhouettes"], true);
     assert_eq!(info["generation"], 1);
+    // The render-and-compare settings the server runs with: the defaults here.
+    let rc = &info["server"]["render_and_compare"];
+    assert_eq!(rc["mask"]["colour_weight"], 1.0);
+    assert_eq!(rc["mask"]["mirror"], false);
+    assert_eq!(rc["refine"]["models"], 1);
+    assert_eq!(rc["verify_weight"], 0.05f32 as f64);
     let cats: Vec<&str> = info["categories"]
         .as_array()
         .unwrap()

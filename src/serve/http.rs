@@ -206,6 +206,15 @@ async fn info(State(app): State<Arc<App>>) -> Response {
             "verify": params::MAX_VERIFY,
             "ef": params::MAX_EF,
         },
+        // What `verify=N` and `refine=true` run with (the start-up flags).
+        "render_and_compare": {
+            "verify_weight": c.verify.weight,
+            "verify_azimuth_deg": c.verify.azimuth_span_deg,
+            "verify_elevation_deg": c.verify.elevation_span_deg,
+            "verify_prior_per_deg": c.verify.prior_per_deg,
+            "mask": c.verify.mask,
+            "refine": c.refine_with,
+        },
     });
     json_response(StatusCode::OK, &v)
 }
