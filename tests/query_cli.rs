@@ -204,14 +204,29 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(m[0]["estimate"], v[0]["estimate"]);
-    assert_ne!(m[0]["mask_area"], v[0]["mask_area"]);
+    let ious_of = |r: &serde_json::Value| -> Vec<(String, f64)> {
+        let mut v: Vec<(String, f64)> = r[0]["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|h| {
+                (
+                    h["model_id"].as_str().unwrap().to_string(),
+                    h["iou"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    };
+    assert_ne!(ious_of(&m), ious_of(&v), "another mask, other IoUs");
     // --mask-colour 0: the network's mask without the crop's colours (the
     // default weighs them 1), again the same pose and another mask.
     let o = shipped_query(&["--json", "--verify", "3", "-k", "3", "--mask-colour", "0"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(c[0]["estimate"], v[0]["estimate"]);
-    assert_ne!(c[0]["mask_area"], v[0]["mask_area"]);
+    assert_ne!(ious_of(&c), ious_of(&v), "another mask, other IoUs");
     // --reverify: the candidates verified again around the refined pose,
     // still best score first, the refined pose unchanged.
     let o = shipped_query(&[
