@@ -468,12 +468,12 @@ pub fn query(
     let range = category_range(index, opts.category.as_deref())?;
     let head = net.head_of(opts.category.as_deref())?;
     let mask_used = opts.verify.candidates > 0 || opts.refine;
-    let mask = if mask_used {
+    let mask_opts = if mask_used {
         opts.verify.mask
     } else {
         Default::default()
     };
-    let inference = net.infer_with(image, box_px, mask)?;
+    let inference = net.infer_with(image, box_px, mask_opts)?;
     let t_net = Instant::now();
     let estimate = inference.solve(head, opts.category.as_deref(), &opts.intrinsics)?;
     let t1 = Instant::now();

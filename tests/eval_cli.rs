@@ -199,11 +199,7 @@ fn eval_reports_pose_and_top1_tables() {
         rows_path.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows: Vec<serde_json::Value> = std::fs::read_to_string(&rows_path)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let rows = crate::read_jsonl(&rows_path);
     assert_eq!(rows.len(), 12);
     for (i, r) in rows.iter().enumerate() {
         assert_eq!(r["line"], i + 1, "{r}");

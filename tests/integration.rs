@@ -20,6 +20,15 @@ pub fn quiet_device_select() {
     });
 }
 
+/// The JSON values of a JSON-lines file (`eval --per-query`), one a line.
+pub fn read_jsonl(path: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
 mod bench_cli;
 mod blender_crops;
 mod build_index;

@@ -298,11 +298,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         "{j}"
     );
     let ref_sil = j["mean_crops"]["top1"]["Ref+Sil"].as_f64().unwrap();
-    let rows: Vec<serde_json::Value> = std::fs::read_to_string(&rows_path)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let rows = crate::read_jsonl(&rows_path);
     assert_eq!(rows.len(), 4);
     let hits = rows
         .iter()

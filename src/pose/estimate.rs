@@ -296,7 +296,7 @@ impl PoseNet {
         self.infer_with(image, box_px, MaskOptions::default())
     }
 
-    /// [`PoseNet::infer`], the mask made as `mask` says (with a mask output):
+    /// [`PoseNet::infer`], the mask made as `mask_opts` says (with a mask output):
     /// with `mirror` the network also sees the mirrored crop, in the same
     /// batch, and the mask is the mean of the two crops' logits, the second
     /// mirrored back (pose and descriptor stay the first crop's); with a
@@ -306,9 +306,8 @@ impl PoseNet {
         &self,
         image: &RgbImage,
         box_px: [f64; 4],
-        mask: MaskOptions,
+        mask_opts: MaskOptions,
     ) -> Result<Inference, PoseError> {
-        let mask_opts = mask;
         let box_px = CropBox::new(box_px, image.width, image.height)?.px();
         let s = self.card.input_size;
         let (crop_img, frame) = crop(image, box_px, s, CROP_MARGIN)?;
@@ -318,7 +317,7 @@ impl PoseNet {
         let mut input = Vec::with_capacity(batch * 3 * side * side);
         self.card.encode_rgb(&crop_img, &mut input);
         if mirror {
-            // One batch of two: 1.7× one crop on 2 threads (`bench --e2e`), not 2×.
+            // One batch of two: 1.7–1.9× one crop on 2 threads (`bench --e2e`), not 2×.
             input.extend_from_within(..);
             for row in input[3 * side * side..].chunks_exact_mut(side) {
                 row.reverse();

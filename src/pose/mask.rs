@@ -94,18 +94,22 @@ pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> 
         return None;
     }
     let p = upsample_probabilities(logits, n, side);
-    let bin = |i: usize| {
-        let c = &crop.data[3 * i..3 * i + 3];
-        ((c[0] >> SHIFT) as usize * LEVELS + (c[1] >> SHIFT) as usize) * LEVELS
-            + (c[2] >> SHIFT) as usize
-    };
+    // Each pixel's colour bin, once for the histograms and the ratios.
+    let bin: Vec<usize> = crop
+        .data
+        .chunks_exact(3)
+        .map(|c| {
+            ((c[0] >> SHIFT) as usize * LEVELS + (c[1] >> SHIFT) as usize) * LEVELS
+                + (c[2] >> SHIFT) as usize
+        })
+        .collect();
     let bins = LEVELS * LEVELS * LEVELS;
     let (mut fg, mut bg) = (vec![1.0f32; bins], vec![1.0f32; bins]);
-    for (i, &q) in p.iter().enumerate() {
+    for (&q, &b) in p.iter().zip(&bin) {
         if q > SURE_OBJECT {
-            fg[bin(i)] += 1.0;
+            fg[b] += 1.0;
         } else if q < SURE_BACKGROUND {
-            bg[bin(i)] += 1.0;
+            bg[b] += 1.0;
         }
     }
     let (nf, nb) = (fg.iter().sum::<f32>(), bg.iter().sum::<f32>());
@@ -116,10 +120,10 @@ pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> 
         .collect();
     Some(
         p.iter()
-            .enumerate()
-            .map(|(i, &q)| {
+            .zip(&bin)
+            .map(|(&q, &b)| {
                 let q = q.clamp(1e-4, 1.0 - 1e-4);
-                (q / (1.0 - q)).ln() + weight * llr[bin(i)]
+                (q / (1.0 - q)).ln() + weight * llr[b]
             })
             .collect(),
     )
