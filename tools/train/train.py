@@ -7,6 +7,7 @@ In stage 2 the pose network stays trainable and keeps its pose loss (weight
 space without its heads — which read that layer — drifting away.
 """
 
+import collections
 import json
 import os
 import time
@@ -99,10 +100,27 @@ def evaluate_pose(net, s, device, batch=200):
     }
 
 
+def _warn_unused_splits(args):
+    """Training reads only split "train" of --data; with --val given, records of other
+    splits in --data are silently unused: say how many (a mix that relabels val crops as
+    training crops needs `tools/merge_queries.py --split train`)."""
+    if not args.val:
+        return
+    from .data import read_jsonl
+
+    other = collections.Counter(
+        r.get("split") for r in read_jsonl(args.data)[1] if r.get("split") != "train"
+    )
+    if other:
+        parts = ", ".join(f"{n} of split {k!r}" for k, n in sorted(other.items(), key=str))
+        print(f"note: {args.data}: {parts} not trained on (only split 'train' is)", flush=True)
+
+
 def train_pose(args):
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     device = pick_device(args.device)
+    _warn_unused_splits(args)
     tr = load_samples(args.data, split="train")
     va = load_samples(args.val, split="val") if args.val else _maybe_split(args.data, "val")
     cfg = NetConfig(tr.size, args.width, args.depth, args.dim, arch=args.arch)
@@ -269,6 +287,7 @@ def train_descriptor(args):
     device = pick_device(args.device)
     pose, pck = load_pose(args.pose, device)
     pose = _prep(pose, device)
+    _warn_unused_splits(args)
     tr = load_samples(args.data, split="train", need_depth=True)
     if tr.size != pose.cfg.input_size:
         raise SystemExit(
