@@ -57,15 +57,12 @@ mix B2 "$L/qB-gen:0:20000" "$W/qB-realval:0:8000"
 mix E1 "$L/qB-gen:0:10000" "$W/bl-gen64:0:10000" "$L/qB-real:0:4000" "$W/bl-train64:0:4000"
 mix E2 "$L/qB-gen:0:10000" "$W/bl-gen64:0:10000" "$W/qB-realval:0:4000" "$W/bl-val64:0:4000"
 
-train() {  # ARM: one PyTorch thread each, two at a time
-  [ -f "$W/ft$1/depth.pt" ] && return 0
-  OMP_NUM_THREADS=1 "$PY" -m tools.train descriptor --pose "$T/shipped-ck/pose.pt" \
-    --init-depth "$T/shipped-ck/depth.pt" --data "$W/q$1" --val "$T/q-val" --out "$W/ft$1.tmp" \
-    --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 > "$W/ft$1.log" 2>&1
-  rm -rf "$W/ft$1" && mv "$W/ft$1.tmp" "$W/ft$1"
-}
+train() { tools/finetune-arm.sh "$T/shipped-ck" "$W/q$1" "$T/q-val" "$W/ft$1"; }  # two at a time
 train B1 & train E1 & wait
 train B2 & train E2 & wait
+for arm in B1 E1 B2 E2; do
+  [ -f "$W/ft$arm/depth.pt" ] || { echo "training failed: $W/ft$arm.log" >&2; exit 1; }
+done
 
 judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES...
   local E="$1" C="$2" N="$3"; shift 3

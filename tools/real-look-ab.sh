@@ -54,13 +54,7 @@ done
   --depth fixtures/models/depth.onnx --data "$W/qA" --out "$W/shipped-ck" --threads 1
 
 # The two arms side by side, one thread each (equal steps, so load does not favour either).
-train() {
-  [ -f "$W/ft$1/depth.pt" ] && return 0
-  OMP_NUM_THREADS=1 "$PY" -m tools.train descriptor --pose "$W/shipped-ck/pose.pt" \
-    --init-depth "$W/shipped-ck/depth.pt" --data "$W/q$1" --val "$T/q-val" --out "$W/ft$1.tmp" \
-    --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 > "$W/ft$1.log" 2>&1
-  rm -rf "$W/ft$1" && mv "$W/ft$1.tmp" "$W/ft$1"
-}
+train() { tools/finetune-arm.sh "$W/shipped-ck" "$W/q$1" "$T/q-val" "$W/ft$1"; }
 train A & train B & wait
 [ -f "$W/ftA/depth.pt" ] && [ -f "$W/ftB/depth.pt" ] || { echo "training failed: $W/ft*.log" >&2; exit 1; }
 

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# One arm of issue 15's fine-tuning experiments (tools/real-look-ab.sh, tools/blender-mix-ab.sh):
+# the networks of START (pose.pt, depth.pt) trained 3 joint epochs on DATA at peak lr 3e-4
+# (pose loss + triplet loss with in-batch negatives, seed 15, one PyTorch thread, so that two
+# arms side by side make equal steps whatever the load), validated on VAL, written to OUT.
+#
+#   tools/finetune-arm.sh START DATA VAL OUT     # log: OUT.log; done when OUT/depth.pt exists
+#
+# Trains into OUT.tmp and renames it when done, so a killed arm leaves no OUT and is redone.
+set -euo pipefail
+[ $# -eq 4 ] || { sed -n 2,8p "$0" >&2; exit 2; }
+START="$1" DATA="$2" VAL="$3" OUT="$4"
+cd "$(dirname "$0")/.."
+PY="${PYTHON:-tools/.venv/bin/python}"
+[ -f "$OUT/depth.pt" ] && exit 0
+OMP_NUM_THREADS=1 "$PY" -m tools.train descriptor --pose "$START/pose.pt" \
+  --init-depth "$START/depth.pt" --data "$DATA" --val "$VAL" --out "$OUT.tmp" \
+  --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 > "$OUT.log" 2>&1 ||
+  { echo "training failed: $OUT.log" >&2; exit 1; }
+rm -rf "$OUT" && mv "$OUT.tmp" "$OUT"
