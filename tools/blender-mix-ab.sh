@@ -24,7 +24,7 @@
 # exists are skipped, so a killed run resumes (blender_crops.py resumes by itself).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-W="${1:-/var/tmp/viewdex-blender-mix}"
+W="$(realpath -m "${1:-/var/tmp/viewdex-blender-mix}")"
 D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
 T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
 L="${LOOK:-/var/tmp/viewdex-look}"
@@ -33,7 +33,8 @@ PY="${PYTHON:-tools/.venv/bin/python}"
 mkdir -p "$W"
 [ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
 for f in "$L/qB-gen/annotations.jsonl" "$L/qB-real/annotations.jsonl" "$D/real/train" "$D/real/val" \
-  "$D/real-q/blender-val-b/annotations.jsonl" "$D/real-q/blender-train/annotations.jsonl" \
+  "$D/real-q/blender-val/annotations.jsonl" "$D/real-q/blender-val-b/annotations.jsonl" \
+  "$D/real-q/blender-train/annotations.jsonl" \
   "$D/train-backgrounds" "$T/coll-train" "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"; do
   [ -e "$f" ] || { echo "missing $f (tools/real-look-ab.sh, real-test-set.sh, train-shipped.sh)" >&2; exit 2; }
 done
@@ -41,12 +42,13 @@ done
 bl() {  # COLLECTION OUT COUNT SEED SPLIT
   [ -f "$2/meta.json" ] && [ "$(grep -c . "$2/annotations.jsonl")" -ge "$3" ] && return 0
   blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$1" "$2" --count "$3" --seed "$4" \
-    --size 64 --split "$5" --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1
+    --size 64 --split "$5" --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1 ||
+    { echo "blender crops failed: $2.log" >&2; exit 1; }
 }
 bl "$D/real/train" "$W/bl-train64" 4000 401 train
 bl "$T/coll-train" "$W/bl-gen64" 10000 402 train
 bl "$D/real/val" "$W/bl-val64" 4000 403 val
-"$B" gen-queries "$D/real/val" "$W/qB-realval" --count 8000 --seed 303 --negatives --occluders 0.1 \
+[ -f "$W/qB-realval/annotations.jsonl" ] || "$B" gen-queries "$D/real/val" "$W/qB-realval" --count 8000 --seed 303 --negatives --occluders 0.1 \
   --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
 
 # --split train: training reads only records of split "train"; the real val models' crops are
@@ -66,16 +68,16 @@ done
 
 judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES...
   local E="$1" C="$2" N="$3"; shift 3
-  [ -f "$E/models/pose.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
+  [ -f "$E/models/depth.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
   [ -f "$E/index-$N/MANIFEST.vdx" ] || "$B" build-index "$C" -o "$E/index-$N" --model-dir "$E/models"
   for q in "$@"; do
     local s; s="$(basename "$(dirname "$q")")"
-    [ -f "$E/$s.json" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
+    [ -f "$E/$s.jsonl" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
       --pose-model "$E/models/pose.onnx" --json-out "$E/$s.json" --per-query "$E/$s.jsonl" > "$E/$s.md"
   done
 }
 for arm in B1 E1 B2 E2; do
-  [ -f "$W/avgS$arm/pose.pt" ] || "$PY" -m tools.train average "$T/shipped-ck" "$W/ft$arm" --out "$W/avgS$arm"
+  [ -f "$W/avgS$arm/depth.pt" ] || "$PY" -m tools.train average "$T/shipped-ck" "$W/ft$arm" --out "$W/avgS$arm"
   for E in "$W/ft$arm" "$W/avgS$arm"; do
     judge "$E" "$T/coll-test" gen-val "$T/q-val/annotations.jsonl"
     case $arm in

@@ -9,10 +9,12 @@
 # Trains into OUT.tmp and renames it when done, so a killed arm leaves no OUT and is redone.
 set -euo pipefail
 [ $# -eq 4 ] || { sed -n 2,8p "$0" >&2; exit 2; }
-START="$1" DATA="$2" VAL="$3" OUT="$4"
+# Paths are the caller's, so made absolute before moving to the repository root.
+START="$(realpath -m "$1")" DATA="$(realpath -m "$2")" VAL="$(realpath -m "$3")" OUT="$(realpath -m "$4")"
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-tools/.venv/bin/python}"
 [ -f "$OUT/depth.pt" ] && exit 0
+rm -rf "$OUT.tmp"
 OMP_NUM_THREADS=1 "$PY" -m tools.train descriptor --pose "$START/pose.pt" \
   --init-depth "$START/depth.pt" --data "$DATA" --val "$VAL" --out "$OUT.tmp" \
   --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 > "$OUT.log" 2>&1 ||

@@ -23,22 +23,68 @@ import sys
 
 
 def parse_take(spec):
-    parts = spec.rsplit(":", 3)
-    if len(parts) == 4:
-        d, start, count, cap = parts
-    else:
-        parts = spec.rsplit(":", 2)
-        if len(parts) != 3:
-            raise ValueError(f"{spec}: expected DIR:START:COUNT[:CAP]")
-        (d, start, count), cap = parts, None
+    """DIR:START:COUNT[:CAP] -> (DIR, START, COUNT, CAP or None). A folder name may hold ':';
+    where both readings parse, the one naming an existing folder wins (then the one with CAP)."""
+    readings = []
+    for n in (3, 2):
+        parts = spec.rsplit(":", n)
+        if len(parts) != n + 1:
+            continue
+        try:
+            nums = [int(x) for x in parts[1:]]
+        except ValueError:
+            continue
+        start, count = nums[0], nums[1]
+        cap = nums[2] if n == 3 else None
+        if start < 0 or count < 1 or (cap is not None and cap < 1):
+            raise ValueError(f"{spec}: START must be >= 0, COUNT and CAP >= 1")
+        readings.append((parts[0], start, count, cap))
+    if not readings:
+        raise ValueError(f"{spec}: expected DIR:START:COUNT[:CAP] with integer START, COUNT, CAP")
+    existing = [r for r in readings if os.path.isdir(r[0])]
+    return (existing or readings)[0]
+
+
+def _copy(src, g, split):
+    """Writes SRC's chosen records to g; returns how many. START and COUNT count records
+    (blank lines are not records)."""
+    s, start, count, cap = src
+    base = os.path.abspath(s)
+    path = os.path.join(s, "annotations.jsonl")
+    per_model = collections.Counter()
+    k = 0
+    index = -1
     try:
-        start, count = int(start), int(count)
-        cap = int(cap) if cap is not None else None
-    except ValueError:
-        raise ValueError(f"{spec}: START, COUNT and CAP must be integers") from None
-    if start < 0 or count < 1 or (cap is not None and cap < 1):
-        raise ValueError(f"{spec}: START must be >= 0, COUNT and CAP >= 1")
-    return d, start, count, cap
+        f = open(path)
+    except OSError as e:
+        sys.exit(f"{path}: {e}")
+    with f:
+        for lineno, line in enumerate(f, 1):
+            if count is not None and k >= count:
+                break
+            if not line.strip():
+                continue
+            index += 1
+            if index < start:
+                continue
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError as e:
+                sys.exit(f"{path}:{lineno}: {e}")
+            if cap is not None and per_model[r.get("model_id")] >= cap:
+                continue
+            per_model[r.get("model_id")] += 1
+            if split is not None:
+                r["split"] = split
+            for key in ("image", "depth", "negative_depth"):
+                if r.get(key):
+                    r[key] = os.path.join(base, r[key])
+            g.write(json.dumps(r) + "\n")
+            k += 1
+    if count is not None and k < count:
+        limit = f", at most {cap} a model" if cap is not None else ""
+        sys.exit(f"{path}: only {k} records from record {start} on{limit}; {count} asked")
+    return k
 
 
 def main(argv=None):
@@ -65,42 +111,13 @@ def main(argv=None):
     n = 0
     # Written whole, then renamed: a killed merge leaves no short annotations.jsonl.
     final = os.path.join(out, "annotations.jsonl")
-    with open(final + ".tmp", "w") as g:
-        for s, start, count, cap in srcs:
-            base = os.path.abspath(s)
-            path = os.path.join(s, "annotations.jsonl")
-            per_model = collections.Counter()
-            k = 0
-            try:
-                f = open(path)
-            except OSError as e:
-                sys.exit(f"{path}: {e}")
-            with f:
-                for lineno, line in enumerate(f, 1):
-                    if count is not None and k >= count:
-                        break
-                    if not line.strip():
-                        continue
-                    try:
-                        r = json.loads(line)
-                    except json.JSONDecodeError as e:
-                        sys.exit(f"{path}:{lineno}: {e}")
-                    if lineno - 1 < start:
-                        continue
-                    if cap is not None and per_model[r.get("model_id")] >= cap:
-                        continue
-                    per_model[r.get("model_id")] += 1
-                    if split is not None:
-                        r["split"] = split
-                    for key in ("image", "depth", "negative_depth"):
-                        if r.get(key):
-                            r[key] = os.path.join(base, r[key])
-                    g.write(json.dumps(r) + "\n")
-                    k += 1
-            if count is not None and k < count:
-                os.remove(final + ".tmp")
-                sys.exit(f"{path}: only {k} records from line {start + 1} on (cap {cap}), {count} asked")
-            n += k
+    try:
+        with open(final + ".tmp", "w") as g:
+            for src in srcs:
+                n += _copy(src, g, split)
+    except BaseException:
+        os.remove(final + ".tmp")
+        raise
     os.replace(final + ".tmp", final)
     print(f"{n} records from {len(srcs)} folders in {out}/annotations.jsonl")
 

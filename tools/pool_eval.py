@@ -53,10 +53,22 @@ def main(argv=None):
         sys.exit(__doc__)
     report = report or os.path.splitext(argv[0])[0] + ".json"
     try:
-        models = json.load(open(report))["models_per_category"]
-        rows = [json.loads(l) for p in argv for l in open(p) if l.strip()]
+        with open(report) as f:
+            models = json.load(f)["models_per_category"]
     except (OSError, ValueError, KeyError) as e:
-        sys.exit(f"pool_eval: {e}")
+        sys.exit(f"pool_eval: {report}: not an eval JSON report ({e!r})")
+    rows = []
+    for p in argv:
+        try:
+            with open(p) as f:
+                for n, line in enumerate(f, 1):
+                    if line.strip():
+                        r = json.loads(line)
+                        if not all(k in r for k in ("category", "model_id", "top1")):
+                            sys.exit(f"pool_eval: {p}:{n}: not an `eval --per-query` row")
+                        rows.append(r)
+        except (OSError, ValueError) as e:
+            sys.exit(f"pool_eval: {p}: {e}")
     if not rows:
         sys.exit("pool_eval: no rows")
     p = pooled(rows, models)

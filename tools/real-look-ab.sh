@@ -61,9 +61,9 @@ train A & train B & wait
 for arm in A B; do
   E="$W/ft$arm"
   [ -f "$E/models/pose.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
-  [ -f "$E/index-real-val/manifest.json" ] || "$B" build-index "$D/real/val" -o "$E/index-real-val" \
+  [ -f "$E/index-real-val/MANIFEST.vdx" ] || "$B" build-index "$D/real/val" -o "$E/index-real-val" \
     --model-dir "$E/models"
-  [ -f "$E/index-gen-val/manifest.json" ] || "$B" build-index "$T/coll-test" -o "$E/index-gen-val" \
+  [ -f "$E/index-gen-val/MANIFEST.vdx" ] || "$B" build-index "$T/coll-test" -o "$E/index-gen-val" \
     --model-dir "$E/models"
   [ -f "$E/blender-val.json" ] || "$B" eval -i "$E/index-real-val" \
     --queries "$D/real-q/blender-val/annotations.jsonl" --setups gt,off \
@@ -87,7 +87,7 @@ if [ ! -d "$M" ]; then
     "$W/qA-real" "$W/qB-real" --limit 7000 --val "$T/q-val" --out "$M.tmp" --epochs 8
   mv "$M.tmp" "$M"
 fi
-[ -f "$M/index-real-val/manifest.json" ] || "$B" build-index "$D/real/val" -o "$M/index-real-val" \
+[ -f "$M/index-real-val/MANIFEST.vdx" ] || "$B" build-index "$D/real/val" -o "$M/index-real-val" \
   --model-dir "$M"
 [ -f "$M/blender-val.json" ] || "$B" eval -i "$M/index-real-val" \
   --queries "$D/real-q/blender-val/annotations.jsonl" --setups gt,pred,off,cano,rand,off-sil,gt-sil \

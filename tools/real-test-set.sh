@@ -71,7 +71,7 @@ if [ ! -f "$D/real/trainval/models.txt" ]; then
   cat "$D/real/train/models.txt" "$D/real/val/models.txt" > "$D/real/trainval/models.txt"
 fi
 for s in val test trainval; do
-  [ -f "$D/real-index/$s/manifest.json" ] || "$B" build-index "$D/real/$s" -o "$D/real-index/$s"
+  [ -f "$D/real-index/$s/MANIFEST.vdx" ] || "$B" build-index "$D/real/$s" -o "$D/real-index/$s"
 done
 
 ev() {  # NAME SPLIT QUERIES

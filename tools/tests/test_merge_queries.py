@@ -39,6 +39,23 @@ def test_take_refuses_short_sources_and_bad_specs(tmp_path):
             merge_queries.main(["--take", str(tmp_path / "o"), spec])
         assert str(e.value)  # a message, not a bare exit code
     assert not os.path.exists(tmp_path / "o" / "annotations.jsonl")
+    assert not os.path.exists(tmp_path / "o" / "annotations.jsonl.tmp")
+    with pytest.raises(SystemExit):  # a missing source: no temporary file left either
+        merge_queries.main(["--take", str(tmp_path / "o"), f"{tmp_path / 'nowhere'}:0:1"])
+    assert not os.path.exists(tmp_path / "o" / "annotations.jsonl.tmp")
+
+
+def test_take_counts_records_not_lines_and_reads_colons_in_folder_names(tmp_path):
+    d = tmp_path / "run:7"
+    _folder(d, ["x", "y", "z"])
+    with open(d / "annotations.jsonl") as f:
+        text = f.read()
+    with open(d / "annotations.jsonl", "w") as f:
+        f.write("\n" + text.replace("\n", "\n\n", 1))  # blank lines before and between records
+    # "run:7" + START 1, COUNT 2 also reads as folder "run" + START 7, COUNT 1, CAP 2: the
+    # reading that names an existing folder wins
+    merge_queries.main(["--take", str(tmp_path / "o"), f"{d}:1:2"])
+    assert [r["i"] for r in _read(tmp_path / "o")] == [1, 2]
 
 
 def test_split_relabels_every_record(tmp_path):
@@ -58,4 +75,7 @@ def test_training_names_records_it_leaves_out(tmp_path, capsys):
     assert "1 of split 'val' not trained on" in capsys.readouterr().out
     # without --val the data's own val split is the validation set: nothing to say
     train._warn_unused_splits(types.SimpleNamespace(val=None, data=str(tmp_path / "o")))
+    assert capsys.readouterr().out == ""
+    # records without a split are trained on (load_samples keeps them): nothing to say
+    train._warn_unused_splits(types.SimpleNamespace(val="elsewhere", data=str(tmp_path / "a")))
     assert capsys.readouterr().out == ""

@@ -101,15 +101,15 @@ def evaluate_pose(net, s, device, batch=200):
 
 
 def _warn_unused_splits(args):
-    """Training reads only split "train" of --data; with --val given, records of other
-    splits in --data are silently unused: say how many (a mix that relabels val crops as
-    training crops needs `tools/merge_queries.py --split train`)."""
-    if not args.val:
-        return
+    """Training reads only split "train" of --data (and records without a split), and
+    validates on its "val" records when --val is not given; say how many records of other
+    splits are left out, which would otherwise go unnoticed (a mix that relabels val crops
+    as training crops needs `tools/merge_queries.py --split train`)."""
     from .data import read_jsonl
 
+    used = {"train"} if args.val else {"train", "val"}
     other = collections.Counter(
-        r.get("split") for r in read_jsonl(args.data)[1] if r.get("split") != "train"
+        r["split"] for r in read_jsonl(args.data)[1] if r.get("split", "train") not in used
     )
     if other:
         parts = ", ".join(f"{n} of split {k!r}" for k, n in sorted(other.items(), key=str))
