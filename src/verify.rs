@@ -226,10 +226,10 @@ pub fn verify(
     // of 108 views) the work outweighs handing it to the pool (2 ms → 1.1 ms
     // at 1,000 candidates).
     let mut out = if hits.len() * views.len() >= PARALLEL_IOUS {
-        hits.par_chunks(64)
-            .map(|c| c.iter().map(one).collect::<Result<Vec<_>, _>>())
+        hits.par_iter()
+            .with_min_len(64)
+            .map(one)
             .collect::<Result<Vec<_>, _>>()?
-            .concat()
     } else {
         hits.iter().map(one).collect::<Result<Vec<_>, _>>()?
     };

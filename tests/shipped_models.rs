@@ -93,10 +93,10 @@ fn shipped_cards_describe_the_networks_and_fit_the_budget() {
     assert!(total <= 20 << 20, "fixtures/models is {total} bytes");
 }
 
-/// `infer_with(.., mirror_mask)`: pose and descriptor are the crop's own, and
-/// the mask is the mean of the crop's logits and those of the mirror image
-/// (crop box mirrored too), mirrored back: checked against two separate
-/// one-crop runs.
+/// `infer_with(.., MaskOptions)`: pose and descriptor are the crop's own; with
+/// `mirror` the mask is the mean of the crop's logits and those of the mirror
+/// image (crop box mirrored too), mirrored back, checked against two separate
+/// one-crop runs; with a colour weight it is `colour_refine` of the crop's own.
 #[test]
 fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     use viewdex::pose::estimate::PoseNet;
