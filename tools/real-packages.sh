@@ -11,7 +11,10 @@
 # sweethome3d package's own jar holds the catalogue real_collection.py reads).
 set -euo pipefail
 DIR="${1:?usage: real-packages.sh DIR}"
+# Protocol v1's five model packages, then v2's (2026-12-18; 0ad-data is 1.4 GB,
+# redeclipse-data 0.9 GB, supertuxkart-data 0.6 GB: ~3 GB in all, 8 GB unpacked).
 PKGS=(sweethome3d minetest-mod-homedecor torcs-data crrcsim-data gl-117-data
+      sumo-tools trigger-rally-data redeclipse-data 0ad-data supertuxkart-data inventor-data
       plasma-workspace-wallpapers mate-backgrounds)
 mkdir -p "$DIR/debs" "$DIR/pkgs"
 cd "$DIR/debs"

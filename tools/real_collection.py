@@ -24,6 +24,10 @@ davis, small), a logo (gl-117's `gl-117.3ds`) or trucks (its "pickups") and is l
 | torcs-data | AC3D `.acc` | car |
 | crrcsim-data | AC3D `.ac` | aeroplane |
 | gl-117-data | 3DS | aeroplane, boat |
+| sumo-tools | OBJ | car, train (a tram) |
+| trigger-rally-data | OBJ in `data.zip`, body and wheels put together (`meshconv/assemble.py`) | car |
+| redeclipse-data | OBJ, textures named by `obj.cfg` (`meshconv/assemble.py`) | chair, diningtable, tvmonitor |
+| 0ad-data | PMD actors in `public.zip`, with their props (`meshconv/pmd.py`) | boat, diningtable |
 
 Only the packages listed here are read (any other name is refused); the furniture
 package reserved for an independent evaluation (README, "Real test protocol") is not
@@ -38,9 +42,12 @@ each source were found by rendering every converted model at azimuth 20° (and 0
 or sofa one sits down from, a screen's display side; tables and bottles have no
 canonical front (their symmetry is found by rendering, `viewdex eval`).
 
-Split. Within each category the models are ordered by SHA-1 of `package/id`; the
-first round(0.4 n) (at least 1) are test, the next round(0.2 n) (when n >= 4) val, the
-rest train. Models whose normalised vertex set equals an earlier model's (liveries, the
+Split. Within each split group and category the models are ordered by SHA-1 of
+`package/id`; the first round(0.4 n) (at least 1) are test, the next round(0.2 n) (when
+n >= 4) val, the rest train. The five first packages (protocol v1, 2026-12-17) form one
+group, so their 85 models keep the split every figure before 2026-12-18 was measured on;
+every package added since is its own group (split per source and category), so adding a
+package never moves a model of another. Models whose normalised vertex set equals an earlier model's (liveries, the
 same mesh in two packages; rounded to 1e-4) are dropped as duplicates, so no exact shape is
 in two splits (a re-meshed copy would not be caught).
 """
@@ -57,6 +64,9 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+import xml.etree.ElementTree as ET
+
+from meshconv import assemble, pmd
 
 SYNSETS = {
     "aeroplane": "02691156",
@@ -67,9 +77,17 @@ SYNSETS = {
     "sofa": "04256520",
     "diningtable": "04379243",
     "tvmonitor": "03211117",
+    "train": "04468005",
 }
 
 SH3D_RES = "com/eteks/sweethome3d/io/resources/"
+
+
+def _0ad_name(actor):
+    """`structures/celts/rowboat.xml` → `celts_rowboat` (the id's tail)."""
+    a = actor[:-4]
+    a = a[len("structures/"):] if a.startswith("structures/") else a
+    return a.replace("/", "_")
 HOMEDECOR = "usr/share/games/minetest/mods/homedecor/"
 
 # package → (licence, {"up": axis, "front": axis}, [(category, name, path in package)])
@@ -152,10 +170,65 @@ SOURCES = {
         ]]
         + [("boat", n, f"usr/share/games/gl-117/models/{n}.3ds") for n in ["ship1", "ship2"]],
     },
+    "sumo-tools": {
+        "licence": "EPL-2.0 or GPL-2+ (SUMO, DLR and contributors)",
+        "frame": {"up": "+y", "front": "+z"},
+        "models": [("car", n, f"usr/share/sumo/data/3D/{n}.obj") for n in [
+            "car-normal-citrus", "car-minibus-citrus", "car-microcargo-citrus"]]
+        + [("train", "tram", "usr/share/sumo/data/3D/tram.obj")],
+    },
+    "trigger-rally-data": {
+        "licence": "GPL-2+ (Trigger Rally data.zip, Jasmine Langridge et al.)",
+        "frame": {"up": "+z", "front": "+y"},
+        "kind": "trigger",
+        "archive": "usr/share/games/trigger-rally/data.zip",
+        # One class per body: the kitcar and super500 classes are the same bodies in
+        # other liveries on other wheels.
+        "models": [("car", n, f"vehicles/{n}/{n}.vehicle") for n in [
+            "cordo_wrc", "evo_wrc", "fox_wrc"]],
+    },
+    "redeclipse-data": {
+        "licence": "CC0-1.0 (Red Eclipse map models by Nieb)",
+        "frame": {"up": "+y", "front": "+x"},
+        "kind": "redeclipse",
+        "models": [(c, n, f"usr/share/games/redeclipse/data/nieb/{n}/model.obj") for c, n in [
+            ("chair", "chair_office"), ("tvmonitor", "computer_monitor"), ("diningtable", "desk")]],
+    },
+    "0ad-data": {
+        "licence": "CC-BY-SA-3.0 (0 A.D. art, Wildfire Games)",
+        "frame": {"up": "+y", "front": "-z"},
+        "kind": "0ad",
+        "archive": "usr/share/games/0ad/mods/public/public.zip",
+        # Every ship actor whose hull is not another's (the civilisations share some);
+        # the dock wreck and the fire ships' flames left out.
+        "models": [("boat", _0ad_name(a), a) for a in [
+            "campaigns/structures/hellenes/trireme.xml", "special/old/celt_merchant_ship.xml",
+            "special/old/hellenes_trireme.xml", "structures/elven_bireme.xml"]
+            + [f"structures/{a}.xml" for a in [
+                "athenians/fishing_boat", "athenians/pentekonter", "athenians/trireme",
+                "carthaginians/bireme", "carthaginians/merchant_ship", "carthaginians/quinquereme",
+                "carthaginians/trireme", "celts/fishing_boat", "celts/merchant_ship",
+                "celts/rowboat", "celts/warship", "han/bireme", "han/fishing_ship",
+                "han/merchant_ship", "han/towership", "han/trireme", "hellenes/merchant",
+                "hellenes/pentekonter", "hellenes/trireme", "iberians/fishing_ship",
+                "iberians/merchant", "kushites/bireme", "kushites/fishing_boat",
+                "kushites/trireme", "kushites/warship_light", "macedonians/trireme",
+                "mauryas/bireme", "mauryas/fishing_ship", "mauryas/merchant_ship",
+                "mauryas/trireme", "persians/bireme", "persians/fishship", "persians/merchant",
+                "persians/trireme", "ptolemies/bireme", "ptolemies/quinquereme",
+                "ptolemies/trireme", "romans/bireme", "romans/merchantman",
+                "romans/quinquereme", "romans/trireme", "spartans/trireme", "viking/longship"]]]
+        + [("diningtable", n, f"props/special/eyecandy/{n}.xml") for n in [
+            "table1_long", "table1_short", "table_rectangle", "table_square"]],
+    },
 }
 
+# Packages of protocol v1 (2026-12-17): split together, as every earlier figure was.
+V1_PACKAGES = ("sweethome3d", "minetest-mod-homedecor", "torcs-data", "crrcsim-data", "gl-117-data")
+
 # (package, name) → frame, where a model differs from its package's (found by
-# rendering, as above): homedecor's upholstered seating is modelled Z-up.
+# rendering, as above): homedecor's upholstered seating is modelled Z-up; Red Eclipse's
+# office chair faces the other way from its monitor and desk.
 _HD = "minetest-mod-homedecor"
 OVERRIDES = {
     (_HD, "kitchen_chair"): {"up": "+z", "front": "+x"},
@@ -163,6 +236,7 @@ OVERRIDES = {
     (_HD, "forniture_armchair"): {"up": "+z", "front": "-y"},
     (_HD, "lrfurn_sofa_long"): {"up": "+z", "front": "+y"},
     (_HD, "lrfurn_sofa_short"): {"up": "+z", "front": "+y"},
+    ("redeclipse-data", "chair_office"): {"up": "+y", "front": "-x"},
 }
 
 TEXTURE_KEYS = ("map_Kd", "map_Ka", "map_Ks", "map_d", "map_bump", "bump", "map_Bump")
@@ -202,6 +276,27 @@ def package_version(pkg_dir):
                 if m:
                     return m.group(1)
     return None
+
+
+def native_obj(kind, base, rel, archive, tmp):
+    """A model that assimp cannot read as it ships (a game's own assembly or format) →
+    the path of an OBJ written under `tmp`, textures beside it (tools/meshconv)."""
+    out = os.path.join(tmp, "native.obj")
+    if kind == "0ad":
+        pmd.actor_to_obj(archive, rel, out)
+    elif kind == "trigger":
+        assemble.trigger_vehicle_to_obj(archive, rel, out)
+    elif kind == "redeclipse":
+        assemble.redeclipse_to_obj(os.path.join(base, rel), out)
+    elif kind == "spm":
+        from meshconv import spm
+        spm.to_obj(os.path.join(base, rel), out)
+    elif kind == "iv":
+        from meshconv import iv
+        iv.to_obj(os.path.join(base, rel), out)
+    else:
+        raise ValueError(f"unknown source kind {kind}")
+    return out
 
 
 def convert(src, dst_dir, rot):
@@ -284,8 +379,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dir", help="folder holding pkgs/<package>/ (tools/real-packages.sh)")
     ap.add_argument("out")
-    ap.add_argument("--packages", default=",".join(SOURCES), help="comma-separated subset")
+    ap.add_argument("--packages", default=None, help="comma-separated subset")
+    ap.add_argument("--protocol", choices=("1", "2"), default="2",
+                    help="1: protocol v1's five packages; 2 (default): every package")
     a = ap.parse_args()
+    if a.packages is None:
+        a.packages = ",".join(V1_PACKAGES if a.protocol == "1" else SOURCES)
     unknown = [p for p in a.packages.split(",") if p not in SOURCES]
     if unknown:
         sys.exit(f"unknown package(s) {', '.join(unknown)}; known: {', '.join(SOURCES)}")
@@ -312,20 +411,36 @@ def main():
                 base = os.path.join(jar_tmp, pkg)
                 with zipfile.ZipFile(os.path.join(root, spec["jar"])) as z:
                     z.extractall(base, [n for n in z.namelist() if n.startswith(SH3D_RES)])
+            kind = spec.get("kind")
+            archive = None
+            if "archive" in spec:
+                archive = zipfile.ZipFile(os.path.join(root, spec["archive"]))
+                names = set(archive.namelist())
             for cat, name, rel in spec["models"]:
                 frame = OVERRIDES.get((pkg, name), spec["frame"])
                 src = os.path.join(base, rel)
                 mid = f"{pkg.split('-')[0]}-{name}"
                 entry = {"id": mid, "category": cat, "package": pkg, "version": version,
-                         "licence": spec["licence"], "source": rel, "frame": frame}
-                if not os.path.isfile(src):
+                         "licence": spec["licence"], "source": rel, "frame": frame,
+                         "split_group": "v1" if pkg in V1_PACKAGES else pkg}
+                if archive is not None:
+                    entry["source"] = f"{spec['archive']}:{rel}"
+                    rel_path = {"0ad": "art/actors/" + rel}.get(kind, rel)
+                    present = rel_path in names
+                else:
+                    present = os.path.isfile(src)
+                if not present:
                     left_out.append({**entry, "why": "file not in package"})
                     continue
                 stage = os.path.join(a.out, ".staging", mid)
                 shutil.rmtree(stage, ignore_errors=True)
                 try:
-                    nv, nf, geo, tex = convert(src, stage, frame_matrix(frame))
-                except (RuntimeError, ValueError, OSError) as e:
+                    with tempfile.TemporaryDirectory() as native_tmp:
+                        if kind:
+                            src = native_obj(kind, base, rel, archive, native_tmp)
+                        nv, nf, geo, tex = convert(src, stage, frame_matrix(frame))
+                except (RuntimeError, ValueError, OSError, KeyError, zipfile.BadZipFile,
+                        ET.ParseError) as e:
                     left_out.append({**entry, "why": str(e)})
                     print(f"skipped {mid}: {e}", file=sys.stderr)
                     continue
@@ -339,7 +454,10 @@ def main():
     by_cat = {}
     for e in entries:
         by_cat.setdefault(e["category"], []).append(e)
-    for cat, es in by_cat.items():
+    by_group = {}
+    for e in entries:
+        by_group.setdefault((e["split_group"], e["category"]), []).append(e)
+    for es in by_group.values():
         es.sort(key=lambda e: hashlib.sha1(f"{e['package']}/{e['id']}".encode()).hexdigest())
         for rank, e in enumerate(es):
             e["split"] = split_of(rank, len(es))
