@@ -47,9 +47,9 @@ Split. Within each split group and category the models are ordered by SHA-1 of
 n >= 4) val, the rest train. The five first packages (protocol v1, 2026-12-17) form one
 group, so their 85 models keep the split every figure before 2026-12-18 was measured on;
 every package added since is its own group (split per source and category), so adding a
-package never moves a model of another. Models whose normalised vertex set equals an earlier model's (liveries, the
-same mesh in two packages; rounded to 1e-4) are dropped as duplicates, so no exact shape is
-in two splits (a re-meshed copy would not be caught).
+package never moves a model of another. Models whose normalised vertex set equals an
+earlier model's (liveries, the same mesh in two packages; rounded to 1e-4) are dropped as
+duplicates, so no exact shape is in two splits (a re-meshed copy would not be caught).
 """
 
 import argparse
@@ -82,13 +82,15 @@ SYNSETS = {
 
 SH3D_RES = "com/eteks/sweethome3d/io/resources/"
 
+HOMEDECOR = "usr/share/games/minetest/mods/homedecor/"
+
 
 def _0ad_name(actor):
     """`structures/celts/rowboat.xml` → `celts_rowboat` (the id's tail)."""
     a = actor[:-4]
     a = a[len("structures/"):] if a.startswith("structures/") else a
     return a.replace("/", "_")
-HOMEDECOR = "usr/share/games/minetest/mods/homedecor/"
+
 
 # package → (licence, {"up": axis, "front": axis}, [(category, name, path in package)])
 # Axes are those of the file as assimp reads it.
@@ -288,12 +290,6 @@ def native_obj(kind, base, rel, archive, tmp):
         assemble.trigger_vehicle_to_obj(archive, rel, out)
     elif kind == "redeclipse":
         assemble.redeclipse_to_obj(os.path.join(base, rel), out)
-    elif kind == "spm":
-        from meshconv import spm
-        spm.to_obj(os.path.join(base, rel), out)
-    elif kind == "iv":
-        from meshconv import iv
-        iv.to_obj(os.path.join(base, rel), out)
     else:
         raise ValueError(f"unknown source kind {kind}")
     return out
@@ -451,6 +447,8 @@ def main():
                 seen[geo] = mid
                 entries.append({**entry, "vertices": nv, "faces": nf, "geometry_sha1": geo,
                                 "textures": tex})
+            if archive is not None:
+                archive.close()
     by_cat = {}
     for e in entries:
         by_cat.setdefault(e["category"], []).append(e)
