@@ -5,6 +5,7 @@
 # arms side by side make equal steps whatever the load), validated on VAL, written to OUT.
 #
 #   tools/finetune-arm.sh START DATA VAL OUT     # log: OUT.log; done when OUT/depth.pt exists
+#   FINETUNE_ARGS adds options of `tools.train descriptor` (e.g. --hard-negatives).
 #
 # Trains into OUT.tmp and renames it when done, so a killed arm leaves no OUT and is redone.
 set -euo pipefail
@@ -17,6 +18,6 @@ PY="${PYTHON:-tools/.venv/bin/python}"
 rm -rf "$OUT.tmp"
 OMP_NUM_THREADS=1 "$PY" -m tools.train descriptor --pose "$START/pose.pt" \
   --init-depth "$START/depth.pt" --data "$DATA" --val "$VAL" --out "$OUT.tmp" \
-  --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 > "$OUT.log" 2>&1 ||
+  --epochs 3 --lr 3e-4 --batch-negatives 1 --device cpu --seed 15 ${FINETUNE_ARGS:-} > "$OUT.log" 2>&1 ||
   { echo "training failed: $OUT.log" >&2; exit 1; }
 rm -rf "$OUT" && mv "$OUT.tmp" "$OUT"

@@ -15,18 +15,26 @@ Positions are stored in the rest pose (world space, version >= 3), so a static m
 no skinning. An actor's props hang at the mesh's prop points, each transform being
 translation · rotation (the bone is ignored: static rest pose). Only the first variant of
 each actor group is taken (its `file=` variant merged in), as the game shows by default;
-rigged props (crew, horses: `skeletal/` meshes) and effects are left out.
+skins are written as PNG with the owner's colour mixed in (`dds.py`); rigged props (crew, horses: `skeletal/` meshes) and effects are left out.
 """
 
+import json
 import math
 import os
 import struct
 import xml.etree.ElementTree as ET
+import zlib
+
+from . import dds
 
 # Props that are not part of the object's shape: projectiles, effects, garrison flags.
 SKIP_PROP = ("projectile", "particle", "fire", "smoke", "dust", "splash", "wake", "garrison",
              "selection", "decal", "water", "flag")
 MAX_DEPTH = 4
+# Players 1-8 of `simulation/data/settings/player_defaults.json` (0 A.D. A26), used when the
+# archive lacks that file.
+PLAYER_COLOURS = [(21, 55, 149), (150, 20, 20), (86, 180, 31), (231, 200, 5), (50, 170, 170),
+                  (160, 80, 200), (220, 115, 16), (64, 64, 64)]
 
 
 class PmdError(ValueError):
@@ -130,8 +138,8 @@ class Zip:
 
 
 def actor_parts(z, actor_path, depth=0):
-    """Meshes of an actor and its props: [(mesh path, texture path or None, (R, t))]
-    in the actor's frame, each mesh at the prop point it hangs from."""
+    """Meshes of an actor and its props: [(mesh path, texture path or None, material
+    file or None, (R, t))] in the actor's frame, each mesh at the prop point it hangs from."""
     if depth > MAX_DEPTH:
         return []
     raw = z.read("art/actors/" + actor_path)
@@ -139,6 +147,7 @@ def actor_parts(z, actor_path, depth=0):
         raise PmdError(f"actor {actor_path} not in the archive")
     root = ET.fromstring(raw)
     mesh, tex, props = None, None, []
+    material = (root.findtext("material") or "").strip() or None
     for group in root.findall("group"):
         variant = group.find("variant")
         if variant is None:
@@ -152,6 +161,8 @@ def actor_parts(z, actor_path, depth=0):
             m = v.find("mesh")
             if m is not None and m.text and mesh is None:
                 mesh = m.text.strip()
+            if material is None and (v.findtext("material") or "").strip():
+                material = v.findtext("material").strip()
             for t in v.iter("texture"):
                 if t.get("name") == "baseTex" and tex is None:
                     tex = t.get("file")
@@ -159,7 +170,7 @@ def actor_parts(z, actor_path, depth=0):
                 props.append((p.get("actor") or "", p.get("attachpoint") or "root"))
     if mesh is None or mesh.startswith("skeletal/"):
         return []  # no mesh, or a rigged figure (a crew member, a horse): not the object
-    parts = [(mesh, tex, IDENTITY)]
+    parts = [(mesh, tex, material, IDENTITY)]
     data = z.read("art/meshes/" + mesh + ".cached.pmd", "art/meshes/" + mesh[:-4] + ".pmd")
     if data is None:
         raise PmdError(f"mesh {mesh} of actor {actor_path} not in the archive")
@@ -174,8 +185,8 @@ def actor_parts(z, actor_path, depth=0):
             at = (quat_matrix(q), list(t))
         else:
             continue  # a prop point this mesh lacks: the game does not show it either
-        for m, tx, rt in actor_parts(z, actor, depth + 1):
-            parts.append((m, tx, compose(at, rt)))
+        for m, tx, mat, rt in actor_parts(z, actor, depth + 1):
+            parts.append((m, tx, mat, compose(at, rt)))
     return parts
 
 
@@ -189,10 +200,29 @@ def texture_bytes(z, tex):
                   stem + ".dds")
 
 
-def actor_to_obj(zf, actor_path, out_obj):
-    """Writes the actor (mesh and props) as OBJ + MTL, its base textures (DDS) beside it.
+def player_colour(z, actor_path):
+    """The colour of one of the game's eight players (`player_defaults.json`, a built-in copy
+    if the archive lacks it), picked by the actor's path: the same model always gets the
+    same owner, and a collection of ships gets all eight."""
+    palette = PLAYER_COLOURS
+    raw = z.read("simulation/data/settings/player_defaults.json")
+    if raw is not None:
+        try:
+            players = json.loads(raw.decode("utf-8"))["PlayerData"][1:9]
+            palette = [(p["Color"]["r"], p["Color"]["g"], p["Color"]["b"]) for p in players]
+        except (ValueError, KeyError, TypeError):
+            pass
+    return palette[zlib.crc32(actor_path.encode()) % len(palette)]
+
+
+def actor_to_obj(zf, actor_path, out_obj, player=None):
+    """Writes the actor (mesh and props) as OBJ + MTL, its base textures beside it as PNG
+    (`dds.py`): a `player_*` material's texture mixed over the `player` colour where its
+    alpha is below 1, as the game draws it (default: `player_colour`).
     Returns {"vertices", "faces", "textures", "parts" (meshes put together)}."""
     z = Zip(zf)
+    if player is None:
+        player = player_colour(z, actor_path)
     parts = actor_parts(z, actor_path)
     if not parts:
         raise PmdError(f"actor {actor_path} has no mesh")
@@ -201,17 +231,19 @@ def actor_to_obj(zf, actor_path, out_obj):
     lines = [f"mtllib {stem}.mtl\n"]
     mtl, textures, base = [], [], 0
     nfaces = 0
-    for k, (mesh, tex, (r, t)) in enumerate(parts):
+    for k, (mesh, tex, material, (r, t)) in enumerate(parts):
         data = z.read("art/meshes/" + mesh + ".cached.pmd", "art/meshes/" + mesh[:-4] + ".pmd")
         pos, nrm, uvs, faces, _ = read_pmd(data, mesh)
         mat = f"part{k}"
         mtl.append(f"newmtl {mat}\nKd 0.8 0.8 0.8\n")
-        dds = texture_bytes(z, tex)
-        if dds is not None:
-            name = os.path.basename(os.path.splitext(tex)[0]) + ".dds"
+        raw = texture_bytes(z, tex)
+        if raw is not None:
+            mixed = (material or "").startswith("player")
+            name = os.path.basename(os.path.splitext(tex)[0]) + ("_player" if mixed else "") + ".png"
             if name not in textures:
+                png = dds.dds_to_png(raw, player if mixed else None, name=tex)
                 with open(os.path.join(out_dir, name), "wb") as f:
-                    f.write(dds)
+                    f.write(png)
                 textures.append(name)
             mtl.append(f"map_Kd {name}\n")
         for p in pos:

@@ -55,3 +55,30 @@ def test_batch_triplet_loss_counts_only_allowed_pairs():
     # anchor 1: max(0, 2 − 3 + 1) = 0, max(0, 2 − 0.5 + 1) = 2.5 → (0.5 + 2.5) / 4
     assert abs(batch_triplet_loss(a, p, d, same.float()).item() - 0.75) < 1e-6
     assert batch_triplet_loss(a, p, d, torch.zeros(2, 3)).item() == 0.0
+
+
+def test_batch_hard_takes_each_anchors_worst_negative():
+    a = torch.tensor([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    p = torch.tensor([[1.0, 0.0], [0.0, 2.0], [1.0, 0.0]])  # s+ = 1, 2, 1
+    d = torch.tensor([[0.0, 1.5], [3.0, 0.0], [0.0, 0.5]])  # s− = 1.5, 3, 0.5
+    allowed = torch.tensor([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    # anchor 0: worst of 0.5, 0 → 0.5; anchor 1: worst of 0, 2.5 → 2.5; anchor 2 has no
+    # negative and does not count: (0.5 + 2.5) / 2
+    got = batch_triplet_loss(a, p, d, allowed, hardest=True).item()
+    assert abs(got - 1.5) < 1e-6
+    assert batch_triplet_loss(a, p, d, torch.zeros(3, 3), hardest=True).item() == 0.0
+
+
+def test_category_batches_keep_every_sample_once_and_few_categories_a_batch():
+    import numpy as np
+
+    from tools.train.train import _batch_order
+
+    cat = np.repeat(np.arange(10), 40)  # 10 categories × 40 crops
+    rng = np.random.default_rng(0)
+    order = _batch_order(cat, 20, 2, rng)
+    assert sorted(order.tolist()) == list(range(400))
+    per_batch = [len(set(cat[order[i : i + 20]].tolist())) for i in range(0, 400, 20)]
+    assert max(per_batch) == 2  # runs of 10 of one category, two a batch
+    assert sorted(_batch_order(cat, 20, 0, rng).tolist()) == list(range(400))
+    assert np.mean([len(set(cat[o].tolist())) for o in np.split(_batch_order(cat, 20, 0, rng), 20)]) > 5

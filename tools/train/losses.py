@@ -39,15 +39,22 @@ def triplet_loss(anchor, positive, negative, margin=1.0):
     return torch.clamp(sp - sn + margin, min=0).mean()
 
 
-def batch_triplet_loss(anchor, positive, depth, allowed, margin=1.0):
+def batch_triplet_loss(anchor, positive, depth, allowed, margin=1.0, hardest=False):
     """The triplet loss against every depth descriptor of the batch that may serve as a
     negative (``allowed[i, j]``: depth j shows another model of anchor i's category), the
     mean over those pairs. One fixed negative per crop is seen again every epoch; the
     batch adds other models, and other poses, at no extra network cost.
+
+    ``hardest``: only each anchor's worst negative counts (batch-hard mining, Hermans et al.
+    2017), the mean over the anchors that have one: the mean over all pairs is dominated by
+    the many easy ones, while retrieval within a category fails on the nearest wrong model.
 
     anchor, positive [B, D]; depth [M, D]; allowed [B, M] 0/1.
     """
     sp = (anchor - positive).norm(dim=1, keepdim=True)
     sn = torch.cdist(anchor, depth)
     h = torch.clamp(sp - sn + margin, min=0) * allowed
+    if hardest:
+        has = (allowed.sum(dim=1) > 0).float()
+        return (h.max(dim=1).values * has).sum() / has.sum().clamp(min=1)
     return h.sum() / allowed.sum().clamp(min=1)

@@ -234,6 +234,23 @@ def _total_steps(args, n):
     return min(total, args.max_steps) if args.max_steps else total
 
 
+def _batch_order(cat, batch, k, rng):
+    """The epoch's sample order, cut into batches by the caller. k > 0: each batch holds
+    runs of batch/k crops of one category each (k categories a batch), so that a crop meets
+    several other models of its own category in the batch (--category-batches); every
+    sample still comes once an epoch."""
+    n = len(cat)
+    if k <= 0 or batch < k:
+        return rng.permutation(n)
+    run = max(1, batch // k)
+    chunks = []
+    for c in np.unique(cat):
+        members = rng.permutation(np.flatnonzero(cat == c))
+        chunks += [members[i : i + run] for i in range(0, len(members), run)]
+    chunks = [chunks[i] for i in rng.permutation(len(chunks))]
+    return np.concatenate(chunks) if chunks else np.zeros(0, dtype=np.int64)
+
+
 def _maybe_split(path, split):
     from .data import DataError, read_jsonl
 
@@ -363,7 +380,7 @@ def train_descriptor(args):
     )
     total = _total_steps(args, len(tr))
     for epoch in range(args.epochs):
-        order = rng.permutation(len(tr))
+        order = _batch_order(tr.cat, args.batch, getattr(args, "category_batches", 0), rng)
         run = []
         for i in range(0, len(order), args.batch):
             _schedule(opt, args, step, total)
@@ -390,7 +407,8 @@ def train_descriptor(args):
                 )
                 allowed = torch.from_numpy(allowed.astype(np.float32)).to(device)
                 loss = loss + args.batch_negatives * batch_triplet_loss(
-                    a, p, both, allowed, margin=args.margin
+                    a, p, both, allowed, margin=args.margin,
+                    hardest=getattr(args, "hard_negatives", False),
                 )
             if not args.freeze_pose and args.pose_weight > 0:
                 c, d, cat = _targets(tr, idx, cor, device)
@@ -476,6 +494,18 @@ def add_descriptor_args(p):
         type=float,
         default=0.0,
         help="weight of the triplet loss against the batch's other same-category models",
+    )
+    p.add_argument(
+        "--hard-negatives",
+        action="store_true",
+        help="with --batch-negatives: each crop's hardest same-category negative only",
+    )
+    p.add_argument(
+        "--category-batches",
+        type=int,
+        default=0,
+        help="draw each batch from this many categories (more same-category negatives "
+        "in a batch); 0: batches drawn at random",
     )
     p.add_argument(
         "--pose-weight",
