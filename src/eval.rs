@@ -1134,6 +1134,41 @@ fn orders_cell(o: &BTreeMap<Order, usize>) -> String {
     v.join(", ")
 }
 
+/// Top-1 means over the categories with at least two test models, when some have one: a
+/// one-model category scores 1 whatever the descriptor does, and lifts the plain mean.
+fn multi_model_line(r: &EvalReport) -> String {
+    let multi: Vec<&String> = r
+        .categories
+        .iter()
+        .filter(|c| r.models_per_category.get(*c).is_some_and(|&n| n >= 2))
+        .collect();
+    if multi.is_empty() || multi.len() == r.categories.len() {
+        return String::new();
+    }
+    let mean = |t: &BTreeMap<String, f64>| {
+        let v: Vec<f64> = multi.iter().filter_map(|c| t.get(*c).copied()).collect();
+        (v.len() == multi.len()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    let mut cells = Vec::new();
+    if let Some(m) = mean(&r.chance_top1) {
+        cells.push(format!("chance {m:.2}"));
+    }
+    for setup in [
+        "GT", "Pred", "Off", "Cano", "Rand", "Off+Sil", "Ref+Sil", "GT+Sil",
+    ] {
+        if let Some(m) = r.top1.get(setup).and_then(mean) {
+            cells.push(format!("{setup} {m:.2}"));
+        }
+    }
+    let names: Vec<&str> = multi.iter().map(|c| c.as_str()).collect();
+    format!(
+        "\nTop-1 mean over the {} categories with at least 2 test models ({}): {}.\n",
+        multi.len(),
+        names.join(", "),
+        cells.join(", ")
+    )
+}
+
 /// The report as Markdown tables laid out like the paper's Tables 2 and 3.
 pub fn markdown(r: &EvalReport) -> String {
     let cats = &r.categories;
@@ -1240,6 +1275,7 @@ pub fn markdown(r: &EvalReport) -> String {
         let per = |c: &str| f2(t.get(c));
         s += &row(setup, &per, f2(m.top1.get(setup)), per("mean"));
     }
+    s += &multi_model_line(r);
     s += &format!(
         "\nPose network + PnP latency per query: p50 {:.1} ms, p99 {:.1} ms\n",
         r.latency_ms_p50, r.latency_ms_p99
@@ -1434,6 +1470,19 @@ mod tests {
         assert!(
             text.contains("| Off | 1.00 | 0.00 | 0.75 | 0.50 |"),
             "{text}"
+        );
+        // Every category has 2+ models: no separate multi-model mean.
+        assert!(!text.contains("at least 2 test models"), "{text}");
+        // One model in "b": the multi-model mean is "a"'s alone.
+        let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 1)]);
+        let r1 = tally().report(1, false, models);
+        assert!(
+            markdown(&r1).contains(
+                "Top-1 mean over the 1 categories with at least 2 test models (a): \
+                 chance 0.50, Off 1.00."
+            ),
+            "{}",
+            markdown(&r1)
         );
         // A category whose models are all gone from the index has no chance
         // figure (not 1.0), and the means leave it out.
