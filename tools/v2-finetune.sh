@@ -12,40 +12,48 @@
 # the shipped networks, peak lr 3e-4, seed 15 (tools/finetune-arm.sh).
 # VH: V with within-category hard negatives: batches of 5 categories (runs of 10 crops of
 # one category) and each crop's hardest same-category negative in the batch
-# (--category-batches 5 --hard-negatives). S+V, S+VH: each averaged with the shipped
-# networks (WiSE-FT, tools.train average).
+# (--category-batches 5 --hard-negatives). VF, VHF: the same with the depth network frozen.
+# S+X: each averaged with the shipped networks (WiSE-FT, tools.train average).
 # Blender training crops are drawn at 64 px over the mate-backgrounds photographs, never the
 # plasma wallpapers of the val and test crops.
 #
 # Needs tools/real-test-set.sh's v2 data (VIEWDEX_DATA: real2, real2-q/blender-val),
-# tools/train-shipped.sh's (VIEWDEX_TRAIN: coll-test, q-val, shipped-ck from `tools.train
-# from-onnx`) and tools/real-look-ab.sh's and tools/blender-mix-ab.sh's generated-model crops
-# (GEN_OURS, GEN_BLENDER). Steps whose output exists are skipped, so a killed run resumes.
+# tools/train-shipped.sh's (VIEWDEX_TRAIN: coll-train, coll-test, q-val, shipped-ck from
+# `tools.train from-onnx`). The generated-model crops are tools/real-look-ab.sh's qB-gen
+# (GEN_OURS) and tools/blender-mix-ab.sh's bl-gen64 (GEN_BLENDER) when given, else made here
+# with the same commands and seeds. Steps whose output exists are skipped, so a killed run
+# resumes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W="$(realpath -m "${1:-/var/tmp/viewdex-v2-finetune}")"
 D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
 T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
-GO="${GEN_OURS:-/var/tmp/viewdex-look/qB-gen}"
-GB="${GEN_BLENDER:-/var/tmp/viewdex-blender-mix/bl-gen64}"
+GO="${GEN_OURS:-$W/qB-gen}"
+GB="${GEN_BLENDER:-$W/bl-gen64}"
 B="${VIEWDEX_BIN:-target/release/viewdex}"
 PY="${PYTHON:-tools/.venv/bin/python}"
 mkdir -p "$W"
 [ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
-for f in "$GO/annotations.jsonl" "$GB/annotations.jsonl" "$D/real2/train" "$D/real2/val" \
-  "$D/real2-q/blender-val/annotations.jsonl" "$D/train-backgrounds" "$T/coll-test" \
-  "$T/q-val" "$T/shipped-ck/pose.pt"; do
-  [ -e "$f" ] || { echo "missing $f (real-test-set.sh, train-shipped.sh, real-look-ab.sh, blender-mix-ab.sh)" >&2; exit 2; }
+for f in "$D/real2/train" "$D/real2/val" "$D/real2-q/blender-val/annotations.jsonl" \
+  "$D/train-backgrounds" "$T/coll-train" "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"; do
+  [ -e "$f" ] || { echo "missing $f (tools/real-test-set.sh, tools/train-shipped.sh)" >&2; exit 2; }
 done
+
+bl() {  # COLLECTION OUT COUNT SEED
+  [ -f "$2/meta.json" ] && [ "$(grep -c . "$2/annotations.jsonl")" -ge "$3" ] && return 0
+  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$1" "$2" --count "$3" --seed "$4" \
+    --size 64 --split train --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1 ||
+    { echo "blender crops failed: $2.log" >&2; exit 1; }
+}
+[ -f "$GO/meta.json" ] && [ "$(grep -c . "$GO/annotations.jsonl")" -ge 20000 ] ||
+  "$B" gen-queries "$T/coll-train" "$GO" --count 20000 --seed 301 --negatives --occluders 0.1 \
+    --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
+bl "$T/coll-train" "$GB" 10000 402
 
 [ -f "$W/qV-real/meta.json" ] && [ "$(grep -c . "$W/qV-real/annotations.jsonl")" -ge 8000 ] ||
   "$B" gen-queries "$D/real2/train" "$W/qV-real" --count 8000 --seed 501 --negatives --occluders 0.1 \
     --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
-if ! { [ -f "$W/bl-train64/meta.json" ] && [ "$(grep -c . "$W/bl-train64/annotations.jsonl")" -ge 4000 ]; }; then
-  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$D/real2/train" "$W/bl-train64" \
-    --count 4000 --seed 502 --size 64 --split train --backgrounds "$D/train-backgrounds" \
-    > "$W/bl-train64.log" 2>&1 || { echo "blender crops failed: $W/bl-train64.log" >&2; exit 1; }
-fi
+bl "$D/real2/train" "$W/bl-train64" 4000 502
 [ -f "$W/qV/annotations.jsonl" ] || python3 tools/merge_queries.py --take --split train "$W/qV" \
   "$GO:0:10000" "$GB:0:10000" "$W/qV-real:0:4300:250" "$W/bl-train64:0:3700:250"
 
@@ -53,7 +61,10 @@ arm() {  # NAME EXTRA_ARGS
   FINETUNE_ARGS="$2" tools/finetune-arm.sh "$T/shipped-ck" "$W/qV" "$T/q-val" "$W/ft$1"
 }
 arm V "" & arm VH "--category-batches 5 --hard-negatives" & wait
-for a in V VH; do
+# VF, VHF: V and VH with the depth network frozen (--freeze-depth): only the pose network
+# moves, so the descriptors of every model in an index stay the shipped ones.
+arm VF "--freeze-depth" & arm VHF "--category-batches 5 --hard-negatives --freeze-depth" & wait
+for a in V VH VF VHF; do
   [ -f "$W/ft$a/depth.pt" ] || { echo "training failed: $W/ft$a.log" >&2; exit 1; }
   [ -f "$W/avgS$a/depth.pt" ] || "$PY" -m tools.train average "$T/shipped-ck" "$W/ft$a" --out "$W/avgS$a"
 done
@@ -65,13 +76,48 @@ judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES
   [ -f "$E/$N.jsonl" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
     --pose-model "$E/models/pose.onnx" --json-out "$E/$N.json" --per-query "$E/$N.jsonl" > "$E/$N.md"
 }
-mkdir -p "$W/shipped" && ln -sfn "$PWD/fixtures/models" "$W/shipped/models"
-for E in "$W/shipped" "$W/ftV" "$W/ftVH" "$W/avgSV" "$W/avgSVH"; do
+# The start networks, judged beside the arms: START_MODELS, the exported networks that
+# shipped-ck was made from (default fixtures/models, as when the arms were measured).
+mkdir -p "$W/shipped" && ln -sfn "$(realpath "${START_MODELS:-fixtures/models}")" "$W/shipped/models"
+for E in "$W/shipped" "$W"/ft*/ "$W"/avgS*/; do
+  E="${E%/}"
   judge "$E" "$D/real2/val" real2-val "$D/real2-q/blender-val/annotations.jsonl"
   judge "$E" "$T/coll-test" gen-val "$T/q-val/annotations.jsonl"
 done
-for E in "$W/shipped" "$W/ftV" "$W/ftVH" "$W/avgSV" "$W/avgSVH"; do
+for E in "$W/shipped" "$W"/ft*/ "$W"/avgS*/; do
+  E="${E%/}"
   echo "== $(basename "$E")"
   python3 tools/pool_eval.py "$E/real2-val.jsonl"
   python3 tools/pool_eval.py "$E/gen-val.jsonl"
 done
+
+# CHOSEN=NAME (e.g. avgSVH), after the choice on validation: its silhouette head on its frozen
+# features (16 epochs, as the shipped head, 2 threads) over 20,000 flat-look crops of the
+# generated training models (tools/real-look-ab.sh's qA-gen, GEN_FLAT, else made here) and the
+# real models' training crops of both renderers, and its evaluation on the test sets, every
+# setup with refinement: v2's Blender and our renderer's test crops, and the 1,200 generated
+# test crops. The networks with the head are in $W/final-NAME/models, ready to be copied to
+# fixtures/models.
+[ -n "${CHOSEN:-}" ] || exit 0
+C="$W/$CHOSEN" F="$W/final-$CHOSEN" GF="${GEN_FLAT:-$W/qA-gen}"
+[ -f "$GF/meta.json" ] && [ "$(grep -c . "$GF/annotations.jsonl")" -ge 20000 ] ||
+  "$B" gen-queries "$T/coll-train" "$GF" --count 20000 --seed 301 --negatives --occluders 0.1 --quiet
+[ -f "$W/mask$CHOSEN/pose.onnx" ] || "$PY" -m tools.train mask --pose "$C/models/pose.onnx" \
+  --data "$GF" "$W/qV-real" "$W/bl-train64" --val "$T/q-val" \
+  --out "$W/mask$CHOSEN" --epochs 16 --threads 2 --seed 19
+mkdir -p "$F/models"
+cp "$C/models/depth.onnx" "$C/models/depth.json" "$C/models/depth.golden.json" "$F/models/"
+cp "$W/mask$CHOSEN/pose.onnx" "$W/mask$CHOSEN/pose.json" "$W/mask$CHOSEN/pose.golden.json" "$F/models/"
+ALL=(--setups gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$F/models/pose.onnx")
+for s in real2-test gen-test; do
+  c="$D/real2/test"; [ $s = gen-test ] && c="$T/coll-test"
+  [ -f "$F/index-$s/MANIFEST.vdx" ] || "$B" build-index "$c" -o "$F/index-$s" --model-dir "$F/models"
+done
+fin() {  # NAME INDEX QUERIES
+  [ -f "$F/$1.json" ] || "$B" eval -i "$F/index-$2" --queries "$3" "${ALL[@]}" --json-out "$F/$1.json" \
+    --per-query "$F/$1.jsonl" > "$F/$1.md"
+}
+fin blender-test real2-test "$D/real2-q/blender-test/annotations.jsonl"
+fin ours-test real2-test "$D/real2-q/ours-test/annotations.jsonl"
+fin gen-test gen-test "$T/q-test/annotations.jsonl"
+echo "test reports in $F (.md, .json)"

@@ -255,3 +255,22 @@ def test_a_new_mask_head_replaces_a_grafted_one(trained, synth_dir, tmp_path):
     for k in ("pose", "descriptor"):
         assert np.abs(base[k] - b[k]).max() <= 1e-5
     assert np.abs(a["mask"] - b["mask"]).max() > 1e-3, "the head is a new one"
+
+
+def test_freeze_depth_keeps_the_depth_net_and_trains_the_pose_net(trained, synth_dir, tmp_path):
+    out, _ = trained
+    d = _args(
+        train.add_descriptor_args,
+        ["--data", synth_dir, "--out", str(tmp_path), "--epochs", "1", "--max-steps", "2",
+         "--lr", "1e-3", "--pose", os.path.join(out, "pose.pt"),
+         "--init-depth", os.path.join(out, "depth.pt"), "--batch-negatives", "1",
+         "--freeze-depth", "--category-batches", "2", "--hard-negatives"]
+        + TINY,
+    )
+    train.train_descriptor(d)
+    ref = torch.load(os.path.join(out, "depth.pt"), weights_only=False)["state"]
+    new = torch.load(os.path.join(str(tmp_path), "depth.pt"), weights_only=False)["state"]
+    assert all(torch.equal(ref[k], new[k]) for k in ref)  # batch-norm statistics included
+    p0 = torch.load(os.path.join(out, "pose.pt"), weights_only=False)["state"]
+    p1 = torch.load(os.path.join(str(tmp_path), "pose.pt"), weights_only=False)["state"]
+    assert any(not torch.equal(p0[k], p1[k]) for k in p0 if p0[k].is_floating_point())

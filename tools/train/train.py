@@ -331,9 +331,16 @@ def train_descriptor(args):
                 f"pose net has {pose.cfg.descriptor_dim}, data {tr.size} px"
             )
     dnet = _prep(dnet, device)
-    params = list(dnet.parameters()) + ([] if args.freeze_pose else list(pose.parameters()))
+    freeze_depth = getattr(args, "freeze_depth", False)
+    if args.freeze_pose and freeze_depth:
+        raise SystemExit("--freeze-pose and --freeze-depth together leave nothing to train")
+    params = ([] if freeze_depth else list(dnet.parameters())) + (
+        [] if args.freeze_pose else list(pose.parameters())
+    )
     if args.freeze_pose:
         pose.requires_grad_(False)
+    if freeze_depth:
+        dnet.requires_grad_(False)
     opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
     history, step, t0 = [], 0, time.time()
     print(
@@ -394,6 +401,8 @@ def train_descriptor(args):
                 do_jitter=getattr(args, "jitter", False),
                 do_blur=not args.no_blur,
             )
+            if freeze_depth:
+                dnet.eval()  # its batch-norm statistics stay the shipped ones too
             pred, a = pose(_rgb_tensor(img, device))
             both = dnet(_depth_tensor(np.concatenate([tr.depth[idx], tr.neg_depth[idx]]), device))
             p, n = both[: len(idx)], both[len(idx) :]
@@ -517,4 +526,10 @@ def add_descriptor_args(p):
         "--freeze-pose",
         action="store_true",
         help="train only the depth network (pose descriptor fixed)",
+    )
+    p.add_argument(
+        "--freeze-depth",
+        action="store_true",
+        help="train only the pose network: the depth network, and so every index built "
+        "with it, stays as it is (the crops' descriptors move to meet it)",
     )
