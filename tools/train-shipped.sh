@@ -1,7 +1,8 @@
 #!/bin/bash
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
-# export. Its steps take ~9.5 hours (the silhouette head: ~47 min) on a 2-core CPU (PyTorch uses CUDA when there is one).
+# export. Its steps take ~9.5 hours (the silhouette head: ~47 min) on a 2-core CPU (PyTorch uses
+# CUDA when there is one), and stage 15 (real models of Debian packages, Blender crops) ~2 more.
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -161,4 +162,19 @@ done
 for f in pose.onnx pose.json pose.golden.json; do
   cp "$W/mask/$f" fixtures/models/
 done
-echo "fixtures/models updated from $F and $W/mask"
+echo "fixtures/models updated from $F and $W/mask (stage 14)"
+# 15. (2026-12-18) Fine-tuned with the 60 real training models of the real test protocol v2
+# (tools/v2-finetune.sh: 3 joint epochs from stage 14's networks with within-category hard
+# negatives, averaged with them, a new silhouette head; ~1 h 10 min of it training, ~1 h of
+# Blender and gen-queries crops). Needs what tools/real-test-set.sh needs (Debian's blender,
+# assimp, apt access for the packages); SKIP_REAL=1 stops at stage 14.
+[ -z "${SKIP_REAL:-}" ] || exit 0
+R="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
+[ -x target/release/viewdex ] || cargo build --release
+VIEWDEX_BIN=target/release/viewdex bash tools/real-test-set.sh "$R"
+once from-onnx "$PY" -m tools.train from-onnx --pose "$W/mask/pose.onnx" --depth "$F/depth.onnx" \
+  --data "$W/q-train" --out "$W/shipped-ck" --threads 1
+CHOSEN=avgSVH VIEWDEX_DATA="$R" VIEWDEX_TRAIN="$W" START_MODELS="$W/mask" PYTHON="$PY" \
+  VIEWDEX_BIN=target/release/viewdex bash tools/v2-finetune.sh "$W/v2"
+cp "$W/v2/final-avgSVH/models/"{depth,pose}.{onnx,json,golden.json} fixtures/models/
+echo "fixtures/models updated from $W/v2/final-avgSVH (stage 15)"
