@@ -25,26 +25,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W="$(realpath -m "${1:-/var/tmp/viewdex-blender-mix}")"
-D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
-T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
+. tools/experiment-env.sh
 L="${LOOK:-/var/tmp/viewdex-look}"
-B="${VIEWDEX_BIN:-target/release/viewdex}"
-PY="${PYTHON:-tools/.venv/bin/python}"
-mkdir -p "$W"
-[ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
-for f in "$L/qB-gen/annotations.jsonl" "$L/qB-real/annotations.jsonl" "$D/real/train" "$D/real/val" \
+need "tools/real-look-ab.sh, real-test-set.sh, train-shipped.sh" "$L/qB-gen/annotations.jsonl" \
+  "$L/qB-real/annotations.jsonl" "$D/real/train" "$D/real/val" \
   "$D/real-q/blender-val/annotations.jsonl" "$D/real-q/blender-val-b/annotations.jsonl" \
   "$D/real-q/blender-train/annotations.jsonl" \
-  "$D/train-backgrounds" "$T/coll-train" "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"; do
-  [ -e "$f" ] || { echo "missing $f (tools/real-look-ab.sh, real-test-set.sh, train-shipped.sh)" >&2; exit 2; }
-done
-
-bl() {  # COLLECTION OUT COUNT SEED SPLIT
-  [ -f "$2/meta.json" ] && [ "$(grep -c . "$2/annotations.jsonl")" -ge "$3" ] && return 0
-  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$1" "$2" --count "$3" --seed "$4" \
-    --size 64 --split "$5" --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1 ||
-    { echo "blender crops failed: $2.log" >&2; exit 1; }
-}
+  "$D/train-backgrounds" "$T/coll-train" "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"
 bl "$D/real/train" "$W/bl-train64" 4000 401 train
 bl "$T/coll-train" "$W/bl-gen64" 10000 402 train
 bl "$D/real/val" "$W/bl-val64" 4000 403 val

@@ -21,16 +21,9 @@ set -euo pipefail
 shopt -s nullglob
 cd "$(dirname "$0")/.."
 W="${1:-/var/tmp/viewdex-look}"
-D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
-T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
-B="${VIEWDEX_BIN:-target/release/viewdex}"
-PY="${PYTHON:-tools/.venv/bin/python}"
-mkdir -p "$W"
-[ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
-for f in "$D/real/train" "$D/real/val" "$D/real-q/blender-val/annotations.jsonl" \
-  "$T/coll-train" "$T/coll-test" "$T/q-val/annotations.jsonl"; do
-  [ -e "$f" ] || { echo "missing $f (tools/real-test-set.sh, tools/train-shipped.sh)" >&2; exit 2; }
-done
+. tools/experiment-env.sh
+need "tools/real-test-set.sh, tools/train-shipped.sh" "$D/real/train" "$D/real/val" \
+  "$D/real-q/blender-val/annotations.jsonl" "$T/coll-train" "$T/coll-test" "$T/q-val/annotations.jsonl"
 
 bash tools/real-packages.sh "$D" >/dev/null
 mkdir -p "$D/train-backgrounds"

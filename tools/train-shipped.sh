@@ -165,8 +165,9 @@ done
 echo "fixtures/models updated from $F and $W/mask (stage 14)"
 # 15. (2026-12-18) Fine-tuned with the 60 real training models of the real test protocol v2
 # (tools/v2-finetune.sh: 3 joint epochs from stage 14's networks with within-category hard
-# negatives, averaged with them, a new silhouette head; ~1 h 10 min of it training, ~1 h of
-# Blender and gen-queries crops). Needs what tools/real-test-set.sh needs (Debian's blender,
+# negatives, averaged with them, a new silhouette head; on the 2-core VM ~1 h 10 min of
+# training and judging (its four arms, 25 min; the head, 35 min) and ~1 h 20 min of Blender and
+# gen-queries crops, the real test protocol's included). Needs what tools/real-test-set.sh needs (Debian's blender,
 # assimp, apt access for the packages); SKIP_REAL=1 stops at stage 14.
 [ -z "${SKIP_REAL:-}" ] || exit 0
 R="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"

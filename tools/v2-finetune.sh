@@ -26,34 +26,22 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W="$(realpath -m "${1:-/var/tmp/viewdex-v2-finetune}")"
-D="${VIEWDEX_DATA:-/var/tmp/viewdex-data}"
-T="${VIEWDEX_TRAIN:-/var/tmp/viewdex-train}"
+. tools/experiment-env.sh
 GO="${GEN_OURS:-$W/qB-gen}"
 GB="${GEN_BLENDER:-$W/bl-gen64}"
-B="${VIEWDEX_BIN:-target/release/viewdex}"
-PY="${PYTHON:-tools/.venv/bin/python}"
-mkdir -p "$W"
-[ -x "$B" ] || { echo "no viewdex binary at $B (cargo build --release)" >&2; exit 2; }
-for f in "$D/real2/train" "$D/real2/val" "$D/real2-q/blender-val/annotations.jsonl" \
-  "$D/train-backgrounds" "$T/coll-train" "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"; do
-  [ -e "$f" ] || { echo "missing $f (tools/real-test-set.sh, tools/train-shipped.sh)" >&2; exit 2; }
-done
+need "tools/real-test-set.sh, tools/train-shipped.sh" "$D/real2/train" "$D/real2/val" \
+  "$D/real2-q/blender-val/annotations.jsonl" "$D/train-backgrounds" "$T/coll-train" \
+  "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"
 
-bl() {  # COLLECTION OUT COUNT SEED
-  [ -f "$2/meta.json" ] && [ "$(grep -c . "$2/annotations.jsonl")" -ge "$3" ] && return 0
-  blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$1" "$2" --count "$3" --seed "$4" \
-    --size 64 --split train --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1 ||
-    { echo "blender crops failed: $2.log" >&2; exit 1; }
-}
 [ -f "$GO/meta.json" ] && [ "$(grep -c . "$GO/annotations.jsonl")" -ge 20000 ] ||
   "$B" gen-queries "$T/coll-train" "$GO" --count 20000 --seed 301 --negatives --occluders 0.1 \
     --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
-bl "$T/coll-train" "$GB" 10000 402
+bl "$T/coll-train" "$GB" 10000 402 train
 
 [ -f "$W/qV-real/meta.json" ] && [ "$(grep -c . "$W/qV-real/annotations.jsonl")" -ge 8000 ] ||
   "$B" gen-queries "$D/real2/train" "$W/qV-real" --count 8000 --seed 501 --negatives --occluders 0.1 \
     --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
-bl "$D/real2/train" "$W/bl-train64" 4000 502
+bl "$D/real2/train" "$W/bl-train64" 4000 502 train
 [ -f "$W/qV/annotations.jsonl" ] || python3 tools/merge_queries.py --take --split train "$W/qV" \
   "$GO:0:10000" "$GB:0:10000" "$W/qV-real:0:4300:250" "$W/bl-train64:0:3700:250"
 
