@@ -20,11 +20,15 @@ need() {
   done
 }
 
+# have OUT COUNT: OUT is a finished crop folder (gen-queries or blender_crops.py) of at least
+# COUNT crops.
+have() { [ -f "$1/meta.json" ] && [ "$(grep -c . "$1/annotations.jsonl")" -ge "$2" ]; }
+
 # bl COLLECTION OUT COUNT SEED SPLIT: COUNT Blender training crops at 64 px over the
 # mate-backgrounds photographs (never the plasma wallpapers of the val and test crops);
 # skipped when OUT has them, resumed by blender_crops.py otherwise.
 bl() {
-  [ -f "$2/meta.json" ] && [ "$(grep -c . "$2/annotations.jsonl")" -ge "$3" ] && return 0
+  have "$2" "$3" && return 0
   blender -b --python-exit-code 1 -P tools/blender_crops.py -- "$1" "$2" --count "$3" --seed "$4" \
     --size 64 --split "$5" --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1 ||
     { echo "blender crops failed: $2.log" >&2; exit 1; }

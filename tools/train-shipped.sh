@@ -177,5 +177,6 @@ once from-onnx "$PY" -m tools.train from-onnx --pose "$W/mask/pose.onnx" --depth
   --data "$W/q-train" --out "$W/shipped-ck" --threads 1
 CHOSEN=avgSVH VIEWDEX_DATA="$R" VIEWDEX_TRAIN="$W" START_MODELS="$W/mask" PYTHON="$PY" \
   VIEWDEX_BIN=target/release/viewdex bash tools/v2-finetune.sh "$W/v2"
+# (The committed cards also carry a `training.summary` line, written by hand after this step.)
 cp "$W/v2/final-avgSVH/models/"{depth,pose}.{onnx,json,golden.json} fixtures/models/
 echo "fixtures/models updated from $W/v2/final-avgSVH (stage 15)"

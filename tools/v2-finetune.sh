@@ -33,13 +33,11 @@ need "tools/real-test-set.sh, tools/train-shipped.sh" "$D/real2/train" "$D/real2
   "$D/real2-q/blender-val/annotations.jsonl" "$D/train-backgrounds" "$T/coll-train" \
   "$T/coll-test" "$T/q-val" "$T/shipped-ck/pose.pt"
 
-[ -f "$GO/meta.json" ] && [ "$(grep -c . "$GO/annotations.jsonl")" -ge 20000 ] ||
-  "$B" gen-queries "$T/coll-train" "$GO" --count 20000 --seed 301 --negatives --occluders 0.1 \
+have "$GO" 20000 || "$B" gen-queries "$T/coll-train" "$GO" --count 20000 --seed 301 --negatives --occluders 0.1 \
     --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
 bl "$T/coll-train" "$GB" 10000 402 train
 
-[ -f "$W/qV-real/meta.json" ] && [ "$(grep -c . "$W/qV-real/annotations.jsonl")" -ge 8000 ] ||
-  "$B" gen-queries "$D/real2/train" "$W/qV-real" --count 8000 --seed 501 --negatives --occluders 0.1 \
+have "$W/qV-real" 8000 || "$B" gen-queries "$D/real2/train" "$W/qV-real" --count 8000 --seed 501 --negatives --occluders 0.1 \
     --quiet --backgrounds "$D/train-backgrounds" --lighting rich --jpeg 0.4
 bl "$D/real2/train" "$W/bl-train64" 4000 502 train
 [ -f "$W/qV/annotations.jsonl" ] || python3 tools/merge_queries.py --take --split train "$W/qV" \
@@ -88,8 +86,7 @@ done
 # fixtures/models.
 [ -n "${CHOSEN:-}" ] || exit 0
 C="$W/$CHOSEN" F="$W/final-$CHOSEN" GF="${GEN_FLAT:-$W/qA-gen}"
-[ -f "$GF/meta.json" ] && [ "$(grep -c . "$GF/annotations.jsonl")" -ge 20000 ] ||
-  "$B" gen-queries "$T/coll-train" "$GF" --count 20000 --seed 301 --negatives --occluders 0.1 --quiet
+have "$GF" 20000 || "$B" gen-queries "$T/coll-train" "$GF" --count 20000 --seed 301 --negatives --occluders 0.1 --quiet
 [ -f "$W/mask$CHOSEN/pose.onnx" ] || "$PY" -m tools.train mask --pose "$C/models/pose.onnx" \
   --data "$GF" "$W/qV-real" "$W/bl-train64" --val "$T/q-val" \
   --out "$W/mask$CHOSEN" --epochs 16 --threads 2 --seed 19

@@ -262,15 +262,70 @@ _MF_UINTS = {"MFUInt32", "MFUShort", "MFULong"}
 _PAD_RE = re.compile(rb"[\0 \t\r\n]*")
 
 
-class _BinaryReader:
+class _NodeReader:
+    """What the binary and the ASCII reader share: the nesting guard, the DEF table, and a
+    node's head (`NULL`, `USE name`, or `[DEF name] Class`). A reader supplies `_token()`
+    (the next name), `_pos()`, `_point_back(start)` (aim an error at the offending token:
+    the binary reader can only go back to the node's start) and `error()`."""
+
+    _SHOW = None  # how much of a bad class name an error shows (None: all of it)
+
+    def __init__(self):
+        self.defs: dict[str, IvNode] = {}
+        self.depth = 0
+
+    def read_node(self) -> IvNode | None:
+        self.depth += 1
+        if self.depth > _MAX_DEPTH:
+            self.error("nodes nested too deeply")
+        try:
+            return self._read_node()
+        finally:
+            self.depth -= 1
+
+    def _head(self):
+        """(True, node) for NULL (None) and USE; (False, (class, DEF name or None)) for a
+        node whose body comes next."""
+        start = self._pos()
+        word = self._token()
+        if word == "NULL":
+            return True, None
+        if word == "USE":
+            ref = self._token()
+            node = self.defs.get(ref)
+            if node is None:
+                self._point_back(start)
+                self.error("USE of undefined name %r" % ref)
+            return True, node
+        name = None
+        if word == "DEF":
+            name = self._token()
+            word = self._token()
+        if not word or not (word[0].isalpha() or word[0] == "_"):
+            self._point_back(start)
+            self.error("expected a node type name, got %r" % word[:self._SHOW])
+        return False, (word, name)
+
+
+class _BinaryReader(_NodeReader):
+    _SHOW = 40
+
     def __init__(self, data: bytes, pos: int, version: float, src: str):
+        super().__init__()
         self.d = data
         self.p = pos
         self.n = len(data)
         self.version = version
         self.src = src
-        self.defs: dict[str, IvNode] = {}
-        self.depth = 0
+
+    def _token(self) -> str:
+        return self.string()
+
+    def _pos(self) -> int:
+        return self.p
+
+    def _point_back(self, start: int):
+        self.p = start
 
     # -- primitives ------------------------------------------------------
     def error(self, msg: str):
@@ -323,35 +378,12 @@ class _BinaryReader:
                 root.children.append(node)
         return root
 
-    def read_node(self) -> IvNode | None:
-        self.depth += 1
-        if self.depth > _MAX_DEPTH:
-            self.error("nodes nested too deeply")
-        try:
-            return self._read_node()
-        finally:
-            self.depth -= 1
-
     def _read_node(self) -> IvNode | None:
         start = self.p
-        word = self.string()
-        if word == "NULL":
-            return None
-        if word == "USE":
-            ref = self.string()
-            node = self.defs.get(ref)
-            if node is None:
-                self.p = start
-                self.error("USE of undefined name %r" % ref)
-            return node
-        name = None
-        if word == "DEF":
-            name = self.string()
-            word = self.string()
-        cls = word
-        if not cls or not (cls[0].isalpha() or cls[0] == "_"):
-            self.p = start
-            self.error("expected a node type name, got %r" % cls[:40])
+        done, got = self._head()
+        if done:
+            return got
+        cls, name = got
         flags = 0
         if self.version > 2.0:
             flags = self.u32()
@@ -552,16 +584,24 @@ def _tokenize(text: str, src: str):
     return kinds, vals, offs
 
 
-class _AsciiReader:
+class _AsciiReader(_NodeReader):
     def __init__(self, text: str, src: str, version: float):
+        super().__init__()
         self.text = text
         self.src = src
         self.version = version
         self.kinds, self.vals, self.offs = _tokenize(text, src)
         self.i = 0
         self.n = len(self.kinds)
-        self.defs: dict[str, IvNode] = {}
-        self.depth = 0
+
+    def _token(self) -> str:
+        return self.word()
+
+    def _pos(self) -> int:
+        return self.i
+
+    def _point_back(self, start: int):
+        self.i -= 1  # the token just read
 
     def error(self, msg: str):
         if self.i < self.n:
@@ -637,34 +677,11 @@ class _AsciiReader:
                 root.children.append(node)
         return root
 
-    def read_node(self) -> IvNode | None:
-        self.depth += 1
-        if self.depth > _MAX_DEPTH:
-            self.error("nodes nested too deeply")
-        try:
-            return self._read_node()
-        finally:
-            self.depth -= 1
-
     def _read_node(self) -> IvNode | None:
-        w = self.word()
-        if w == "NULL":
-            return None
-        if w == "USE":
-            ref = self.word()
-            node = self.defs.get(ref)
-            if node is None:
-                self.i -= 1
-                self.error("USE of undefined name %r" % ref)
-            return node
-        name = None
-        if w == "DEF":
-            name = self.word()
-            w = self.word()
-        cls = w
-        if not (cls[0].isalpha() or cls[0] == "_"):
-            self.i -= 1
-            self.error("expected a node type name, got %r" % cls)
+        done, got = self._head()
+        if done:
+            return got
+        cls, name = got
         self.expect_punct("{")
         types = _field_types(cls)
         node = IvNode(cls, name, known=types is not None)

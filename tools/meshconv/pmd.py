@@ -269,7 +269,7 @@ def actor_to_obj(zf, actor_path, out_obj, player=None):
     return {"vertices": base, "faces": nfaces, "textures": textures, "parts": len(parts)}
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # from tools/: python3 -m meshconv.pmd PUBLIC.zip ACTOR.xml OUT.obj
     import sys
     import zipfile
 

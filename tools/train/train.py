@@ -77,7 +77,9 @@ def _schedule(opt, args, step, total):
 
 @torch.no_grad()
 def evaluate_pose(net, s, device, batch=200):
-    """Validation loss and mean corner error in pixels (agnostic and GT head)."""
+    """Validation loss and mean corner error in pixels (agnostic and GT head); the net is
+    left in the mode it came in (a frozen net stays in eval mode)."""
+    was = net.training
     net.eval()
     losses, err_spec, err_agn = [], [], []
     for i in range(0, len(s), batch):
@@ -92,7 +94,7 @@ def evaluate_pose(net, s, device, batch=200):
         k = np.where(s.cat[idx] >= 0, s.cat[idx], len(CATEGORIES))
         spec = p[np.arange(len(idx)), k, :16].reshape(-1, 8, 2) * s.size
         err_spec.append(np.linalg.norm(spec - gt, axis=2).mean(1))
-    net.train()
+    net.train(was)
     return {
         "loss": float(np.sum(losses) / len(s)),
         "corner_px_specific": float(np.concatenate(err_spec).mean()),
@@ -279,7 +281,9 @@ def load_depth_net(path, device="cpu"):
 
 @torch.no_grad()
 def evaluate_descriptor(pose, dnet, s, device, batch=200):
-    """Triplet loss and the fraction of samples whose positive is nearer than the negative."""
+    """Triplet loss and the fraction of samples whose positive is nearer than the negative;
+    both nets are left in the mode they came in."""
+    modes = pose.training, dnet.training
     pose.eval()
     dnet.eval()
     losses, ok = [], []
@@ -290,8 +294,8 @@ def evaluate_descriptor(pose, dnet, s, device, batch=200):
         n = dnet(_depth_tensor(s.neg_depth[idx], device))
         losses.append(triplet_loss(a, p, n).item() * len(idx))
         ok.append(((a - p).norm(dim=1) < (a - n).norm(dim=1)).cpu().numpy())
-    pose.train()
-    dnet.train()
+    pose.train(modes[0])
+    dnet.train(modes[1])
     return {
         "triplet_loss": float(np.sum(losses) / len(s)),
         "triplet_accuracy": float(np.concatenate(ok).mean()),
@@ -341,6 +345,7 @@ def train_descriptor(args):
         pose.requires_grad_(False)
     if freeze_depth:
         dnet.requires_grad_(False)
+        dnet.eval()  # its batch-norm statistics stay the start's too
     opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay)
     history, step, t0 = [], 0, time.time()
     print(
@@ -357,6 +362,9 @@ def train_descriptor(args):
             pose_weight=0.0 if args.freeze_pose else args.pose_weight,
             negatives_from_file=tr.neg_from_file,
             jitter=getattr(args, "jitter", False),
+            hard_negatives=getattr(args, "hard_negatives", False),
+            category_batches=getattr(args, "category_batches", 0),
+            freeze_depth=freeze_depth,
             init_depth=os.path.abspath(args.init_depth)
             if getattr(args, "init_depth", None)
             else None,
@@ -401,8 +409,6 @@ def train_descriptor(args):
                 do_jitter=getattr(args, "jitter", False),
                 do_blur=not args.no_blur,
             )
-            if freeze_depth:
-                dnet.eval()  # its batch-norm statistics stay the shipped ones too
             pred, a = pose(_rgb_tensor(img, device))
             both = dnet(_depth_tensor(np.concatenate([tr.depth[idx], tr.neg_depth[idx]]), device))
             p, n = both[: len(idx)], both[len(idx) :]
