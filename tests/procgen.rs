@@ -461,3 +461,90 @@ fn cli_refuses_a_non_empty_folder_without_force() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
     assert!(run(true).status.success());
 }
+
+/// Sailplanes, flying wings and galleys are shaped like the real ones they
+/// stand for: long thin wings, no tailplane, oars along a long hull.
+#[test]
+fn new_sub_types_have_their_structure() {
+    let find = |c: Category, v: &str| {
+        (0..64)
+            .map(|i| generate(c, 3, i))
+            .find(|m| m.variant == v)
+            .unwrap_or_else(|| panic!("no {v} in 64 {c:?} models"))
+    };
+    let has = |m: &GeneratedModel, p: &str| m.parts.iter().any(|x| x.name.starts_with(p));
+    let g = find(Category::Aeroplane, "glider");
+    let d = canonical(&g).dims();
+    assert!(d[0] > 1.6 * d[1], "glider span/length {d:?}");
+    assert!(has(&g, "stabiliser") && has(&g, "fin"));
+    let w = find(Category::Aeroplane, "flyingwing");
+    let d = canonical(&w).dims();
+    assert!(d[0] > 1.8 * d[1], "flying wing span/length {d:?}");
+    assert!(!has(&w, "stabiliser") && has(&w, "fin"));
+    let s = find(Category::Boat, "galley");
+    let d = canonical(&s).dims();
+    assert!(
+        d[1] > d[0] && d[1] > d[2],
+        "galley not longest along y: {d:?}"
+    );
+    assert!(has(&s, "mast") && has(&s, "sternpost") && has(&s, "stempost"));
+    let mesh = canonical(&s);
+    let stern = part_centroid(&s, &mesh, "sternpost").unwrap();
+    let stem = part_centroid(&s, &mesh, "stempost").unwrap();
+    assert!(stem[1] < stern[1], "galley bow (−y) behind its stern");
+}
+
+#[test]
+fn cli_keeps_only_the_asked_variants() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("coll");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args([
+            "gen-models",
+            out.to_str().unwrap(),
+            "--per-category",
+            "3",
+            "--seed",
+            "9",
+        ])
+        .args([
+            "--categories",
+            "aeroplane,boat",
+            "--variants",
+            "glider,flyingwing,galley",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (c, kinds) in [
+        (Category::Aeroplane, &["glider", "flyingwing"][..]),
+        (Category::Boat, &["galley"][..]),
+    ] {
+        // The first three indices of those sub-types, byte for byte as generated.
+        let want: Vec<GeneratedModel> = (0..64)
+            .map(|i| generate(c, 9, i))
+            .filter(|m| kinds.contains(&m.variant.as_str()))
+            .take(3)
+            .collect();
+        assert_eq!(want.len(), 3);
+        assert_eq!(std::fs::read_dir(out.join(c.synset())).unwrap().count(), 3);
+        for m in &want {
+            let obj = out
+                .join(c.synset())
+                .join(&m.model_id)
+                .join("models/model_normalized.obj");
+            assert_eq!(std::fs::read_to_string(obj).unwrap(), procgen::obj_text(m));
+        }
+    }
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args(["gen-models", dir.path().join("b").to_str().unwrap()])
+        .args(["--categories", "car", "--variants", "glider"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("car: only 0 of 6") && err.contains("sedan"),
+        "{err}"
+    );
+}

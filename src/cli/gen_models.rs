@@ -19,6 +19,11 @@ pub struct Args {
     /// Comma-separated Pascal3D+ names or synset ids (default: all 12).
     #[arg(long, value_delimiter = ',')]
     pub categories: Vec<String>,
+    /// Comma-separated sub-types to keep (e.g. glider,flyingwing,galley; the
+    /// variant= of each OBJ's header): each category writes the first
+    /// --per-category models of those, a subset of the unfiltered collection.
+    #[arg(long, value_delimiter = ',')]
+    pub variants: Vec<String>,
     /// Write into a non-empty folder (models already there that this run
     /// does not write are left as they are).
     #[arg(long)]
@@ -47,8 +52,14 @@ pub fn run(args: Args) -> Result<i32> {
             args.out.display()
         );
     }
-    let written = procgen::write_collection(&args.out, &cats, args.per_category, args.seed)
-        .with_context(|| format!("writing models to {}", args.out.display()))?;
+    let written = procgen::write_collection_of(
+        &args.out,
+        &cats,
+        args.per_category,
+        args.seed,
+        &args.variants,
+    )
+    .with_context(|| format!("writing models to {}", args.out.display()))?;
     let tris: usize = written.iter().map(|w| w.triangles).sum();
     let bytes: u64 = written.iter().map(|w| w.bytes).sum();
     for c in &cats {

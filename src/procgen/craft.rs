@@ -81,6 +81,8 @@ pub fn aeroplane(b: &mut Builder) {
         "propeller",
         "twinprop",
         "bizjet",
+        "glider",
+        "flyingwing",
     ]);
     b.variant = kind.to_string();
     let livery = b.pick(&[
@@ -92,6 +94,15 @@ pub fn aeroplane(b: &mut Builder) {
     ]);
     let paint = if kind == "fighter" {
         b.jitter([0.45, 0.48, 0.5], 0.05)
+    } else if matches!(kind, "glider" | "flyingwing") && b.chance(0.5) {
+        // Models and sailplanes: white, or loud colours.
+        let c = b.pick(&[
+            [0.95, 0.3, 0.1],
+            [0.95, 0.85, 0.1],
+            [0.2, 0.4, 0.9],
+            [0.9, 0.2, 0.5],
+        ]);
+        b.jitter(c, 0.05)
     } else {
         b.jitter(livery, 0.03)
     };
@@ -112,22 +123,36 @@ pub fn aeroplane(b: &mut Builder) {
         "fighter" => b.r(14.0, 20.0),
         "propeller" => b.r(7.0, 10.0),
         "twinprop" => b.r(14.0, 24.0),
+        "glider" => b.r(6.0, 9.0),
+        "flyingwing" => b.r(1.0, 1.6),
         _ => b.r(14.0, 22.0),
     };
     let rr = l * match kind {
         "airliner" => b.r(0.045, 0.06),
         "fighter" => b.r(0.05, 0.065),
         "propeller" => b.r(0.07, 0.09),
+        "glider" => b.r(0.045, 0.06),
+        "flyingwing" => b.r(0.06, 0.09),
         _ => b.r(0.055, 0.07),
     };
     let (y0, y1) = (-l / 2.0, l / 2.0);
     let nose = match kind {
         "fighter" => b.r(0.25, 0.35),
         "propeller" => 0.12,
+        "flyingwing" => b.r(0.25, 0.35),
         _ => b.r(0.1, 0.16),
     };
-    let tail_up = if kind == "fighter" { 0.1 } else { 0.6 };
-    let tail_start = b.r(0.62, 0.72);
+    let tail_up = match kind {
+        "fighter" => 0.1,
+        "glider" => 0.3,
+        _ => 0.6,
+    };
+    // A sailplane's pod narrows to a thin boom from a third of its length.
+    let tail_start = match kind {
+        "glider" => b.r(0.3, 0.38),
+        "flyingwing" => b.r(0.55, 0.65),
+        _ => b.r(0.62, 0.72),
+    };
     let r_of = move |t: f64| {
         if t < nose {
             let s = t / nose;
@@ -155,29 +180,50 @@ pub fn aeroplane(b: &mut Builder) {
         "fighter" => b.r(0.6, 0.8),
         "propeller" => b.r(1.1, 1.4),
         "twinprop" => b.r(1.0, 1.25),
+        "glider" => b.r(1.9, 2.6),
+        "flyingwing" => b.r(2.2, 3.2),
         _ => b.r(0.8, 1.0),
     };
     let sweep: f64 = match kind {
         "airliner" => b.r(25.0, 35.0),
         "fighter" => b.r(35.0, 55.0),
         "bizjet" => b.r(20.0, 30.0),
+        "glider" => b.r(0.0, 3.0),
+        "flyingwing" => b.r(22.0, 40.0),
         _ => b.r(0.0, 6.0),
     }
     .to_radians();
     let root_c = l * match kind {
         "fighter" => b.r(0.35, 0.45),
         "airliner" => b.r(0.16, 0.2),
+        "glider" => b.r(0.08, 0.11),
+        "flyingwing" => b.r(0.55, 0.75),
         _ => b.r(0.13, 0.17),
     };
     let taper = match kind {
         "fighter" => b.r(0.1, 0.3),
         "propeller" => b.r(0.6, 0.9),
+        "glider" => b.r(0.35, 0.55),
+        "flyingwing" => b.r(0.3, 0.5),
         _ => b.r(0.25, 0.4),
     };
-    let high_wing = matches!(kind, "propeller" | "twinprop") && b.chance(0.5);
-    let wz = if high_wing { rr * 0.8 } else { -rr * 0.45 };
-    let dihedral = if high_wing { 0.0 } else { b.r(0.02, 0.1) };
-    let wy = y0 + l * b.r(0.38, 0.48) - root_c * 0.3;
+    let high_wing = kind == "glider" || (matches!(kind, "propeller" | "twinprop") && b.chance(0.5));
+    let wz = match kind {
+        "glider" => rr * 0.55,
+        "flyingwing" => 0.0,
+        _ if high_wing => rr * 0.8,
+        _ => -rr * 0.45,
+    };
+    let dihedral = match kind {
+        "glider" => b.r(0.03, 0.08),
+        _ if high_wing => 0.0,
+        _ => b.r(0.02, 0.1),
+    };
+    let wy = if kind == "flyingwing" {
+        y0 + l * b.r(0.1, 0.2)
+    } else {
+        y0 + l * b.r(0.38, 0.48) - root_c * 0.3
+    };
     let semi = span / 2.0;
     let tip_le = [
         semi,
@@ -196,6 +242,23 @@ pub fn aeroplane(b: &mut Builder) {
             false,
         ),
     );
+
+    if kind == "flyingwing" {
+        flying_wing_parts(
+            b,
+            body,
+            accent,
+            glass,
+            dark,
+            [semi, tip_le[1], tip_le[2]],
+            root_c * taper,
+            rr,
+            y0,
+            y1,
+            l,
+        );
+        return;
+    }
 
     // Tail: horizontal stabilisers and fin(s); T-tail sometimes.
     let fin_c = l * b.r(0.12, 0.17);
@@ -223,8 +286,14 @@ pub fn aeroplane(b: &mut Builder) {
     } else {
         b.add("fin", accent, fin(0.0, 0.0));
     }
-    let t_tail = matches!(kind, "bizjet" | "twinprop" | "airliner") && b.chance(0.35) && !twin_fin;
-    let stab_span = span * b.r(0.28, 0.38);
+    let t_tail = (kind == "glider" && b.chance(0.6))
+        || (matches!(kind, "bizjet" | "twinprop" | "airliner") && b.chance(0.35) && !twin_fin);
+    let stab_span = span
+        * if kind == "glider" {
+            b.r(0.13, 0.19)
+        } else {
+            b.r(0.28, 0.38)
+        };
     let stab_c = fin_c * b.r(0.7, 0.95);
     let (sy, sz) = if t_tail {
         (fy + fin_h * fin_sweep * 0.95, fz + fin_h * 0.95)
@@ -344,6 +413,35 @@ pub fn aeroplane(b: &mut Builder) {
                     [rr * 0.55, y0 + l * nose * 0.85, rr * 0.62],
                 ),
             );
+        }
+        "glider" => {
+            b.add(
+                "canopy",
+                glass,
+                ellipsoid(
+                    [0.0, y0 + l * (nose + 0.06), rr * 0.55],
+                    [rr * 0.6, l * 0.12, rr * 0.55],
+                    b.seg(12),
+                    b.seg(6),
+                ),
+            );
+            if b.chance(0.4) {
+                // A self-launching sailplane's or an electric model's nose propeller.
+                let hub = [0.0, y0 - rr * 0.05, 0.0];
+                b.add(
+                    "spinner",
+                    dark,
+                    cone(hub, add(hub, [0.0, -rr * 0.5, 0.0]), rr * 0.3, b.seg(10)),
+                );
+                let pr = rr * b.r(1.8, 2.4);
+                for k in 0..2 {
+                    let a = std::f64::consts::PI * k as f64 + 0.4;
+                    let blade = cuboid([0.0, 0.0, pr * 0.5], [pr * 0.14, rr * 0.05, pr])
+                        .rotate([0.0; 3], [0.0, 1.0, 0.0], a)
+                        .translate(add(hub, [0.0, -rr * 0.2, 0.0]));
+                    b.add(&format!("blade_{k}"), dark, blade);
+                }
+            }
         }
         "fighter" => {
             b.add(
@@ -466,7 +564,14 @@ pub fn aeroplane(b: &mut Builder) {
 }
 
 pub fn boat(b: &mut Builder) {
-    let kind = b.kind(&["sailboat", "motorboat", "ship", "fishing", "rowboat"]);
+    let kind = b.kind(&[
+        "sailboat",
+        "motorboat",
+        "ship",
+        "fishing",
+        "rowboat",
+        "galley",
+    ]);
     b.variant = kind.to_string();
     let (l, beam, depth, freeboard) = match kind {
         "ship" => {
@@ -485,6 +590,11 @@ pub fn boat(b: &mut Builder) {
             let l = b.r(10.0, 20.0);
             (l, l * b.r(0.3, 0.36), l * 0.08, l * 0.08)
         }
+        "galley" => {
+            // Oared warships are long and narrow, sailing merchantmen beamier.
+            let l = b.r(18.0, 45.0);
+            (l, l * b.r(0.12, 0.24), l * 0.05, l * b.r(0.04, 0.065))
+        }
         _ => {
             let l = b.r(6.0, 12.0);
             (l, l * b.r(0.32, 0.38), l * 0.05, l * 0.06)
@@ -497,6 +607,17 @@ pub fn boat(b: &mut Builder) {
         [0.12, 0.12, 0.12],
         [0.2, 0.5, 0.3],
     ]);
+    let hull_c = if kind == "galley" {
+        // Tarred or oiled wood.
+        b.pick(&[
+            [0.35, 0.22, 0.12],
+            [0.12, 0.1, 0.08],
+            [0.5, 0.35, 0.2],
+            [0.25, 0.2, 0.18],
+        ])
+    } else {
+        hull_c
+    };
     let hull_paint = b.jitter(hull_c, 0.04);
     let hull_m = b.mat("hull", hull_paint);
     let deck_c = b.jitter([0.65, 0.5, 0.32], 0.05);
@@ -509,11 +630,13 @@ pub fn boat(b: &mut Builder) {
     let transom = match kind {
         "sailboat" => b.r(0.45, 0.7),
         "rowboat" => b.r(0.35, 0.6),
+        "galley" => b.r(0.15, 0.35),
         _ => b.r(0.75, 0.9),
     };
     let vee = match kind {
         "motorboat" => b.r(0.4, 0.6),
         "ship" => b.r(0.85, 0.95),
+        "galley" => b.r(0.6, 0.8),
         _ => b.r(0.5, 0.75),
     };
     let sheer_rise = b.r(0.1, 0.4) * freeboard;
@@ -834,6 +957,7 @@ pub fn boat(b: &mut Builder) {
                 ),
             );
         }
+        "galley" => galley_parts(b, hull_m, deck_m, l, beam, zd, keel(0.0), &half_beam),
         _ => {
             // Rowboat: benches and a pair of oars.
             let wood = b.mat("bench", [0.55, 0.38, 0.2]);
@@ -865,5 +989,238 @@ pub fn boat(b: &mut Builder) {
                 );
             }
         }
+    }
+}
+
+/// A tailless flying wing (RC models, UAVs): a short pod, a swept wing, fins
+/// at the tips and often a pusher propeller. `tip` is the right tip's leading
+/// edge, `tip_c` its chord.
+#[allow(clippy::too_many_arguments)]
+fn flying_wing_parts(
+    b: &mut Builder,
+    body: u32,
+    accent: u32,
+    glass: u32,
+    dark: u32,
+    tip: V3,
+    tip_c: f64,
+    rr: f64,
+    y0: f64,
+    y1: f64,
+    l: f64,
+) {
+    let fin_h = tip_c * b.r(0.8, 1.4);
+    let fin_c = tip_c * b.r(0.8, 1.0);
+    b.add_pair(
+        "fin",
+        accent,
+        wing(
+            [tip[0], tip[1] + tip_c - fin_c, tip[2]],
+            fin_c,
+            [
+                tip[0] + fin_h * 0.1,
+                tip[1] + tip_c - fin_c * 0.5 + fin_h * 0.5,
+                tip[2] + fin_h,
+            ],
+            fin_c * 0.5,
+            0.08,
+            true,
+        ),
+    );
+    b.add(
+        "canopy",
+        glass,
+        ellipsoid(
+            [0.0, y0 + l * 0.25, rr * 0.6],
+            [rr * 0.55, l * 0.12, rr * 0.5],
+            b.seg(12),
+            b.seg(6),
+        ),
+    );
+    if b.chance(0.6) {
+        let hub = [0.0, y1 + rr * 0.05, 0.0];
+        b.add(
+            "spinner",
+            dark,
+            cone(hub, add(hub, [0.0, rr * 0.5, 0.0]), rr * 0.3, b.seg(10)),
+        );
+        let pr = rr * b.r(2.0, 3.0);
+        for k in 0..2 {
+            let a = std::f64::consts::PI * k as f64 + 0.4;
+            let blade = cuboid([0.0, 0.0, pr * 0.5], [pr * 0.14, rr * 0.05, pr])
+                .rotate([0.0; 3], [0.0, 1.0, 0.0], a)
+                .translate(add(hub, [0.0, rr * 0.2, 0.0]));
+            b.add(&format!("blade_{k}"), dark, blade);
+        }
+    } else {
+        b.add(
+            "fin_centre",
+            body,
+            wing(
+                [0.0, y1 - l * 0.3, rr * 0.5],
+                l * 0.28,
+                [0.0, y1 - l * 0.08, rr * 0.5 + tip_c],
+                l * 0.12,
+                0.08,
+                true,
+            ),
+        );
+    }
+}
+
+/// An ancient or medieval ship: upswept stem and stern posts, one mast with
+/// a square sail on a yard (set or furled), and rows of oars or a stern
+/// cabin. `half_beam(t)` is the hull's half width from the stern (t = 0) to
+/// the bow (t = 1).
+#[allow(clippy::too_many_arguments)]
+fn galley_parts(
+    b: &mut Builder,
+    hull_m: u32,
+    deck_m: u32,
+    l: f64,
+    beam: f64,
+    zd: f64,
+    zk: f64,
+    half_beam: &dyn Fn(f64) -> f64,
+) {
+    let (y0, y1) = (-l / 2.0, l / 2.0);
+    let n = b.seg(6);
+    let post_r = l * 0.008;
+    // Stern post curling up and forward; stem post rising at the bow.
+    let rise = l * b.r(0.08, 0.16);
+    let stern = bezier(
+        [0.0, y1 - l * 0.02, zd],
+        [0.0, y1 + l * 0.06, zd + rise * 0.4],
+        [0.0, y1 + l * 0.01, zd + rise],
+        6,
+    );
+    b.add("sternpost", hull_m, tube(&stern, post_r, n));
+    let bow_rise = rise * b.r(0.4, 1.0);
+    let stem = bezier(
+        [0.0, y0 + l * 0.03, zd],
+        [0.0, y0 - l * 0.02, zd + bow_rise * 0.5],
+        [0.0, y0 - l * 0.01, zd + bow_rise],
+        6,
+    );
+    b.add("stempost", hull_m, tube(&stem, post_r, n));
+    let oared = beam < l * 0.18 || b.chance(0.3);
+    if oared && b.chance(0.7) {
+        // A bronze ram at the waterline.
+        let metal = b.mat("ram", [0.45, 0.35, 0.2]);
+        b.add(
+            "ram",
+            metal,
+            cone(
+                [0.0, y0 + l * 0.04, zk * 0.3],
+                [0.0, y0 - l * 0.05, zk * 0.3],
+                l * 0.012,
+                b.seg(8),
+            ),
+        );
+    }
+    let mh = l * b.r(0.35, 0.6);
+    let my = y0 + l * b.r(0.4, 0.5);
+    let wood = b.mat("mast", [0.45, 0.32, 0.18]);
+    b.add(
+        "mast",
+        wood,
+        cylinder([0.0, my, zd], [0.0, my, zd + mh], l * 0.007, n),
+    );
+    let yard_w = beam * b.r(1.4, 2.4);
+    let top = zd + mh * 0.95;
+    b.add(
+        "yard",
+        wood,
+        cylinder(
+            [-yard_w / 2.0, my - l * 0.01, top],
+            [yard_w / 2.0, my - l * 0.01, top],
+            l * 0.005,
+            n,
+        ),
+    );
+    if b.chance(0.8) {
+        // The square sail, plain or striped, hanging from the yard in front of the mast.
+        let drop = mh * b.r(0.45, 0.7);
+        let c0 = b.pick(&[
+            [0.9, 0.85, 0.7],
+            [0.75, 0.2, 0.15],
+            [0.85, 0.8, 0.75],
+            [0.2, 0.25, 0.5],
+        ]);
+        let c0 = b.jitter(c0, 0.05);
+        let sail = b.mat("sail", c0);
+        let stripes = if b.chance(0.5) { b.int(3, 7) } else { 1 };
+        let other = if stripes > 1 {
+            let c = b.pick(&[[0.8, 0.15, 0.1], [0.95, 0.95, 0.9], [0.15, 0.2, 0.45]]);
+            b.mat("sail_stripe", c)
+        } else {
+            sail
+        };
+        let w = yard_w * 0.95;
+        for k in 0..stripes {
+            let x0 = -w / 2.0 + w * k as f64 / stripes as f64;
+            let x1 = -w / 2.0 + w * (k + 1) as f64 / stripes as f64;
+            let m = if k % 2 == 0 { sail } else { other };
+            b.add(
+                &format!("sail_{k}"),
+                m,
+                cuboid_between(
+                    [x0, my - l * 0.02, top - drop],
+                    [x1, my - l * 0.012, top - l * 0.004],
+                ),
+            );
+        }
+    }
+    if oared {
+        let oars = b.int(6, 18);
+        let reach = beam * b.r(0.7, 1.1);
+        for k in 0..oars {
+            let t = 0.2 + 0.6 * k as f64 / (oars - 1).max(1) as f64;
+            let y = y1 - l * t;
+            let x = half_beam(t);
+            b.add_pair(
+                &format!("oar_{k}"),
+                wood,
+                tube(
+                    &[
+                        [x * 0.8, y, zd + l * 0.01],
+                        [x + reach, y - l * 0.01, zk * 0.5],
+                    ],
+                    l * 0.003,
+                    b.seg(4),
+                ),
+            );
+        }
+        if b.chance(0.3) {
+            // Shields along the gunwale.
+            let shield = b.mat("shield", [0.7, 0.6, 0.2]);
+            for k in 0..oars {
+                let t = 0.2 + 0.6 * (k as f64 + 0.5) / oars as f64;
+                let y = y1 - l * t;
+                let x = half_beam(t);
+                b.add_pair(
+                    &format!("shield_{k}"),
+                    shield,
+                    ellipsoid(
+                        [x * 1.01, y, zd + l * 0.008],
+                        [l * 0.004, l * 0.015, l * 0.015],
+                        b.seg(8),
+                        b.seg(4),
+                    ),
+                );
+            }
+        }
+    } else {
+        // A merchantman's cabin at the stern.
+        let cl = l * b.r(0.1, 0.18);
+        let ch = l * b.r(0.03, 0.05);
+        b.add(
+            "cabin",
+            deck_m,
+            cuboid_between(
+                [-beam * 0.3, y1 - l * 0.12 - cl, zd - 0.01],
+                [beam * 0.3, y1 - l * 0.12, zd + ch],
+            ),
+        );
     }
 }

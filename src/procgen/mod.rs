@@ -24,8 +24,8 @@ mod writer;
 
 pub use refine::{mesh_with_triangles, refine_to};
 pub use writer::{
-    json_text, mtl_text, obj_text, taxonomy_text, write_collection, write_model, GenError,
-    WrittenModel,
+    json_text, mtl_text, obj_text, taxonomy_text, write_collection, write_collection_of,
+    write_model, GenError, WrittenModel,
 };
 
 use geom::Solid;

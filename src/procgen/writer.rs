@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{generate, Category, GeneratedModel};
+use super::{generate, generate_with_detail, Category, GeneratedModel};
 
 /// Why a collection could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -16,6 +16,15 @@ pub enum GenError {
     Io {
         path: PathBuf,
         source: std::io::Error,
+    },
+    #[error("{category}: only {found} of {wanted} models of the variants {variants} in the first {scanned} indices (its variants: {known})")]
+    Variants {
+        category: &'static str,
+        variants: String,
+        found: u64,
+        wanted: u64,
+        scanned: u64,
+        known: String,
     },
 }
 
@@ -170,11 +179,54 @@ pub fn write_collection(
     per_category: u64,
     seed: u64,
 ) -> Result<Vec<WrittenModel>, GenError> {
+    write_collection_of(out, categories, per_category, seed, &[])
+}
+
+/// As [`write_collection`], keeping only models whose sub-type is one of
+/// `variants` (e.g. "glider", "galley"; empty: all): each category writes the
+/// first `per_category` indices of those sub-types, so a filtered collection
+/// is a subset of an unfiltered one of the same seed, model ids included.
+pub fn write_collection_of(
+    out: &Path,
+    categories: &[Category],
+    per_category: u64,
+    seed: u64,
+    variants: &[String],
+) -> Result<Vec<WrittenModel>, GenError> {
+    let mut jobs: Vec<(Category, u64)> = Vec::new();
+    for &c in categories {
+        if variants.is_empty() {
+            jobs.extend((0..per_category).map(|i| (c, i)));
+            continue;
+        }
+        // Sub-types cycle with the index, so a few dozen indices show them all.
+        let scanned = per_category * 64 + 64;
+        let mut known = std::collections::BTreeSet::new();
+        let mut found = 0;
+        for i in 0..scanned {
+            if found == per_category {
+                break;
+            }
+            // Shape choices do not depend on the detail level: a coarse model tells the sub-type.
+            let v = generate_with_detail(c, seed, i, 0.05).variant;
+            if variants.contains(&v) {
+                jobs.push((c, i));
+                found += 1;
+            }
+            known.insert(v);
+        }
+        if found < per_category {
+            return Err(GenError::Variants {
+                category: c.name(),
+                variants: variants.join(","),
+                found,
+                wanted: per_category,
+                scanned,
+                known: known.into_iter().collect::<Vec<_>>().join(","),
+            });
+        }
+    }
     std::fs::create_dir_all(out).map_err(io_err(out))?;
-    let jobs: Vec<(Category, u64)> = categories
-        .iter()
-        .flat_map(|&c| (0..per_category).map(move |i| (c, i)))
-        .collect();
     let written: Result<Vec<WrittenModel>, GenError> = jobs
         .par_iter()
         .map(|&(c, i)| write_model(out, &generate(c, seed, i)))
