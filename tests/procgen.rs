@@ -548,3 +548,34 @@ fn cli_keeps_only_the_asked_variants() {
         "{err}"
     );
 }
+
+/// `--generator 1` still writes the collections the shipped networks were
+/// trained on (`tools/train-shipped.sh` asks for it): the 72 fixture models
+/// of version 1 (`fixtures/shapenet` until 2026-12-18), pinned by a CRC-32
+/// over their paths and bytes.
+#[test]
+fn generator_1_writes_its_old_models_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = procgen::CollectionSpec {
+        per_category: 6,
+        seed: 1,
+        variants: &[],
+        generator: 1,
+    };
+    procgen::write_collection_of(dir.path(), &Category::ALL, &spec).unwrap();
+    let files = files_under(dir.path());
+    assert_eq!(files.len(), 72 * 3 + 1);
+    let mut h = crc32fast::Hasher::new();
+    for (k, v) in &files {
+        h.update(k.to_str().unwrap().as_bytes());
+        h.update(v);
+    }
+    assert_eq!(format!("{:08x}", h.finalize()), "e91576b0");
+    // Version 1 has none of version 2's new sub-types.
+    for i in 0..24 {
+        let v = procgen::generate_as(Category::Aeroplane, 5, i, 1.0, 1).variant;
+        assert!(!["glider", "flyingwing"].contains(&v.as_str()), "{v}");
+        let v = procgen::generate_as(Category::Boat, 5, i, 1.0, 1).variant;
+        assert_ne!(v, "galley");
+    }
+}

@@ -29,13 +29,15 @@ once() {
   PREV="$mark"
 }
 # Generated models: training collection and held-out test collection (other seed).
-once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force
-once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force
+# --generator 1: the generator's version these networks were trained with (version 2 adds
+# sailplanes, flying wings and galleys, which changes the aeroplanes and boats of every seed).
+once coll-train "$B" gen-models "$W/coll-train" --per-category 50 --seed 1000 --force --generator 1
+once coll-test "$B" gen-models "$W/coll-test" --per-category 5 --seed 2000 --force --generator 1
 # Ten more training collections of 600 new models each for stages 6 to 11 (other seeds).
 # (Not chained to the steps before them: adding them must not redo earlier stages of a work folder.)
 for c in 2:3000 3:5000 4:7000 5:9000 6:11000 7:13000 8:15000 9:17000 10:19000 11:21000 12:23000 13:25000 14:27000 15:29000; do
   [ -f "$W/.done-coll-train${c%:*}" ] || { "$B" gen-models "$W/coll-train${c%:*}" --per-category 50 \
-    --seed "${c#*:}" --force && touch "$W/.done-coll-train${c%:*}"; }
+    --seed "${c#*:}" --force --generator 1 && touch "$W/.done-coll-train${c%:*}"; }
 done
 # Real models: FlightGear AI aircraft + trains/bus (AC3D → OBJ), 1 in 4 held out.
 if [ -z "${FLIGHTGEAR_ROOT:-}" ]; then

@@ -24,6 +24,11 @@ pub struct Args {
     /// --per-category models of those, a subset of the unfiltered collection.
     #[arg(long, value_delimiter = ',')]
     pub variants: Vec<String>,
+    /// Version of the generator: 1 is the one the shipped networks were
+    /// trained on (no sailplanes, flying wings or galleys); 2 adds them.
+    #[arg(long, default_value_t = procgen::GENERATOR,
+          value_parser = clap::value_parser!(u32).range(1..=procgen::GENERATOR as i64))]
+    pub generator: u32,
     /// Write into a non-empty folder (models already there that this run
     /// does not write are left as they are).
     #[arg(long)]
@@ -52,14 +57,14 @@ pub fn run(args: Args) -> Result<i32> {
             args.out.display()
         );
     }
-    let written = procgen::write_collection_of(
-        &args.out,
-        &cats,
-        args.per_category,
-        args.seed,
-        &args.variants,
-    )
-    .with_context(|| format!("writing models to {}", args.out.display()))?;
+    let spec = procgen::CollectionSpec {
+        per_category: args.per_category,
+        seed: args.seed,
+        variants: &args.variants,
+        generator: args.generator,
+    };
+    let written = procgen::write_collection_of(&args.out, &cats, &spec)
+        .with_context(|| format!("writing models to {}", args.out.display()))?;
     let tris: usize = written.iter().map(|w| w.triangles).sum();
     let bytes: u64 = written.iter().map(|w| w.bytes).sum();
     for c in &cats {

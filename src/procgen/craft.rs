@@ -74,7 +74,7 @@ fn fuselage(
 }
 
 pub fn aeroplane(b: &mut Builder) {
-    let kind = b.kind(&[
+    const KINDS: [&str; 8] = [
         "airliner",
         "airliner",
         "fighter",
@@ -83,7 +83,9 @@ pub fn aeroplane(b: &mut Builder) {
         "bizjet",
         "glider",
         "flyingwing",
-    ]);
+    ];
+    // Version 1 of the generator had the first six.
+    let kind = b.kind(&KINDS[..if b.generator >= 2 { 8 } else { 6 }]);
     b.variant = kind.to_string();
     let livery = b.pick(&[
         [0.92, 0.92, 0.94],
@@ -564,14 +566,16 @@ pub fn aeroplane(b: &mut Builder) {
 }
 
 pub fn boat(b: &mut Builder) {
-    let kind = b.kind(&[
+    const KINDS: [&str; 6] = [
         "sailboat",
         "motorboat",
         "ship",
         "fishing",
         "rowboat",
         "galley",
-    ]);
+    ];
+    // Version 1 of the generator had the first five.
+    let kind = b.kind(&KINDS[..if b.generator >= 2 { 6 } else { 5 }]);
     b.variant = kind.to_string();
     let (l, beam, depth, freeboard) = match kind {
         "ship" => {

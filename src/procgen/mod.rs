@@ -25,7 +25,7 @@ mod writer;
 pub use refine::{mesh_with_triangles, refine_to};
 pub use writer::{
     json_text, mtl_text, obj_text, taxonomy_text, write_collection, write_collection_of,
-    write_model, GenError, WrittenModel,
+    write_model, CollectionSpec, GenError, WrittenModel,
 };
 
 use geom::Solid;
@@ -185,6 +185,15 @@ pub fn generate(category: Category, seed: u64, index: u64) -> GeneratedModel {
     generate_with_detail(category, seed, index, 1.0)
 }
 
+/// The generator's version, the default of `gen-models --generator`. A seed
+/// gives the same models only under the same version:
+/// - 1: until 2026-12-18, the sub-types the shipped networks were trained on
+///   (`tools/train-shipped.sh` asks for it);
+/// - 2: adds sailplanes and flying wings to the aeroplanes and galleys to the
+///   boats, which changes which sub-type each index of those two categories
+///   gets (the others are as in 1).
+pub const GENERATOR: u32 = 2;
+
 /// As `generate`, with round parts' segment counts scaled by `detail`
 /// (shape choices do not depend on it, only tessellation); clamped to
 /// [0.05, 64].
@@ -193,6 +202,18 @@ pub fn generate_with_detail(
     seed: u64,
     index: u64,
     detail: f64,
+) -> GeneratedModel {
+    generate_as(category, seed, index, detail, GENERATOR)
+}
+
+/// As `generate_with_detail`, by version `generator` of the generator
+/// (see [`GENERATOR`]; 0 is taken as 1, anything above as the newest).
+pub fn generate_as(
+    category: Category,
+    seed: u64,
+    index: u64,
+    detail: f64,
+    generator: u32,
 ) -> GeneratedModel {
     let model_id = model_id(category, seed, index);
     let id_bits = u64::from_str_radix(&model_id, 16).unwrap_or(0);
@@ -211,6 +232,7 @@ pub fn generate_with_detail(
         materials: Vec::new(),
         parts: Vec::new(),
         variant: String::new(),
+        generator: generator.clamp(1, GENERATOR),
     };
     match category {
         Category::Aeroplane => craft::aeroplane(&mut b),
@@ -237,6 +259,8 @@ pub(crate) struct Builder {
     materials: Vec<(String, [f64; 3])>,
     parts: Vec<(String, u32, Solid)>,
     pub variant: String,
+    /// Version of the generator ([`GENERATOR`]): which sub-types exist.
+    pub generator: u32,
 }
 
 impl Builder {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{generate, generate_with_detail, Category, GeneratedModel};
+use super::{generate_as, Category, GeneratedModel};
 
 /// Why a collection could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -179,20 +179,41 @@ pub fn write_collection(
     per_category: u64,
     seed: u64,
 ) -> Result<Vec<WrittenModel>, GenError> {
-    write_collection_of(out, categories, per_category, seed, &[])
+    let spec = CollectionSpec {
+        per_category,
+        seed,
+        variants: &[],
+        generator: super::GENERATOR,
+    };
+    write_collection_of(out, categories, &spec)
 }
 
-/// As [`write_collection`], keeping only models whose sub-type is one of
-/// `variants` (e.g. "glider", "galley"; empty: all): each category writes the
-/// first `per_category` indices of those sub-types, so a filtered collection
-/// is a subset of an unfiltered one of the same seed, model ids included.
+/// What [`write_collection_of`] writes of each category.
+#[derive(Clone, Copy, Debug)]
+pub struct CollectionSpec<'a> {
+    pub per_category: u64,
+    pub seed: u64,
+    /// Sub-types to keep (e.g. "glider", "galley"; empty: all).
+    pub variants: &'a [String],
+    /// Version of the generator ([`super::GENERATOR`]).
+    pub generator: u32,
+}
+
+/// As [`write_collection`], by `spec`: with `variants`, each category writes
+/// the first `per_category` indices of those sub-types, so a filtered
+/// collection is a subset of an unfiltered one of the same seed, model ids
+/// included.
 pub fn write_collection_of(
     out: &Path,
     categories: &[Category],
-    per_category: u64,
-    seed: u64,
-    variants: &[String],
+    spec: &CollectionSpec,
 ) -> Result<Vec<WrittenModel>, GenError> {
+    let CollectionSpec {
+        per_category,
+        seed,
+        variants,
+        generator,
+    } = *spec;
     let mut jobs: Vec<(Category, u64)> = Vec::new();
     for &c in categories {
         if variants.is_empty() {
@@ -208,7 +229,7 @@ pub fn write_collection_of(
                 break;
             }
             // Shape choices do not depend on the detail level: a coarse model tells the sub-type.
-            let v = generate_with_detail(c, seed, i, 0.05).variant;
+            let v = generate_as(c, seed, i, 0.05, generator).variant;
             if variants.contains(&v) {
                 jobs.push((c, i));
                 found += 1;
@@ -229,7 +250,7 @@ pub fn write_collection_of(
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let written: Result<Vec<WrittenModel>, GenError> = jobs
         .par_iter()
-        .map(|&(c, i)| write_model(out, &generate(c, seed, i)))
+        .map(|&(c, i)| write_model(out, &generate_as(c, seed, i, 1.0, generator)))
         .collect();
     let tax = out.join("taxonomy.json");
     std::fs::write(&tax, taxonomy_text(categories, per_category)).map_err(io_err(&tax))?;
