@@ -63,3 +63,17 @@ def test_errors_name_the_file(tmp_path):
         load_samples(str(d))
     with pytest.raises(DataError, match="nowhere"):
         load_samples(os.path.join(str(d), "nowhere"))
+
+
+def test_shrink_depth_takes_the_nearest_pixel_centre():
+    from tools.train.data import shrink_depth
+
+    z = np.arange(36, dtype=np.float32).reshape(6, 6)
+    assert shrink_depth(z, 6) is z
+    # 6 → 4: centres 0.75, 2.25, 3.75, 5.25 source pixels → rows/columns 0, 2, 3, 5.
+    want = z[np.ix_([0, 2, 3, 5], [0, 2, 3, 5])]
+    assert np.array_equal(shrink_depth(z, 4), want)
+    bg = np.zeros((96, 96), np.float32)
+    bg[30:60, 40:50] = 2.5
+    s = shrink_depth(bg, 64)
+    assert s.shape == (64, 64) and set(np.unique(s)) == {0.0, 2.5}

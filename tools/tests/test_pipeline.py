@@ -274,3 +274,29 @@ def test_freeze_depth_keeps_the_depth_net_and_trains_the_pose_net(trained, synth
     p0 = torch.load(os.path.join(out, "pose.pt"), weights_only=False)["state"]
     p1 = torch.load(os.path.join(str(tmp_path), "pose.pt"), weights_only=False)["state"]
     assert any(not torch.equal(p0[k], p1[k]) for k in p0 if p0[k].is_floating_point())
+
+
+def test_resize_pose_trains_a_64px_net_at_96px_against_the_64px_depth_net(
+    trained, synth_dir, tmp_path
+):
+    """--resize-pose: the same weights at the crops' size (small stem kept), depth loaded at
+    the depth net's 64 px; the export's cards say 96 and 64, and the pose graph runs at 96."""
+    from .synth import generate
+
+    out, _ = trained
+    d96 = str(tmp_path / "q96")
+    generate(d96, n_views=4, size=96)
+    argv = ["--data", d96, "--out", str(tmp_path / "rp"), "--epochs", "1", "--max-steps", "2",
+            "--pose", os.path.join(out, "pose.pt"), "--init-depth", os.path.join(out, "depth.pt")]
+    with pytest.raises(SystemExit, match="--resize-pose"):
+        train.train_descriptor(_args(train.add_descriptor_args, argv + TINY))
+    train.train_descriptor(_args(train.add_descriptor_args, argv + ["--resize-pose"] + TINY))
+    ck = torch.load(str(tmp_path / "rp" / "pose.pt"), weights_only=False)
+    assert ck["config"]["input_size"] == 96 and ck["config"]["stem"] == "small"
+    p0 = torch.load(os.path.join(out, "pose.pt"), weights_only=False)["state"]
+    assert {k: v.shape for k, v in p0.items()} == {k: v.shape for k, v in ck["state"].items()}
+    written = export_all(str(tmp_path / "rp"), str(tmp_path / "models"))
+    cards = {k: json.load(open(str(tmp_path / "models" / f"{k}.json"))) for k in ("pose", "depth")}
+    assert cards["pose"]["input_size"] == 96 and cards["depth"]["input_size"] == 64
+    outs = run_onnx(written["pose"][0], golden_input((1, 3, 96, 96)))
+    assert outs["pose"].shape == (1, NUM_HEADS, 19)

@@ -79,9 +79,22 @@ class Samples:
         return len(self.cat)
 
 
-def load_samples(path, split=None, need_depth=False, size=None):
+def shrink_depth(z, size):
+    """A depth image at ``size`` px: the nearest source pixel to each target pixel's centre, so
+    z values stay real surface depths and the background stays 0 (a render at ``size`` can
+    differ by a pixel along the object's edges)."""
+    S = z.shape[0]
+    if S == size:
+        return z
+    idx = np.minimum(((np.arange(size) + 0.5) * S / size).astype(np.int64), S - 1)
+    return z[np.ix_(idx, idx)]
+
+
+def load_samples(path, split=None, need_depth=False, size=None, depth_size=None):
     """Reads the annotations at ``path``; keeps records of ``split`` if given
-    (records without a split field are kept for any split)."""
+    (records without a split field are kept for any split). Depth images are given at
+    ``depth_size`` (default: the crops' size), resampled by `shrink_depth` where it
+    differs: a pose network at 96 px trains against a depth network at 64."""
     jsonl, records = read_jsonl(path)
     base = os.path.dirname(os.path.abspath(jsonl))
     if split is not None:
@@ -94,8 +107,9 @@ def load_samples(path, split=None, need_depth=False, size=None):
     corners = np.empty((n, 8, 2), np.float32)
     dims = np.empty((n, 3), np.float32)
     cat = np.empty(n, np.int64)
-    depth = np.empty((n, S, S), np.float32) if need_depth else None
-    neg = np.zeros((n, S, S), np.float32) if need_depth else None
+    DS = int(depth_size or S)
+    depth = np.empty((n, DS, DS), np.float32) if need_depth else None
+    neg = np.zeros((n, DS, DS), np.float32) if need_depth else None
     have_neg = np.zeros(n, bool)
     for i, r in enumerate(records):
         try:
@@ -112,9 +126,10 @@ def load_samples(path, split=None, need_depth=False, size=None):
                 scale = float(r.get("depth_scale", 10000.0))
                 if "depth" not in r:
                     raise DataError("no depth image (needed for descriptor training)")
-                depth[i] = load_depth(os.path.join(base, r["depth"]), scale, S)
+                depth[i] = shrink_depth(load_depth(os.path.join(base, r["depth"]), scale, S), DS)
                 if r.get("negative_depth"):
-                    neg[i] = load_depth(os.path.join(base, r["negative_depth"]), scale, S)
+                    z = load_depth(os.path.join(base, r["negative_depth"]), scale, S)
+                    neg[i] = shrink_depth(z, DS)
                     have_neg[i] = True
         except (KeyError, ValueError, TypeError, DataError) as e:
             raise DataError(f"{jsonl}: record {i} ({r.get('image', '?')}): {e}") from e

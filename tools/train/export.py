@@ -139,6 +139,7 @@ def export_all(ckpt_dir, out_dir=None, validation=None):
     if os.path.exists(dck):
         dnet, dinfo = load_depth_net(dck)
         dnet.eval()
+        S = dnet.cfg.input_size  # may differ from the pose net's (descriptor --resize-pose)
         path = os.path.join(out_dir, "depth.onnx")
         export_onnx(dnet, path, 1, ["descriptor"])
         with torch.no_grad():

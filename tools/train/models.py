@@ -26,6 +26,10 @@ class NetConfig:
     # "resnet" (the backbone above, `width` and `depth` apply) or "effnet-lite0"
     # (EfficientNet-Lite0, `width` and `depth` ignored; ImageNet weights by `load_imagenet`).
     arch: str = "resnet"
+    # ResNet stem: "auto" (the 3×3/2 stem without max-pool up to 64 px, ResNet's 7×7/2 +
+    # max-pool above), "small" or "large". A 64-px network fine-tuned at 96 px
+    # (`descriptor --resize-pose`) keeps its small stem, so its weights carry over.
+    stem: str = "auto"
 
     def to_dict(self):
         return asdict(self)
@@ -64,7 +68,9 @@ class Backbone(nn.Module):
         if cfg.depth not in _STAGES:
             raise ValueError(f"unsupported depth {cfg.depth}; choose one of {sorted(_STAGES)}")
         w = cfg.width
-        if cfg.input_size <= 64:
+        if cfg.stem not in ("auto", "small", "large"):
+            raise ValueError(f"unknown stem {cfg.stem!r}; choose auto, small or large")
+        if cfg.stem == "small" or (cfg.stem == "auto" and cfg.input_size <= 64):
             stem = [
                 nn.Conv2d(in_channels, w, 3, 2, 1, bias=False),
                 nn.BatchNorm2d(w),

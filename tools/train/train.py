@@ -309,30 +309,44 @@ def train_descriptor(args):
     pose, pck = load_pose(args.pose, device)
     pose = _prep(pose, device)
     _warn_unused_splits(args)
-    tr = load_samples(args.data, split="train", need_depth=True)
+    # The depth net's input size: --init-depth's, else the crops'.
+    depth_size = None
+    if getattr(args, "init_depth", None):
+        dck = torch.load(args.init_depth, map_location="cpu", weights_only=False)
+        depth_size = int(dck["config"]["input_size"])
+    tr = load_samples(args.data, split="train", need_depth=True, depth_size=depth_size)
     if tr.size != pose.cfg.input_size:
-        raise SystemExit(
-            f"{args.data}: crops are {tr.size} px, pose net {args.pose} expects "
-            f"{pose.cfg.input_size}"
-        )
+        if not getattr(args, "resize_pose", False) or pose.cfg.arch != "resnet":
+            raise SystemExit(
+                f"{args.data}: crops are {tr.size} px, pose net {args.pose} expects "
+                f"{pose.cfg.input_size}" + ("" if getattr(args, "resize_pose", False) else
+                " (--resize-pose takes a ResNet pose net's weights to the crops' size)")
+            )
+        # Same modules, so the same weights: only the size, and the stem it was built with.
+        old = pose.cfg
+        stem = old.stem if old.stem != "auto" else ("small" if old.input_size <= 64 else "large")
+        pose.cfg = NetConfig(**{**old.to_dict(), "input_size": tr.size, "stem": stem})
+        print(f"pose net: {old.input_size} px → {tr.size} px ({stem} stem)", flush=True)
     va = None
     if args.val:
-        va = load_samples(args.val, split="val", need_depth=True)
+        va = load_samples(args.val, split="val", need_depth=True, depth_size=depth_size)
     else:
         from .data import read_jsonl
 
         if any(r.get("split") == "val" for r in read_jsonl(args.data)[1]):
-            va = load_samples(args.data, split="val", need_depth=True)
-    cfg = NetConfig(tr.size, args.width, args.depth, pose.cfg.descriptor_dim)
+            va = load_samples(args.data, split="val", need_depth=True, depth_size=depth_size)
+    if va is not None and va.size != tr.size:
+        raise SystemExit(f"{args.val or args.data}: val crops are {va.size} px, training {tr.size}")
+    cfg = NetConfig(depth_size or tr.size, args.width, args.depth, pose.cfg.descriptor_dim)
     dnet = DepthNet(cfg).to(device)
     if getattr(args, "init_depth", None):
         # Continue from an earlier depth net (its architecture wins over the flags).
         dnet, _ = load_depth_net(args.init_depth, device)
         cfg = dnet.cfg
-        if cfg.descriptor_dim != pose.cfg.descriptor_dim or cfg.input_size != tr.size:
+        if cfg.descriptor_dim != pose.cfg.descriptor_dim:
             raise SystemExit(
-                f"{args.init_depth}: descriptor {cfg.descriptor_dim}, {cfg.input_size} px; "
-                f"pose net has {pose.cfg.descriptor_dim}, data {tr.size} px"
+                f"{args.init_depth}: descriptor {cfg.descriptor_dim}; "
+                f"pose net has {pose.cfg.descriptor_dim}"
             )
     dnet = _prep(dnet, device)
     freeze_depth = getattr(args, "freeze_depth", False)
@@ -365,6 +379,7 @@ def train_descriptor(args):
             hard_negatives=getattr(args, "hard_negatives", False),
             category_batches=getattr(args, "category_batches", 0),
             freeze_depth=freeze_depth,
+            resize_pose=getattr(args, "resize_pose", False),
             init_depth=os.path.abspath(args.init_depth)
             if getattr(args, "init_depth", None)
             else None,
@@ -376,6 +391,7 @@ def train_descriptor(args):
         _save_atomic(dck, dpath)
         if not args.freeze_pose:
             ck = dict(pck)
+            ck["config"] = pose.cfg.to_dict()
             ck["state"] = pose.state_dict()
             ck["descriptor_training"] = info
             ck["descriptor_history"] = history
@@ -532,6 +548,12 @@ def add_descriptor_args(p):
         "--freeze-pose",
         action="store_true",
         help="train only the depth network (pose descriptor fixed)",
+    )
+    p.add_argument(
+        "--resize-pose",
+        action="store_true",
+        help="crops of another size than the pose net's (e.g. 96 px for a 64-px net): train "
+        "its weights at the crops' size, keeping its stem (the depth net keeps its own size)",
     )
     p.add_argument(
         "--freeze-depth",
