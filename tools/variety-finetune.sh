@@ -72,3 +72,37 @@ for E in "$START" "$W"/ftC "$W"/ftN "$W"/avgC "$W"/avgN; do
   python3 tools/pool_eval.py "$E/real2-val.jsonl"
   python3 tools/pool_eval.py "$E/gen-val.jsonl"
 done
+
+# CHOSEN=NAME (e.g. avgN), after the choice on validation: its silhouette head on its frozen
+# features as the shipped head was made (16 epochs, 2 threads, over 20,000 flat-look crops of
+# the generated training models, GEN_FLAT, and v2-finetune.sh's crops of the real training
+# models of both renderers), and its evaluation on the test sets, every setup with refinement.
+# The networks with the head are in $W/final-NAME/models, ready to be copied to fixtures/models.
+[ -n "${CHOSEN:-}" ] || exit 0
+C="$W/$CHOSEN" F="$W/final-$CHOSEN" GF="${GEN_FLAT:-/var/tmp/viewdex-ab/qA-gen}"
+need "tools/real-look-ab.sh (qA-gen)" "$GF/annotations.jsonl"
+[ -f "$W/mask$CHOSEN/pose.onnx" ] || "$PY" -m tools.train mask --pose "$C/models/pose.onnx" \
+  --data "$GF" "$V2/qV-real" "$V2/bl-train64" --val "$T/q-val" \
+  --out "$W/mask$CHOSEN" --epochs 16 --threads 2 --seed 19 > "$W/mask$CHOSEN.log" 2>&1 ||
+  { echo "mask head failed: $W/mask$CHOSEN.log" >&2; exit 1; }
+mkdir -p "$F/models"
+cp "$C/models/depth.onnx" "$C/models/depth.json" "$C/models/depth.golden.json" "$F/models/"
+cp "$W/mask$CHOSEN/pose.onnx" "$W/mask$CHOSEN/pose.json" "$W/mask$CHOSEN/pose.golden.json" "$F/models/"
+ALL=(--setups gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$F/models/pose.onnx")
+for s in real2-test gen-test; do
+  c="$D/real2/test"; [ $s = gen-test ] && c="$T/coll-test"
+  [ -f "$F/index-$s/MANIFEST.vdx" ] || "$B" build-index "$c" -o "$F/index-$s" --model-dir "$F/models"
+done
+[ -f "$F/index-real2-val/MANIFEST.vdx" ] || "$B" build-index "$D/real2/val" -o "$F/index-real2-val" \
+  --model-dir "$F/models"
+fin() {  # NAME INDEX QUERIES
+  [ -f "$F/$1.json" ] || "$B" eval -i "$F/index-$2" --queries "$3" "${ALL[@]}" --json-out "$F/$1.json" \
+    --per-query "$F/$1.jsonl" > "$F/$1.md"
+}
+# Val first (with the head: the refined pose and Off+Sil on validation crops), then the tests.
+fin real2-val real2-val "$D/real2-q/blender-val/annotations.jsonl"
+[ -n "${TEST:-}" ] || { echo "val report in $F/real2-val.md; TEST=1 runs the test sets"; exit 0; }
+fin blender-test real2-test "$D/real2-q/blender-test/annotations.jsonl"
+fin ours-test real2-test "$D/real2-q/ours-test/annotations.jsonl"
+fin gen-test gen-test "$T/q-test/annotations.jsonl"
+echo "test reports in $F (.md, .json)"
