@@ -2,8 +2,7 @@
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
 # export. Its steps take ~9.5 hours (the silhouette head: ~47 min) on a 2-core CPU (PyTorch uses
-# CUDA when there is one), stage 15 (real models of Debian packages, Blender crops) ~2 more, and
-# stage 16 (version 2's new sub-types) ~1 more.
+# CUDA when there is one), and stage 15 (real models of Debian packages, Blender crops) ~2 more.
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -183,12 +182,3 @@ CHOSEN=avgSVH VIEWDEX_DATA="$R" VIEWDEX_TRAIN="$W" START_MODELS="$W/mask" PYTHON
 # (The committed cards also carry a `training.summary` line, written by hand after this step.)
 cp "$W/v2/final-avgSVH/models/"{depth,pose}.{onnx,json,golden.json} fixtures/models/
 echo "fixtures/models updated from $W/v2/final-avgSVH (stage 15)"
-# 16. (2026-12-18) Crops of 140 models of version 2's new sub-types (sailplanes, flying wings,
-# galleys) in stage 15's mix (tools/variety-finetune.sh: its arm N, 3 joint epochs from stage
-# 15's networks less their head, averaged with them, a new silhouette head). On the 2-core VM
-# ~25 min of training beside the control arm, ~4 min of crops, the head ~35 min.
-CHOSEN=avgN TEST=1 VIEWDEX_DATA="$R" VIEWDEX_TRAIN="$W" V2="$W/v2" START="$W/v2/avgSVH" \
-  GEN_OURS="$W/v2/qB-gen" GEN_BLENDER="$W/v2/bl-gen64" GEN_FLAT="$W/v2/qA-gen" PYTHON="$PY" \
-  VIEWDEX_BIN=target/release/viewdex bash tools/variety-finetune.sh "$W/variety"
-cp "$W/variety/final-avgN/models/"{depth,pose}.{onnx,json,golden.json} fixtures/models/
-echo "fixtures/models updated from $W/variety/final-avgN (stage 16)"
