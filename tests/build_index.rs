@@ -310,3 +310,64 @@ fn kills_around_fsync_and_rename_resume_to_the_same_index() {
         assert!(report.is_clean(), "{point}: {report:?}");
     }
 }
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            copy_tree(&p, &to.join(e.file_name()));
+        } else {
+            std::fs::copy(&p, to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+/// `demo` and `bench --e2e` reuse an index of their own only while its models
+/// are the files it was built from: a model regenerated since (a new version
+/// of the generator rewrote the fixtures) makes it stale, and it is removed.
+#[test]
+fn a_reused_index_is_stale_once_a_model_file_changed() {
+    use viewdex::pipeline::reuse::{reusable_index, Reuse, OWN_INDEX_MARKER};
+    let tmp = tempfile::tempdir().unwrap();
+    let coll = tmp.path().join("coll");
+    copy_tree(
+        &root().join("fixtures/shapenet/03001627"),
+        &coll.join("03001627"),
+    );
+    let out = tmp.path().join("idx");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .arg("build-index")
+        .arg(&coll)
+        .arg("-o")
+        .arg(&out)
+        .args(["--grid", GRID, "--renderer", "cpu", "--backend", "tract"])
+        .arg("--depth-model")
+        .arg(depth_model())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(out.join(OWN_INDEX_MARKER), b"").unwrap();
+    assert_eq!(
+        reusable_index(&out, &depth_model()).unwrap(),
+        Reuse::Reusable
+    );
+    let model = std::fs::read_dir(coll.join("03001627"))
+        .unwrap()
+        .flatten()
+        .next()
+        .unwrap()
+        .path()
+        .join("models/model_normalized.obj");
+    let mut text = std::fs::read_to_string(&model).unwrap();
+    text.push_str("# regenerated\n");
+    std::fs::write(&model, text).unwrap();
+    match reusable_index(&out, &depth_model()).unwrap() {
+        Reuse::Removed { why } => {
+            assert!(why.contains("another version of"), "{why}");
+            assert!(why.contains("model_normalized.obj"), "{why}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(!out.exists(), "the stale index is removed");
+}

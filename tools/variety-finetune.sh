@@ -35,7 +35,7 @@ need "tools/train-shipped.sh" "$T/coll-test" "$T/q-val/annotations.jsonl"
 C="$W/coll-var"
 if [ ! -f "$C/taxonomy.json" ]; then
   rm -rf "$C.tmp"
-  "$B" gen-models "$C.tmp" --categories aeroplane,boat --variants glider,flyingwing,galley \
+  "$B" gen-models "$C.tmp" --categories aeroplane,boat --variants glider,flyingwing,galley --generator 2 \
     --per-category 70 --seed 31000
   mv "$C.tmp" "$C"
 fi

@@ -61,11 +61,21 @@ pub fn reusable_index(dir: &Path, depth_model: &Path) -> Result<Reuse, ReuseErro
     })?;
     let want = crate::embed::file_checksum(depth_model)?;
     let same_net = index.manifest.params.embedding.checksum == want;
-    if same_net && index.has_silhouettes() {
+    let changed = if same_net && index.has_silhouettes() {
+        changed_source(&index).map_err(|source| ReuseError::Open {
+            dir: dir.to_path_buf(),
+            source,
+        })?
+    } else {
+        None
+    };
+    if same_net && index.has_silhouettes() && changed.is_none() {
         return Ok(Reuse::Reusable);
     }
     drop(index);
-    let why = if same_net {
+    let why = if let Some(path) = changed {
+        format!("was built from another version of {path}")
+    } else if same_net {
         "has no silhouettes (it was built before them)".to_string()
     } else {
         format!(
@@ -85,6 +95,29 @@ pub fn reusable_index(dir: &Path, depth_model: &Path) -> Result<Reuse, ReuseErro
         source,
     })?;
     Ok(Reuse::Removed { why })
+}
+
+/// The source file of the first live model whose recorded length and CRC-32
+/// differ from the file's now (the models were regenerated since, e.g. the
+/// fixtures by a new version of the generator); `None` when all match. A file
+/// that cannot be read now, or a model indexed before sums were recorded, is
+/// taken as unchanged, as `build-index --add` takes it.
+fn changed_source(index: &Index) -> Result<Option<String>, IndexError> {
+    for row in 0..index.n_models() {
+        if !index.is_live(row) {
+            continue;
+        }
+        let Some(old) = index.source_sum(row)? else {
+            continue;
+        };
+        let path = index.model(row)?.source_path.to_string();
+        if let Ok(now) = crate::pipeline::SourceSum::of_file(Path::new(&path)) {
+            if now != old {
+                return Ok(Some(path));
+            }
+        }
+    }
+    Ok(None)
 }
 
 /// Marks `dir` (a finished index) as built by one of our runs.

@@ -1124,7 +1124,8 @@ fn galley_parts(
     }
     let mh = l * b.r(0.35, 0.6);
     let my = y0 + l * b.r(0.4, 0.5);
-    let wood = b.mat("mast", [0.45, 0.32, 0.18]);
+    // Its own name: "mast" is the grey metal of the modern boats, made above.
+    let wood = b.mat("spar", [0.45, 0.32, 0.18]);
     b.add(
         "mast",
         wood,

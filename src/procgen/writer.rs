@@ -221,7 +221,7 @@ pub fn write_collection_of(
             continue;
         }
         // Sub-types cycle with the index, so a few dozen indices show them all.
-        let scanned = per_category * 64 + 64;
+        let scanned = per_category.saturating_mul(64).saturating_add(64);
         let mut known = std::collections::BTreeSet::new();
         let mut found = 0;
         for i in 0..scanned {

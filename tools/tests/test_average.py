@@ -73,3 +73,16 @@ def test_missing_checkpoint_is_named(tmp_path, capsys):
     assert os.path.join(a, "depth.pt") in capsys.readouterr().err
     # The same through `python -m tools.train`, whose status is the command's.
     assert cli(["average", a, b, "--out", str(tmp_path / "avg")]) == 2
+
+
+def test_a_checkpoint_from_before_the_stem_field_averages_with_a_new_one(tmp_path):
+    """Configs are compared as NetConfigs: one saved before `stem` existed means "auto"."""
+    a, b, out = (str(tmp_path / n) for n in ("a", "b", "avg"))
+    _save(a, 1, 10)
+    _save(b, 2, 20)
+    for name in ("pose.pt", "depth.pt"):
+        p = os.path.join(a, name)
+        ck = torch.load(p, weights_only=False)
+        ck["config"].pop("stem")
+        torch.save(ck, p)
+    assert main([a, b, "--out", out]) == 0

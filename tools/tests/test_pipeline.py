@@ -298,5 +298,12 @@ def test_resize_pose_trains_a_64px_net_at_96px_against_the_64px_depth_net(
     written = export_all(str(tmp_path / "rp"), str(tmp_path / "models"))
     cards = {k: json.load(open(str(tmp_path / "models" / f"{k}.json"))) for k in ("pose", "depth")}
     assert cards["pose"]["input_size"] == 96 and cards["depth"]["input_size"] == 64
+    # The card's own config says 96 px and the small stem, so the card reloads as this net.
+    assert cards["pose"]["training"]["config"]["input_size"] == 96
+    assert cards["pose"]["training"]["config"]["stem"] == "small"
+    no_init = argv[: argv.index("--init-depth")]
+    for bad in (argv + ["--freeze-pose"], no_init):
+        with pytest.raises(SystemExit, match="needs --init-depth"):
+            train.train_descriptor(_args(train.add_descriptor_args, bad + ["--resize-pose"] + TINY))
     outs = run_onnx(written["pose"][0], golden_input((1, 3, 96, 96)))
     assert outs["pose"].shape == (1, NUM_HEADS, 19)

@@ -46,8 +46,12 @@ def average_states(states, names):
 def average_checkpoints(paths):
     """One checkpoint whose weights are the mean of ``paths``' (the last one's metadata)."""
     cks = [torch.load(p, map_location="cpu", weights_only=False) for p in paths]
-    for ck, p in zip(cks[1:], paths[1:]):
-        if ck["config"] != cks[0]["config"]:
+    from .models import NetConfig
+
+    # Compared as NetConfigs: a checkpoint written before a field existed has its default.
+    norm = [NetConfig(**ck["config"]).to_dict() for ck in cks]
+    for ck, p, c in zip(cks[1:], paths[1:], norm[1:]):
+        if c != norm[0]:
             raise ValueError(f"{p}: config {ck['config']}, {paths[0]} has {cks[0]['config']}")
     out = dict(cks[-1])
     out["state"] = average_states([ck["state"] for ck in cks], paths)

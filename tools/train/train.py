@@ -311,16 +311,31 @@ def train_descriptor(args):
     _warn_unused_splits(args)
     # The depth net's input size: --init-depth's, else the crops'.
     depth_size = None
+    resize = getattr(args, "resize_pose", False)
+    if resize and (args.freeze_pose or not getattr(args, "init_depth", None)):
+        raise SystemExit(
+            "--resize-pose trains the pose net at the crops' size against an --init-depth depth "
+            "net at its own size: it needs --init-depth and cannot take --freeze-pose"
+        )
     if getattr(args, "init_depth", None):
         dck = torch.load(args.init_depth, map_location="cpu", weights_only=False)
         depth_size = int(dck["config"]["input_size"])
     tr = load_samples(args.data, split="train", need_depth=True, depth_size=depth_size)
+    if depth_size is not None and depth_size != tr.size and not resize:
+        raise SystemExit(
+            f"{args.init_depth}: takes {depth_size} px depth images, the crops are {tr.size} px "
+            "(--resize-pose trains a pose net at the crops' size against it)"
+        )
     if tr.size != pose.cfg.input_size:
-        if not getattr(args, "resize_pose", False) or pose.cfg.arch != "resnet":
+        if not resize or pose.cfg.arch != "resnet":
             raise SystemExit(
                 f"{args.data}: crops are {tr.size} px, pose net {args.pose} expects "
-                f"{pose.cfg.input_size}" + ("" if getattr(args, "resize_pose", False) else
-                " (--resize-pose takes a ResNet pose net's weights to the crops' size)")
+                f"{pose.cfg.input_size}"
+                + (
+                    f" (--resize-pose works on ResNet pose nets only, this one is {pose.cfg.arch})"
+                    if resize
+                    else " (--resize-pose takes a ResNet pose net's weights to the crops' size)"
+                )
             )
         # Same modules, so the same weights: only the size, and the stem it was built with.
         old = pose.cfg
@@ -392,6 +407,9 @@ def train_descriptor(args):
         if not args.freeze_pose:
             ck = dict(pck)
             ck["config"] = pose.cfg.to_dict()
+            if resize:
+                # The card's training.config must be the net's own, or from-onnx refuses it.
+                ck["training"] = {**pck.get("training", {}), "config": pose.cfg.to_dict()}
             ck["state"] = pose.state_dict()
             ck["descriptor_training"] = info
             ck["descriptor_history"] = history
@@ -553,7 +571,8 @@ def add_descriptor_args(p):
         "--resize-pose",
         action="store_true",
         help="crops of another size than the pose net's (e.g. 96 px for a 64-px net): train "
-        "its weights at the crops' size, keeping its stem (the depth net keeps its own size)",
+        "its weights at the crops' size, keeping its stem, against the --init-depth depth net "
+        "at its own size (needs --init-depth)",
     )
     p.add_argument(
         "--freeze-depth",
