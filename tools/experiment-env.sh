@@ -33,3 +33,40 @@ bl() {
     --size 64 --split "$5" --backgrounds "$D/train-backgrounds" > "$2.log" 2>&1 ||
     { echo "blender crops failed: $2.log" >&2; exit 1; }
 }
+
+# judge NETWORK_DIR INDEX_COLLECTION NAME QUERIES: exports NETWORK_DIR's checkpoints (once),
+# indexes INDEX_COLLECTION with them and evaluates the pose net and Top-1 GT / Off on QUERIES
+# into NETWORK_DIR/NAME.{md,json,jsonl}; each step skipped when its output exists.
+judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES
+  local E="$1" C="$2" N="$3" q="$4"
+  [ -f "$E/models/depth.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
+  [ -f "$E/index-$N/MANIFEST.vdx" ] || "$B" build-index "$C" -o "$E/index-$N" --model-dir "$E/models"
+  [ -f "$E/$N.jsonl" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
+    --pose-model "$E/models/pose.onnx" --json-out "$E/$N.json" --per-query "$E/$N.jsonl" > "$E/$N.md"
+}
+
+# with_head NET_DIR MASK_DIR FINAL_DIR DATA...: a silhouette head for NET_DIR's exported pose
+# net, as the shipped heads were made (16 epochs on its frozen features over the DATA crop
+# folders, val q-val, 2 threads, seed 19; log MASK_DIR.log), and NET_DIR's networks with it in
+# FINAL_DIR/models; FINAL_DIR gets indexes of v2's real test models (index-real2-test), of
+# the generated test models (index-gen-test) and of v2's real val models (index-real2-val).
+# Then fin NAME INDEX QUERIES evaluates every setup with refinement into FINAL_DIR/NAME.*.
+with_head() {
+  local C="$1" M="$2"; F="$3"; shift 3
+  [ -f "$M/pose.onnx" ] || "$PY" -m tools.train mask --pose "$C/models/pose.onnx" --data "$@" \
+    --val "$T/q-val" --out "$M" --epochs 16 --threads 2 --seed 19 > "$M.log" 2>&1 ||
+    { echo "mask head failed: $M.log" >&2; exit 1; }
+  mkdir -p "$F/models"
+  cp "$C/models/depth.onnx" "$C/models/depth.json" "$C/models/depth.golden.json" "$F/models/"
+  cp "$M/pose.onnx" "$M/pose.json" "$M/pose.golden.json" "$F/models/"
+  local s c
+  for s in real2-test:"$D/real2/test" gen-test:"$T/coll-test" real2-val:"$D/real2/val"; do
+    c="${s#*:}" s="${s%%:*}"
+    [ -f "$F/index-$s/MANIFEST.vdx" ] || "$B" build-index "$c" -o "$F/index-$s" --model-dir "$F/models"
+  done
+}
+fin() {  # NAME INDEX QUERIES
+  [ -f "$F/$1.json" ] || "$B" eval -i "$F/index-$2" --queries "$3" --setups \
+    gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$F/models/pose.onnx" \
+    --json-out "$F/$1.json" --per-query "$F/$1.jsonl" > "$F/$1.md"
+}

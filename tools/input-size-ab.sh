@@ -43,13 +43,6 @@ arm() {  # NAME DATA VAL EXTRA
 arm 64 "$W/q64" "$T/q-val" "" & arm 96 "$W/q96" "$W/val96" "--resize-pose" & wait
 for a in 64 96; do [ -f "$W/ft$a/depth.pt" ] || { echo "training failed: $W/ft$a.log" >&2; exit 1; }; done
 
-judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES
-  local E="$1" C="$2" N="$3" q="$4"
-  [ -f "$E/models/depth.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
-  [ -f "$E/index-$N/MANIFEST.vdx" ] || "$B" build-index "$C" -o "$E/index-$N" --model-dir "$E/models"
-  [ -f "$E/$N.jsonl" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
-    --pose-model "$E/models/pose.onnx" --json-out "$E/$N.json" --per-query "$E/$N.jsonl" > "$E/$N.md"
-}
 judge "$W/ft64" "$D/real2/val" real2-val "$D/real2-q/blender-val/annotations.jsonl"
 judge "$W/ft64" "$T/coll-test" gen-val "$T/q-val/annotations.jsonl"
 judge "$W/ft96" "$D/real2/val" real2-val "$D/real2-q/blender-val/annotations.jsonl"

@@ -55,13 +55,6 @@ for a in V VH VF VHF; do
   [ -f "$W/avgS$a/depth.pt" ] || "$PY" -m tools.train average "$T/shipped-ck" "$W/ft$a" --out "$W/avgS$a"
 done
 
-judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES
-  local E="$1" C="$2" N="$3" q="$4"
-  [ -f "$E/models/depth.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
-  [ -f "$E/index-$N/MANIFEST.vdx" ] || "$B" build-index "$C" -o "$E/index-$N" --model-dir "$E/models"
-  [ -f "$E/$N.jsonl" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
-    --pose-model "$E/models/pose.onnx" --json-out "$E/$N.json" --per-query "$E/$N.jsonl" > "$E/$N.md"
-}
 # The start networks, judged beside the arms: START_MODELS, the exported networks that
 # shipped-ck was made from (default fixtures/models, as when the arms were measured).
 mkdir -p "$W/shipped" && ln -sfn "$(realpath "${START_MODELS:-fixtures/models}")" "$W/shipped/models"
@@ -85,23 +78,9 @@ done
 # test crops. The networks with the head are in $W/final-NAME/models, ready to be copied to
 # fixtures/models.
 [ -n "${CHOSEN:-}" ] || exit 0
-C="$W/$CHOSEN" F="$W/final-$CHOSEN" GF="${GEN_FLAT:-$W/qA-gen}"
+GF="${GEN_FLAT:-$W/qA-gen}"
 have "$GF" 20000 || "$B" gen-queries "$T/coll-train" "$GF" --count 20000 --seed 301 --negatives --occluders 0.1 --quiet
-[ -f "$W/mask$CHOSEN/pose.onnx" ] || "$PY" -m tools.train mask --pose "$C/models/pose.onnx" \
-  --data "$GF" "$W/qV-real" "$W/bl-train64" --val "$T/q-val" \
-  --out "$W/mask$CHOSEN" --epochs 16 --threads 2 --seed 19
-mkdir -p "$F/models"
-cp "$C/models/depth.onnx" "$C/models/depth.json" "$C/models/depth.golden.json" "$F/models/"
-cp "$W/mask$CHOSEN/pose.onnx" "$W/mask$CHOSEN/pose.json" "$W/mask$CHOSEN/pose.golden.json" "$F/models/"
-ALL=(--setups gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$F/models/pose.onnx")
-for s in real2-test gen-test; do
-  c="$D/real2/test"; [ $s = gen-test ] && c="$T/coll-test"
-  [ -f "$F/index-$s/MANIFEST.vdx" ] || "$B" build-index "$c" -o "$F/index-$s" --model-dir "$F/models"
-done
-fin() {  # NAME INDEX QUERIES
-  [ -f "$F/$1.json" ] || "$B" eval -i "$F/index-$2" --queries "$3" "${ALL[@]}" --json-out "$F/$1.json" \
-    --per-query "$F/$1.jsonl" > "$F/$1.md"
-}
+with_head "$W/$CHOSEN" "$W/mask$CHOSEN" "$W/final-$CHOSEN" "$GF" "$W/qV-real" "$W/bl-train64"
 fin blender-test real2-test "$D/real2-q/blender-test/annotations.jsonl"
 fin ours-test real2-test "$D/real2-q/ours-test/annotations.jsonl"
 fin gen-test gen-test "$T/q-test/annotations.jsonl"

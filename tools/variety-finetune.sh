@@ -56,13 +56,6 @@ for a in C N; do
   [ -f "$W/avg$a/depth.pt" ] || "$PY" -m tools.train average "$START" "$W/ft$a" --out "$W/avg$a"
 done
 
-judge() {  # NETWORK_DIR INDEX_COLLECTION NAME QUERIES
-  local E="$1" C="$2" N="$3" q="$4"
-  [ -f "$E/models/depth.onnx" ] || "$PY" -m tools.train export --ckpt "$E" --out "$E/models"
-  [ -f "$E/index-$N/MANIFEST.vdx" ] || "$B" build-index "$C" -o "$E/index-$N" --model-dir "$E/models"
-  [ -f "$E/$N.jsonl" ] || "$B" eval -i "$E/index-$N" --queries "$q" --setups gt,off \
-    --pose-model "$E/models/pose.onnx" --json-out "$E/$N.json" --per-query "$E/$N.jsonl" > "$E/$N.md"
-}
 for E in "$W"/ftC "$W"/ftN "$W"/avgC "$W"/avgN; do
   judge "$E" "$D/real2/val" real2-val "$D/real2-q/blender-val/annotations.jsonl"
   judge "$E" "$T/coll-test" gen-val "$T/q-val/annotations.jsonl"
@@ -79,26 +72,9 @@ done
 # models of both renderers), and its evaluation on the test sets, every setup with refinement.
 # The networks with the head are in $W/final-NAME/models, ready to be copied to fixtures/models.
 [ -n "${CHOSEN:-}" ] || exit 0
-C="$W/$CHOSEN" F="$W/final-$CHOSEN" GF="${GEN_FLAT:-/var/tmp/viewdex-ab/qA-gen}"
+GF="${GEN_FLAT:-/var/tmp/viewdex-ab/qA-gen}"
 need "tools/real-look-ab.sh (qA-gen)" "$GF/annotations.jsonl"
-[ -f "$W/mask$CHOSEN/pose.onnx" ] || "$PY" -m tools.train mask --pose "$C/models/pose.onnx" \
-  --data "$GF" "$V2/qV-real" "$V2/bl-train64" --val "$T/q-val" \
-  --out "$W/mask$CHOSEN" --epochs 16 --threads 2 --seed 19 > "$W/mask$CHOSEN.log" 2>&1 ||
-  { echo "mask head failed: $W/mask$CHOSEN.log" >&2; exit 1; }
-mkdir -p "$F/models"
-cp "$C/models/depth.onnx" "$C/models/depth.json" "$C/models/depth.golden.json" "$F/models/"
-cp "$W/mask$CHOSEN/pose.onnx" "$W/mask$CHOSEN/pose.json" "$W/mask$CHOSEN/pose.golden.json" "$F/models/"
-ALL=(--setups gt,pred,off,cano,rand,off-sil,gt-sil --refine --pose-model "$F/models/pose.onnx")
-for s in real2-test gen-test; do
-  c="$D/real2/test"; [ $s = gen-test ] && c="$T/coll-test"
-  [ -f "$F/index-$s/MANIFEST.vdx" ] || "$B" build-index "$c" -o "$F/index-$s" --model-dir "$F/models"
-done
-[ -f "$F/index-real2-val/MANIFEST.vdx" ] || "$B" build-index "$D/real2/val" -o "$F/index-real2-val" \
-  --model-dir "$F/models"
-fin() {  # NAME INDEX QUERIES
-  [ -f "$F/$1.json" ] || "$B" eval -i "$F/index-$2" --queries "$3" "${ALL[@]}" --json-out "$F/$1.json" \
-    --per-query "$F/$1.jsonl" > "$F/$1.md"
-}
+with_head "$W/$CHOSEN" "$W/mask$CHOSEN" "$W/final-$CHOSEN" "$GF" "$V2/qV-real" "$V2/bl-train64"
 # Val first (with the head: the refined pose and Off+Sil on validation crops), then the tests.
 fin real2-val real2-val "$D/real2-q/blender-val/annotations.jsonl"
 [ -n "${TEST:-}" ] || { echo "val report in $F/real2-val.md; TEST=1 runs the test sets"; exit 0; }

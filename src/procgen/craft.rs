@@ -430,19 +430,7 @@ pub fn aeroplane(b: &mut Builder) {
             if b.chance(0.4) {
                 // A self-launching sailplane's or an electric model's nose propeller.
                 let hub = [0.0, y0 - rr * 0.05, 0.0];
-                b.add(
-                    "spinner",
-                    dark,
-                    cone(hub, add(hub, [0.0, -rr * 0.5, 0.0]), rr * 0.3, b.seg(10)),
-                );
-                let pr = rr * b.r(1.8, 2.4);
-                for k in 0..2 {
-                    let a = std::f64::consts::PI * k as f64 + 0.4;
-                    let blade = cuboid([0.0, 0.0, pr * 0.5], [pr * 0.14, rr * 0.05, pr])
-                        .rotate([0.0; 3], [0.0, 1.0, 0.0], a)
-                        .translate(add(hub, [0.0, -rr * 0.2, 0.0]));
-                    b.add(&format!("blade_{k}"), dark, blade);
-                }
+                two_blade_propeller(b, dark, hub, -1.0, rr, (1.8, 2.4));
             }
         }
         "fighter" => {
@@ -1043,19 +1031,7 @@ fn flying_wing_parts(
     );
     if b.chance(0.6) {
         let hub = [0.0, y1 + rr * 0.05, 0.0];
-        b.add(
-            "spinner",
-            dark,
-            cone(hub, add(hub, [0.0, rr * 0.5, 0.0]), rr * 0.3, b.seg(10)),
-        );
-        let pr = rr * b.r(2.0, 3.0);
-        for k in 0..2 {
-            let a = std::f64::consts::PI * k as f64 + 0.4;
-            let blade = cuboid([0.0, 0.0, pr * 0.5], [pr * 0.14, rr * 0.05, pr])
-                .rotate([0.0; 3], [0.0, 1.0, 0.0], a)
-                .translate(add(hub, [0.0, rr * 0.2, 0.0]));
-            b.add(&format!("blade_{k}"), dark, blade);
-        }
+        two_blade_propeller(b, dark, hub, 1.0, rr, (2.0, 3.0));
     } else {
         b.add(
             "fin_centre",
@@ -1227,5 +1203,36 @@ fn galley_parts(
                 [beam * 0.3, y1 - l * 0.12, zd + ch],
             ),
         );
+    }
+}
+
+/// A spinner and two blades at `hub`, pointing `ahead` along y (−1: a nose
+/// propeller, +1: a pusher), the blade radius `radius` (a range, in fuselage
+/// radii `rr`) drawn after the spinner.
+fn two_blade_propeller(
+    b: &mut Builder,
+    dark: u32,
+    hub: V3,
+    ahead: f64,
+    rr: f64,
+    radius: (f64, f64),
+) {
+    b.add(
+        "spinner",
+        dark,
+        cone(
+            hub,
+            add(hub, [0.0, ahead * rr * 0.5, 0.0]),
+            rr * 0.3,
+            b.seg(10),
+        ),
+    );
+    let pr = rr * b.r(radius.0, radius.1);
+    for k in 0..2 {
+        let a = std::f64::consts::PI * k as f64 + 0.4;
+        let blade = cuboid([0.0, 0.0, pr * 0.5], [pr * 0.14, rr * 0.05, pr])
+            .rotate([0.0; 3], [0.0, 1.0, 0.0], a)
+            .translate(add(hub, [0.0, ahead * rr * 0.2, 0.0]));
+        b.add(&format!("blade_{k}"), dark, blade);
     }
 }
