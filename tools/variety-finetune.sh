@@ -51,16 +51,22 @@ arm() {  # NAME DATA
     "$T/q-val" "$W/ft$1"
 }
 arm C "$V2/qV" & arm N "$W/qN" & wait
-for a in C N; do
+# P (added after N's test run): the new models' 5,000 crops on top of the 28,000, none taken
+# out: 33,000 crops, so 1,980 steps, 18 % more than C and N.
+[ -f "$W/qP/annotations.jsonl" ] || python3 tools/merge_queries.py --take --split train "$W/qP" \
+  "$GO:0:10000" "$GB:0:10000" "$V2/qV-real:0:4300:250" "$V2/bl-train64:0:3700:250" \
+  "$W/qVar-ours:0:3000" "$W/bl-var64:0:2000"
+arm P "$W/qP"
+for a in C N P; do
   [ -f "$W/ft$a/depth.pt" ] || { echo "training failed: $W/ft$a.log" >&2; exit 1; }
   [ -f "$W/avg$a/depth.pt" ] || "$PY" -m tools.train average "$START" "$W/ft$a" --out "$W/avg$a"
 done
 
-for E in "$W"/ftC "$W"/ftN "$W"/avgC "$W"/avgN; do
+for E in "$W"/ftC "$W"/ftN "$W"/ftP "$W"/avgC "$W"/avgN "$W"/avgP; do
   judge "$E" "$D/real2/val" real2-val "$D/real2-q/blender-val/annotations.jsonl"
   judge "$E" "$T/coll-test" gen-val "$T/q-val/annotations.jsonl"
 done
-for E in "$START" "$W"/ftC "$W"/ftN "$W"/avgC "$W"/avgN; do
+for E in "$START" "$W"/ftC "$W"/ftN "$W"/ftP "$W"/avgC "$W"/avgN "$W"/avgP; do
   echo "== $(basename "$E")"
   python3 tools/pool_eval.py "$E/real2-val.jsonl"
   python3 tools/pool_eval.py "$E/gen-val.jsonl"
