@@ -60,29 +60,22 @@ pub fn reusable_index(dir: &Path, depth_model: &Path) -> Result<Reuse, ReuseErro
         source,
     })?;
     let want = crate::embed::file_checksum(depth_model)?;
-    let same_net = index.manifest.params.embedding.checksum == want;
-    let changed = if same_net && index.has_silhouettes() {
-        changed_source(&index).map_err(|source| ReuseError::Open {
-            dir: dir.to_path_buf(),
-            source,
-        })?
-    } else {
-        None
-    };
-    if same_net && index.has_silhouettes() && changed.is_none() {
-        return Ok(Reuse::Reusable);
-    }
-    drop(index);
-    let why = if let Some(path) = changed {
-        format!("was built from another version of {path}")
-    } else if same_net {
-        "has no silhouettes (it was built before them)".to_string()
-    } else {
+    let why = if index.manifest.params.embedding.checksum != want {
         format!(
             "was built with another depth network than {}",
             depth_model.display()
         )
+    } else if !index.has_silhouettes() {
+        "has no silhouettes (it was built before them)".to_string()
+    } else if let Some(path) = changed_source(&index).map_err(|source| ReuseError::Open {
+        dir: dir.to_path_buf(),
+        source,
+    })? {
+        format!("was built from another version of {path}")
+    } else {
+        return Ok(Reuse::Reusable);
     };
+    drop(index);
     if !dir.join(OWN_INDEX_MARKER).is_file() {
         return Err(ReuseError::NotOurs {
             dir: dir.to_path_buf(),

@@ -34,6 +34,14 @@ class NetConfig:
     def to_dict(self):
         return asdict(self)
 
+    def stem_kind(self):
+        """The stem this config builds: "small" or "large" ("auto" by the input size)."""
+        if self.stem not in ("auto", "small", "large"):
+            raise ValueError(f"unknown stem {self.stem!r}; choose auto, small or large")
+        if self.stem != "auto":
+            return self.stem
+        return "small" if self.input_size <= 64 else "large"
+
 
 class BasicBlock(nn.Module):
     def __init__(self, cin, cout, stride):
@@ -68,9 +76,7 @@ class Backbone(nn.Module):
         if cfg.depth not in _STAGES:
             raise ValueError(f"unsupported depth {cfg.depth}; choose one of {sorted(_STAGES)}")
         w = cfg.width
-        if cfg.stem not in ("auto", "small", "large"):
-            raise ValueError(f"unknown stem {cfg.stem!r}; choose auto, small or large")
-        if cfg.stem == "small" or (cfg.stem == "auto" and cfg.input_size <= 64):
+        if cfg.stem_kind() == "small":
             stem = [
                 nn.Conv2d(in_channels, w, 3, 2, 1, bias=False),
                 nn.BatchNorm2d(w),

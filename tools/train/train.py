@@ -317,9 +317,16 @@ def train_descriptor(args):
             "--resize-pose trains the pose net at the crops' size against an --init-depth depth "
             "net at its own size: it needs --init-depth and cannot take --freeze-pose"
         )
+    dnet = None
     if getattr(args, "init_depth", None):
-        dck = torch.load(args.init_depth, map_location="cpu", weights_only=False)
-        depth_size = int(dck["config"]["input_size"])
+        # Continue from an earlier depth net (its architecture wins over the flags).
+        dnet, _ = load_depth_net(args.init_depth, device)
+        depth_size = dnet.cfg.input_size
+        if dnet.cfg.descriptor_dim != pose.cfg.descriptor_dim:
+            raise SystemExit(
+                f"{args.init_depth}: descriptor {dnet.cfg.descriptor_dim}; "
+                f"pose net has {pose.cfg.descriptor_dim}"
+            )
     tr = load_samples(args.data, split="train", need_depth=True, depth_size=depth_size)
     if depth_size is not None and depth_size != tr.size and not resize:
         raise SystemExit(
@@ -339,7 +346,7 @@ def train_descriptor(args):
             )
         # Same modules, so the same weights: only the size, and the stem it was built with.
         old = pose.cfg
-        stem = old.stem if old.stem != "auto" else ("small" if old.input_size <= 64 else "large")
+        stem = old.stem_kind()
         pose.cfg = NetConfig(**{**old.to_dict(), "input_size": tr.size, "stem": stem})
         print(f"pose net: {old.input_size} px → {tr.size} px ({stem} stem)", flush=True)
     va = None
@@ -352,17 +359,9 @@ def train_descriptor(args):
             va = load_samples(args.data, split="val", need_depth=True, depth_size=depth_size)
     if va is not None and va.size != tr.size:
         raise SystemExit(f"{args.val or args.data}: val crops are {va.size} px, training {tr.size}")
-    cfg = NetConfig(depth_size or tr.size, args.width, args.depth, pose.cfg.descriptor_dim)
-    dnet = DepthNet(cfg).to(device)
-    if getattr(args, "init_depth", None):
-        # Continue from an earlier depth net (its architecture wins over the flags).
-        dnet, _ = load_depth_net(args.init_depth, device)
-        cfg = dnet.cfg
-        if cfg.descriptor_dim != pose.cfg.descriptor_dim:
-            raise SystemExit(
-                f"{args.init_depth}: descriptor {cfg.descriptor_dim}; "
-                f"pose net has {pose.cfg.descriptor_dim}"
-            )
+    if dnet is None:
+        dnet = DepthNet(NetConfig(tr.size, args.width, args.depth, pose.cfg.descriptor_dim))
+    cfg = dnet.cfg
     dnet = _prep(dnet, device)
     freeze_depth = getattr(args, "freeze_depth", False)
     if args.freeze_pose and freeze_depth:
@@ -394,7 +393,7 @@ def train_descriptor(args):
             hard_negatives=getattr(args, "hard_negatives", False),
             category_batches=getattr(args, "category_batches", 0),
             freeze_depth=freeze_depth,
-            resize_pose=getattr(args, "resize_pose", False),
+            resize_pose=resize,
             init_depth=os.path.abspath(args.init_depth)
             if getattr(args, "init_depth", None)
             else None,
