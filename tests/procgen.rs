@@ -247,6 +247,14 @@ fn front_and_up_follow_the_category_conventions() {
     }
 }
 
+/// Runs the viewdex binary with `args`.
+fn viewdex(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 fn files_under(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     let mut out = BTreeMap::new();
     let mut stack = vec![root.to_path_buf()];
@@ -392,19 +400,16 @@ fn meshes_of_a_target_triangle_count_stay_closed() {
 fn cli_writes_a_collection_and_rejects_bad_categories() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("coll");
-    let st = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args([
-            "gen-models",
-            out.to_str().unwrap(),
-            "--per-category",
-            "3",
-            "--seed",
-            "4",
-            "--categories",
-            "chair,car",
-        ])
-        .output()
-        .unwrap();
+    let st = viewdex(&[
+        "gen-models",
+        out.to_str().unwrap(),
+        "--per-category",
+        "3",
+        "--seed",
+        "4",
+        "--categories",
+        "chair,car",
+    ]);
     assert!(
         st.status.success(),
         "{}",
@@ -429,15 +434,12 @@ fn cli_writes_a_collection_and_rejects_bad_categories() {
         serde_json::from_slice(&std::fs::read(out.join("taxonomy.json")).unwrap()).unwrap();
     assert_eq!(tax.as_array().unwrap().len(), 2);
 
-    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args([
-            "gen-models",
-            out.to_str().unwrap(),
-            "--categories",
-            "chair,unicorn",
-        ])
-        .output()
-        .unwrap();
+    let bad = viewdex(&[
+        "gen-models",
+        out.to_str().unwrap(),
+        "--categories",
+        "chair,unicorn",
+    ]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unicorn"));
 }
@@ -498,23 +500,18 @@ fn new_sub_types_have_their_structure() {
 fn cli_keeps_only_the_asked_variants() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("coll");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args([
-            "gen-models",
-            out.to_str().unwrap(),
-            "--per-category",
-            "3",
-            "--seed",
-            "9",
-        ])
-        .args([
-            "--categories",
-            "aeroplane,boat",
-            "--variants",
-            "glider,flyingwing,galley",
-        ])
-        .output()
-        .unwrap();
+    let o = viewdex(&[
+        "gen-models",
+        out.to_str().unwrap(),
+        "--per-category",
+        "3",
+        "--seed",
+        "9",
+        "--categories",
+        "aeroplane,boat",
+        "--variants",
+        "glider,flyingwing,galley",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for (c, kinds) in [
         (Category::Aeroplane, &["glider", "flyingwing"][..]),
@@ -536,11 +533,14 @@ fn cli_keeps_only_the_asked_variants() {
             assert_eq!(std::fs::read_to_string(obj).unwrap(), procgen::obj_text(m));
         }
     }
-    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args(["gen-models", dir.path().join("b").to_str().unwrap()])
-        .args(["--categories", "car", "--variants", "glider"])
-        .output()
-        .unwrap();
+    let bad = viewdex(&[
+        "gen-models",
+        dir.path().join("b").to_str().unwrap(),
+        "--categories",
+        "car",
+        "--variants",
+        "glider",
+    ]);
     assert_eq!(bad.status.code(), Some(2));
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(
