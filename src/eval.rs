@@ -395,6 +395,10 @@ pub struct EvalOptions {
     pub refine: bool,
     /// How to refine (spans, prior, models; the minimum IoU gain).
     pub refine_with: verify::RefineOptions,
+    /// A diagnostic: verify and refine with each crop's true silhouette (from
+    /// its depth image) in place of the network's, for the headroom a perfect
+    /// mask would give.
+    pub true_mask: bool,
 }
 
 impl EvalOptions {
@@ -716,11 +720,18 @@ impl<'a> Evaluator<'a> {
         t.specific.push(category, rot(e).as_ref(), &r_gt, order);
         t.agnostic
             .push(category, rot(&posed.agnostic).as_ref(), &r_gt, order);
-        let mask = e.as_ref().and_then(|e| e.silhouette());
-        if self.net.card.mask.is_some() {
-            let iou = self.mask_iou(ann, line, rec, mask.as_ref())?;
+        let mut mask = e.as_ref().and_then(|e| e.silhouette());
+        if self.net.card.mask.is_some() || self.opts.true_mask {
+            let truth = self.true_silhouette(ann, line, rec)?;
+            let iou = match (&truth, &mask) {
+                (Some(t), Some(m)) => crate::silhouette::iou(t, m) as f64,
+                _ => 0.0,
+            };
             t.mask_ious.entry(category.into()).or_default().push(iou);
             row.mask_iou = Some(iou);
+            if self.opts.true_mask && e.is_some() {
+                mask = truth;
+            }
         }
         let off: Option<Vec<u32>> = e.as_ref().map(|e| {
             self.lookup
@@ -839,24 +850,21 @@ impl<'a> Evaluator<'a> {
         Ok(order)
     }
 
-    /// Tight-box IoU of the predicted silhouette with the annotation's true one.
-    fn mask_iou(
+    /// The annotation's true silhouette (tight box, as the predicted one is
+    /// framed), from its depth image; `None` for an empty one.
+    fn true_silhouette(
         &self,
         ann: &Annotations,
         line: usize,
         rec: &QueryRecord,
-        mask: Option<&Bits>,
-    ) -> Result<f64, EvalError> {
+    ) -> Result<Option<Bits>, EvalError> {
         let Some(d) = &rec.depth else {
             return Err(ann.error(line, "no depth image").into());
         };
         let truth = image_io::read_depth_png(&ann.resolve(d))
             .map_err(|e| ann.error(line, e.to_string()))?
             .0;
-        Ok(match (crate::silhouette::from_depth(&truth), mask) {
-            (Some(t), Some(m)) => crate::silhouette::iou(&t, m) as f64,
-            _ => 0.0,
-        })
+        Ok(crate::silhouette::from_depth(&truth))
     }
 
     /// The top row of setup `s` for one query (`None`: nothing found).
@@ -1067,8 +1075,15 @@ impl<'a> Evaluator<'a> {
         Ok(match (e, mask) {
             (Some(e), Some(m)) if !rows.is_empty() => {
                 let start = Instant::now();
-                let f =
-                    verify::refine_any(self.index, r, &rows, m, &e.pose, &self.opts.refine_with)?;
+                let f = verify::refine_any(
+                    self.index,
+                    r,
+                    &rows,
+                    m,
+                    &e.pose,
+                    Some(&e.descriptor),
+                    &self.opts.refine_with,
+                )?;
                 t.refine.push(ms_since(start));
                 (Some(f.as_ref().map_or(e.pose.rotation, |f| f.rotation)), f)
             }

@@ -413,6 +413,7 @@ fn refine_top(
         &rows,
         m,
         &estimate.pose,
+        Some(&estimate.descriptor),
         &opts.refine_with,
     )?)
 }

@@ -55,6 +55,8 @@ pub enum RerankError {
     Model { path: PathBuf, message: String },
     #[error("{0}")]
     Mismatch(String),
+    #[error(transparent)]
+    Search(#[from] crate::index::SearchError),
 }
 
 /// One candidate after re-ranking.

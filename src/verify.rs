@@ -265,6 +265,11 @@ pub struct RefineOptions {
     pub reverify: bool,
     /// … over the views within this azimuth of the refined pose.
     pub reverify_azimuth_deg: f64,
+    /// Weight of the crop's descriptor distance to the model's stored view
+    /// against the IoU when picking the grid view (0 = silhouettes alone).
+    /// A silhouette cannot tell a front from a back view of a left-right
+    /// symmetric object; the depth descriptor, which sees relief, can.
+    pub descriptor_weight: f32,
 }
 
 impl Default for RefineOptions {
@@ -278,6 +283,7 @@ impl Default for RefineOptions {
             models: 1,
             reverify: false,
             reverify_azimuth_deg: 40.0,
+            descriptor_weight: 0.0,
         }
     }
 }
@@ -290,11 +296,12 @@ impl RefineOptions {
             && (0.0..=180.0).contains(&self.elevation_span_deg)
             && (0.0..=1.0).contains(&self.prior_per_deg)
             && (1..=64).contains(&self.models)
-            && (0.0..=180.0).contains(&self.reverify_azimuth_deg);
+            && (0.0..=180.0).contains(&self.reverify_azimuth_deg)
+            && (0.0..=10.0).contains(&self.descriptor_weight);
         if ok {
             Ok(())
         } else {
-            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64], --reverify-azimuth in [0, 180]".into())
+            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64], --reverify-azimuth in [0, 180], --refine-descriptor in [0, 10]".into())
         }
     }
 }
@@ -325,18 +332,20 @@ pub struct Refined {
 
 /// Refines against each of `rows` (best candidate first, at most
 /// `opts.models` of them) and keeps the best-scoring result; `None` without rows.
+/// `descriptor` is the crop's (for `opts.descriptor_weight`).
 pub fn refine_any(
     index: &Index,
     reranker: &Reranker,
     rows: &[u64],
     mask: &Bits,
     pose: &Pose,
+    descriptor: Option<&[f32]>,
     opts: &RefineOptions,
 ) -> Result<Option<Refined>, RerankError> {
     let mut best: Option<Refined> = None;
     let mut renders = 0;
     for &row in rows.iter().take(opts.models.max(1)) {
-        let r = refine(index, reranker, row, mask, pose, opts)?;
+        let r = refine(index, reranker, row, mask, pose, descriptor, opts)?;
         renders += r.renders;
         if best.as_ref().is_none_or(|b| r.score > b.score) {
             best = Some(r);
@@ -350,13 +359,17 @@ pub fn refine_any(
 /// around it with `reranker`'s renderer and mesh cache. Each view's IoU is
 /// lowered by `opts.prior_per_deg` per degree from the network's rotation.
 /// The network's rotation stays unless the best view's score beats its own
-/// IoU by `opts.min_gain`.
+/// IoU by `opts.min_gain`. With `descriptor` and `opts.descriptor_weight`,
+/// each grid view's score also loses `weight · (d / d_min − 1)`, `d` the
+/// descriptor's distance to the model's stored view and `d_min` the least
+/// over the views searched; the network's pose pays its nearest view's.
 pub fn refine(
     index: &Index,
     reranker: &Reranker,
     row: u64,
     mask: &Bits,
     pose: &Pose,
+    descriptor: Option<&[f32]>,
     opts: &RefineOptions,
 ) -> Result<Refined, RerankError> {
     let p = &index.manifest.params;
@@ -399,21 +412,40 @@ pub fn refine(
     };
     let pred = pascal::viewpoint_from_opencv_rotation(&r_app, grid.distance);
     let predicted_iou = render_iou(&r_app)?;
-    // (score, IoU, view)
-    let mut best = (predicted_iou, predicted_iou, pred);
+    let views = neighbourhood(
+        &grid,
+        &r_app,
+        opts.azimuth_span_deg,
+        opts.elevation_span_deg,
+    );
+    // The descriptor's cost of each view, and of the network's nearest one.
+    let (cost, predicted_cost) = match descriptor {
+        Some(q) if opts.descriptor_weight > 0.0 && !views.is_empty() => {
+            let own = neighbourhood(&grid, &r_app, 0.0, 0.0);
+            let mut ids = views.clone();
+            ids.extend_from_slice(&own);
+            let d = crate::index::view_distances(index, q, row, &ids)?;
+            let d_min = d.iter().copied().fold(f32::INFINITY, f32::min).max(1e-6);
+            let c: Vec<f32> = d
+                .iter()
+                .map(|x| opts.descriptor_weight * (x / d_min - 1.0))
+                .collect();
+            let own_cost = c.get(views.len()).copied().unwrap_or(0.0);
+            (c, own_cost)
+        }
+        _ => (vec![0.0; views.len()], 0.0),
+    };
+    let predicted_score = predicted_iou - predicted_cost;
+    // (score, IoU, view); the online renders around a view keep its cost.
+    let mut best = (predicted_score, predicted_iou, pred);
+    let mut centre_cost = predicted_cost;
     let mut grid_iou = 0.0;
     if index.has_silhouettes() {
-        let views = neighbourhood(
-            &grid,
-            &r_app,
-            opts.azimuth_span_deg,
-            opts.elevation_span_deg,
-        );
         let bytes = index.silhouette_row(row).map_err(|e| RerankError::Model {
             path: index.dir.clone(),
             message: e.to_string(),
         })?;
-        for &v in &views {
+        for (&v, &c) in views.iter().zip(&cost) {
             let Some(iou) = view_iou(bytes, mask, v) else {
                 continue;
             };
@@ -423,9 +455,10 @@ pub fn refine(
                 theta: pred.theta,
                 ..grid.viewpoint(v as usize)
             };
-            let score = iou - penalty(&rot(&g));
+            let score = iou - penalty(&rot(&g)) - c;
             if score > best.0 {
                 best = (score, iou, g);
+                centre_cost = c;
             }
         }
     }
@@ -447,7 +480,7 @@ pub fn refine(
                     };
                     let r = rot(&v);
                     let iou = render_iou(&r)?;
-                    let score = iou - penalty(&r);
+                    let score = iou - penalty(&r) - centre_cost;
                     if score > best.0 {
                         best = (score, iou, v);
                     }
@@ -455,7 +488,7 @@ pub fn refine(
             }
         }
     }
-    let moved = best.0 - predicted_iou >= opts.min_gain && best.0 > predicted_iou;
+    let moved = best.0 - predicted_score >= opts.min_gain && best.0 > predicted_score;
     let rotation = if moved {
         to_app.transpose() * rot(&best.2)
     } else {
@@ -472,7 +505,7 @@ pub fn refine(
         iou: if moved { best.1 } else { predicted_iou },
         grid_iou,
         predicted_iou,
-        score: if moved { best.0 } else { predicted_iou },
+        score: if moved { best.0 } else { predicted_score },
         row,
         renders,
         moved,

@@ -320,6 +320,41 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
             );
         }
     }
+    // --true-mask (a diagnostic): the crops' true silhouettes serve
+    // verification and refinement, so the refined views fit the mask they
+    // were chosen by better than the network's masks are fitted; the mask IoU
+    // reported stays the network's.
+    let true_rows = dir.path().join("rows-true.jsonl");
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(root())
+        .arg("eval")
+        .arg("-i")
+        .arg(&shipped)
+        .arg("--queries")
+        .arg(crops.join("annotations.jsonl"))
+        .args(["--backend", "tract", "--refine", "--true-mask"])
+        .args(["--setups", "off,off-sil", "--per-query"])
+        .arg(&true_rows)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let truth = crate::read_jsonl(&true_rows);
+    assert_eq!(truth.len(), rows.len());
+    let mean_iou = |rs: &[serde_json::Value]| {
+        rs.iter()
+            .map(|r| r["refined"]["iou"].as_f64().unwrap())
+            .sum::<f64>()
+            / rs.len() as f64
+    };
+    for (a, b) in rows.iter().zip(&truth) {
+        assert_eq!(a["mask_iou"], b["mask_iou"], "{a} / {b}");
+    }
+    assert!(
+        mean_iou(&truth) > mean_iou(&rows),
+        "{} vs {}",
+        mean_iou(&truth),
+        mean_iou(&rows)
+    );
     // The tiny test network has no mask output: --verify says so.
     let o = q(&["--verify", "3", "--depth-model", tiny.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

@@ -322,7 +322,7 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         azimuth_span_deg: 30.0,
         ..Default::default()
     };
-    let f = refine(&index, &reranker, row, &mask, &start, &near).unwrap();
+    let f = refine(&index, &reranker, row, &mask, &start, None, &near).unwrap();
     assert!(
         err(&f.rotation) > 45.0,
         "±30° cannot reach it: {}",
@@ -334,6 +334,7 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         row,
         &mask,
         &start,
+        None,
         &RefineOptions::default(),
     )
     .unwrap();
@@ -348,7 +349,7 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         prior_per_deg: 0.05,
         ..Default::default()
     };
-    let f = refine(&index, &reranker, row, &mask, &start, &stiff).unwrap();
+    let f = refine(&index, &reranker, row, &mask, &start, None, &stiff).unwrap();
     assert!(!f.moved);
     assert_eq!(f.rotation, start.rotation);
     // refine_any: of the six chairs, listed with the one the mask was drawn
@@ -363,22 +364,98 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     };
     let each: Vec<_> = rows
         .iter()
-        .map(|&r| refine(&index, &reranker, r, &mask, &start, &all).unwrap())
+        .map(|&r| refine(&index, &reranker, r, &mask, &start, None, &all).unwrap())
         .collect();
-    let best = refine_any(&index, &reranker, &rows, &mask, &start, &all)
+    let best = refine_any(&index, &reranker, &rows, &mask, &start, None, &all)
         .unwrap()
         .unwrap();
     assert_eq!(best.row, row);
     assert!(each.iter().all(|f| f.score <= best.score), "{each:?}");
     assert_eq!(best.renders, each.iter().map(|f| f.renders).sum::<usize>());
     assert!(err(&best.rotation) < 5.0);
-    let first = refine_any(&index, &reranker, &rows, &mask, &start, &Default::default())
-        .unwrap()
-        .unwrap();
+    let first = refine_any(
+        &index,
+        &reranker,
+        &rows,
+        &mask,
+        &start,
+        None,
+        &Default::default(),
+    )
+    .unwrap()
+    .unwrap();
     assert_eq!((first.row, first.renders), (rows[0], each[0].renders));
-    assert!(refine_any(&index, &reranker, &[], &mask, &start, &all)
-        .unwrap()
-        .is_none());
+    assert!(
+        refine_any(&index, &reranker, &[], &mask, &start, None, &all)
+            .unwrap()
+            .is_none()
+    );
+
+    // The descriptor term: an empty mask fits no view, so silhouettes cannot
+    // move the pose; a crop descriptor equal to the model's stored one at the
+    // true grid view (azimuth 40°, elevation 20°) is 0 away there, and with
+    // its weight refinement goes to that view.
+    use viewdex::search::rows::RowSource;
+    let grid = &p.grid;
+    let v_true = (0..grid.len())
+        .find(|&i| {
+            let g = grid.viewpoint(i);
+            (g.azimuth.to_degrees() - 40.0).abs() < 1e-6
+                && (g.elevation.to_degrees() - 20.0).abs() < 1e-6
+        })
+        .unwrap();
+    let stored = index.segments[0].shards[v_true].rows().unwrap();
+    let mut scratch = vec![0f32; stored.dim()];
+    let q = viewdex::with_rows!(stored, r => r.row(row as usize, &mut scratch).to_vec());
+    let ids: Vec<u32> = (0..grid.len() as u32).collect();
+    let d = viewdex::index::view_distances(&index, &q, row, &ids).unwrap();
+    assert_eq!(d.len(), grid.len());
+    assert!(d[v_true] < 1e-5, "{}", d[v_true]);
+    assert!(
+        d.iter().enumerate().any(|(i, &x)| i != v_true && x > 1e-3),
+        "views differ: {d:?}"
+    );
+    assert!(viewdex::index::view_distances(&index, &q, 99, &ids).is_err());
+    let empty: Bits = [0; silhouette::WORDS];
+    let silhouettes_only = refine(
+        &index,
+        &reranker,
+        row,
+        &empty,
+        &start,
+        Some(&q),
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(!silhouettes_only.moved, "{silhouettes_only:?}");
+    let with_descriptor = RefineOptions {
+        descriptor_weight: 1.0,
+        ..Default::default()
+    };
+    let f = refine(
+        &index,
+        &reranker,
+        row,
+        &empty,
+        &start,
+        Some(&q),
+        &with_descriptor,
+    )
+    .unwrap();
+    assert!(f.moved, "{f:?}");
+    assert!(err(&f.rotation) < 10.0, "{}°", err(&f.rotation));
+    // Without the crop's descriptor the weight has nothing to weigh.
+    let f = refine(
+        &index,
+        &reranker,
+        row,
+        &empty,
+        &start,
+        None,
+        &with_descriptor,
+    )
+    .unwrap();
+    assert!(!f.moved);
 }
 
 /// Re-verification around a refined pose can undo a wrong top-1 that every

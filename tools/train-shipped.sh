@@ -2,7 +2,8 @@
 # Reproduces fixtures/models (the shipped pose and depth networks) from nothing:
 # generated collections, the FlightGear real models, gen-queries crops, training,
 # export. Its steps take ~9.5 hours (the silhouette head: ~47 min) on a 2-core CPU (PyTorch uses
-# CUDA when there is one), and stage 15 (real models of Debian packages, Blender crops) ~2 more.
+# CUDA when there is one), stage 15 (real models of Debian packages, Blender crops) ~2 more and
+# stage 16 (a new silhouette head) ~31 min.
 #
 #   tools/train-shipped.sh [WORK_DIR]          # default /var/tmp/viewdex-train
 #
@@ -182,3 +183,13 @@ CHOSEN=avgSVH VIEWDEX_DATA="$R" VIEWDEX_TRAIN="$W" START_MODELS="$W/mask" PYTHON
 # (The committed cards also carry a `training.summary` line, written by hand after this step.)
 cp "$W/v2/final-avgSVH/models/"{depth,pose}.{onnx,json,golden.json} fixtures/models/
 echo "fixtures/models updated from $W/v2/final-avgSVH (stage 15)"
+# 16. (2026-12-18) A new silhouette head on stage 15's frozen features, with a trainable encoder
+# of its own on the input (mask.py --rgb-branch deep) and each crop's mirror image (--mirror): 6
+# epochs over stage 15's head crops, 31 min on the 2-core VM. Pose and descriptor are stage 15's,
+# bit for bit, so indexes built with stage 15 stay valid.
+once mask16 "$PY" -m tools.train mask --pose "$W/v2/final-avgSVH/models/pose.onnx" \
+  --data "$W/v2/qA-gen" "$W/v2/qV-real" "$W/v2/bl-train64" --val "$W/q-val" --out "$W/mask16" \
+  --epochs 6 --rgb-branch deep --mirror --threads 2 --seed 19
+# (The committed card's `training.summary` also names stage 16, added by hand.)
+cp "$W/mask16/"pose.{onnx,json,golden.json} fixtures/models/
+echo "fixtures/models updated from $W/mask16 (stage 16)"

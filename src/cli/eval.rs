@@ -45,6 +45,11 @@ pub struct Args {
     pub refine: bool,
     #[command(flatten)]
     pub sil: VerifyArgs,
+    /// A diagnostic: verify and refine with each crop's true silhouette (from
+    /// its depth image) instead of the network's mask, for the headroom a
+    /// perfect mask would give (the mask IoU row is still the network's).
+    #[arg(long)]
+    pub true_mask: bool,
     /// Evaluate at most N queries.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
@@ -109,6 +114,7 @@ pub fn run(a: Args) -> Result<i32> {
         verify: a.sil.options(a.verify_candidates)?,
         refine: a.refine,
         refine_with: a.sil.refine_options()?,
+        true_mask: a.true_mask,
     };
     let report = evaluate(&index, &net, &a.queries, &opts, reranker.as_ref())
         .map_err(super::words::eval)

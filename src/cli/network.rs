@@ -399,6 +399,10 @@ pub struct VerifyArgs {
     /// With refinement: refine against the best N candidates and keep the best match.
     #[arg(long, value_name = "N", default_value_t = viewdex::verify::RefineOptions::default().models)]
     pub refine_models: usize,
+    /// With refinement: weight of the crop's descriptor distance to each stored
+    /// view against its silhouette IoU (0 = silhouettes alone).
+    #[arg(long, value_name = "W", default_value_t = viewdex::verify::RefineOptions::default().descriptor_weight)]
+    pub refine_descriptor: f32,
     /// With refinement and verification: verify the candidates again around the
     /// refined pose (eval: the Ref+Sil setup).
     #[arg(long)]
@@ -427,6 +431,7 @@ impl VerifyArgs {
             models: self.refine_models,
             reverify: self.reverify,
             reverify_azimuth_deg: self.reverify_azimuth,
+            descriptor_weight: self.refine_descriptor,
         };
         o.check().map_err(anyhow::Error::msg)?;
         Ok(o)

@@ -45,6 +45,8 @@ pub enum SearchError {
     },
     #[error("{file}: query value {index} is not finite")]
     NotFinite { file: PathBuf, index: usize },
+    #[error("{file}: no live model at row {row}")]
+    Row { file: PathBuf, row: u64 },
     #[error(transparent)]
     Index(#[from] IndexError),
 }
@@ -221,4 +223,53 @@ pub fn search_viewpoints(
     out.sort_by(|a, b| a.distance.total_cmp(&b.distance).then(a.row.cmp(&b.row)));
     out.truncate(k);
     Ok(out)
+}
+
+/// The distance of `q` to model `row`'s descriptor in each shard of
+/// `viewpoints` (the index's metric), in that order: how well the crop
+/// matches one model seen from each of those views. A deleted or missing
+/// row is an error naming the index folder.
+pub fn view_distances(
+    index: &Index,
+    q: &[f32],
+    row: u64,
+    viewpoints: &[u32],
+) -> Result<Vec<f32>, SearchError> {
+    let (s, local) = index.rows().locate(row).ok_or_else(|| SearchError::Row {
+        file: index.dir.clone(),
+        row,
+    })?;
+    let seg = &index.segments[s as usize];
+    if seg.is_deleted(local) {
+        return Err(SearchError::Row {
+            file: index.dir.clone(),
+            row,
+        });
+    }
+    let n_views = seg.shards.len();
+    let mut searcher = Searcher::new();
+    viewpoints
+        .iter()
+        .map(|&v| {
+            let shard = seg.shards.get(v as usize).ok_or(SearchError::Viewpoint {
+                file: index.dir.clone(),
+                viewpoint: v,
+                n: n_views,
+            })?;
+            let hits = search_shard(
+                shard,
+                q,
+                1,
+                Method::Exact,
+                Some((local, local + 1)),
+                &mut searcher,
+            )?;
+            hits.first()
+                .map(|h| h.distance)
+                .ok_or_else(|| SearchError::Row {
+                    file: index.dir.clone(),
+                    row,
+                })
+        })
+        .collect()
 }

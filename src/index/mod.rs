@@ -25,7 +25,7 @@ pub mod writer;
 
 pub use error::IndexError;
 pub use format::{Dtype, Metric};
-pub use lookup::{search_shard, search_viewpoints, Method, ModelHit, SearchError};
+pub use lookup::{search_shard, search_viewpoints, view_distances, Method, ModelHit, SearchError};
 pub use manifest::{CategoryRange, EmbeddingId, IndexParams, Manifest, ModelEntry};
 pub use reader::{verify, Index, Problem, VerifyReport};
 pub use writer::{IndexSummary, IndexWriter};

@@ -257,6 +257,42 @@ def test_a_new_mask_head_replaces_a_grafted_one(trained, synth_dir, tmp_path):
     assert np.abs(a["mask"] - b["mask"]).max() > 1e-3, "the head is a new one"
 
 
+def test_a_deep_mirrored_head_records_itself_and_grafts_again(trained, synth_dir, tmp_path):
+    """--rgb-branch deep --mirror: twice the crops (each and its mirror image),
+    the branch named in mask.pt and the card, and --decoder rebuilds that
+    branch from mask.pt to graft the same head again."""
+    from tools.train import mask
+
+    out, _ = trained
+    pose = os.path.join(out, "pose.onnx")
+    small, deep, again = (str(tmp_path / n) for n in ("small", "deep", "again"))
+    common = ["--pose", pose, "--data", synth_dir, "--val", synth_dir, "--batch", "16"]
+    assert mask.main(common + ["--out", small, "--epochs", "1"]) == 0
+    assert mask.main(common + ["--out", deep, "--epochs", "2", "--rgb-branch", "deep", "--mirror"]) == 0
+    cards = {}
+    for d in (small, deep):
+        with open(os.path.join(d, "pose.json")) as f:
+            cards[d] = json.load(f)["training"]["mask_head"]
+    assert cards[small]["rgb_branch"] == "small" and not cards[small]["mirror"]
+    assert cards[deep]["rgb_branch"] == "deep" and cards[deep]["mirror"]
+    assert cards[deep]["train_crops"] == 2 * cards[small]["train_crops"] > 0
+    ck = torch.load(os.path.join(deep, "mask.pt"), map_location="cpu")
+    assert ck["rgb_branch"] == "deep" and ck["mirror"]
+    assert any(k.startswith("rgb8.") for k in ck["decoder"])
+    assert mask.main(common + ["--out", again, "--decoder", os.path.join(deep, "mask.pt")]) == 0
+    with open(os.path.join(again, "pose.json")) as f:
+        regrafted = json.load(f)["training"]["mask_head"]
+    assert regrafted["rgb_branch"] == "deep" and regrafted["mirror"]
+    x = golden_input((2, 3, 64, 64))
+    a = run_onnx(os.path.join(deep, "pose.onnx"), x)
+    b = run_onnx(os.path.join(again, "pose.onnx"), x)
+    assert np.abs(a["mask"] - b["mask"]).max() <= 1e-5
+    s = run_onnx(os.path.join(small, "pose.onnx"), x)
+    assert np.abs(a["mask"] - s["mask"]).max() > 1e-3
+    with pytest.raises(ValueError):
+        mask.MaskDecoder([16, 16, 32, 64], "huge")
+
+
 def test_freeze_depth_keeps_the_depth_net_and_trains_the_pose_net(trained, synth_dir, tmp_path):
     out, _ = trained
     d = _args(

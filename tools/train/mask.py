@@ -109,36 +109,65 @@ def cbr(cin, cout):
     )
 
 
+RGB_BRANCHES = ("small", "deep")
+
+
+def down(cin, cout):
+    """A stride-2 3×3 conv, batch norm, ReLU."""
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, 2, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)
+    )
+
+
 class MaskDecoder(nn.Module):
     """Feature maps at strides 2/4/8/16 + the input → mask logits at stride 2.
 
-    A small trainable branch on the full-resolution input (3×3 convs, then a
-    stride-2 conv) brings the edges that the frozen pose features keep only
-    coarsely.
+    A trainable branch on the full-resolution input brings the edges that the
+    frozen pose features keep only coarsely: ``small`` is two 3×3 convs to
+    stride 2; ``deep`` is an encoder of its own (strides 2, 4 and 8) whose
+    maps join the decoder at every level, so thin parts (wings, chair legs)
+    are learnt for the silhouette rather than for the pose.
     """
 
-    def __init__(self, chans):
+    def __init__(self, chans, rgb="small"):
         super().__init__()
+        if rgb not in RGB_BRANCHES:
+            raise ValueError(f"rgb branch {rgb!r}: one of {', '.join(RGB_BRANCHES)}")
+        self.rgb_kind = rgb
         c1, c2, c3, c4 = chans
+        e = (24, 0, 0) if rgb == "small" else (24, 32, 48)
         self.l4 = cbr(c4, 96)
-        self.l3 = cbr(96 + c3, 64)
-        self.l2 = cbr(64 + c2, 48)
-        self.rgb = nn.Sequential(
-            cbr(3, 16),
-            nn.Conv2d(16, 24, 3, 2, 1, bias=False),
-            nn.BatchNorm2d(24),
-            nn.ReLU(inplace=True),
-        )
-        self.l1 = cbr(48 + c1 + 24, 32)
+        self.l3 = cbr(96 + c3 + e[2], 64)
+        self.l2 = cbr(64 + c2 + e[1], 48)
+        if rgb == "small":
+            # Spelt out (not `down`) so that older mask.pt files still load.
+            self.rgb = nn.Sequential(
+                cbr(3, 16),
+                nn.Conv2d(16, 24, 3, 2, 1, bias=False),
+                nn.BatchNorm2d(24),
+                nn.ReLU(inplace=True),
+            )
+        else:
+            self.rgb = nn.Sequential(cbr(3, 16), down(16, 24), cbr(24, 24))
+            self.rgb4 = nn.Sequential(down(24, 32), cbr(32, 32))
+            self.rgb8 = nn.Sequential(down(32, 48), cbr(48, 48))
+        self.l1 = cbr(48 + c1 + e[0], 32)
         self.l0 = cbr(32, 24)
         self.out = nn.Conv2d(24, 1, 1)
 
     def forward(self, f1, f2, f3, f4, image):
         up = lambda x: F.interpolate(x, scale_factor=2.0, mode="nearest")
+        r2 = self.rgb(image)
         x = self.l4(f4)
-        x = self.l3(torch.cat([up(x), f3], 1))
-        x = self.l2(torch.cat([up(x), f2], 1))
-        x = self.l1(torch.cat([up(x), f1, self.rgb(image)], 1))
+        if self.rgb_kind == "small":
+            x = self.l3(torch.cat([up(x), f3], 1))
+            x = self.l2(torch.cat([up(x), f2], 1))
+        else:
+            r4 = self.rgb4(r2)
+            r8 = self.rgb8(r4)
+            x = self.l3(torch.cat([up(x), f3, r8], 1))
+            x = self.l2(torch.cat([up(x), f2, r4], 1))
+        x = self.l1(torch.cat([up(x), f1, r2], 1))
         return self.out(self.l0(x))
 
 
@@ -151,9 +180,10 @@ def targets(depth, occlusion):
     return t[:, None], keep
 
 
-def load_set(paths, split, feat_model_path, names, limit=None):
+def load_set(paths, split, feat_model_path, names, limit=None, mirror=False):
     """Feature maps ``names`` (float16), the input, and targets of every unoccluded
-    crop of ``paths``."""
+    crop of ``paths``; with ``mirror`` also of each crop's mirror image (the
+    network's own features of it, so twice the crops)."""
     feats, tgts = [[] for _ in range(len(names) + 1)], []
     for p in paths:
         s = load_samples(p, split=split, need_depth=True)
@@ -162,14 +192,17 @@ def load_set(paths, split, feat_model_path, names, limit=None):
         idx = np.nonzero(keep)[0]
         if limit:
             idx = idx[:limit]
-        for a in range(0, len(idx), 256):
-            b = idx[a : a + 256]
-            x = cardlib.encode_rgb(s.rgb[b])
-            out = run_onnx(feat_model_path, x)
-            for k, name in enumerate(names):
-                feats[k].append(out[name].astype(np.float16))
-            feats[-1].append(x.astype(np.float16))
-        tgts.append(t[idx])
+        for flip in (False, True) if mirror else (False,):
+            for a in range(0, len(idx), 256):
+                b = idx[a : a + 256]
+                x = cardlib.encode_rgb(s.rgb[b])
+                if flip:
+                    x = np.ascontiguousarray(x[..., ::-1])
+                out = run_onnx(feat_model_path, x)
+                for k, name in enumerate(names):
+                    feats[k].append(out[name].astype(np.float16))
+                feats[-1].append(x.astype(np.float16))
+            tgts.append(t[idx][..., ::-1] if flip else t[idx])
     return [np.concatenate(f) for f in feats], np.concatenate(tgts)
 
 
@@ -253,6 +286,17 @@ def main(argv=None):
     ap.add_argument(
         "--decoder", help="graft this trained decoder (mask.pt of an earlier run) without training"
     )
+    ap.add_argument(
+        "--mirror",
+        action="store_true",
+        help="train on each crop and on its mirror image as well",
+    )
+    ap.add_argument(
+        "--rgb-branch",
+        choices=RGB_BRANCHES,
+        default="small",
+        help="the trainable branch on the input: small (two convs) or deep (an encoder of its own)",
+    )
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -268,14 +312,18 @@ def main(argv=None):
             a.epochs = 0
             ftr, ttr = None, np.zeros((0, 1, size // 2, size // 2), np.float32)
         else:
-            ftr, ttr = load_set(a.data, "train", fpath, names, a.limit)
+            ftr, ttr = load_set(a.data, "train", fpath, names, a.limit, a.mirror)
         fva, tva = load_set([a.val], "val", fpath, names, a.limit)
         os.remove(fpath)
     except (DataError, OSError, ValueError) as e:
         print(f"mask: {e}", file=sys.stderr)
         return 2
     print(f"features: {len(ttr)} train / {len(tva)} val crops in {time.time() - t0:.0f} s")
-    dec = MaskDecoder([c for _, c in feats])
+    if a.decoder:
+        prev = torch.load(a.decoder, map_location="cpu")
+        a.rgb_branch = prev.get("rgb_branch", "small")
+        a.mirror = bool(prev.get("mirror", False))
+    dec = MaskDecoder([c for _, c in feats], a.rgb_branch)
     opt = torch.optim.AdamW(dec.parameters(), lr=a.lr, weight_decay=1e-4)
     steps = a.epochs * ((len(ttr) + a.batch - 1) // a.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, a.lr, total_steps=max(steps, 1))
@@ -283,7 +331,6 @@ def main(argv=None):
     history, best, best_state = [], -1.0, None
     n_train, t_prev = len(ttr), 0.0
     if a.decoder:
-        prev = torch.load(a.decoder, map_location="cpu")
         dec.load_state_dict(prev["decoder"])
         best_state = prev["decoder"]
         best = evaluate(dec, fva, tva)["iou"]
@@ -319,6 +366,8 @@ def main(argv=None):
         {
             "decoder": best_state,
             "chans": [c for _, c in feats],
+            "rgb_branch": a.rgb_branch,
+            "mirror": a.mirror,
             "history": history,
             "train_crops": n_train,
             "seconds": t_prev + time.time() - t0,
@@ -351,7 +400,9 @@ def main(argv=None):
         card["outputs"]["mask"] = (
             f"[N,1,{size // 2},{size // 2}] logits of the object's visible silhouette over "
             "the whole crop (object where > 0); a decoder on the frozen backbone's "
-            "stride-2/4/8/16 features (tools/train/mask.py)"
+            "stride-2/4/8/16 features"
+            + (" and a trainable encoder of the input" if a.rgb_branch == "deep" else "")
+            + " (tools/train/mask.py)"
         )
     card.setdefault("training", {})
     if isinstance(card["training"], dict):
@@ -360,6 +411,8 @@ def main(argv=None):
             "train_crops": n_train,
             "val_crops": len(tva),
             "epochs": len(history),
+            "rgb_branch": a.rgb_branch,
+            "mirror": a.mirror,
             "lr": a.lr,
             "batch": a.batch,
             "seconds": round(t_prev + time.time() - t0, 1),
