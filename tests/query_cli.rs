@@ -269,26 +269,27 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // eval with tract on the shipped index and these crops, one JSON line per query to `rows`.
+    let eval_crops = |args: &[&str], rows: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+            .current_dir(root())
+            .arg("eval")
+            .arg("-i")
+            .arg(&shipped)
+            .arg("--queries")
+            .arg(crops.join("annotations.jsonl"))
+            .args(["--backend", "tract"])
+            .args(args)
+            .arg("--per-query")
+            .arg(rows)
+            .output()
+            .unwrap()
+    };
     let rows_path = dir.path().join("rows.jsonl");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .current_dir(root())
-        .arg("eval")
-        .arg("-i")
-        .arg(&shipped)
-        .arg("--queries")
-        .arg(crops.join("annotations.jsonl"))
-        .args([
-            "--backend",
-            "tract",
-            "--json",
-            "--refine",
-            "--setups",
-            "off,off-sil,ref-sil",
-        ])
-        .arg("--per-query")
-        .arg(&rows_path)
-        .output()
-        .unwrap();
+    let o = eval_crops(
+        &["--json", "--refine", "--setups", "off,off-sil,ref-sil"],
+        &rows_path,
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(
@@ -325,18 +326,10 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     // were chosen by better than the network's masks are fitted; the mask IoU
     // reported stays the network's.
     let true_rows = dir.path().join("rows-true.jsonl");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .current_dir(root())
-        .arg("eval")
-        .arg("-i")
-        .arg(&shipped)
-        .arg("--queries")
-        .arg(crops.join("annotations.jsonl"))
-        .args(["--backend", "tract", "--refine", "--true-mask"])
-        .args(["--setups", "off,off-sil", "--per-query"])
-        .arg(&true_rows)
-        .output()
-        .unwrap();
+    let o = eval_crops(
+        &["--refine", "--true-mask", "--setups", "off,off-sil"],
+        &true_rows,
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let truth = crate::read_jsonl(&true_rows);
     assert_eq!(truth.len(), rows.len());

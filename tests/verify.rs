@@ -417,44 +417,20 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     );
     assert!(viewdex::index::view_distances(&index, &q, 99, &ids).is_err());
     let empty: Bits = [0; silhouette::WORDS];
-    let silhouettes_only = refine(
-        &index,
-        &reranker,
-        row,
-        &empty,
-        &start,
-        Some(&q),
-        &Default::default(),
-    )
-    .unwrap();
+    let on_empty = |q: Option<&[f32]>, o: &RefineOptions| {
+        refine(&index, &reranker, row, &empty, &start, q, o).unwrap()
+    };
+    let silhouettes_only = on_empty(Some(&q), &Default::default());
     assert!(!silhouettes_only.moved, "{silhouettes_only:?}");
     let with_descriptor = RefineOptions {
         descriptor_weight: 1.0,
         ..Default::default()
     };
-    let f = refine(
-        &index,
-        &reranker,
-        row,
-        &empty,
-        &start,
-        Some(&q),
-        &with_descriptor,
-    )
-    .unwrap();
+    let f = on_empty(Some(&q), &with_descriptor);
     assert!(f.moved, "{f:?}");
     assert!(err(&f.rotation) < 10.0, "{}°", err(&f.rotation));
     // Without the crop's descriptor the weight has nothing to weigh.
-    let f = refine(
-        &index,
-        &reranker,
-        row,
-        &empty,
-        &start,
-        None,
-        &with_descriptor,
-    )
-    .unwrap();
+    let f = on_empty(None, &with_descriptor);
     assert!(!f.moved);
 }
 
