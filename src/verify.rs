@@ -268,7 +268,9 @@ pub struct RefineOptions {
     /// Weight of the crop's descriptor distance to the model's stored view
     /// against the IoU when picking the grid view (0 = silhouettes alone).
     /// A silhouette cannot tell a front from a back view of a left-right
-    /// symmetric object; the depth descriptor, which sees relief, can.
+    /// symmetric object; the depth descriptor sees relief, but it is not
+    /// trained to tell one model's views apart, and on the validation crops
+    /// it did not gain beyond noise (README), so it is off by default.
     pub descriptor_weight: f32,
 }
 
@@ -420,7 +422,7 @@ pub fn refine(
     );
     // The descriptor's cost of each view, and of the network's nearest one.
     let (cost, predicted_cost) = match descriptor {
-        Some(q) if opts.descriptor_weight > 0.0 && !views.is_empty() => {
+        Some(q) if opts.descriptor_weight > 0.0 && index.has_silhouettes() && !views.is_empty() => {
             let own = neighbourhood(&grid, &r_app, 0.0, 0.0);
             let mut ids = views.clone();
             ids.extend_from_slice(&own);
