@@ -197,6 +197,10 @@ pub struct EvalReport {
     pub mask_iou: Option<BTreeMap<String, f64>>,
     /// Candidates verified per query (Off+Sil / GT+Sil).
     pub verify_candidates_mean: f64,
+    /// Verification and refinement used the crops' true silhouettes
+    /// (`--true-mask`, a diagnostic), not the network's mask.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub true_mask: bool,
     /// One row per query, in file order (`eval --per-query`; not in the JSON report).
     #[serde(skip)]
     pub per_query: Vec<QueryRow>,
@@ -572,6 +576,7 @@ impl Tally {
             pose_refined_sym: refine.then_some(refined_sym),
             mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
             verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
+            true_mask: false,
             per_query: std::mem::take(&mut self.rows),
         }
     }
@@ -723,12 +728,14 @@ impl<'a> Evaluator<'a> {
         let mut mask = e.as_ref().and_then(|e| e.silhouette());
         if self.net.card.mask.is_some() || self.opts.true_mask {
             let truth = self.true_silhouette(ann, line, rec)?;
-            let iou = match (&truth, &mask) {
-                (Some(t), Some(m)) => crate::silhouette::iou(t, m) as f64,
-                _ => 0.0,
-            };
-            t.mask_ious.entry(category.into()).or_default().push(iou);
-            row.mask_iou = Some(iou);
+            if self.net.card.mask.is_some() {
+                let iou = match (&truth, &mask) {
+                    (Some(t), Some(m)) => crate::silhouette::iou(t, m) as f64,
+                    _ => 0.0,
+                };
+                t.mask_ious.entry(category.into()).or_default().push(iou);
+                row.mask_iou = Some(iou);
+            }
             if self.opts.true_mask && e.is_some() {
                 mask = truth;
             }
@@ -1120,7 +1127,9 @@ pub fn evaluate(
     for c in tally.specific.raw.keys() {
         models.insert(c.clone(), candidates(index, c)?);
     }
-    Ok(tally.report(ev.k_off(), opts.refine, models))
+    let mut report = tally.report(ev.k_off(), opts.refine, models);
+    report.true_mask = opts.true_mask;
+    Ok(report)
 }
 
 /// The distinct live models a query of `category` is matched against: those
@@ -1315,6 +1324,9 @@ pub fn markdown(r: &EvalReport) -> String {
             "Off+Sil verified {:.1} candidates per query\n",
             r.verify_candidates_mean
         );
+    }
+    if r.true_mask {
+        s += "Verification and refinement used each crop's true silhouette (--true-mask, a diagnostic), not the network's mask\n";
     }
     if r.pred_candidates_mean > 0.0 {
         s += &format!(

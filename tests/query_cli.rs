@@ -331,6 +331,9 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         &true_rows,
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The tables say so; the JSON report of an ordinary run has no such key.
+    assert!(String::from_utf8_lossy(&o.stdout).contains("true silhouette (--true-mask"));
+    assert!(j.get("true_mask").is_none(), "{j}");
     let truth = crate::read_jsonl(&true_rows);
     assert_eq!(truth.len(), rows.len());
     let mean_iou = |rs: &[serde_json::Value]| {
