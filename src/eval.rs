@@ -481,6 +481,7 @@ impl Tally {
         mut self,
         off_viewpoints: usize,
         refine: bool,
+        true_mask: bool,
         models: BTreeMap<String, usize>,
     ) -> EvalReport {
         let mut top1 = BTreeMap::new();
@@ -576,7 +577,7 @@ impl Tally {
             pose_refined_sym: refine.then_some(refined_sym),
             mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
             verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
-            true_mask: false,
+            true_mask,
             per_query: std::mem::take(&mut self.rows),
         }
     }
@@ -1127,9 +1128,7 @@ pub fn evaluate(
     for c in tally.specific.raw.keys() {
         models.insert(c.clone(), candidates(index, c)?);
     }
-    let mut report = tally.report(ev.k_off(), opts.refine, models);
-    report.true_mask = opts.true_mask;
-    Ok(report)
+    Ok(tally.report(ev.k_off(), opts.refine, opts.true_mask, models))
 }
 
 /// The distinct live models a query of `category` is matched against: those
@@ -1483,7 +1482,7 @@ mod tests {
             t
         };
         let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 4)]);
-        let r = tally().report(1, false, models);
+        let r = tally().report(1, false, false, models);
         assert_eq!(r.top1["Off"]["mean"], 0.5);
         assert_eq!(r.mean_crops.top1["Off"], 0.75);
         assert_eq!(r.chance_top1["a"], 0.5);
@@ -1502,7 +1501,7 @@ mod tests {
         assert!(!text.contains("at least 2 test models"), "{text}");
         // One model in "b": the multi-model mean is "a"'s alone.
         let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 1)]);
-        let r1 = tally().report(1, false, models);
+        let r1 = tally().report(1, false, false, models);
         assert!(
             markdown(&r1).contains(
                 "Top-1 mean over the 1 categories with at least 2 test models (a): \
@@ -1514,7 +1513,7 @@ mod tests {
         // A category whose models are all gone from the index has no chance
         // figure (not 1.0), and the means leave it out.
         let models = BTreeMap::from([("a".to_string(), 2), ("b".to_string(), 0)]);
-        let r0 = tally().report(1, false, models);
+        let r0 = tally().report(1, false, false, models);
         assert!(!r0.chance_top1.contains_key("b"), "{:?}", r0.chance_top1);
         assert_eq!(r0.chance_top1["mean"], 0.5);
         assert!((r0.mean_crops.chance_top1 - 0.5).abs() < 1e-12);

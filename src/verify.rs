@@ -423,16 +423,18 @@ pub fn refine(
     // The descriptor's cost of each view, and of the network's nearest one.
     let (cost, predicted_cost) = match descriptor {
         Some(q) if opts.descriptor_weight > 0.0 && index.has_silhouettes() && !views.is_empty() => {
-            let own = neighbourhood(&grid, &r_app, 0.0, 0.0);
-            let mut ids = views.clone();
-            ids.extend_from_slice(&own);
-            let d = crate::index::view_distances(index, q, row, &ids)?;
+            let d = crate::index::view_distances(index, q, row, &views)?;
             let d_min = d.iter().copied().fold(f32::INFINITY, f32::min).max(1e-6);
             let c: Vec<f32> = d
                 .iter()
                 .map(|x| opts.descriptor_weight * (x / d_min - 1.0))
                 .collect();
-            let own_cost = c.get(views.len()).copied().unwrap_or(0.0);
+            // The neighbourhood always holds the pose's nearest view.
+            let own = neighbourhood(&grid, &r_app, 0.0, 0.0);
+            let own_cost = own
+                .first()
+                .and_then(|o| views.iter().position(|v| v == o))
+                .map_or(0.0, |i| c[i]);
             (c, own_cost)
         }
         _ => (vec![0.0; views.len()], 0.0),

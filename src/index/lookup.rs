@@ -9,6 +9,7 @@ use super::format::Metric;
 use super::shard::Shard;
 use super::{Index, IndexError};
 use crate::search::hnsw::Searcher;
+use crate::search::rows::RowSource;
 use crate::search::topk::Hit;
 use crate::search::{exact, kernels::normalize};
 use rayon::prelude::*;
@@ -69,6 +70,35 @@ pub fn exact_range_rows(dim: usize) -> usize {
 /// See [`exact_range_rows`]: 16,384 rows of 128 values.
 pub const EXACT_RANGE_VALUES: usize = 1 << 21;
 
+/// `q` checked against `shard` (its length, finite values) and, for the
+/// cosine metric, normalised into `buf`: what a distance to its rows takes.
+fn prepared<'a>(
+    shard: &Shard,
+    q: &'a [f32],
+    buf: &'a mut Vec<f32>,
+) -> Result<&'a [f32], SearchError> {
+    if q.len() != shard.dim() {
+        return Err(SearchError::Dim {
+            file: shard.file.path.clone(),
+            expected: shard.dim(),
+            got: q.len(),
+        });
+    }
+    if let Some(index) = q.iter().position(|v| !v.is_finite()) {
+        return Err(SearchError::NotFinite {
+            file: shard.file.path.clone(),
+            index,
+        });
+    }
+    if shard.metric != Metric::Cosine {
+        return Ok(q);
+    }
+    buf.clear();
+    buf.extend_from_slice(q);
+    normalize(buf);
+    Ok(&buf[..])
+}
+
 /// Top-`k` of one query in one shard, optionally within rows `range`.
 pub fn search_shard(
     shard: &Shard,
@@ -79,27 +109,8 @@ pub fn search_shard(
     searcher: &mut Searcher,
 ) -> Result<Vec<Hit>, SearchError> {
     let file = || shard.file.path.clone();
-    if q.len() != shard.dim() {
-        return Err(SearchError::Dim {
-            file: file(),
-            expected: shard.dim(),
-            got: q.len(),
-        });
-    }
-    if let Some(index) = q.iter().position(|v| !v.is_finite()) {
-        return Err(SearchError::NotFinite {
-            file: file(),
-            index,
-        });
-    }
-    let mut qn;
-    let q = if shard.metric == Metric::Cosine {
-        qn = q.to_vec();
-        normalize(&mut qn);
-        &qn[..]
-    } else {
-        q
-    };
+    let mut qn = Vec::new();
+    let q = prepared(shard, q, &mut qn)?;
     let rows = shard.rows()?;
     let range = range.map(|(a, b)| (a as usize, b as usize));
     match method {
@@ -235,41 +246,39 @@ pub fn view_distances(
     row: u64,
     viewpoints: &[u32],
 ) -> Result<Vec<f32>, SearchError> {
-    let (s, local) = index.rows().locate(row).ok_or_else(|| SearchError::Row {
+    let missing = || SearchError::Row {
         file: index.dir.clone(),
         row,
-    })?;
+    };
+    let (s, local) = index.rows().locate(row).ok_or_else(missing)?;
     let seg = &index.segments[s as usize];
     if seg.is_deleted(local) {
-        return Err(SearchError::Row {
-            file: index.dir.clone(),
-            row,
-        });
+        return Err(missing());
     }
-    let n_views = seg.shards.len();
-    let mut searcher = Searcher::new();
+    let shard = |v: u32| {
+        seg.shards.get(v as usize).ok_or(SearchError::Viewpoint {
+            file: index.dir.clone(),
+            viewpoint: v,
+            n: seg.shards.len(),
+        })
+    };
+    let Some(&first) = viewpoints.first() else {
+        return Ok(Vec::new());
+    };
+    // One segment's shards share dimension and metric: the query is
+    // checked and normalised once.
+    let mut qn = Vec::new();
+    let q = prepared(shard(first)?, q, &mut qn)?;
+    let mut scratch = vec![0.0f32; q.len()];
     viewpoints
         .iter()
         .map(|&v| {
-            let shard = seg.shards.get(v as usize).ok_or(SearchError::Viewpoint {
-                file: index.dir.clone(),
-                viewpoint: v,
-                n: n_views,
-            })?;
-            let hits = search_shard(
-                shard,
-                q,
-                1,
-                Method::Exact,
-                Some((local, local + 1)),
-                &mut searcher,
-            )?;
-            hits.first()
-                .map(|h| h.distance)
-                .ok_or_else(|| SearchError::Row {
-                    file: index.dir.clone(),
-                    row,
-                })
+            let sh = shard(v)?;
+            let rows = sh.rows()?;
+            if local as usize >= rows.len() {
+                return Err(missing());
+            }
+            Ok(crate::with_rows!(rows, r => r.dist(sh.metric, q, local as usize, &mut scratch)))
         })
         .collect()
 }

@@ -32,6 +32,13 @@ impl SourceSum {
             crc32: crc32fast::hash(&bytes),
         })
     }
+
+    /// Whether the file at `path` now differs from this recorded sum. A file
+    /// that cannot be read now counts as unchanged: what was indexed stays
+    /// (`build-index --add`, and the demo's reuse of its index).
+    pub fn changed_at(&self, path: &Path) -> bool {
+        SourceSum::of_file(path).is_ok_and(|now| now != *self)
+    }
 }
 
 /// One row of the table (16 bytes).

@@ -211,14 +211,11 @@ fn classify(
         match have.get(&m.id) {
             None => plan.new.push(m.id.clone()),
             Some((_, None)) => plan.unknown += 1,
-            Some((_, Some(old))) => match SourceSum::of_file(&m.path) {
-                Ok(now) if now != *old => plan.changed.push(ChangedModel {
-                    id: m.id.clone(),
-                    path: m.path.to_string_lossy().into_owned(),
-                }),
-                // Unreadable now: kept as it was indexed.
-                _ => plan.unchanged += 1,
-            },
+            Some((_, Some(old))) if old.changed_at(&m.path) => plan.changed.push(ChangedModel {
+                id: m.id.clone(),
+                path: m.path.to_string_lossy().into_owned(),
+            }),
+            Some(_) => plan.unchanged += 1,
         }
     }
     Ok(plan)

@@ -103,11 +103,9 @@ fn changed_source(index: &Index) -> Result<Option<String>, IndexError> {
         let Some(old) = index.source_sum(row)? else {
             continue;
         };
-        let path = index.model(row)?.source_path.to_string();
-        if let Ok(now) = crate::pipeline::SourceSum::of_file(Path::new(&path)) {
-            if now != old {
-                return Ok(Some(path));
-            }
+        let path = index.model(row)?.source_path;
+        if old.changed_at(Path::new(path)) {
+            return Ok(Some(path.to_string()));
         }
     }
     Ok(None)

@@ -140,13 +140,8 @@ class MaskDecoder(nn.Module):
         self.l3 = cbr(96 + c3 + e[2], 64)
         self.l2 = cbr(64 + c2 + e[1], 48)
         if rgb == "small":
-            # Spelt out (not `down`) so that older mask.pt files still load.
-            self.rgb = nn.Sequential(
-                cbr(3, 16),
-                nn.Conv2d(16, 24, 3, 2, 1, bias=False),
-                nn.BatchNorm2d(24),
-                nn.ReLU(inplace=True),
-            )
+            # `down`'s layers unpacked: the parameter names older mask.pt files have.
+            self.rgb = nn.Sequential(cbr(3, 16), *down(16, 24))
         else:
             self.rgb = nn.Sequential(cbr(3, 16), down(16, 24), cbr(24, 24))
             self.rgb4 = nn.Sequential(down(24, 32), cbr(32, 32))
