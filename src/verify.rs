@@ -66,6 +66,8 @@ impl Default for VerifyOptions {
             mask: crate::pose::mask::MaskOptions {
                 mirror: false,
                 colour_weight: 1.0,
+                cut_weight: 0.0,
+                cut_iterations: 2,
             },
         }
     }

@@ -121,7 +121,7 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     let other = net.infer(&mirror, mb).unwrap();
     let mirror = MaskOptions {
         mirror: true,
-        colour_weight: 0.0,
+        ..MaskOptions::default()
     };
     let both = net.infer_with(&img, b, mirror).unwrap();
     assert_eq!(both.pose, one.pose);
@@ -152,8 +152,8 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
     // With a colour weight: the crop's own mask refined by its colours, at
     // the crop's resolution, as `colour_refine` makes it from the crop.
     let colour = MaskOptions {
-        mirror: false,
         colour_weight: 1.0,
+        ..MaskOptions::default()
     };
     let c = net.infer_with(&img, b, colour).unwrap();
     let side = net.card.input_size;

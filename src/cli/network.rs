@@ -418,6 +418,13 @@ pub struct VerifyArgs {
     /// this weight (0 = the network's mask alone; eval: the mask IoU too).
     #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().mask.colour_weight)]
     pub mask_colour: f32,
+    /// Verification and refinement: clean the mask by a GrabCut-style minimum
+    /// cut with this smoothness weight (0 = off; eval: the mask IoU too).
+    #[arg(long, value_name = "W", default_value_t = viewdex::verify::VerifyOptions::default().mask.cut_weight)]
+    pub mask_cut: f32,
+    /// … over this many rounds of colour histograms and cut.
+    #[arg(long, value_name = "N", default_value_t = viewdex::verify::VerifyOptions::default().mask.cut_iterations)]
+    pub mask_cut_iterations: u32,
 }
 
 impl VerifyArgs {
@@ -444,9 +451,11 @@ impl VerifyArgs {
             || !(0.0..=180.0).contains(&self.verify_elevation)
             || !(0.0..=1.0).contains(&self.verify_prior)
             || !(0.0..=10.0).contains(&self.mask_colour)
+            || !(0.0..=100.0).contains(&self.mask_cut)
+            || !(1..=10).contains(&self.mask_cut_iterations)
         {
             anyhow::bail!(
-                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --verify-prior in [0, 1], --mask-colour in [0, 10]"
+                "--verify-weight must be in [0, 1000], --verify-azimuth and --verify-elevation in [0, 180], --verify-prior in [0, 1], --mask-colour in [0, 10], --mask-cut in [0, 100], --mask-cut-iterations in [1, 10]"
             );
         }
         Ok(viewdex::verify::VerifyOptions {
@@ -458,6 +467,8 @@ impl VerifyArgs {
             mask: viewdex::pose::mask::MaskOptions {
                 mirror: self.mirror_mask,
                 colour_weight: self.mask_colour,
+                cut_weight: self.mask_cut,
+                cut_iterations: self.mask_cut_iterations,
             },
         })
     }

@@ -301,7 +301,8 @@ impl PoseNet {
     /// batch, and the mask is the mean of the two crops' logits, the second
     /// mirrored back (pose and descriptor stay the first crop's); with a
     /// colour weight the mask is refined by the crop's colours, at the crop's
-    /// resolution ([`super::mask::colour_refine`]).
+    /// resolution ([`super::mask::colour_refine`]), and with a cut weight
+    /// cleaned by a minimum cut ([`super::grabcut`]).
     pub fn infer_with(
         &self,
         image: &RgbImage,
@@ -367,12 +368,24 @@ impl PoseNet {
                 if mirror {
                     super::mask::mirror_mean(&mut data, &mirrored, n);
                 }
-                match mask_opts.colour_weight {
-                    w if w > 0.0 => match super::mask::colour_refine(&crop_img, &data, n, w) {
-                        Some(fine) => (Some(fine), s),
-                        None => (Some(data), m.size),
-                    },
-                    _ => (Some(data), m.size),
+                let w = mask_opts.colour_weight;
+                let fine = if mask_opts.cut_weight > 0.0 {
+                    super::grabcut::grabcut(
+                        &crop_img,
+                        &data,
+                        n,
+                        w,
+                        mask_opts.cut_weight,
+                        mask_opts.cut_iterations,
+                    )
+                } else if w > 0.0 {
+                    super::mask::colour_refine(&crop_img, &data, n, w)
+                } else {
+                    None
+                };
+                match fine {
+                    Some(fine) => (Some(fine), s),
+                    None => (Some(data), m.size),
                 }
             }
         };

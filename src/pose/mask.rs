@@ -28,6 +28,11 @@ pub struct MaskOptions {
     pub mirror: bool,
     /// Weight of the colour log-likelihood ratio added to the logits (0 = off).
     pub colour_weight: f32,
+    /// Smoothness weight of a GrabCut-style minimum cut over the refined mask
+    /// (0 = off; [`super::grabcut`]).
+    pub cut_weight: f32,
+    /// Rounds of colour histograms and cut, when the cut is on.
+    pub cut_iterations: u32,
 }
 
 /// Colour levels per channel of the histograms.
@@ -94,7 +99,30 @@ pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> 
         return None;
     }
     let p = upsample_probabilities(logits, n, side);
-    // Each pixel's colour bin, once for the histograms and the ratios.
+    let llr = colour_ratio(crop, |i| {
+        if p[i] > SURE_OBJECT {
+            Some(true)
+        } else if p[i] < SURE_BACKGROUND {
+            Some(false)
+        } else {
+            None
+        }
+    });
+    Some(
+        p.iter()
+            .zip(&llr)
+            .map(|(&q, &r)| {
+                let q = q.clamp(1e-4, 1.0 - 1e-4);
+                (q / (1.0 - q)).ln() + weight * r
+            })
+            .collect(),
+    )
+}
+
+/// Each pixel's colour log-likelihood ratio, ln P(colour | object) −
+/// ln P(colour | background), from histograms (8 levels a channel, +1 each)
+/// of the pixels `class` names object (`Some(true)`) or background.
+pub fn colour_ratio(crop: &RgbImage, class: impl Fn(usize) -> Option<bool>) -> Vec<f32> {
     let bin: Vec<usize> = crop
         .data
         .chunks_exact(3)
@@ -105,11 +133,11 @@ pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> 
         .collect();
     let bins = LEVELS * LEVELS * LEVELS;
     let (mut fg, mut bg) = (vec![1.0f32; bins], vec![1.0f32; bins]);
-    for (&q, &b) in p.iter().zip(&bin) {
-        if q > SURE_OBJECT {
-            fg[b] += 1.0;
-        } else if q < SURE_BACKGROUND {
-            bg[b] += 1.0;
+    for (i, &b) in bin.iter().enumerate() {
+        match class(i) {
+            Some(true) => fg[b] += 1.0,
+            Some(false) => bg[b] += 1.0,
+            None => {}
         }
     }
     let (nf, nb) = (fg.iter().sum::<f32>(), bg.iter().sum::<f32>());
@@ -118,15 +146,7 @@ pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> 
         .zip(&bg)
         .map(|(f, b)| (f / nf).ln() - (b / nb).ln())
         .collect();
-    Some(
-        p.iter()
-            .zip(&bin)
-            .map(|(&q, &b)| {
-                let q = q.clamp(1e-4, 1.0 - 1e-4);
-                (q / (1.0 - q)).ln() + weight * llr[b]
-            })
-            .collect(),
-    )
+    bin.iter().map(|&b| llr[b]).collect()
 }
 
 #[cfg(test)]

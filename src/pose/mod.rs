@@ -9,6 +9,7 @@
 //! `sz = +1 if i & 4 else −1` (x varies fastest). `tools/` uses the same order.
 
 pub mod estimate;
+pub mod grabcut;
 pub mod input;
 pub mod mask;
 pub mod pnp;
