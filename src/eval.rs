@@ -773,8 +773,12 @@ impl<'a> Evaluator<'a> {
             }
         }
         if self.opts.refine {
+            let evidence = mask.as_ref().map(|m| verify::Evidence {
+                mask: m,
+                descriptor: e.as_ref().map(|e| e.descriptor.as_slice()),
+            });
             let (r, refined) =
-                self.refined_rotation(e, off.as_deref(), mask.as_ref(), &tops, category, t)?;
+                self.refined_rotation(e, off.as_deref(), evidence, &tops, category, t)?;
             t.refined.push(category, r.as_ref(), &r_gt, order);
             row.refined_err_sym_deg = r.as_ref().map(sym_deg);
             if let Some(f) = &refined {
@@ -1061,7 +1065,7 @@ impl<'a> Evaluator<'a> {
         &self,
         e: &Option<PoseEstimate>,
         off: Option<&[u32]>,
-        mask: Option<&Bits>,
+        evidence: Option<verify::Evidence>,
         tops: &Tops,
         category: &str,
         t: &mut Tally,
@@ -1080,18 +1084,11 @@ impl<'a> Evaluator<'a> {
             }
             _ => Vec::new(),
         };
-        Ok(match (e, mask) {
-            (Some(e), Some(m)) if !rows.is_empty() => {
+        Ok(match (e, evidence) {
+            (Some(e), Some(ev)) if !rows.is_empty() => {
                 let start = Instant::now();
-                let f = verify::refine_any(
-                    self.index,
-                    r,
-                    &rows,
-                    m,
-                    &e.pose,
-                    Some(&e.descriptor),
-                    &self.opts.refine_with,
-                )?;
+                let f =
+                    verify::refine_any(self.index, r, &rows, &ev, &e.pose, &self.opts.refine_with)?;
                 t.refine.push(ms_since(start));
                 (Some(f.as_ref().map_or(e.pose.rotation, |f| f.rotation)), f)
             }

@@ -387,7 +387,7 @@ fn refine_top(
     net: &PoseNet,
     opts: &QueryOptions,
     reranker: Option<&Reranker>,
-    mask: Option<&Bits>,
+    evidence: Option<verify::Evidence>,
     estimate: &PoseEstimate,
     top: &[ModelHit],
 ) -> Result<Option<Refined>, QueryError> {
@@ -397,7 +397,7 @@ fn refine_top(
     let Some(r) = reranker else {
         return Err(QueryError::NoReranker);
     };
-    let Some(m) = mask else {
+    let Some(ev) = evidence else {
         return Err(QueryError::NoMask {
             model: net.model.path().to_path_buf(),
             refine: true,
@@ -411,9 +411,8 @@ fn refine_top(
         index,
         r,
         &rows,
-        m,
+        &ev,
         &estimate.pose,
-        Some(&estimate.descriptor),
         &opts.refine_with,
     )?)
 }
@@ -521,7 +520,11 @@ pub fn query(
         rerank(&mut hits)?
     };
     let t4 = Instant::now();
-    let refined = refine_top(index, net, opts, reranker, mask.as_ref(), &estimate, &hits)?;
+    let evidence = mask.as_ref().map(|m| verify::Evidence {
+        mask: m,
+        descriptor: Some(&estimate.descriptor),
+    });
+    let refined = refine_top(index, net, opts, reranker, evidence, &estimate, &hits)?;
     // With verification, the candidates are verified again around the refined
     // pose (a new search there), then re-ranked when asked.
     let (verified, online) = match (&mask, &refined) {

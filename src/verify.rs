@@ -276,6 +276,24 @@ pub struct RefineOptions {
     pub descriptor_weight: f32,
 }
 
+/// What refinement compares a model with: the crop's silhouette, and
+/// optionally its descriptor (`RefineOptions::descriptor_weight`).
+#[derive(Clone, Copy, Debug)]
+pub struct Evidence<'a> {
+    pub mask: &'a Bits,
+    pub descriptor: Option<&'a [f32]>,
+}
+
+impl<'a> Evidence<'a> {
+    /// The silhouette alone.
+    pub fn mask(mask: &'a Bits) -> Self {
+        Evidence {
+            mask,
+            descriptor: None,
+        }
+    }
+}
+
 impl Default for RefineOptions {
     /// Chosen on validation crops (README, *Render and compare*).
     fn default() -> Self {
@@ -336,20 +354,18 @@ pub struct Refined {
 
 /// Refines against each of `rows` (best candidate first, at most
 /// `opts.models` of them) and keeps the best-scoring result; `None` without rows.
-/// `descriptor` is the crop's (for `opts.descriptor_weight`).
 pub fn refine_any(
     index: &Index,
     reranker: &Reranker,
     rows: &[u64],
-    mask: &Bits,
+    evidence: &Evidence,
     pose: &Pose,
-    descriptor: Option<&[f32]>,
     opts: &RefineOptions,
 ) -> Result<Option<Refined>, RerankError> {
     let mut best: Option<Refined> = None;
     let mut renders = 0;
     for &row in rows.iter().take(opts.models.max(1)) {
-        let r = refine(index, reranker, row, mask, pose, descriptor, opts)?;
+        let r = refine(index, reranker, row, evidence, pose, opts)?;
         renders += r.renders;
         if best.as_ref().is_none_or(|b| r.score > b.score) {
             best = Some(r);
@@ -363,7 +379,7 @@ pub fn refine_any(
 /// around it with `reranker`'s renderer and mesh cache. Each view's IoU is
 /// lowered by `opts.prior_per_deg` per degree from the network's rotation.
 /// The network's rotation stays unless the best view's score beats its own
-/// IoU by `opts.min_gain`. With `descriptor` and `opts.descriptor_weight`,
+/// IoU by `opts.min_gain`. With a descriptor and `opts.descriptor_weight`,
 /// each grid view's score also loses `weight · (d / d_min − 1)`, `d` the
 /// descriptor's distance to the model's stored view and `d_min` the least
 /// over the views searched; the network's pose pays its nearest view's.
@@ -371,11 +387,11 @@ pub fn refine(
     index: &Index,
     reranker: &Reranker,
     row: u64,
-    mask: &Bits,
+    evidence: &Evidence,
     pose: &Pose,
-    descriptor: Option<&[f32]>,
     opts: &RefineOptions,
 ) -> Result<Refined, RerankError> {
+    let (mask, descriptor) = (evidence.mask, evidence.descriptor);
     let p = &index.manifest.params;
     let grid = p.grid;
     let to_app = apparent(&pose.translation);

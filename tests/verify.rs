@@ -11,7 +11,7 @@ use viewdex::index::{
     ModelEntry,
 };
 use viewdex::silhouette::{self, Bits};
-use viewdex::verify::View;
+use viewdex::verify::{Evidence, View};
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -322,7 +322,7 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         azimuth_span_deg: 30.0,
         ..Default::default()
     };
-    let f = refine(&index, &reranker, row, &mask, &start, None, &near).unwrap();
+    let f = refine(&index, &reranker, row, &Evidence::mask(&mask), &start, &near).unwrap();
     assert!(
         err(&f.rotation) > 45.0,
         "±30° cannot reach it: {}",
@@ -332,9 +332,8 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         &index,
         &reranker,
         row,
-        &mask,
+        &Evidence::mask(&mask),
         &start,
-        None,
         &RefineOptions::default(),
     )
     .unwrap();
@@ -349,7 +348,7 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         prior_per_deg: 0.05,
         ..Default::default()
     };
-    let f = refine(&index, &reranker, row, &mask, &start, None, &stiff).unwrap();
+    let f = refine(&index, &reranker, row, &Evidence::mask(&mask), &start, &stiff).unwrap();
     assert!(!f.moved);
     assert_eq!(f.rotation, start.rotation);
     // refine_any: of the six chairs, listed with the one the mask was drawn
@@ -364,9 +363,9 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     };
     let each: Vec<_> = rows
         .iter()
-        .map(|&r| refine(&index, &reranker, r, &mask, &start, None, &all).unwrap())
+        .map(|&r| refine(&index, &reranker, r, &Evidence::mask(&mask), &start, &all).unwrap())
         .collect();
-    let best = refine_any(&index, &reranker, &rows, &mask, &start, None, &all)
+    let best = refine_any(&index, &reranker, &rows, &Evidence::mask(&mask), &start, &all)
         .unwrap()
         .unwrap();
     assert_eq!(best.row, row);
@@ -377,16 +376,15 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         &index,
         &reranker,
         &rows,
-        &mask,
+        &Evidence::mask(&mask),
         &start,
-        None,
         &Default::default(),
     )
     .unwrap()
     .unwrap();
     assert_eq!((first.row, first.renders), (rows[0], each[0].renders));
     assert!(
-        refine_any(&index, &reranker, &[], &mask, &start, None, &all)
+        refine_any(&index, &reranker, &[], &Evidence::mask(&mask), &start, &all)
             .unwrap()
             .is_none()
     );
@@ -418,7 +416,11 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     assert!(viewdex::index::view_distances(&index, &q, 99, &ids).is_err());
     let empty: Bits = [0; silhouette::WORDS];
     let on_empty = |q: Option<&[f32]>, o: &RefineOptions| {
-        refine(&index, &reranker, row, &empty, &start, q, o).unwrap()
+        let ev = Evidence {
+            mask: &empty,
+            descriptor: q,
+        };
+        refine(&index, &reranker, row, &ev, &start, o).unwrap()
     };
     let silhouettes_only = on_empty(Some(&q), &Default::default());
     assert!(!silhouettes_only.moved, "{silhouettes_only:?}");
