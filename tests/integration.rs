@@ -68,6 +68,7 @@ mod search_hnsw;
 mod segments;
 mod serve;
 mod shipped_models;
+mod tools_pytest;
 mod verify;
 
 /// With `autotests = false`, a new file in `tests/` runs only once it is

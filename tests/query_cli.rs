@@ -98,6 +98,11 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         (&["--rerank", "1000000000000"][..], "1000000000000"),
         (&["--verify", "1000000000000"][..], "1000000000000"),
         (&["--mask-colour", "11"][..], "--mask-colour in [0, 10]"),
+        (&["--mask-cut", "101"][..], "--mask-cut in [0, 100]"),
+        (
+            &["--mask-cut-iterations", "0"][..],
+            "--mask-cut-iterations in [1, 10]",
+        ),
     ] {
         let o = q(extra);
         assert_eq!(o.status.code(), Some(2));

@@ -169,4 +169,18 @@ fn mirrored_mask_is_the_mean_of_the_crop_and_its_mirror_image() {
         sil(&m1, n),
         "the colours move the silhouette"
     );
+    // With a cut weight: the minimum cut over the same crop and logits, as
+    // `grabcut` makes it (labels ±LABEL_LOGIT at the crop's resolution).
+    let cut = MaskOptions {
+        colour_weight: 1.0,
+        cut_weight: 2.0,
+        cut_iterations: 2,
+        ..MaskOptions::default()
+    };
+    let g = net.infer_with(&img, b, cut).unwrap();
+    assert_eq!((g.mask_size, &g.pose), (side, &one.pose));
+    let want = viewdex::pose::grabcut::grabcut(&crop, &m1, n, 1.0, 2.0, 2).unwrap();
+    assert_eq!(g.mask.as_ref(), Some(&want));
+    let l = viewdex::pose::grabcut::LABEL_LOGIT;
+    assert!(want.iter().all(|v| v.abs() == l));
 }

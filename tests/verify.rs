@@ -322,7 +322,15 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         azimuth_span_deg: 30.0,
         ..Default::default()
     };
-    let f = refine(&index, &reranker, row, &Evidence::mask(&mask), &start, &near).unwrap();
+    let f = refine(
+        &index,
+        &reranker,
+        row,
+        &Evidence::mask(&mask),
+        &start,
+        &near,
+    )
+    .unwrap();
     assert!(
         err(&f.rotation) > 45.0,
         "±30° cannot reach it: {}",
@@ -348,7 +356,15 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         prior_per_deg: 0.05,
         ..Default::default()
     };
-    let f = refine(&index, &reranker, row, &Evidence::mask(&mask), &start, &stiff).unwrap();
+    let f = refine(
+        &index,
+        &reranker,
+        row,
+        &Evidence::mask(&mask),
+        &start,
+        &stiff,
+    )
+    .unwrap();
     assert!(!f.moved);
     assert_eq!(f.rotation, start.rotation);
     // refine_any: of the six chairs, listed with the one the mask was drawn
@@ -365,9 +381,16 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         .iter()
         .map(|&r| refine(&index, &reranker, r, &Evidence::mask(&mask), &start, &all).unwrap())
         .collect();
-    let best = refine_any(&index, &reranker, &rows, &Evidence::mask(&mask), &start, &all)
-        .unwrap()
-        .unwrap();
+    let best = refine_any(
+        &index,
+        &reranker,
+        &rows,
+        &Evidence::mask(&mask),
+        &start,
+        &all,
+    )
+    .unwrap()
+    .unwrap();
     assert_eq!(best.row, row);
     assert!(each.iter().all(|f| f.score <= best.score), "{each:?}");
     assert_eq!(best.renders, each.iter().map(|f| f.renders).sum::<usize>());

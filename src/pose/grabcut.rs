@@ -354,7 +354,11 @@ mod tests {
                 g.edge(a, b, ab, ba);
             }
             let f = g.max_flow(0, n - 1);
-            assert_eq!(f, brute_min_cut(n, &edges, 0, n - 1), "trial {trial}: {edges:?}");
+            assert_eq!(
+                f,
+                brute_min_cut(n, &edges, 0, n - 1),
+                "trial {trial}: {edges:?}"
+            );
             // The source side is a cut of that value.
             let src = g.source_side(0);
             assert!(src[0] && !src[n - 1]);
@@ -378,7 +382,8 @@ mod tests {
         let mut truth = vec![false; side * side];
         for y in 0..side {
             for x in 0..side {
-                let inside = (side / 4..3 * side / 4).contains(&x) && (side / 4..3 * side / 4).contains(&y);
+                let inside =
+                    (side / 4..3 * side / 4).contains(&x) && (side / 4..3 * side / 4).contains(&y);
                 truth[y * side + x] = inside;
                 let c = if inside { [200, 60, 40] } else { [40, 90, 180] };
                 crop.data[3 * (y * side + x)..3 * (y * side + x) + 3].copy_from_slice(&c);
