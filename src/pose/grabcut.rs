@@ -424,7 +424,7 @@ mod tests {
                 let (x, y) = (i % n, i / n);
                 let inside = (n / 4 - 1..3 * n / 4 + 1).contains(&x)
                     && (n / 4 - 1..3 * n / 4 + 1).contains(&y);
-                let flip = rng.next_u64() % 10 == 0;
+                let flip = rng.next_u64().is_multiple_of(10);
                 if inside != flip {
                     2.0
                 } else {
