@@ -318,33 +318,20 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     );
     let err = |r: &Matrix3<f64>| viewdex::camera::geodesic(r, &truth).to_degrees();
     assert!((err(&start.rotation) - 90.0).abs() < 1e-6);
+    // Refinement of the chair drawn from against the mask, from `start`.
+    let on_mask =
+        |o: &RefineOptions| refine(&index, &reranker, row, &Evidence::mask(&mask), &start, o);
     let near = RefineOptions {
         azimuth_span_deg: 30.0,
         ..Default::default()
     };
-    let f = refine(
-        &index,
-        &reranker,
-        row,
-        &Evidence::mask(&mask),
-        &start,
-        &near,
-    )
-    .unwrap();
+    let f = on_mask(&near).unwrap();
     assert!(
         err(&f.rotation) > 45.0,
         "±30° cannot reach it: {}",
         err(&f.rotation)
     );
-    let f = refine(
-        &index,
-        &reranker,
-        row,
-        &Evidence::mask(&mask),
-        &start,
-        &RefineOptions::default(),
-    )
-    .unwrap();
+    let f = on_mask(&RefineOptions::default()).unwrap();
     assert!(f.moved && f.iou > 0.9, "{f:?}");
     assert!(
         err(&f.rotation) < 5.0,
@@ -356,15 +343,7 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         prior_per_deg: 0.05,
         ..Default::default()
     };
-    let f = refine(
-        &index,
-        &reranker,
-        row,
-        &Evidence::mask(&mask),
-        &start,
-        &stiff,
-    )
-    .unwrap();
+    let f = on_mask(&stiff).unwrap();
     assert!(!f.moved);
     assert_eq!(f.rotation, start.rotation);
     // refine_any: of the six chairs, listed with the one the mask was drawn

@@ -312,6 +312,16 @@ pub fn keep_supported(labels: &mut [bool], side: usize, support: impl Fn(usize) 
 mod tests {
     use super::*;
 
+    /// The capacity of the edges from the source side `src` to the other.
+    fn cut_value(edges: &[(usize, usize, i64, i64)], src: &[bool]) -> i64 {
+        edges
+            .iter()
+            .map(|&(a, b, ab, ba)| {
+                (if src[a] && !src[b] { ab } else { 0 }) + (if src[b] && !src[a] { ba } else { 0 })
+            })
+            .sum()
+    }
+
     /// The minimum cut by enumerating every labelling of the inner nodes.
     fn brute_min_cut(n: usize, edges: &[(usize, usize, i64, i64)], s: usize, t: usize) -> i64 {
         let inner: Vec<usize> = (0..n).filter(|&v| v != s && v != t).collect();
@@ -322,14 +332,7 @@ mod tests {
             for (k, &v) in inner.iter().enumerate() {
                 src[v] = m >> k & 1 == 1;
             }
-            let c: i64 = edges
-                .iter()
-                .map(|&(a, b, ab, ba)| {
-                    (if src[a] && !src[b] { ab } else { 0 })
-                        + (if src[b] && !src[a] { ba } else { 0 })
-                })
-                .sum();
-            best = best.min(c);
+            best = best.min(cut_value(edges, &src));
         }
         best
     }
@@ -362,14 +365,7 @@ mod tests {
             // The source side is a cut of that value.
             let src = g.source_side(0);
             assert!(src[0] && !src[n - 1]);
-            let c: i64 = edges
-                .iter()
-                .map(|&(a, b, ab, ba)| {
-                    (if src[a] && !src[b] { ab } else { 0 })
-                        + (if src[b] && !src[a] { ba } else { 0 })
-                })
-                .sum();
-            assert_eq!(c, f, "trial {trial}");
+            assert_eq!(cut_value(&edges, &src), f, "trial {trial}");
         }
     }
 
