@@ -1,4 +1,4 @@
-//! Decoding diffuse textures (PNG, JPEG) into RGB8, and finding texture
+//! Decoding diffuse textures (PNG, JPEG, SGI) into RGB8, and finding texture
 //! files whose paths were written on another machine.
 
 use std::path::Path;
@@ -11,8 +11,8 @@ use super::Texture;
 /// 65535 × 65535 pixels, 17 GB of RGBA, and a failed allocation aborts).
 pub const MAX_IMAGE_PIXELS: u64 = 100_000_000;
 
-/// Decodes PNG or JPEG bytes (told apart by their magic bytes) into RGB8,
-/// refusing images over [`MAX_IMAGE_PIXELS`] from their headers.
+/// Decodes PNG, JPEG or SGI bytes (told apart by their magic bytes) into
+/// RGB8, refusing images over [`MAX_IMAGE_PIXELS`] from their headers.
 pub fn decode(bytes: &[u8]) -> Result<Texture, String> {
     decode_limited(bytes, MAX_IMAGE_PIXELS)
 }
@@ -25,9 +25,132 @@ pub fn decode_limited(bytes: &[u8], max_pixels: u64) -> Result<Texture, String> 
         decode_png(bytes, max_pixels)
     } else if bytes.starts_with(&[0xFF, 0xD8]) {
         decode_jpeg_limited(bytes, max_pixels)
+    } else if bytes.starts_with(&SGI_MAGIC) {
+        decode_sgi(bytes, max_pixels)
     } else {
-        Err("not a PNG or JPEG image".into())
+        Err("not a PNG, JPEG or SGI image".into())
     }
+}
+
+/// The SGI image format's magic number (474, big-endian): the `.rgb`/`.rgba`
+/// textures of AC3D models (TORCS cars among them).
+const SGI_MAGIC: [u8; 2] = [0x01, 0xDA];
+
+/// Decodes an SGI image (Haeberli's format: a 512-byte header, channels
+/// stored one after another, rows bottom to top; verbatim or run-length
+/// encoded per row) of 8 bits a channel: 1 channel is grey, 2 grey and
+/// alpha, 3 RGB, 4 RGBA (alpha dropped). Every offset and run is checked.
+fn decode_sgi(bytes: &[u8], max_pixels: u64) -> Result<Texture, String> {
+    let u16_at = |o: usize| {
+        bytes
+            .get(o..o + 2)
+            .map(|b| u16::from_be_bytes([b[0], b[1]]))
+    };
+    let u32_at = |o: usize| {
+        bytes
+            .get(o..o + 4)
+            .map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    if bytes.len() < 512 {
+        return Err("SGI: shorter than its 512-byte header".into());
+    }
+    let (storage, bpc) = (bytes[2], bytes[3]);
+    let dimension = u16_at(4).unwrap_or(0);
+    let (w, h) = (
+        u16_at(6).unwrap_or(0) as usize,
+        u16_at(8).unwrap_or(0) as usize,
+    );
+    let channels = match dimension {
+        1 | 2 => 1,
+        _ => u16_at(10).unwrap_or(0) as usize,
+    };
+    let h = if dimension == 1 { 1 } else { h };
+    if bpc != 1 {
+        return Err(format!("SGI: {bpc} bytes a channel (only 1 is read)"));
+    }
+    if !(1..=4).contains(&channels) {
+        return Err(format!("SGI: {channels} channels (1 to 4 are read)"));
+    }
+    if let Some(e) = over_limit("SGI", w as u64, h as u64, max_pixels) {
+        return Err(e);
+    }
+    // The data (verbatim) or the row tables (run-length) must be in the
+    // file before the planes are allocated.
+    let need = match storage {
+        0 => 512 + channels * w * h,
+        _ => 512 + 8 * channels * h,
+    };
+    if bytes.len() < need {
+        return Err(format!(
+            "SGI: {} bytes, its header's {w}×{h}×{channels} needs {need}",
+            bytes.len()
+        ));
+    }
+    // Planar, bottom row first: plane[c][(h − 1 − y) · w + x] is (x, y) from the top.
+    let mut planes = vec![0u8; channels * w * h];
+    match storage {
+        0 => {
+            planes.copy_from_slice(&bytes[512..need]);
+        }
+        1 => {
+            let rows = h * channels;
+            for r in 0..rows {
+                let start = u32_at(512 + 4 * r).ok_or("SGI: row table cut short")? as usize;
+                let len = u32_at(512 + 4 * (rows + r)).ok_or("SGI: row table cut short")? as usize;
+                let src = bytes
+                    .get(start..start.saturating_add(len))
+                    .ok_or_else(|| format!("SGI: row {r} lies outside the file"))?;
+                let row = &mut planes[r * w..(r + 1) * w];
+                unrle_row(src, row).map_err(|e| format!("SGI: row {r}: {e}"))?;
+            }
+        }
+        s => return Err(format!("SGI: unknown storage {s}")),
+    }
+    let mut rgb = vec![0u8; w * h * 3];
+    for y in 0..h {
+        for x in 0..w {
+            let at = |c: usize| planes[c * w * h + (h - 1 - y) * w + x];
+            let px = match channels {
+                1 | 2 => [at(0); 3],
+                _ => [at(0), at(1), at(2)],
+            };
+            rgb[3 * (y * w + x)..3 * (y * w + x) + 3].copy_from_slice(&px);
+        }
+    }
+    Ok(Texture {
+        width: w as u32,
+        height: h as u32,
+        rgb,
+    })
+}
+
+/// One run-length encoded SGI row into `row`: a count byte (low 7 bits; 0
+/// ends the row), then that many literal bytes when its high bit is set,
+/// else one byte repeated; the row must come out exactly full.
+fn unrle_row(src: &[u8], row: &mut [u8]) -> Result<(), String> {
+    let (mut i, mut o) = (0usize, 0usize);
+    while let Some(&c) = src.get(i) {
+        i += 1;
+        let n = (c & 0x7F) as usize;
+        if n == 0 {
+            break;
+        }
+        let dst = row
+            .get_mut(o..o + n)
+            .ok_or("a run goes past the end of the row")?;
+        if c & 0x80 != 0 {
+            dst.copy_from_slice(src.get(i..i + n).ok_or("a literal run is cut short")?);
+            i += n;
+        } else {
+            dst.fill(*src.get(i).ok_or("a repeat run is cut short")?);
+            i += 1;
+        }
+        o += n;
+    }
+    if o != row.len() {
+        return Err(format!("{o} of {} pixels", row.len()));
+    }
+    Ok(())
 }
 
 /// The error for an image of `w` × `h` pixels over `max`, or `None`.
@@ -293,6 +416,86 @@ mod tests {
         let grey = png_bytes(1, 2, png::ColorType::Grayscale, &[7, 9]);
         let t = decode(&grey).unwrap();
         assert_eq!(t.rgb, vec![7, 7, 7, 9, 9, 9]);
+    }
+
+    /// An SGI header: storage, dimension, width, height, channels.
+    fn sgi_header(storage: u8, dim: u16, w: u16, h: u16, z: u16) -> Vec<u8> {
+        let mut b = vec![0u8; 512];
+        b[..2].copy_from_slice(&SGI_MAGIC);
+        b[2] = storage;
+        b[3] = 1;
+        b[4..6].copy_from_slice(&dim.to_be_bytes());
+        b[6..8].copy_from_slice(&w.to_be_bytes());
+        b[8..10].copy_from_slice(&h.to_be_bytes());
+        b[10..12].copy_from_slice(&z.to_be_bytes());
+        b
+    }
+
+    #[test]
+    fn sgi_verbatim_and_run_length_images_decode_top_row_first() {
+        // 2×2 RGB, verbatim: planes R, G, B, each bottom row first.
+        let mut v = sgi_header(0, 3, 2, 2, 3);
+        v.extend_from_slice(&[1, 2, 3, 4]); // R: bottom (1, 2), top (3, 4)
+        v.extend_from_slice(&[10, 20, 30, 40]);
+        v.extend_from_slice(&[100, 110, 120, 130]);
+        let t = decode(&v).unwrap();
+        assert_eq!((t.width, t.height), (2, 2));
+        assert_eq!(t.rgb, vec![3, 30, 120, 4, 40, 130, 1, 10, 100, 2, 20, 110]);
+        // 3×1 grey and alpha, run-length encoded: grey row "7 7 9" as a
+        // repeat run of two and a literal run of one; alpha row "255 × 3".
+        let mut r = sgi_header(1, 3, 3, 1, 2);
+        let rows: [&[u8]; 2] = [&[0x02, 7, 0x81, 9, 0], &[0x03, 255, 0]];
+        let table = 512 + 4 * 4;
+        let mut offs = Vec::new();
+        let mut data = Vec::new();
+        for row in rows {
+            offs.push((table + data.len()) as u32);
+            data.extend_from_slice(row);
+        }
+        for o in &offs {
+            r.extend_from_slice(&o.to_be_bytes());
+        }
+        for row in rows {
+            r.extend_from_slice(&(row.len() as u32).to_be_bytes());
+        }
+        r.extend_from_slice(&data);
+        let t = decode(&r).unwrap();
+        assert_eq!(t.rgb, vec![7, 7, 7, 7, 7, 7, 9, 9, 9]);
+        // Broken tables and runs are errors that say where, never panics.
+        let mut bad = r.clone();
+        bad[512..516].copy_from_slice(&u32::MAX.to_be_bytes());
+        assert!(decode(&bad).unwrap_err().contains("row 0"));
+        let mut long = r.clone();
+        long[table] = 0x05; // a repeat run of 5 in a row of 3
+        assert!(decode(&long).unwrap_err().contains("past the end"));
+        let mut short = r.clone();
+        short[table + 2] = 0; // "7 7" then the end: 2 of 3 pixels
+        assert!(decode(&short).unwrap_err().contains("2 of 3"));
+        assert!(decode(&v[..520]).unwrap_err().contains("needs 524"));
+        assert!(decode(&v[..100]).unwrap_err().contains("header"));
+        let mut deep = v.clone();
+        deep[3] = 2;
+        assert!(decode(&deep).unwrap_err().contains("2 bytes"));
+        let huge = sgi_header(0, 3, 65535, 65535, 3);
+        assert!(decode_limited(&huge, 1000)
+            .unwrap_err()
+            .contains("over the limit"));
+        let mut odd = sgi_header(0, 3, 2, 2, 5);
+        odd.extend_from_slice(&[0; 20]);
+        assert!(decode(&odd).unwrap_err().contains("5 channels"));
+        // Any byte of either file changed, or the file cut anywhere: an
+        // image or an error, never a panic.
+        let mut rng = crate::rng::Rng::new(11);
+        for file in [&v, &r] {
+            for _ in 0..2000 {
+                let mut m = file.clone();
+                let i = rng.below(m.len() as u64) as usize;
+                m[i] = rng.next_u64() as u8;
+                let cut = rng.below(m.len() as u64 + 1) as usize;
+                let _ = decode(&m);
+                let _ = decode(&m[..cut]);
+            }
+        }
     }
 
     #[test]
