@@ -236,6 +236,10 @@ pub struct QueryRow {
     pub refined: Option<verify::Refined>,
     /// The model the refinement matched best (of `--refine-models` candidates).
     pub refined_model_id: Option<String>,
+    /// This query's network and refinement times (ms), for the tails of the
+    /// report's percentiles (a refinement's first render of a model loads it).
+    pub network_ms: Option<f64>,
+    pub refine_ms: Option<f64>,
 }
 
 /// How the Pred setup picks its candidates.
@@ -721,6 +725,7 @@ impl<'a> Evaluator<'a> {
             agnostic_err_sym_deg: rot(&posed.agnostic).as_ref().map(sym_deg),
             viewpoint_deg: rot(e).as_ref().map(vp_deg),
             true_viewpoint_deg: vp_deg(&r_gt),
+            network_ms: t.network.last().copied(),
             ..Default::default()
         };
         t.specific.push(category, rot(e).as_ref(), &r_gt, order);
@@ -777,8 +782,10 @@ impl<'a> Evaluator<'a> {
                 mask: m,
                 descriptor: e.as_ref().map(|e| e.descriptor.as_slice()),
             });
+            let timed = t.refine.len();
             let (r, refined) =
                 self.refined_rotation(e, off.as_deref(), evidence, &tops, category, t)?;
+            row.refine_ms = t.refine.get(timed).copied();
             t.refined.push(category, r.as_ref(), &r_gt, order);
             row.refined_err_sym_deg = r.as_ref().map(sym_deg);
             if let Some(f) = &refined {

@@ -216,6 +216,9 @@ fn eval_reports_pose_and_top1_tables() {
             _ => panic!("raw and symmetry-aware errors come together: {r}"),
         }
         assert!(r["refined"].is_null(), "no --refine: {r}");
+        // Each query's own network time; no refinement, no refinement time.
+        assert!(r["network_ms"].as_f64().is_some_and(|ms| ms >= 0.0), "{r}");
+        assert!(r["refine_ms"].is_null(), "{r}");
     }
     // The per-query rows agree with the report: Off's hits counted from them.
     let hits = rows

@@ -317,6 +317,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     for r in &rows {
         assert!(r["refined"]["renders"].as_u64().unwrap() > 0, "{r}");
         assert!(r["refined_model_id"].is_string(), "{r}");
+        assert!(r["refine_ms"].as_f64().is_some_and(|ms| ms >= 0.0), "{r}");
         let (net, refined) = (r["err_sym_deg"].as_f64(), r["refined_err_sym_deg"].as_f64());
         assert!(net.is_some() && refined.is_some(), "{r}");
         if r["refined"]["moved"] == false {
