@@ -410,28 +410,36 @@ pub fn refine(
         opts.prior_per_deg * crate::camera::rotation::geodesic(r, &r_app).to_degrees() as f32
     };
     let mut renders = 0usize;
-    let mut render_iou = |r: &Matrix3<f64>| -> Result<f32, RerankError> {
-        let centred = Pose::new(*r, Vector3::new(0.0, 0.0, grid.distance));
-        let cam =
-            frame_pose(&mesh, &centred, p.render_size, p.framing_margin as f64).map_err(|e| {
-                RerankError::Model {
-                    path: path(),
-                    message: format!("framing: {e}"),
-                }
-            })?;
-        let d = reranker
+    // One render call per batch of views: the renderer's per-call work (an
+    // open-mesh check over every edge) then runs once, not once a view.
+    let mut render_ious = |rs: &[Matrix3<f64>]| -> Result<Vec<f32>, RerankError> {
+        let cams = rs
+            .iter()
+            .map(|r| {
+                let centred = Pose::new(*r, Vector3::new(0.0, 0.0, grid.distance));
+                frame_pose(&mesh, &centred, p.render_size, p.framing_margin as f64).map_err(|e| {
+                    RerankError::Model {
+                        path: path(),
+                        message: format!("framing: {e}"),
+                    }
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let ds = reranker
             .renderer()
-            .depth(&mesh, std::slice::from_ref(&cam))
+            .depth(&mesh, &cams)
             .map_err(|e| RerankError::Model {
                 path: path(),
                 message: format!("render: {e}"),
-            })?
-            .remove(0);
-        renders += 1;
-        Ok(silhouette::from_depth(&d).map_or(0.0, |s| silhouette::iou(mask, &s)))
+            })?;
+        renders += ds.len();
+        Ok(ds
+            .iter()
+            .map(|d| silhouette::from_depth(d).map_or(0.0, |s| silhouette::iou(mask, &s)))
+            .collect())
     };
     let pred = pascal::viewpoint_from_opencv_rotation(&r_app, grid.distance);
-    let predicted_iou = render_iou(&r_app)?;
+    let predicted_iou = render_ious(&[r_app])?[0];
     let views = neighbourhood(
         &grid,
         &r_app,
@@ -485,28 +493,33 @@ pub fn refine(
         }
     }
     let centre = best.2;
-    // Coarse: ±6° in azimuth and elevation, 3° apart; fine: ±1.5° and ±3° in-plane.
+    // Coarse: ±6° in azimuth and elevation, 3° apart; fine: ±1.5° and ±3° in-plane
+    // around the coarse best. Each stage's views are rendered in one batch and
+    // scored in the order they were listed.
     for (steps, da, dt) in [(2i32, 3.0f64, 0.0f64), (1, 1.5, 3.0)] {
         let c = if steps == 2 { centre } else { best.2 };
+        let mut stage = Vec::new();
         for i in -steps..=steps {
             for j in -steps..=steps {
                 for k in [-1i32, 0, 1] {
                     if (k != 0 && dt == 0.0) || (i == 0 && j == 0 && k == 0) {
                         continue;
                     }
-                    let v = Viewpoint {
+                    stage.push(Viewpoint {
                         azimuth: c.azimuth + (i as f64 * da).to_radians(),
                         elevation: c.elevation + (j as f64 * da).to_radians(),
                         theta: c.theta + (k as f64 * dt).to_radians(),
                         distance: c.distance,
-                    };
-                    let r = rot(&v);
-                    let iou = render_iou(&r)?;
-                    let score = iou - penalty(&r) - centre_cost;
-                    if score > best.0 {
-                        best = (score, iou, v);
-                    }
+                    });
                 }
+            }
+        }
+        let rs: Vec<Matrix3<f64>> = stage.iter().map(rot).collect();
+        let ious = render_ious(&rs)?;
+        for ((v, r), iou) in stage.into_iter().zip(&rs).zip(ious) {
+            let score = iou - penalty(r) - centre_cost;
+            if score > best.0 {
+                best = (score, iou, v);
             }
         }
     }
