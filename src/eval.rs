@@ -236,8 +236,8 @@ pub struct QueryRow {
     pub refined: Option<verify::Refined>,
     /// The model the refinement matched best (of `--refine-models` candidates).
     pub refined_model_id: Option<String>,
-    /// This query's network and refinement times (ms), for the tails of the
-    /// report's percentiles (a refinement's first render of a model loads it).
+    /// This query's network and refinement times (ms): which crops make the
+    /// tails of the report's percentiles.
     pub network_ms: Option<f64>,
     pub refine_ms: Option<f64>,
 }

@@ -229,7 +229,7 @@ pub fn cut(crop: &RgbImage, unary: &[f32], lambda: f32) -> Vec<bool> {
 /// GrabCut over the network's `n × n` logits and `crop` (`side × side`):
 /// `iterations` rounds of histograms (from the network's sure pixels first,
 /// then from the last cut's labels), unary, cut. Logits ±[`LABEL_LOGIT`] at the
-/// crop's resolution; `None` where [`super::mask::colour_refine`] refuses.
+/// crop's resolution; `None` where [`super::mask::colour_evidence`] refuses.
 pub fn grabcut(
     crop: &RgbImage,
     logits: &[f32],
@@ -238,13 +238,15 @@ pub fn grabcut(
     lambda: f32,
     iterations: u32,
 ) -> Option<Vec<f32>> {
-    let mut unary = super::mask::colour_refine(crop, logits, n, colour_weight)?;
-    let prior = super::mask::colour_refine(crop, logits, n, 0.0)?;
-    let mut labels = cut(crop, &unary, lambda);
-    for _ in 1..iterations.max(1) {
-        let llr = super::mask::colour_ratio(crop, |i| Some(labels[i]));
-        for (i, u) in unary.iter_mut().enumerate() {
-            *u = prior[i] + colour_weight * llr[i];
+    let (prior, mut llr) = super::mask::colour_evidence(crop, logits, n)?;
+    let mut unary = vec![0.0f32; prior.len()];
+    let mut labels = Vec::new();
+    for round in 0..iterations.max(1) {
+        if round > 0 {
+            llr = super::mask::colour_ratio(crop, |i| Some(labels[i]));
+        }
+        for ((u, &l), &r) in unary.iter_mut().zip(&prior).zip(&llr) {
+            *u = l + colour_weight * r;
         }
         labels = cut(crop, &unary, lambda);
     }

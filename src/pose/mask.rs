@@ -89,6 +89,21 @@ pub fn upsample_probabilities(logits: &[f32], n: usize, side: usize) -> Vec<f32>
 /// (`side × side`), from the network's `n × n` logits. `None` when the crop's
 /// size is not `side` (nothing to refine with).
 pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> Option<Vec<f32>> {
+    let (prior, llr) = colour_evidence(crop, logits, n)?;
+    Some(
+        prior
+            .iter()
+            .zip(&llr)
+            .map(|(&l, &r)| l + weight * r)
+            .collect(),
+    )
+}
+
+/// What [`colour_refine`] adds up, each `side × side` over `crop`: the
+/// network's mask as logits at the crop's resolution (probabilities clamped
+/// to [10⁻⁴, 1 − 10⁻⁴]), and each pixel's colour ratio from the pixels the
+/// network is sure of; `None` as there.
+pub fn colour_evidence(crop: &RgbImage, logits: &[f32], n: usize) -> Option<(Vec<f32>, Vec<f32>)> {
     let side = crop.width as usize;
     if n == 0
         || side == 0
@@ -108,15 +123,14 @@ pub fn colour_refine(crop: &RgbImage, logits: &[f32], n: usize, weight: f32) -> 
             None
         }
     });
-    Some(
-        p.iter()
-            .zip(&llr)
-            .map(|(&q, &r)| {
-                let q = q.clamp(1e-4, 1.0 - 1e-4);
-                (q / (1.0 - q)).ln() + weight * r
-            })
-            .collect(),
-    )
+    let prior = p
+        .iter()
+        .map(|&q| {
+            let q = q.clamp(1e-4, 1.0 - 1e-4);
+            (q / (1.0 - q)).ln()
+        })
+        .collect();
+    Some((prior, llr))
 }
 
 /// Each pixel's colour log-likelihood ratio, ln P(colour | object) −
