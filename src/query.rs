@@ -30,6 +30,8 @@ pub enum QueryError {
     Rerank(#[from] RerankError),
     #[error(transparent)]
     NotPaired(#[from] Box<NotPaired>),
+    #[error(transparent)]
+    FrontBack(#[from] crate::frontback::FrontBackError),
     #[error("{0}")]
     Mismatch(String),
     /// Verification asked of an index without silhouettes.
@@ -220,6 +222,9 @@ pub struct QueryResult {
     /// The pose refined against the top model (with `refine`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refined: Option<Refined>,
+    /// The front–back check of the refined pose (with a check loaded).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub front_back: Option<crate::frontback::FrontBack>,
     /// Set pixels of the predicted silhouette (of 32×32 after framing), when
     /// the network has a mask output.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -390,9 +395,9 @@ fn refine_top(
     evidence: Option<verify::Evidence>,
     estimate: &PoseEstimate,
     top: &[ModelHit],
-) -> Result<Option<Refined>, QueryError> {
+) -> Result<(Option<Refined>, Option<crate::frontback::FrontBack>), QueryError> {
     if !opts.refine {
-        return Ok(None);
+        return Ok((None, None));
     }
     let Some(r) = reranker else {
         return Err(QueryError::NoReranker);
@@ -404,15 +409,13 @@ fn refine_top(
         });
     };
     let rows: Vec<u64> = top.iter().map(|h| h.row).collect();
-    if rows.is_empty() {
-        return Ok(None);
-    }
-    Ok(verify::refine_any(
+    Ok(crate::frontback::refine_checked(
         index,
         r,
         &rows,
         &ev,
-        &estimate.pose,
+        estimate,
+        net.front_back.as_ref(),
         &opts.refine_with,
     )?)
 }
@@ -524,7 +527,7 @@ pub fn query(
         mask: m,
         descriptor: Some(&estimate.descriptor),
     });
-    let refined = refine_top(index, net, opts, reranker, evidence, &estimate, &hits)?;
+    let (refined, front_back) = refine_top(index, net, opts, reranker, evidence, &estimate, &hits)?;
     // With verification, the candidates are verified again around the refined
     // pose (a new search there), then re-ranked when asked.
     let (verified, online) = match (&mask, &refined) {
@@ -560,6 +563,7 @@ pub fn query(
             .collect(),
         results,
         refined,
+        front_back,
         mask_area: mask.as_ref().map(crate::silhouette::area),
         timings: Timings {
             pose_ms: ms(t0, t1),

@@ -55,6 +55,7 @@ mod procgen;
 mod query_cli;
 mod ray_build;
 mod render_agree;
+mod render_annotations;
 mod render_cpu;
 mod render_cpu_cli;
 mod render_cpu_framing;

@@ -18,6 +18,7 @@ mod network;
 mod pose;
 mod query;
 mod render;
+mod render_annotations;
 mod scan;
 mod serve;
 mod values;

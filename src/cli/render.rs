@@ -34,15 +34,17 @@ pub struct Args {
     viewdex render chair.obj --azimuth 30 --elevation 15 -o chair.png\n  \
     viewdex render chair.obj --azimuth 30 --elevation 15 --depth-vis -o chair-vis.png\n  \
     viewdex render chair.obj --azimuth 200 --elevation 10 --mode rgb --background 40,40,40 -o c.png\n  \
-    viewdex render chair.obj --grid --grid-spec az=30,el=0:60:30 --depth-vis -o sheet.png")]
+    viewdex render chair.obj --grid --grid-spec az=30,el=0:60:30 --depth-vis -o sheet.png\n  \
+    viewdex render --annotations crops/annotations.jsonl --object-turn 180 --size 64 -o twins/")]
 pub struct Flags {
     /// Model file: OBJ (+MTL), glTF 2.0 or GLB.
-    pub model: PathBuf,
+    #[arg(required_unless_present = "annotations")]
+    pub model: Option<PathBuf>,
     /// Azimuth in degrees (0 = the object's front).
-    #[arg(long, allow_hyphen_values = true, required_unless_present = "grid")]
+    #[arg(long, allow_hyphen_values = true, required_unless_present_any = ["grid", "annotations"])]
     pub azimuth: Option<f64>,
     /// Elevation in degrees (positive = from above).
-    #[arg(long, allow_hyphen_values = true, required_unless_present = "grid")]
+    #[arg(long, allow_hyphen_values = true, required_unless_present_any = ["grid", "annotations"])]
     pub elevation: Option<f64>,
     /// In-plane rotation in degrees (Pascal3D+ theta).
     #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
@@ -96,7 +98,28 @@ pub struct Flags {
     /// Keep triangles facing away from the camera (for open or badly wound meshes).
     #[arg(long)]
     pub no_cull: bool,
-    /// Output PNG.
+    /// Render each crop of an annotations JSONL (`gen-queries`, Blender) again: its model's
+    /// depth under the crop's own K, R, t (the object turned by --object-turn about its up
+    /// axis), at --size px, into the folder --output as NNNNNN.png (the record's line).
+    /// Existing files are kept, so a killed run resumes.
+    #[arg(long, conflicts_with_all = ["model", "grid", "azimuth", "elevation"])]
+    pub annotations: Option<PathBuf>,
+    /// With --annotations: degrees the object is turned about its own up axis (+Z) before
+    /// rendering (180: the front–back twin of the annotated pose).
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        default_value_t = 0.0,
+        requires = "annotations"
+    )]
+    pub object_turn: f64,
+    /// With --annotations: place and size each object as this pose network sees
+    /// the crop (its PnP translation and predicted box, the mesh stretched to
+    /// that box, as the front–back check renders a hypothesis) instead of the
+    /// annotated t and the mesh as it is; --size must be the network's input size.
+    #[arg(long, value_name = "FILE", requires = "annotations")]
+    pub pose_model: Option<PathBuf>,
+    /// Output PNG (the output folder with --annotations).
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
 }
@@ -152,6 +175,12 @@ fn parse_background(s: &str) -> Result<Background> {
 
 pub fn run(args: Args) -> Result<i32> {
     let args = *args.flags;
+    if let Some(a) = &args.annotations {
+        return super::render_annotations::run(a, &args);
+    }
+    let Some(model_path) = args.model.clone() else {
+        bail!("a model file is needed without --annotations");
+    };
     let grid = GridSpec::parse(&args.grid_spec).context("--grid-spec")?;
     let up = parse_axis(&args.up).context("--up")?;
     let front = parse_axis(&args.front).context("--front")?;
@@ -222,19 +251,19 @@ pub fn run(args: Args) -> Result<i32> {
     };
 
     let model = mesh::load(
-        &args.model,
+        &model_path,
         &LoadOptions {
             axes,
             load_textures: rgb,
             ..Default::default()
         },
     )
-    .with_context(|| format!("loading {}", args.model.display()))?;
+    .with_context(|| format!("loading {}", model_path.display()))?;
     let cameras = viewpoints
         .iter()
         .map(|v| framing::frame_viewpoint(&model.mesh, v, args.size, args.margin))
         .collect::<Result<Vec<_>, _>>()
-        .with_context(|| format!("framing {}", args.model.display()))?;
+        .with_context(|| format!("framing {}", model_path.display()))?;
     let renderer = make_renderer(args.renderer.into(), !args.no_cull)?;
     let started = Instant::now();
     let out = &args.output;
@@ -245,7 +274,7 @@ pub fn run(args: Args) -> Result<i32> {
         1
     };
     let sep = if args.grid { 2 } else { 0 };
-    let ctx = || format!("rendering {}", args.model.display());
+    let ctx = || format!("rendering {}", model_path.display());
     let what = if let Some(shading) = &shading {
         let imgs = renderer
             .rgb(&model.mesh, &cameras, shading)
