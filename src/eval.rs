@@ -104,8 +104,6 @@ pub enum EvalError {
     /// A silhouette setup asked of an index without silhouettes.
     #[error("{} has no silhouettes (built before them or without them): rebuild it for Off+Sil / GT+Sil", index.display())]
     NoSilhouettes { index: PathBuf },
-    #[error(transparent)]
-    FrontBack(#[from] crate::frontback::FrontBackError),
     #[error("{0}")]
     Verify(String),
 }
@@ -242,9 +240,6 @@ pub struct QueryRow {
     /// tails of the report's percentiles.
     pub network_ms: Option<f64>,
     pub refine_ms: Option<f64>,
-    /// The front–back check's scores and choice (with `--front-back`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub front_back: Option<crate::frontback::FrontBack>,
 }
 
 /// How the Pred setup picks its candidates.
@@ -788,9 +783,8 @@ impl<'a> Evaluator<'a> {
                 descriptor: e.as_ref().map(|e| e.descriptor.as_slice()),
             });
             let timed = t.refine.len();
-            let (r, refined, fb) =
+            let (r, refined) =
                 self.refined_rotation(e, off.as_deref(), evidence, &tops, category, t)?;
-            row.front_back = fb;
             row.refine_ms = t.refine.get(timed).copied();
             t.refined.push(category, r.as_ref(), &r_gt, order);
             row.refined_err_sym_deg = r.as_ref().map(sym_deg);
@@ -1082,14 +1076,7 @@ impl<'a> Evaluator<'a> {
         tops: &Tops,
         category: &str,
         t: &mut Tally,
-    ) -> Result<
-        (
-            Option<Matrix3<f64>>,
-            Option<verify::Refined>,
-            Option<crate::frontback::FrontBack>,
-        ),
-        EvalError,
-    > {
+    ) -> Result<(Option<Matrix3<f64>>, Option<verify::Refined>), EvalError> {
         let r = self.reranker.ok_or(EvalError::NoReranker)?;
         let range = self.index.category_range(category);
         let n = self.opts.refine_with.models.max(1);
@@ -1107,24 +1094,13 @@ impl<'a> Evaluator<'a> {
         Ok(match (e, evidence) {
             (Some(e), Some(ev)) if !rows.is_empty() => {
                 let start = Instant::now();
-                let (f, d) = crate::frontback::refine_checked(
-                    self.index,
-                    r,
-                    &rows,
-                    &ev,
-                    e,
-                    self.net.front_back.as_ref(),
-                    &self.opts.refine_with,
-                )?;
+                let f =
+                    verify::refine_any(self.index, r, &rows, &ev, &e.pose, &self.opts.refine_with)?;
                 t.refine.push(ms_since(start));
-                (
-                    Some(f.as_ref().map_or(e.pose.rotation, |f| f.rotation)),
-                    f,
-                    d,
-                )
+                (Some(f.as_ref().map_or(e.pose.rotation, |f| f.rotation)), f)
             }
-            (Some(e), _) => (Some(e.pose.rotation), None, None),
-            _ => (None, None, None),
+            (Some(e), _) => (Some(e.pose.rotation), None),
+            _ => (None, None),
         })
     }
 }

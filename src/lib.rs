@@ -15,7 +15,6 @@ pub mod camera;
 pub mod dataset;
 pub mod embed;
 pub mod eval;
-pub mod frontback;
 pub mod index;
 pub mod mesh;
 pub mod overlay;

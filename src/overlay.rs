@@ -567,7 +567,6 @@ mod tests {
             crop_size: 0,
             mask: None,
             mask_size: 0,
-            input: Vec::new(),
         }
     }
 

@@ -30,8 +30,6 @@ pub enum QueryError {
     Rerank(#[from] RerankError),
     #[error(transparent)]
     NotPaired(#[from] Box<NotPaired>),
-    #[error(transparent)]
-    FrontBack(#[from] crate::frontback::FrontBackError),
     #[error("{0}")]
     Mismatch(String),
     /// Verification asked of an index without silhouettes.
@@ -222,9 +220,6 @@ pub struct QueryResult {
     /// The pose refined against the top model (with `refine`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refined: Option<Refined>,
-    /// The front–back check of the refined pose (with a check loaded).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub front_back: Option<crate::frontback::FrontBack>,
     /// Set pixels of the predicted silhouette (of 32×32 after framing), when
     /// the network has a mask output.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -395,9 +390,9 @@ fn refine_top(
     evidence: Option<verify::Evidence>,
     estimate: &PoseEstimate,
     top: &[ModelHit],
-) -> Result<(Option<Refined>, Option<crate::frontback::FrontBack>), QueryError> {
+) -> Result<Option<Refined>, QueryError> {
     if !opts.refine {
-        return Ok((None, None));
+        return Ok(None);
     }
     let Some(r) = reranker else {
         return Err(QueryError::NoReranker);
@@ -409,13 +404,15 @@ fn refine_top(
         });
     };
     let rows: Vec<u64> = top.iter().map(|h| h.row).collect();
-    Ok(crate::frontback::refine_checked(
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    Ok(verify::refine_any(
         index,
         r,
         &rows,
         &ev,
-        estimate,
-        net.front_back.as_ref(),
+        &estimate.pose,
         &opts.refine_with,
     )?)
 }
@@ -527,7 +524,7 @@ pub fn query(
         mask: m,
         descriptor: Some(&estimate.descriptor),
     });
-    let (refined, front_back) = refine_top(index, net, opts, reranker, evidence, &estimate, &hits)?;
+    let refined = refine_top(index, net, opts, reranker, evidence, &estimate, &hits)?;
     // With verification, the candidates are verified again around the refined
     // pose (a new search there), then re-ranked when asked.
     let (verified, online) = match (&mask, &refined) {
@@ -563,7 +560,6 @@ pub fn query(
             .collect(),
         results,
         refined,
-        front_back,
         mask_area: mask.as_ref().map(crate::silhouette::area),
         timings: Timings {
             pose_ms: ms(t0, t1),

@@ -274,13 +274,6 @@ pub struct RefineOptions {
     /// trained to tell one model's views apart, and on the validation crops
     /// it did not gain beyond noise (README), so it is off by default.
     pub descriptor_weight: f32,
-    /// With a front–back check loaded beside the pose network
-    /// ([`crate::frontback`]): score the twin must beat the pose by to
-    /// replace it.
-    pub front_back_margin: f32,
-    /// … checking the network's pose before refinement (the twin then
-    /// refined) instead of the refined pose after it.
-    pub front_back_first: bool,
 }
 
 /// What refinement compares a model with: the crop's silhouette, and
@@ -313,8 +306,6 @@ impl Default for RefineOptions {
             reverify: false,
             reverify_azimuth_deg: 40.0,
             descriptor_weight: 0.0,
-            front_back_margin: 0.0,
-            front_back_first: false,
         }
     }
 }
@@ -328,12 +319,11 @@ impl RefineOptions {
             && (0.0..=1.0).contains(&self.prior_per_deg)
             && (1..=64).contains(&self.models)
             && (0.0..=180.0).contains(&self.reverify_azimuth_deg)
-            && (0.0..=10.0).contains(&self.descriptor_weight)
-            && (-100.0..=100.0).contains(&self.front_back_margin);
+            && (0.0..=10.0).contains(&self.descriptor_weight);
         if ok {
             Ok(())
         } else {
-            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64], --reverify-azimuth in [0, 180], --refine-descriptor in [0, 10], --front-back-margin in [-100, 100]".into())
+            Err("--refine-min-gain must be in [0, 1], --refine-azimuth and --refine-elevation in [0, 180], --refine-prior in [0, 1], --refine-models in [1, 64], --reverify-azimuth in [0, 180], --refine-descriptor in [0, 10]".into())
         }
     }
 }

@@ -10,7 +10,6 @@ use viewdex::render::image_io;
 fn viewdex(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_viewdex"))
         .args(args)
-        .env("VIEWDEX_MODEL_DIR", "fixtures/models")
         .output()
         .unwrap()
 }
@@ -167,10 +166,7 @@ fn broken_records_are_skipped_finished_ones_kept_and_bad_flags_refused() {
     // Refused flags exit 2 with the reason.
     for (extra, want) in [
         (&["--object-turn", "nan"][..], "--object-turn"),
-        (
-            &["--pose-model", "fixtures/models/pose.onnx", "--size", "32"][..],
-            "input size",
-        ),
+        (&["--size", "0"][..], "--size"),
     ] {
         let r = run(extra);
         assert_eq!(r.status.code(), Some(2), "{}", text(&r));
@@ -190,51 +186,4 @@ fn broken_records_are_skipped_finished_ones_kept_and_bad_flags_refused() {
         "x.png",
     ]);
     assert_eq!(r.status.code(), Some(2), "{}", text(&r));
-}
-
-#[test]
-fn the_pose_network_places_the_object_where_it_sees_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let ann = annotations(dir.path(), 6);
-    let out = dir.path().join("net");
-    let r = viewdex(&[
-        "render",
-        "--annotations",
-        ann.to_str().unwrap(),
-        "--pose-model",
-        "fixtures/models/pose.onnx",
-        "--size",
-        "64",
-        "--renderer",
-        "cpu",
-        "--depth-scale",
-        "1000",
-        "-o",
-        out.to_str().unwrap(),
-    ]);
-    let t = text(&r);
-    assert!(r.status.success(), "{t}");
-    assert!(t.contains("wrote 6 depth images"), "{t}");
-    let records: Vec<serde_json::Value> = std::fs::read_to_string(&ann)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    // The network's box and translation are close to the truth, not equal.
-    let (mut ious, mut exact) = (Vec::new(), 0);
-    for (i, rec) in records.iter().enumerate() {
-        let truth = depth(Path::new(rec["depth"].as_str().unwrap()));
-        let placed = depth(&out.join(format!("{i:06}.png")));
-        let (iou, dz) = agreement(&truth, &placed);
-        ious.push(iou);
-        if iou > 0.999 && dz < 1e-4 {
-            exact += 1;
-        }
-    }
-    let mean = ious.iter().sum::<f64>() / ious.len() as f64;
-    assert!(mean > 0.6, "mean IoU {mean} ({ious:?})");
-    assert!(
-        exact < 6,
-        "every render equals the truth: the network was not used"
-    );
 }

@@ -167,7 +167,6 @@ fn rerender_check(collection: &Path, axes: &[&str]) {
             crop_size: a["image_size"].as_u64().unwrap() as u32,
             mask: None,
             mask_size: 0,
-            input: Vec::new(),
         };
         let cat = a["category"].as_str().unwrap();
         let (lo, hi) = index.category_range(cat).unwrap();

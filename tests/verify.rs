@@ -490,7 +490,6 @@ fn reverification_around_the_refined_pose_picks_the_model_that_fits_there() {
         crop_size: 64,
         mask: None,
         mask_size: 0,
-        input: Vec::new(),
     };
     let opts = VerifyOptions {
         weight: 0.1,

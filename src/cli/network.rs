@@ -171,11 +171,6 @@ pub struct PoseNetArgs {
     /// Inference engine: ONNX Runtime when found, else pure-Rust tract.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
-    /// A front–back check trained on this pose network (`flip.onnx`, its card
-    /// beside it): with refinement, a pose and its twin turned 180° about the
-    /// object's up axis are rendered into the crop and the better-scoring kept.
-    #[arg(long, value_name = "FILE")]
-    pub front_back: Option<PathBuf>,
 }
 
 impl PoseNetArgs {
@@ -193,14 +188,8 @@ impl PoseNetArgs {
                 .network("pose.onnx", "pass --model-dir or --pose-model")?,
         };
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let net = PoseNet::load(&model, self.backend.into(), threads)
-            .with_context(|| format!("loading {}", model.display()))?;
-        match &self.front_back {
-            None => Ok(net),
-            Some(p) => net
-                .with_front_back(p, self.backend.into(), threads)
-                .with_context(|| format!("loading the front–back check {}", p.display())),
-        }
+        PoseNet::load(&model, self.backend.into(), threads)
+            .with_context(|| format!("loading {}", model.display()))
     }
 }
 
@@ -414,14 +403,6 @@ pub struct VerifyArgs {
     /// view against its silhouette IoU (0 = silhouettes alone).
     #[arg(long, value_name = "W", default_value_t = viewdex::verify::RefineOptions::default().descriptor_weight)]
     pub refine_descriptor: f32,
-    /// With refinement and a front–back check (--front-back): the score its
-    /// twin must beat the refined pose by to replace it.
-    #[arg(long, value_name = "S", allow_hyphen_values = true, default_value_t = viewdex::verify::RefineOptions::default().front_back_margin)]
-    pub front_back_margin: f32,
-    /// With refinement and a front–back check: check the network's pose before
-    /// refinement (the winner is refined) instead of the refined pose.
-    #[arg(long)]
-    pub front_back_first: bool,
     /// With refinement and verification: verify the candidates again around the
     /// refined pose (eval: the Ref+Sil setup).
     #[arg(long)]
@@ -458,8 +439,6 @@ impl VerifyArgs {
             reverify: self.reverify,
             reverify_azimuth_deg: self.reverify_azimuth,
             descriptor_weight: self.refine_descriptor,
-            front_back_margin: self.front_back_margin,
-            front_back_first: self.front_back_first,
         };
         o.check().map_err(anyhow::Error::msg)?;
         Ok(o)

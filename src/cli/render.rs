@@ -113,12 +113,6 @@ pub struct Flags {
         requires = "annotations"
     )]
     pub object_turn: f64,
-    /// With --annotations: place and size each object as this pose network sees
-    /// the crop (its PnP translation and predicted box, the mesh stretched to
-    /// that box, as the front–back check renders a hypothesis) instead of the
-    /// annotated t and the mesh as it is; --size must be the network's input size.
-    #[arg(long, value_name = "FILE", requires = "annotations")]
-    pub pose_model: Option<PathBuf>,
     /// Output PNG (the output folder with --annotations).
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,

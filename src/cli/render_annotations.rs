@@ -4,9 +4,9 @@
 //!
 //! Why: a learned check of a pose hypothesis needs the depth of the *wrong*
 //! pose a crop is confused with (its front–back twin, `--object-turn 180`)
-//! beside the true one, framed exactly as the crop is; and a crop folder
-//! written by another renderer (Blender) can be compared with ours pixel for
-//! pixel. Records are grouped by model so that each mesh loads once; a
+//! beside the true one, framed exactly as the crop is (README, "A learned
+//! front–back check"); and a crop folder written by another renderer
+//! (Blender) can be compared with ours pixel for pixel. Records are grouped by model so that each mesh loads once; a
 //! record whose model or fields are broken is reported and skipped; existing
 //! outputs are kept, so a killed run resumes.
 
@@ -16,25 +16,20 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use nalgebra::{Matrix3, Vector3};
+use viewdex::camera::rotation::rot_z;
 use viewdex::camera::Pose;
-use viewdex::embed::BackendChoice;
-use viewdex::frontback::turned;
 use viewdex::mesh::{self, LoadOptions};
-use viewdex::pose::estimate::{framed_box, PoseNet};
-use viewdex::pose::pnp::Intrinsics;
 use viewdex::render::{framing, image_io};
 use viewdex::synth::Annotation;
 
 use super::render::{make_renderer, Flags};
 
-/// One record to draw: its line (0-based, the output's stem), camera, and
-/// the box the mesh is stretched to (with a pose network).
+/// One record to draw: its line (0-based, the output's stem) and camera.
 struct Job {
     line: usize,
     r: Matrix3<f64>,
     t: Vector3<f64>,
     k: [f64; 4],
-    dims: Option<[f32; 3]>,
 }
 
 /// The model file a record names: as written when it exists (absolute, or
@@ -93,9 +88,12 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
         let frame = framing::fit_box(&whole, args.size, 0.0)?;
         let k = frame.crop_intrinsics([a.k[0][0], a.k[1][1], a.k[0][2], a.k[1][2]]);
         let r = Matrix3::from_fn(|i, j| a.r[i][j]);
-        if !(k.iter().all(|v| v.is_finite()) && k[0] > 0.0 && k[1] > 0.0)
-            || !r.iter().chain(a.t.iter()).all(|v| v.is_finite())
-        {
+        let finite = k
+            .iter()
+            .chain(r.iter())
+            .chain(a.t.iter())
+            .all(|v| v.is_finite());
+        if !(finite && k[0] > 0.0 && k[1] > 0.0) {
             eprintln!(
                 "{}:{}: skipped: K, R or t is not finite (or a focal length ≤ 0)",
                 path.display(),
@@ -109,14 +107,11 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
             .or_default()
             .push(Job {
                 line,
-                r: turned(&r, args.object_turn),
+                // The object turned about its own up axis (+Z) first.
+                r: r * rot_z(args.object_turn.to_radians()),
                 t: Vector3::from(a.t),
                 k,
-                dims: None,
             });
-    }
-    if let Some(p) = &args.pose_model {
-        place_by_network(p, path, dir, &text, args.size, &mut by_model, &mut skipped)?;
     }
     let todo: usize = by_model.values().map(Vec::len).sum();
     let renderer = make_renderer(args.renderer.into(), !args.no_cull)?;
@@ -146,21 +141,7 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
                 )
             })
             .collect();
-        // Stretched meshes differ per record: one call each.
-        let rendered = if jobs.iter().any(|j| j.dims.is_some()) {
-            jobs.iter()
-                .zip(&cams)
-                .map(|(j, c)| {
-                    let m = framing::mesh_with_dims(&loaded.mesh, j.dims.unwrap_or([0.0; 3]));
-                    renderer
-                        .depth(&m, std::slice::from_ref(c))
-                        .map(|mut v| v.remove(0))
-                })
-                .collect()
-        } else {
-            renderer.depth(&loaded.mesh, &cams)
-        };
-        let imgs = match rendered {
+        let imgs = match renderer.depth(&loaded.mesh, &cams) {
             Ok(i) => i,
             Err(e) => {
                 eprintln!(
@@ -213,66 +194,4 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
     } else {
         0
     })
-}
-
-/// Replaces each job's translation, camera and box by what `pose_model`
-/// makes of its crop (category head, the crop as `eval` gives it); a record
-/// whose crop cannot be read or whose PnP fails is reported and dropped.
-fn place_by_network(
-    pose_model: &Path,
-    path: &Path,
-    dir: &Path,
-    text: &str,
-    size: u32,
-    by_model: &mut BTreeMap<PathBuf, Vec<Job>>,
-    skipped: &mut usize,
-) -> Result<()> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let net = PoseNet::load(pose_model, BackendChoice::Auto, threads)
-        .with_context(|| format!("loading {}", pose_model.display()))?;
-    if net.card.input_size != size {
-        bail!(
-            "--size {size} must be the pose network's input size ({}) with --pose-model",
-            net.card.input_size
-        );
-    }
-    let lines: Vec<&str> = text.lines().collect();
-    for jobs in by_model.values_mut() {
-        let mut kept = Vec::with_capacity(jobs.len());
-        for mut j in jobs.drain(..) {
-            let a: Annotation = serde_json::from_str(lines[j.line])?;
-            let placed = (|| -> Result<_, String> {
-                let img = image_io::read_rgb_png(&dir.join(&a.image)).map_err(|e| e.to_string())?;
-                let inf = net
-                    .infer(&img, framed_box(img.width, img.height))
-                    .map_err(|e| e.to_string())?;
-                let head = net
-                    .head_of(Some(a.category.as_str()))
-                    .or_else(|_| net.head_of(None))
-                    .map_err(|e| e.to_string())?;
-                let k = Intrinsics {
-                    fx: a.k[0][0],
-                    fy: a.k[1][1],
-                    cx: a.k[0][2],
-                    cy: a.k[1][2],
-                };
-                inf.solve(head, Some(a.category.as_str()), &k)
-                    .map_err(|e| e.to_string())
-            })();
-            match placed {
-                Ok(e) => {
-                    j.t = e.pose.translation;
-                    j.k = [e.crop_k.fx, e.crop_k.fy, e.crop_k.cx, e.crop_k.cy];
-                    j.dims = Some(e.dims.map(|d| d as f32));
-                    kept.push(j);
-                }
-                Err(e) => {
-                    eprintln!("{}:{}: skipped: {e}", path.display(), j.line + 1);
-                    *skipped += 1;
-                }
-            }
-        }
-        *jobs = kept;
-    }
-    Ok(())
 }

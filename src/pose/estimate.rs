@@ -82,11 +82,6 @@ pub struct PoseEstimate {
     pub mask: Option<Vec<f32>>,
     #[serde(skip)]
     pub mask_size: u32,
-    /// The network's input for this crop (the card's RGB encoding, 3 × side²):
-    /// what a later check of a pose hypothesis compares renders with
-    /// ([`crate::frontback`]). Empty where no network saw the crop.
-    #[serde(skip)]
-    pub input: Vec<f32>,
 }
 
 impl PoseEstimate {
@@ -225,27 +220,9 @@ pub struct PoseNet {
     /// taken as its partner and that network's checksum, once
     /// `crate::query::pair_old_card` has found it.
     pub old_card_partner: Option<(PathBuf, String)>,
-    /// The front–back check trained on this network's features, when loaded
-    /// ([`PoseNet::with_front_back`]).
-    pub front_back: Option<crate::frontback::FrontBackNet>,
 }
 
 impl PoseNet {
-    /// With the front–back check at `path` (its card must name this
-    /// network's checksum).
-    pub fn with_front_back(
-        mut self,
-        path: &Path,
-        backend: BackendChoice,
-        threads: usize,
-    ) -> Result<Self, crate::frontback::FrontBackError> {
-        let pose_path = self.model.path().to_path_buf();
-        self.front_back = Some(crate::frontback::FrontBackNet::load(
-            path, &pose_path, backend, threads,
-        )?);
-        Ok(self)
-    }
-
     /// Loads `path` and the model card beside it (`.json`).
     pub fn load(path: &Path, backend: BackendChoice, threads: usize) -> Result<Self, PoseError> {
         let card = ModelCard::load(&ModelCard::path_for(path))?;
@@ -260,7 +237,6 @@ impl PoseNet {
             model: OnnxModel::load(path, backend, threads)?,
             card,
             old_card_partner: None,
-            front_back: None,
         })
     }
 
@@ -349,7 +325,6 @@ impl PoseNet {
             }
         }
         let mut outs = self.model.run(&input, [batch, 3, side, side])?;
-        input.truncate(3 * side * side);
         let mut take = |name: &str| {
             outs.iter()
                 .position(|o| o.name == name)
@@ -422,7 +397,6 @@ impl PoseNet {
             image_size: [image.width, image.height],
             mask,
             mask_size,
-            input,
         })
     }
 }
@@ -440,8 +414,6 @@ pub struct Inference {
     /// its own, or made from them as `mask::MaskOptions` says.
     pub mask: Option<Vec<f32>>,
     pub mask_size: u32,
-    /// The network's input (the first crop's, 3 × side², encoded).
-    pub input: Vec<f32>,
 }
 
 impl Inference {
@@ -495,7 +467,6 @@ impl Inference {
             crop_size: self.crop_size,
             mask: self.mask.clone(),
             mask_size: self.mask_size,
-            input: self.input.clone(),
         })
     }
 }
@@ -647,7 +618,6 @@ mod tests {
             image_size: [64, 64],
             mask: None,
             mask_size: 0,
-            input: Vec::new(),
         }
         .solve(12, None, &k)
         .unwrap();
@@ -693,7 +663,6 @@ mod tests {
             image_size: [64, 64],
             mask: None,
             mask_size: 0,
-            input: Vec::new(),
         };
         let identity = CropTransform {
             scale: 1.0,

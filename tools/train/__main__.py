@@ -1,5 +1,5 @@
 """python -m tools.train
-{pose,descriptor,mask,flip,average,from-onnx,export,eval,bench,pascal3d,shapenet,all} …"""
+{pose,descriptor,mask,average,from-onnx,export,eval,bench,pascal3d,shapenet,all} …"""
 
 import argparse
 import json
@@ -18,7 +18,6 @@ def main(argv=None):
         "pascal3d",
         "shapenet",
         "mask",
-        "flip",
     ):
         mod = {
             "average": "average",
@@ -29,7 +28,6 @@ def main(argv=None):
             "pascal3d": "pascal3d",
             "shapenet": "shapenet",
             "mask": "mask",
-            "flip": "flip",
         }[argv[0]]
         import importlib
 
