@@ -167,6 +167,7 @@ fn broken_records_are_skipped_finished_ones_kept_and_bad_flags_refused() {
     for (extra, want) in [
         (&["--object-turn", "nan"][..], "--object-turn"),
         (&["--size", "0"][..], "--size"),
+        (&["--mode", "rgb"][..], "depth only"),
     ] {
         let r = run(extra);
         assert_eq!(r.status.code(), Some(2), "{}", text(&r));

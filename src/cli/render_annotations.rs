@@ -22,7 +22,7 @@ use viewdex::mesh::{self, LoadOptions};
 use viewdex::render::{framing, image_io};
 use viewdex::synth::Annotation;
 
-use super::render::{make_renderer, Flags};
+use super::render::{make_renderer, Flags, Mode};
 
 /// One record to draw: its line (0-based, the output's stem) and camera.
 struct Job {
@@ -47,6 +47,9 @@ fn model_file(dir: &Path, p: &str) -> PathBuf {
 pub fn run(path: &Path, args: &Flags) -> Result<i32> {
     if args.size == 0 || args.size > 4096 {
         bail!("--size {} must be in 1..=4096", args.size);
+    }
+    if args.mode != Mode::Depth || args.depth_vis {
+        bail!("--annotations writes 16-bit depth only (no --mode rgb, no --depth-vis)");
     }
     if !args.object_turn.is_finite() {
         bail!("--object-turn {} must be finite", args.object_turn);
