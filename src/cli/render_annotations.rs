@@ -119,9 +119,11 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
     let todo: usize = by_model.values().map(Vec::len).sum();
     let renderer = make_renderer(args.renderer.into(), !args.no_cull)?;
     let started = Instant::now();
-    let mut done = 0usize;
+    // Written, and handled (written or skipped here): progress counts the latter.
+    let (mut done, mut handled) = (0usize, 0usize);
     let mut last_report = Instant::now();
     for (model, jobs) in &by_model {
+        handled += jobs.len();
         let loaded = match mesh::load(model, &LoadOptions::default()) {
             Ok(m) => m,
             Err(e) => {
@@ -161,8 +163,8 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
             // Written under a temporary name and renamed: a kill never leaves
             // a half-written file that a resumed run would keep.
             let tmp = out.join(format!(".{:06}.png.tmp", j.line));
-            // A depth beyond the PNG's range is this record's problem (a far
-            // PnP translation): reported and skipped. Any other write error
+            // A depth beyond the PNG's range is this record's problem (an
+            // object far from the camera): reported and skipped. Any other write error
             // (a full disk) stops the run.
             if let Err(e) = image_io::depth_to_u16(img, args.depth_scale) {
                 eprintln!("{}:{}: skipped: {e}", path.display(), j.line + 1);
@@ -176,10 +178,10 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
             done += 1;
         }
         if last_report.elapsed().as_secs_f64() > 5.0 {
-            let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            let rate = handled as f64 / started.elapsed().as_secs_f64().max(1e-9);
             eprintln!(
-                "render: {done}/{todo} crops, {rate:.1} crops/s, ETA {:.0} s",
-                (todo - done) as f64 / rate.max(1e-9)
+                "render: {handled}/{todo} crops, {rate:.1} crops/s, ETA {:.0} s",
+                (todo - handled) as f64 / rate.max(1e-9)
             );
             last_report = Instant::now();
         }
