@@ -172,7 +172,7 @@ pub fn run(args: Args) -> Result<i32> {
     if let Some(a) = &args.annotations {
         return super::render_annotations::run(a, &args);
     }
-    let Some(model_path) = args.model.clone() else {
+    let Some(model_path) = &args.model else {
         bail!("a model file is needed without --annotations");
     };
     let grid = GridSpec::parse(&args.grid_spec).context("--grid-spec")?;
@@ -245,7 +245,7 @@ pub fn run(args: Args) -> Result<i32> {
     };
 
     let model = mesh::load(
-        &model_path,
+        model_path,
         &LoadOptions {
             axes,
             load_textures: rgb,

@@ -6,9 +6,10 @@
 //! pose a crop is confused with (its front–back twin, `--object-turn 180`)
 //! beside the true one, framed exactly as the crop is (README, "A learned
 //! front–back check"); and a crop folder written by another renderer
-//! (Blender) can be compared with ours pixel for pixel. Records are grouped by model so that each mesh loads once; a
-//! record whose model or fields are broken is reported and skipped; existing
-//! outputs are kept, so a killed run resumes.
+//! (Blender) can be compared with ours pixel for pixel. Records are grouped
+//! by model so that each mesh loads once; a record whose model or fields are
+//! broken is reported and skipped; existing outputs are kept, so a killed run
+//! resumes.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -164,8 +165,8 @@ pub fn run(path: &Path, args: &Flags) -> Result<i32> {
             // a half-written file that a resumed run would keep.
             let tmp = out.join(format!(".{:06}.png.tmp", j.line));
             // A depth beyond the PNG's range is this record's problem (an
-            // object far from the camera): reported and skipped. Any other write error
-            // (a full disk) stops the run.
+            // object far from the camera): reported and skipped. Any other
+            // write error (a full disk) stops the run.
             if let Err(e) = image_io::depth_to_u16(img, args.depth_scale) {
                 eprintln!("{}:{}: skipped: {e}", path.display(), j.line + 1);
                 skipped += 1;
