@@ -293,6 +293,65 @@ def test_a_deep_mirrored_head_records_itself_and_grafts_again(trained, synth_dir
         mask.MaskDecoder([16, 16, 32, 64], "huge")
 
 
+def test_a_head_that_sees_twice_the_crop(trained, synth_dir, tmp_path):
+    """--input-size 128 on a 64-px pose network: the graph takes 128-px crops,
+    pose and descriptor are the original's on the crop average-pooled to 64,
+    the card says both sides, and stripping the head (or grafting a 64-px
+    head on it) gives the original graph back."""
+    from tools.train import mask
+
+    from .synth import generate
+
+    out, _ = trained
+    pose = os.path.join(out, "pose.onnx")
+    big = str(tmp_path / "synth128")
+    generate(big, n_views=6, size=128)
+    hi, back = str(tmp_path / "hi"), str(tmp_path / "back")
+    common = ["--batch", "16", "--epochs", "1"]
+    args = ["--pose", pose, "--out", hi, "--rgb-branch", "deep", "--input-size", "128"]
+    assert mask.main(args + ["--data", big, "--val", big] + common) == 0
+    m = onnx.load(os.path.join(hi, "pose.onnx"))
+    assert [d.dim_value for d in m.graph.input[0].type.tensor_type.shape.dim[2:]] == [128, 128]
+    with open(os.path.join(hi, "pose.json")) as f:
+        card = json.load(f)
+    assert card["input_size"] == 128 and card["pose_input_size"] == 64
+    assert card["mask"] == {"output": "mask", "size": 32}
+    assert card["training"]["mask_head"]["input_size"] == 128
+    x = golden_input((2, 3, 128, 128))
+    pooled = x.reshape(2, 3, 64, 2, 64, 2).mean(axis=(3, 5))
+    base = run_onnx(pose, pooled)
+    got = run_onnx(os.path.join(hi, "pose.onnx"), x)
+    for k in ("pose", "descriptor"):
+        assert np.abs(base[k] - got[k]).max() <= 1e-5
+    assert got["mask"].shape == (2, 1, 32, 32)
+    # The head sees the whole crop: detail the pool averages away changes the mask only.
+    y = x.copy()
+    y[:, :, ::2, ::2] += 0.5
+    y[:, :, 1::2, 1::2] -= 0.5
+    moved = run_onnx(os.path.join(hi, "pose.onnx"), y)
+    assert np.abs(moved["pose"] - got["pose"]).max() <= 1e-4
+    assert np.abs(moved["mask"] - got["mask"]).max() > 1e-3
+    stripped = mask.strip_mask_head(m)
+    assert mask.input_side(stripped) == 64
+    assert not any(n.output[0] == mask.POOLED_INPUT for n in stripped.graph.node)
+    # A 64-px head grafted on the 128-px network: the card is the 64-px one again.
+    common += ["--data", synth_dir, "--val", synth_dir]
+    # Crops of another side than the head's are refused, naming the file.
+    assert mask.main(args[:3] + [str(tmp_path / "x")] + args[4:] + common) == 2
+    assert mask.main(["--pose", os.path.join(hi, "pose.onnx"), "--out", back] + common) == 0
+    with open(os.path.join(back, "pose.json")) as f:
+        card = json.load(f)
+    assert card["input_size"] == 64 and "pose_input_size" not in card
+    x64 = golden_input((2, 3, 64, 64))
+    a, b = run_onnx(pose, x64), run_onnx(os.path.join(back, "pose.onnx"), x64)
+    for k in ("pose", "descriptor"):
+        assert np.abs(a[k] - b[k]).max() <= 1e-5
+    # Not a whole multiple, or the small branch at twice the side: refused.
+    bad = ["--pose", pose, "--out", str(tmp_path / "bad")] + common
+    assert mask.main(bad + ["--rgb-branch", "deep", "--input-size", "96"]) == 2
+    assert mask.main(bad + ["--input-size", "128"]) == 2
+
+
 def test_freeze_depth_keeps_the_depth_net_and_trains_the_pose_net(trained, synth_dir, tmp_path):
     out, _ = trained
     d = _args(

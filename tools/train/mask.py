@@ -37,6 +37,10 @@ from .data import DataError, load_samples
 from .export import GOLDEN_BATCH, golden_input, run_onnx, write_golden
 
 FEATURE_STRIDES = (2, 4, 8, 16)
+# With `--input-size` above the pose network's own, the grafted graph takes the
+# larger crop, the pose backbone sees it average-pooled to its own size (this
+# node's output), and the head sees it whole.
+POOLED_INPUT = "pose_input"
 
 
 def feature_tensors(model):
@@ -61,10 +65,64 @@ def feature_tensors(model):
     return [last[st] for st in FEATURE_STRIDES], size
 
 
+def input_side(model):
+    return model.graph.input[0].type.tensor_type.shape.dim[2].dim_value
+
+
+def with_pooled_input(model, size):
+    """The pose graph taking ``size`` px crops, average-pooled in the graph to
+    the side it was trained at (a whole multiple of it), so that a head can see
+    the crop at ``size`` while pose and descriptor see what they always saw."""
+    own = input_side(model)
+    if size == own:
+        return model
+    if size < own or size % own:
+        raise ValueError(f"--input-size {size}: a whole multiple of the pose network's {own} px")
+    f = size // own
+    m = onnx.ModelProto()
+    m.CopyFrom(model)
+    name = m.graph.input[0].name
+    for n in m.graph.node:
+        for i, x in enumerate(n.input):
+            if x == name:
+                n.input[i] = POOLED_INPUT
+    pool = helper.make_node(
+        "AveragePool", [name], [POOLED_INPUT], kernel_shape=[f, f], strides=[f, f],
+        name="pose_input_pool",
+    )
+    m.graph.node.insert(0, pool)
+    dims = m.graph.input[0].type.tensor_type.shape.dim
+    dims[2].dim_value = size
+    dims[3].dim_value = size
+    onnx.checker.check_model(m)
+    return m
+
+
+def _without_pooled_input(m):
+    """Undoes `with_pooled_input` in place (a graph without the pool is left as is)."""
+    pools = [n for n in m.graph.node if POOLED_INPUT in n.output]
+    if not pools:
+        return m
+    f = int(next(a for a in pools[0].attribute if a.name == "kernel_shape").ints[0])
+    name = m.graph.input[0].name
+    keep = [n for n in m.graph.node if POOLED_INPUT not in n.output]
+    for n in keep:
+        for i, x in enumerate(n.input):
+            if x == POOLED_INPUT:
+                n.input[i] = name
+    del m.graph.node[:]
+    m.graph.node.extend(keep)
+    dims = m.graph.input[0].type.tensor_type.shape.dim
+    dims[2].dim_value //= f
+    dims[3].dim_value //= f
+    return m
+
+
 def strip_mask_head(model):
     """The pose graph without a silhouette head grafted earlier (its "mask"
-    output, the maskhead/ nodes and weights, the input copy), so that a
-    shipped network can get a new head; a graph without one is returned as is."""
+    output, the maskhead/ nodes and weights, the input copy, the input pool of
+    a head that saw a larger crop), so that a shipped network can get a new
+    head; a graph without one is returned as is."""
     if not any(o.name == "mask" for o in model.graph.output):
         return model
     m = onnx.ModelProto()
@@ -81,9 +139,12 @@ def strip_mask_head(model):
     inits = [i for i in m.graph.initializer if not i.name.startswith("maskhead/")]
     del m.graph.initializer[:]
     m.graph.initializer.extend(inits)
-    vis = [v for v in m.graph.value_info if not v.name.startswith("maskhead/")]
+    vis = [
+        v for v in m.graph.value_info if not (v.name.startswith("maskhead/") or v.name == POOLED_INPUT)
+    ]
     del m.graph.value_info[:]
     m.graph.value_info.extend(vis)
+    _without_pooled_input(m)
     onnx.checker.check_model(m)
     return m
 
@@ -120,7 +181,8 @@ def down(cin, cout):
 
 
 class MaskDecoder(nn.Module):
-    """Feature maps at strides 2/4/8/16 + the input → mask logits at stride 2.
+    """Feature maps at strides 2/4/8/16 + the input → mask logits at stride 2
+    (of the pose network's side; ``scale`` 2: the input is twice that side).
 
     A trainable branch on the full-resolution input brings the edges that the
     frozen pose features keep only coarsely: ``small`` is two 3×3 convs to
@@ -129,10 +191,12 @@ class MaskDecoder(nn.Module):
     are learnt for the silhouette rather than for the pose.
     """
 
-    def __init__(self, chans, rgb="small"):
+    def __init__(self, chans, rgb="small", scale=1):
         super().__init__()
         if rgb not in RGB_BRANCHES:
             raise ValueError(f"rgb branch {rgb!r}: one of {', '.join(RGB_BRANCHES)}")
+        if scale not in (1, 2) or (scale == 2 and rgb != "deep"):
+            raise ValueError(f"input scale {scale}: 1, or 2 with the deep branch")
         self.rgb_kind = rgb
         c1, c2, c3, c4 = chans
         e = (24, 0, 0) if rgb == "small" else (24, 32, 48)
@@ -142,8 +206,11 @@ class MaskDecoder(nn.Module):
         if rgb == "small":
             # `down`'s layers unpacked: the parameter names older mask.pt files have.
             self.rgb = nn.Sequential(cbr(3, 16), *down(16, 24))
-        else:
+        elif scale == 1:
             self.rgb = nn.Sequential(cbr(3, 16), down(16, 24), cbr(24, 24))
+        else:
+            # The crop at twice the pose network's side: one more stride-2 stage.
+            self.rgb = nn.Sequential(cbr(3, 16), down(16, 16), down(16, 24), cbr(24, 24))
             self.rgb4 = nn.Sequential(down(24, 32), cbr(32, 32))
             self.rgb8 = nn.Sequential(down(32, 48), cbr(48, 48))
         self.l1 = cbr(48 + c1 + e[0], 32)
@@ -166,24 +233,25 @@ class MaskDecoder(nn.Module):
         return self.out(self.l0(x))
 
 
-def targets(depth, occlusion):
-    """[N, S, S] depth → [N, 1, S/2, S/2] soft coverage; rows with occluders dropped."""
+def targets(depth, occlusion, f=2):
+    """[N, S, S] depth → [N, 1, S/f, S/f] soft coverage; rows with occluders dropped."""
     cover = (depth > 0).astype(np.float32)
     n, s, _ = cover.shape
-    t = cover.reshape(n, s // 2, 2, s // 2, 2).mean(axis=(2, 4))
+    t = cover.reshape(n, s // f, f, s // f, f).mean(axis=(2, 4))
     keep = occlusion <= 0.0
     return t[:, None], keep
 
 
-def load_set(paths, split, feat_model_path, names, limit=None, mirror=False):
-    """Feature maps ``names`` (float16), the input, and targets of every unoccluded
-    crop of ``paths``; with ``mirror`` also of each crop's mirror image (the
-    network's own features of it, so twice the crops)."""
+def load_set(paths, split, feat_model_path, names, limit=None, mirror=False, size=None, n=None):
+    """Feature maps ``names`` (float16), the input, and targets (``n``×``n``) of
+    every unoccluded crop of ``paths``, read at ``size`` px (default: their
+    own); with ``mirror`` also of each crop's mirror image (the network's own
+    features of it, so twice the crops)."""
     feats, tgts = [[] for _ in range(len(names) + 1)], []
     for p in paths:
-        s = load_samples(p, split=split, need_depth=True)
+        s = load_samples(p, split=split, need_depth=True, size=size)
         occ = np.array([float(r.get("occlusion", 0.0)) for r in s.records])
-        t, keep = targets(s.depth, occ)
+        t, keep = targets(s.depth, occ, s.size // n if n else 2)
         idx = np.nonzero(keep)[0]
         if limit:
             idx = idx[:limit]
@@ -229,15 +297,17 @@ def evaluate(dec, feats, t, bs=512):
     return {"iou": iou(lg, tt), "loss": loss_fn(lg, tt).item()}
 
 
-def graft(pose_path, dec, feats, size, out_path):
-    """The pose graph with the decoder's ``mask`` output appended."""
-    model = strip_mask_head(onnx.load(pose_path))
+def graft(pose_path, dec, feats, size, out_path, input_size=None):
+    """The pose graph with the decoder's ``mask`` output appended; with
+    ``input_size`` the graph takes crops of that side (`with_pooled_input`)."""
+    input_size = input_size or size
+    model = with_pooled_input(strip_mask_head(onnx.load(pose_path)), input_size)
     fm = with_feature_outputs(model, feats)
     dec = dec.cpu().eval()
     n = GOLDEN_BATCH
     dummy = [
         torch.zeros(n, c, size // st, size // st) for (_, c), st in zip(feats, FEATURE_STRIDES)
-    ] + [torch.zeros(n, 3, size, size)]
+    ] + [torch.zeros(n, 3, input_size, input_size)]
     names = ["f1", "f2", "f3", "f4", "image"]
     tmp = out_path + ".decoder.onnx"
     torch.onnx.export(
@@ -292,6 +362,13 @@ def main(argv=None):
         default="small",
         help="the trainable branch on the input: small (two convs) or deep (an encoder of its own)",
     )
+    ap.add_argument(
+        "--input-size",
+        type=int,
+        default=None,
+        help="crop side the head sees (a multiple of the pose network's; the pose backbone "
+        "sees it average-pooled to its own side; default: the pose network's)",
+    )
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -300,25 +377,35 @@ def main(argv=None):
         model = strip_mask_head(onnx.load(a.pose))
         feats, size = feature_tensors(model)
         names = [n for n, _ in feats]
+        if a.decoder:
+            prev = torch.load(a.decoder, map_location="cpu")
+            a.input_size = int(prev.get("input_size", size))
+        in_size = a.input_size or size
+        scale = in_size // size
+        hires = with_pooled_input(model, in_size)
         os.makedirs(a.out, exist_ok=True)
         fpath = os.path.join(a.out, "features.onnx")
-        onnx.save(with_feature_outputs(model, feats), fpath)
+        onnx.save(with_feature_outputs(hires, feats), fpath)
+        n_out = size // 2
         if a.decoder:
             a.epochs = 0
-            ftr, ttr = None, np.zeros((0, 1, size // 2, size // 2), np.float32)
+            ftr, ttr = None, np.zeros((0, 1, n_out, n_out), np.float32)
         else:
-            ftr, ttr = load_set(a.data, "train", fpath, names, a.limit, a.mirror)
-        fva, tva = load_set([a.val], "val", fpath, names, a.limit)
+            ftr, ttr = load_set(a.data, "train", fpath, names, a.limit, a.mirror, in_size, n_out)
+        fva, tva = load_set([a.val], "val", fpath, names, a.limit, False, in_size, n_out)
         os.remove(fpath)
     except (DataError, OSError, ValueError) as e:
         print(f"mask: {e}", file=sys.stderr)
         return 2
     print(f"features: {len(ttr)} train / {len(tva)} val crops in {time.time() - t0:.0f} s")
     if a.decoder:
-        prev = torch.load(a.decoder, map_location="cpu")
         a.rgb_branch = prev.get("rgb_branch", "small")
         a.mirror = bool(prev.get("mirror", False))
-    dec = MaskDecoder([c for _, c in feats], a.rgb_branch)
+    try:
+        dec = MaskDecoder([c for _, c in feats], a.rgb_branch, scale)
+    except ValueError as e:
+        print(f"mask: {e}", file=sys.stderr)
+        return 2
     opt = torch.optim.AdamW(dec.parameters(), lr=a.lr, weight_decay=1e-4)
     steps = a.epochs * ((len(ttr) + a.batch - 1) // a.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, a.lr, total_steps=max(steps, 1))
@@ -363,6 +450,7 @@ def main(argv=None):
             "chans": [c for _, c in feats],
             "rgb_branch": a.rgb_branch,
             "mirror": a.mirror,
+            "input_size": in_size,
             "history": history,
             "train_crops": n_train,
             "seconds": t_prev + time.time() - t0,
@@ -370,26 +458,42 @@ def main(argv=None):
         os.path.join(a.out, "mask.pt"),
     )
     out = os.path.join(a.out, "pose.onnx")
-    graft(a.pose, dec, feats, size, out)
-    # The grafted graph must answer exactly as the original on pose and descriptor.
-    x = golden_input((GOLDEN_BATCH, 3, size, size))
-    before, after = run_onnx(a.pose, x), run_onnx(out, x)
+    graft(a.pose, dec, feats, size, out, in_size)
+    # The grafted graph must answer exactly as the original on pose and descriptor
+    # (given the crop pooled to the original's side, where the head sees more).
+    x = golden_input((GOLDEN_BATCH, 3, in_size, in_size))
+    x_own = x.reshape(GOLDEN_BATCH, 3, size, scale, size, scale).mean(axis=(3, 5))
+    own = out + ".own.onnx"
+    onnx.save(model, own)
+    try:
+        before, after = run_onnx(own, x_own), run_onnx(out, x)
+    finally:
+        os.remove(own)
     worst = max(float(np.abs(before[k] - after[k]).max()) for k in ("pose", "descriptor"))
     if worst > 1e-5:
         print(f"mask: grafted graph changed pose/descriptor by {worst}", file=sys.stderr)
         return 2
     with torch.no_grad():
         ref = dec(
-            *[torch.from_numpy(after_feat) for after_feat in _feature_inputs(a.pose, feats, x)]
+            *[
+                torch.from_numpy(after_feat)
+                for after_feat in _feature_inputs(a.pose, feats, x, in_size)
+            ]
         ).numpy()
     mask_diff = float(np.abs(after["mask"] - ref).max())
     # The golden holds every output; its recorded difference is the mask's (pose and
     # descriptor are the original graph's, checked above).
-    write_golden(out, 3, size, {"mask": ref})
+    write_golden(out, 3, in_size, {"mask": ref})
     src_card = os.path.splitext(a.pose)[0] + ".json"
     with open(src_card) as f:
         card = json.load(f)
-    card["mask"] = {"output": "mask", "size": size // 2}
+    card["mask"] = {"output": "mask", "size": n_out}
+    # The crop the graph takes; with a larger one the pose backbone sees it
+    # pooled to `pose_input_size`.
+    card["input_size"] = in_size
+    card.pop("pose_input_size", None)
+    if in_size != size:
+        card["pose_input_size"] = size
     card.setdefault("outputs", {})
     if isinstance(card["outputs"], dict):
         card["outputs"]["mask"] = (
@@ -397,6 +501,7 @@ def main(argv=None):
             "the whole crop (object where > 0); a decoder on the frozen backbone's "
             "stride-2/4/8/16 features"
             + (" and a trainable encoder of the input" if a.rgb_branch == "deep" else "")
+            + (f" at {in_size} px" if in_size != size else "")
             + " (tools/train/mask.py)"
         )
     card.setdefault("training", {})
@@ -408,6 +513,7 @@ def main(argv=None):
             "epochs": len(history),
             "rgb_branch": a.rgb_branch,
             "mirror": a.mirror,
+            "input_size": in_size,
             "lr": a.lr,
             "batch": a.batch,
             "seconds": round(t_prev + time.time() - t0, 1),
@@ -432,8 +538,9 @@ def main(argv=None):
     return 0
 
 
-def _feature_inputs(pose_path, feats, x):
-    m = with_feature_outputs(strip_mask_head(onnx.load(pose_path)), feats)
+def _feature_inputs(pose_path, feats, x, in_size=None):
+    m = strip_mask_head(onnx.load(pose_path))
+    m = with_feature_outputs(with_pooled_input(m, in_size or input_side(m)), feats)
     tmp = pose_path + ".features.tmp.onnx"
     onnx.save(m, tmp)
     try:
