@@ -309,7 +309,7 @@ def test_a_head_that_sees_twice_the_crop(trained, synth_dir, tmp_path):
     hi, back = str(tmp_path / "hi"), str(tmp_path / "back")
     common = ["--batch", "16", "--epochs", "1"]
     args = ["--pose", pose, "--out", hi, "--rgb-branch", "deep", "--input-size", "128"]
-    assert mask.main(args + ["--data", big, "--val", big] + common) == 0
+    assert mask.main(args + ["--data", big, "--val", big, "--lowres", "0.5"] + common) == 0
     m = onnx.load(os.path.join(hi, "pose.onnx"))
     assert [d.dim_value for d in m.graph.input[0].type.tensor_type.shape.dim[2:]] == [128, 128]
     with open(os.path.join(hi, "pose.json")) as f:
@@ -317,6 +317,7 @@ def test_a_head_that_sees_twice_the_crop(trained, synth_dir, tmp_path):
     assert card["input_size"] == 128 and card["pose_input_size"] == 64
     assert card["mask"] == {"output": "mask", "size": 32}
     assert card["training"]["mask_head"]["input_size"] == 128
+    assert card["training"]["mask_head"]["lowres"] == 0.5
     x = golden_input((2, 3, 128, 128))
     pooled = x.reshape(2, 3, 64, 2, 64, 2).mean(axis=(3, 5))
     base = run_onnx(pose, pooled)

@@ -242,12 +242,25 @@ def targets(depth, occlusion, f=2):
     return t[:, None], keep
 
 
-def load_set(paths, split, feat_model_path, names, limit=None, mirror=False, size=None, n=None):
+def halve_and_double(x):
+    """[N, C, S, S] → the same at half the detail: 2×2-averaged, then bilinearly
+    upsampled back, as a crop of a photo smaller than the input is."""
+    n, c, s, _ = x.shape
+    small = torch.from_numpy(x.reshape(n, c, s // 2, 2, s // 2, 2).mean(axis=(3, 5)))
+    return F.interpolate(small, size=(s, s), mode="bilinear", align_corners=False).numpy()
+
+
+def load_set(
+    paths, split, feat_model_path, names, limit=None, mirror=False, size=None, n=None,
+    lowres=0.0, seed=0,
+):
     """Feature maps ``names`` (float16), the input, and targets (``n``×``n``) of
     every unoccluded crop of ``paths``, read at ``size`` px (default: their
     own); with ``mirror`` also of each crop's mirror image (the network's own
-    features of it, so twice the crops)."""
+    features of it, so twice the crops); with ``lowres`` that share of the
+    inputs at half their detail (`halve_and_double`)."""
     feats, tgts = [[] for _ in range(len(names) + 1)], []
+    rng = np.random.default_rng(seed)
     for p in paths:
         s = load_samples(p, split=split, need_depth=True, size=size)
         occ = np.array([float(r.get("occlusion", 0.0)) for r in s.records])
@@ -261,6 +274,10 @@ def load_set(paths, split, feat_model_path, names, limit=None, mirror=False, siz
                 x = cardlib.encode_rgb(s.rgb[b])
                 if flip:
                     x = np.ascontiguousarray(x[..., ::-1])
+                if lowres > 0:
+                    pick = rng.random(len(x)) < lowres
+                    if pick.any():
+                        x[pick] = halve_and_double(x[pick])
                 out = run_onnx(feat_model_path, x)
                 for k, name in enumerate(names):
                     feats[k].append(out[name].astype(np.float16))
@@ -369,7 +386,16 @@ def main(argv=None):
         help="crop side the head sees (a multiple of the pose network's; the pose backbone "
         "sees it average-pooled to its own side; default: the pose network's)",
     )
+    ap.add_argument(
+        "--lowres",
+        type=float,
+        default=0.0,
+        help="share of training inputs seen at half their detail (2×2-averaged and "
+        "upsampled back), as small crops are",
+    )
     a = ap.parse_args(argv)
+    if not 0.0 <= a.lowres <= 1.0:
+        ap.error("--lowres: a share in [0, 1]")
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     t0 = time.time()
@@ -391,7 +417,9 @@ def main(argv=None):
             a.epochs = 0
             ftr, ttr = None, np.zeros((0, 1, n_out, n_out), np.float32)
         else:
-            ftr, ttr = load_set(a.data, "train", fpath, names, a.limit, a.mirror, in_size, n_out)
+            ftr, ttr = load_set(
+                a.data, "train", fpath, names, a.limit, a.mirror, in_size, n_out, a.lowres, a.seed
+            )
         fva, tva = load_set([a.val], "val", fpath, names, a.limit, False, in_size, n_out)
         os.remove(fpath)
     except (DataError, OSError, ValueError) as e:
@@ -514,6 +542,7 @@ def main(argv=None):
             "rgb_branch": a.rgb_branch,
             "mirror": a.mirror,
             "input_size": in_size,
+            "lowres": a.lowres,
             "lr": a.lr,
             "batch": a.batch,
             "seconds": round(t_prev + time.time() - t0, 1),
