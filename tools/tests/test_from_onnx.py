@@ -155,3 +155,29 @@ def test_the_wrong_network_is_refused(exported, synth_dir, tmp_path, capsys):
     with pytest.raises(SystemExit, match="not a pose network"):
         from_onnx.build_net(depth, "pose", card)
     assert not os.path.exists(out)
+
+
+def test_a_network_whose_head_sees_a_larger_crop_converts(exported, converted, synth_dir, tmp_path):
+    """A pose network given a 128-px silhouette head (`mask --input-size 128`)
+    converts to the checkpoint of its 64-px backbone, the very one its plain
+    export gives, and the checkpoint names the file it was given."""
+    from tools.train import mask
+
+    from .synth import generate
+
+    big, hi, dest = (str(tmp_path / n) for n in ("synth128", "hi", "ck"))
+    generate(big, n_views=4, size=128)
+    pose = os.path.join(exported, "pose.onnx")
+    argv = ["--pose", pose, "--data", big, "--val", big, "--out", hi, "--epochs", "1"]
+    assert mask.main(argv + ["--batch", "16", "--rgb-branch", "deep", "--input-size", "128"]) == 0
+    given = os.path.join(hi, "pose.onnx")
+    argv = ["--pose", given, "--data", synth_dir, "--out", dest, "--samples", "24"]
+    assert from_onnx.main(argv + ["--threads", "1"]) == 0
+    ck = torch.load(os.path.join(dest, "pose.pt"), weights_only=False)
+    base = torch.load(os.path.join(converted, "pose.pt"), weights_only=False)
+    assert ck["config"] == base["config"] and ck["config"]["input_size"] == 64
+    for k, v in base["state"].items():
+        assert torch.allclose(ck["state"][k], v), k
+    fo = ck["training"]["from_onnx"]
+    assert fo["file"] == os.path.abspath(given) and fo["checksum"] == file_checksum(given)
+    assert fo["converted"]["checksum"] != fo["checksum"]

@@ -25,6 +25,7 @@ import copy
 import json
 import os
 import sys
+import tempfile
 from dataclasses import fields
 
 import numpy as np
@@ -179,6 +180,38 @@ def _execution_order(net, channels, size):
             raise ValueError(f"{bn_name} does not read the output of {cn}")
         pairs.append((cn, conv, bn_name, bn))
     return pairs, linears
+
+
+def _own_side(pose_path, card_path, tmp):
+    """A pose network whose graph takes larger crops than its backbone (a
+    silhouette head at ``pose_input_size``×k, `mask.with_pooled_input`): its
+    graph without the head and the pool, and its card at the backbone's side,
+    written under ``tmp``; other networks are returned as they are."""
+    card_path = _card_path(pose_path, card_path)
+    try:
+        with open(card_path) as f:
+            card = json.load(f)
+    except (OSError, ValueError):
+        return pose_path, card_path  # _load_card says what is wrong
+    own = card.get("pose_input_size")
+    if not own:
+        return pose_path, card_path
+    import onnx
+
+    from .mask import strip_mask_head
+
+    try:
+        m = strip_mask_head(onnx.load(pose_path))
+    except (OSError, ValueError, onnx.checker.ValidationError) as e:
+        raise Refused(f"{pose_path}: cannot take its silhouette head off: {e}") from e
+    card = {k: v for k, v in card.items() if k not in ("pose_input_size", "mask")}
+    card["input_size"] = own
+    os.makedirs(tmp, exist_ok=True)
+    out = os.path.join(tmp, "pose.onnx")
+    onnx.save(m, out)
+    with open(os.path.join(tmp, "pose.json"), "w") as f:
+        json.dump(card, f)
+    return out, os.path.join(tmp, "pose.json")
 
 
 def _card_path(onnx_path, card_path=None):
@@ -444,11 +477,19 @@ def main(argv=None):
         ap.error("--samples must be at least 2")
     if a.threads > 0:
         torch.set_num_threads(a.threads)
+    with tempfile.TemporaryDirectory(prefix="from-onnx-") as tmp:
+        return _run(a, tmp)
+
+
+def _run(a, tmp):
     ort_threads = a.threads or 2
     try:
         for p in (a.pose, a.depth):
             if p and not os.path.isfile(p):
                 raise Refused(f"{p}: no such file")
+        given = a.pose
+        if a.pose:
+            a.pose, a.pose_card = _own_side(a.pose, a.pose_card, tmp)
         size = None
         for kind, path, card in (("pose", a.pose, a.pose_card), ("depth", a.depth, a.depth_card)):
             if path:
@@ -462,6 +503,11 @@ def main(argv=None):
             if not path:
                 continue
             ck, rep = convert(kind, path, inputs, a.data, ort_threads, a.tol, card, a.seed)
+            if kind == "pose" and path != given:
+                # Converted from the graph without its head and input pool: name the file given.
+                fo = ck["training"]["from_onnx"]
+                fo["converted"] = {"file": fo["file"], "checksum": fo["checksum"]}
+                fo["file"], fo["checksum"] = os.path.abspath(given), file_checksum(given)
             ok = all(v < a.tol for v in rep["max_abs_diff"].values())
             failed |= not ok
             print(
