@@ -14,8 +14,12 @@ Targets come from ``viewdex gen-queries`` crops: the object's depth render
 resolution); crops with an occluder are skipped (their depth shows hidden
 parts too).
 
+With ``--input-size`` (a multiple of the pose network's side) the grafted
+graph takes larger crops: the pose backbone sees them average-pooled to its
+own side, inside the graph, and the head sees them whole.
+
     python -m tools.train mask --pose fixtures/models/pose.onnx --data Q1 Q2 \
-        --val QVAL --out models/ [--epochs 12]
+        --val QVAL --out models/ [--epochs 12] [--input-size 128 --rgb-branch deep]
 """
 
 import argparse
