@@ -593,6 +593,8 @@ impl Tally {
 struct Posed {
     specific: Option<PoseEstimate>,
     agnostic: Option<PoseEstimate>,
+    /// This query's network time (ms), mask included.
+    network_ms: f64,
 }
 
 /// The evaluation of one index and network, shared by every query.
@@ -682,7 +684,11 @@ impl<'a> Evaluator<'a> {
         } else {
             specific.clone()
         };
-        Ok(Posed { specific, agnostic })
+        Ok(Posed {
+            specific,
+            agnostic,
+            network_ms: t_inf,
+        })
     }
 
     /// Evaluates the query of annotation line `line`.
@@ -725,7 +731,7 @@ impl<'a> Evaluator<'a> {
             agnostic_err_sym_deg: rot(&posed.agnostic).as_ref().map(sym_deg),
             viewpoint_deg: rot(e).as_ref().map(vp_deg),
             true_viewpoint_deg: vp_deg(&r_gt),
-            network_ms: t.network.last().copied(),
+            network_ms: Some(posed.network_ms),
             ..Default::default()
         };
         t.specific.push(category, rot(e).as_ref(), &r_gt, order);

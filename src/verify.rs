@@ -446,7 +446,8 @@ pub fn refine(
         opts.azimuth_span_deg,
         opts.elevation_span_deg,
     );
-    // The descriptor's cost of each view, and of the network's nearest one.
+    // The descriptor's cost of each view, and of the network's nearest one
+    // (none without the descriptor term: every view then costs 0).
     let (cost, predicted_cost) = match descriptor {
         Some(q) if opts.descriptor_weight > 0.0 && index.has_silhouettes() && !views.is_empty() => {
             let d = crate::index::view_distances(index, q, row, &views)?;
@@ -461,9 +462,9 @@ pub fn refine(
                 .first()
                 .and_then(|o| views.iter().position(|v| v == o))
                 .map_or(0.0, |i| c[i]);
-            (c, own_cost)
+            (Some(c), own_cost)
         }
-        _ => (vec![0.0; views.len()], 0.0),
+        _ => (None, 0.0),
     };
     let predicted_score = predicted_iou - predicted_cost;
     // (score, IoU, view); the online renders around a view keep its cost.
@@ -475,7 +476,8 @@ pub fn refine(
             path: index.dir.clone(),
             message: e.to_string(),
         })?;
-        for (&v, &c) in views.iter().zip(&cost) {
+        for (i, &v) in views.iter().enumerate() {
+            let c = cost.as_ref().map_or(0.0, |c| c[i]);
             let Some(iou) = view_iou(bytes, mask, v) else {
                 continue;
             };
