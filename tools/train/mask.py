@@ -210,11 +210,12 @@ class MaskDecoder(nn.Module):
         if rgb == "small":
             # `down`'s layers unpacked: the parameter names older mask.pt files have.
             self.rgb = nn.Sequential(cbr(3, 16), *down(16, 24))
-        elif scale == 1:
-            self.rgb = nn.Sequential(cbr(3, 16), down(16, 24), cbr(24, 24))
         else:
-            # The crop at twice the pose network's side: one more stride-2 stage.
-            self.rgb = nn.Sequential(cbr(3, 16), down(16, 16), down(16, 24), cbr(24, 24))
+            if scale == 1:
+                self.rgb = nn.Sequential(cbr(3, 16), down(16, 24), cbr(24, 24))
+            else:
+                # The crop at twice the pose network's side: one more stride-2 stage.
+                self.rgb = nn.Sequential(cbr(3, 16), down(16, 16), down(16, 24), cbr(24, 24))
             self.rgb4 = nn.Sequential(down(24, 32), cbr(32, 32))
             self.rgb8 = nn.Sequential(down(32, 48), cbr(48, 48))
         self.l1 = cbr(48 + c1 + e[0], 32)
