@@ -136,6 +136,10 @@ pub struct CropMeans {
     pub chance_top1: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mask_iou: Option<f64>,
+    /// Front–back flips over all crops: the network's pose, the refined one.
+    pub half_turns: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub half_turns_refined: Option<f64>,
 }
 
 /// Where the crops' symmetry orders came from.
@@ -195,6 +199,11 @@ pub struct EvalReport {
     /// annotation's depth > 0), per category and "mean" (network with a mask only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mask_iou: Option<BTreeMap<String, f64>>,
+    /// The share of crops whose category-specific pose is a front–back
+    /// flip ([`is_half_turn`]), per category and "mean"; and of the refined pose.
+    pub half_turns: BTreeMap<String, f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub half_turns_refined: Option<BTreeMap<String, f64>>,
     /// Candidates verified per query (Off+Sil / GT+Sil).
     pub verify_candidates_mean: f64,
     /// Verification and refinement used the crops' true silhouettes
@@ -222,6 +231,8 @@ pub struct QueryRow {
     pub err_sym_deg: Option<f64>,
     /// The agnostic head's symmetry-aware error.
     pub agnostic_err_sym_deg: Option<f64>,
+    /// Whether the category-specific pose is a front–back flip ([`is_half_turn`]).
+    pub half_turn: Option<bool>,
     /// The Pascal3D+ viewpoint (azimuth, elevation, in-plane; degrees) of
     /// the network's rotation and of the true one, as rotations (the object
     /// turned onto the optical axis; not the off-axis `viewpoint_deg` of `pose`).
@@ -233,6 +244,7 @@ pub struct QueryRow {
     pub top1: BTreeMap<String, String>,
     /// The refined pose's symmetry-aware error, and the refinement.
     pub refined_err_sym_deg: Option<f64>,
+    pub refined_half_turn: Option<bool>,
     pub refined: Option<verify::Refined>,
     /// The model the refinement matched best (of `--refine-models` candidates).
     pub refined_model_id: Option<String>,
@@ -337,11 +349,29 @@ pub fn symmetric_error(r_pred: &Matrix3<f64>, r_gt: &Matrix3<f64>, order: Order)
     }
 }
 
-/// Pose errors (degrees) per category, raw and symmetry-aware.
+/// A pose off by more than this (symmetry-aware, degrees) whose half turn
+/// is within [`HALF_TURN_NEAR`] is a front–back flip.
+pub const HALF_TURN_FAR: f64 = 150.0;
+pub const HALF_TURN_NEAR: f64 = 30.0;
+
+/// Whether `r` is a front–back flip of `r_gt`: more than [`HALF_TURN_FAR`]
+/// off, while `r`·Rz(π), the object half turned about its up axis, is
+/// within [`HALF_TURN_NEAR`] (both symmetry-aware). The silhouettes of a
+/// pose and its half turn are alike for most objects, so refinement cannot
+/// mend these; the report counts them apart.
+pub fn is_half_turn(r: &Matrix3<f64>, r_gt: &Matrix3<f64>, o: Order) -> bool {
+    symmetric_error(r, r_gt, o).to_degrees() > HALF_TURN_FAR
+        && symmetric_error(&(r * rot_z(std::f64::consts::PI)), r_gt, o).to_degrees()
+            < HALF_TURN_NEAR
+}
+
+/// Pose errors (degrees) per category, raw and symmetry-aware, and the
+/// front–back flips among them.
 #[derive(Default)]
 struct Errors {
     raw: BTreeMap<String, Vec<f64>>,
     sym: BTreeMap<String, Vec<f64>>,
+    half_turns: BTreeMap<String, usize>,
 }
 
 impl Errors {
@@ -355,6 +385,24 @@ impl Errors {
         });
         self.raw.entry(category.into()).or_default().push(raw);
         self.sym.entry(category.into()).or_default().push(sym);
+        let flips = self.half_turns.entry(category.into()).or_default();
+        *flips += r.is_some_and(|r| is_half_turn(r, r_gt, o)) as usize;
+    }
+
+    /// The share of each category's crops that are front–back flips, with
+    /// "mean" over categories, and the share over all crops.
+    fn half_turn_shares(&self) -> (BTreeMap<String, f64>, f64) {
+        let per: BTreeMap<String, Vec<f64>> = self
+            .half_turns
+            .iter()
+            .map(|(c, &k)| {
+                let n = self.sym.get(c).map_or(0, Vec::len);
+                (c.clone(), vec![k as f64 / n.max(1) as f64])
+            })
+            .collect();
+        let all = self.sym.values().map(Vec::len).sum::<usize>();
+        let k = self.half_turns.values().sum::<usize>();
+        (means(&per), k as f64 / all.max(1) as f64)
     }
 
     /// (raw, symmetry-aware) scores with "mean", and their crop-weighted means.
@@ -522,6 +570,8 @@ impl Tally {
         let chance_crops = weighted / n_crops.max(1) as f64;
         let chance_mean = chance_top1.values().sum::<f64>() / chance_top1.len().max(1) as f64;
         chance_top1.insert("mean".into(), chance_mean);
+        let (half_specific, half_specific_crops) = self.specific.half_turn_shares();
+        let (half_refined, half_refined_crops) = self.refined.half_turn_shares();
         let (pose_specific, pose_specific_sym, cs, css) = self.specific.scores();
         let (pose_agnostic, pose_agnostic_sym, ca, cas) = self.agnostic.scores();
         let (refined, refined_sym, cr, crs) = self.refined.scores();
@@ -569,6 +619,8 @@ impl Tally {
                 top1: top1_crops,
                 chance_top1: chance_crops,
                 mask_iou: mask_crops,
+                half_turns: half_specific_crops,
+                half_turns_refined: refine.then_some(half_refined_crops),
             },
             symmetry: self.symmetry,
             top1,
@@ -580,6 +632,8 @@ impl Tally {
             pose_refined: refine.then_some(refined),
             pose_refined_sym: refine.then_some(refined_sym),
             mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
+            half_turns: half_specific,
+            half_turns_refined: refine.then_some(half_refined),
             verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
             true_mask,
             per_query: std::mem::take(&mut self.rows),
@@ -729,6 +783,7 @@ impl<'a> Evaluator<'a> {
             err_deg: rot(e).map(|r| geodesic(&r, &r_gt).to_degrees()),
             err_sym_deg: rot(e).as_ref().map(sym_deg),
             agnostic_err_sym_deg: rot(&posed.agnostic).as_ref().map(sym_deg),
+            half_turn: rot(e).map(|r| is_half_turn(&r, &r_gt, order)),
             viewpoint_deg: rot(e).as_ref().map(vp_deg),
             true_viewpoint_deg: vp_deg(&r_gt),
             network_ms: Some(posed.network_ms),
@@ -794,6 +849,7 @@ impl<'a> Evaluator<'a> {
             row.refine_ms = t.refine.get(timed).copied();
             t.refined.push(category, r.as_ref(), &r_gt, order);
             row.refined_err_sym_deg = r.as_ref().map(sym_deg);
+            row.refined_half_turn = r.as_ref().map(|r| is_half_turn(r, &r_gt, order));
             if let Some(f) = &refined {
                 row.refined_model_id = Some(
                     self.index
@@ -1300,6 +1356,16 @@ pub fn markdown(r: &EvalReport) -> String {
             s += &row(&label, &per, pose(Some(c)), per("mean"));
         }
     }
+    s += &format!(
+        "\nFront–back flips: the share of crops more than {HALF_TURN_FAR:.0}° off (symmetry-aware) \
+         whose half turn about the up axis is within {HALF_TURN_NEAR:.0}°\n\n{head}"
+    );
+    let per = |c: &str| f2(r.half_turns.get(c));
+    s += &row("category-specific", &per, f2(Some(&m.half_turns)), per("mean"));
+    if let (Some(t), Some(c)) = (&r.half_turns_refined, &m.half_turns_refined) {
+        let per = |k: &str| f2(t.get(k));
+        s += &row("refined by silhouette", &per, f2(Some(c)), per("mean"));
+    }
     s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
     for setup in [
         "GT", "Pred", "Off", "Cano", "Rand", "Off+Sil", "Ref+Sil", "GT+Sil",
@@ -1438,6 +1504,37 @@ mod tests {
         assert!(close(symmetric_error(&p, &g, 1), 180.0));
         assert!(close(symmetric_error(&p, &g, 2), 20.0));
         assert!(close(symmetric_error(&p, &g, 0), 20.0));
+    }
+
+    #[test]
+    fn half_turns_by_hand() {
+        let g = r_gt();
+        let rx = crate::camera::rotation::rot_x;
+        let turned = |a: f64| g * rot_z(deg(a));
+        // 160° about the up axis: 160 off, its half turn 20 off.
+        assert!(is_half_turn(&turned(160.0), &g, 1));
+        assert!(is_half_turn(&turned(180.0), &g, 1));
+        // 140° off is no flip, nor is a pose whose half turn is also far:
+        // a half turn then 40° about x is 180° off, and so is its half turn
+        // (Rz(π)·Rx(40°)·Rz(π) = Rx(−40°), 40° off).
+        assert!(!is_half_turn(&turned(140.0), &g, 1));
+        let h = std::f64::consts::PI;
+        assert!(!is_half_turn(&(g * rot_z(h) * rx(deg(40.0))), &g, 1));
+        assert!(is_half_turn(&(g * rot_z(h) * rx(deg(20.0))), &g, 1));
+        // A model of order 2 looks the same half turned: never a flip.
+        assert!(!is_half_turn(&turned(180.0), &g, 2));
+        assert!(!is_half_turn(&turned(180.0), &g, 0));
+        // The tally counts them per category and over all crops.
+        let mut e = Errors::default();
+        e.push("car", Some(&turned(175.0)), &g, 1);
+        e.push("car", Some(&turned(5.0)), &g, 1);
+        e.push("car", None, &g, 1);
+        e.push("sofa", Some(&turned(180.0)), &g, 1);
+        let (per, crops) = e.half_turn_shares();
+        assert!((per["car"] - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(per["sofa"], 1.0);
+        assert!((per["mean"] - (1.0 / 3.0 + 1.0) / 2.0).abs() < 1e-12);
+        assert_eq!(crops, 0.5);
     }
 
     #[test]

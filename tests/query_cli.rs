@@ -326,7 +326,19 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
                 "an unmoved refinement keeps the network's pose: {r}"
             );
         }
+        // A front–back flip is more than 150° off.
+        for (flag, err) in [("half_turn", net), ("refined_half_turn", refined)] {
+            let flip = r[flag].as_bool().unwrap_or_else(|| panic!("{flag}: {r}"));
+            assert!(!flip || err.unwrap() > 150.0, "{r}");
+        }
     }
+    // The report's share of flips is the rows' own.
+    let flips = |flag: &str| rows.iter().filter(|r| r[flag] == true).count() as f64 / 4.0;
+    assert_eq!(j["mean_crops"]["half_turns"].as_f64(), Some(flips("half_turn")));
+    assert_eq!(
+        j["mean_crops"]["half_turns_refined"].as_f64(),
+        Some(flips("refined_half_turn"))
+    );
     // --true-mask (a diagnostic): the crops' true silhouettes serve
     // verification and refinement, so the refined views fit the mask they
     // were chosen by better than the network's masks are fitted; the mask IoU
