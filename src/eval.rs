@@ -1361,7 +1361,12 @@ pub fn markdown(r: &EvalReport) -> String {
          whose half turn about the up axis is within {HALF_TURN_NEAR:.0}°\n\n{head}"
     );
     let per = |c: &str| f2(r.half_turns.get(c));
-    s += &row("category-specific", &per, f2(Some(&m.half_turns)), per("mean"));
+    s += &row(
+        "category-specific",
+        &per,
+        f2(Some(&m.half_turns)),
+        per("mean"),
+    );
     if let (Some(t), Some(c)) = (&r.half_turns_refined, &m.half_turns_refined) {
         let per = |k: &str| f2(t.get(k));
         s += &row("refined by silhouette", &per, f2(Some(c)), per("mean"));

@@ -334,7 +334,10 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     }
     // The report's share of flips is the rows' own.
     let flips = |flag: &str| rows.iter().filter(|r| r[flag] == true).count() as f64 / 4.0;
-    assert_eq!(j["mean_crops"]["half_turns"].as_f64(), Some(flips("half_turn")));
+    assert_eq!(
+        j["mean_crops"]["half_turns"].as_f64(),
+        Some(flips("half_turn"))
+    );
     assert_eq!(
         j["mean_crops"]["half_turns_refined"].as_f64(),
         Some(flips("refined_half_turn"))
