@@ -143,9 +143,8 @@ def strip_mask_head(model):
     inits = [i for i in m.graph.initializer if not i.name.startswith("maskhead/")]
     del m.graph.initializer[:]
     m.graph.initializer.extend(inits)
-    vis = [
-        v for v in m.graph.value_info if not (v.name.startswith("maskhead/") or v.name == POOLED_INPUT)
-    ]
+    dropped = lambda v: v.name.startswith("maskhead/") or v.name == POOLED_INPUT
+    vis = [v for v in m.graph.value_info if not dropped(v)]
     del m.graph.value_info[:]
     m.graph.value_info.extend(vis)
     _without_pooled_input(m)
