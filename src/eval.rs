@@ -1360,16 +1360,17 @@ pub fn markdown(r: &EvalReport) -> String {
         "\nFront–back flips: the share of crops more than {HALF_TURN_FAR:.0}° off (symmetry-aware) \
          whose half turn about the up axis is within {HALF_TURN_NEAR:.0}°\n\n{head}"
     );
-    let per = |c: &str| f2(r.half_turns.get(c));
-    s += &row(
-        "category-specific",
-        &per,
-        f2(Some(&m.half_turns)),
-        per("mean"),
-    );
-    if let (Some(t), Some(c)) = (&r.half_turns_refined, &m.half_turns_refined) {
-        let per = |k: &str| f2(t.get(k));
-        s += &row("refined by silhouette", &per, f2(Some(c)), per("mean"));
+    let shares = |name: &str, per: &BTreeMap<String, f64>, crops: f64| {
+        row(
+            name,
+            &|c| f2(per.get(c)),
+            f2(Some(&crops)),
+            f2(per.get("mean")),
+        )
+    };
+    s += &shares("category-specific", &r.half_turns, m.half_turns);
+    if let (Some(per), Some(crops)) = (&r.half_turns_refined, m.half_turns_refined) {
+        s += &shares("refined by silhouette", per, crops);
     }
     s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
     for setup in [
