@@ -375,8 +375,15 @@ struct Errors {
 }
 
 impl Errors {
-    /// The errors of rotation `r` (`None`: no pose, 180°).
-    fn push(&mut self, category: &str, r: Option<&Matrix3<f64>>, r_gt: &Matrix3<f64>, o: Order) {
+    /// The errors of rotation `r` (`None`: no pose, 180°); whether `r` is a
+    /// front–back flip (`None` without a pose), for the query's row.
+    fn push(
+        &mut self,
+        category: &str,
+        r: Option<&Matrix3<f64>>,
+        r_gt: &Matrix3<f64>,
+        o: Order,
+    ) -> Option<bool> {
         let (raw, sym) = r.map_or((180.0, 180.0), |r| {
             (
                 geodesic(r, r_gt).to_degrees(),
@@ -385,8 +392,9 @@ impl Errors {
         });
         self.raw.entry(category.into()).or_default().push(raw);
         self.sym.entry(category.into()).or_default().push(sym);
-        let flips = self.half_turns.entry(category.into()).or_default();
-        *flips += r.is_some_and(|r| is_half_turn(r, r_gt, o)) as usize;
+        let half = r.map(|r| is_half_turn(r, r_gt, o));
+        *self.half_turns.entry(category.into()).or_default() += (half == Some(true)) as usize;
+        half
     }
 
     /// The share of each category's crops that are front–back flips, with
@@ -783,13 +791,12 @@ impl<'a> Evaluator<'a> {
             err_deg: rot(e).map(|r| geodesic(&r, &r_gt).to_degrees()),
             err_sym_deg: rot(e).as_ref().map(sym_deg),
             agnostic_err_sym_deg: rot(&posed.agnostic).as_ref().map(sym_deg),
-            half_turn: rot(e).map(|r| is_half_turn(&r, &r_gt, order)),
             viewpoint_deg: rot(e).as_ref().map(vp_deg),
             true_viewpoint_deg: vp_deg(&r_gt),
             network_ms: Some(posed.network_ms),
             ..Default::default()
         };
-        t.specific.push(category, rot(e).as_ref(), &r_gt, order);
+        row.half_turn = t.specific.push(category, rot(e).as_ref(), &r_gt, order);
         t.agnostic
             .push(category, rot(&posed.agnostic).as_ref(), &r_gt, order);
         let mut mask = e.as_ref().and_then(|e| e.silhouette());
@@ -847,9 +854,8 @@ impl<'a> Evaluator<'a> {
             let (r, refined) =
                 self.refined_rotation(e, off.as_deref(), evidence, &tops, category, t)?;
             row.refine_ms = t.refine.get(timed).copied();
-            t.refined.push(category, r.as_ref(), &r_gt, order);
+            row.refined_half_turn = t.refined.push(category, r.as_ref(), &r_gt, order);
             row.refined_err_sym_deg = r.as_ref().map(sym_deg);
-            row.refined_half_turn = r.as_ref().map(|r| is_half_turn(r, &r_gt, order));
             if let Some(f) = &refined {
                 row.refined_model_id = Some(
                     self.index

@@ -404,9 +404,7 @@ fn refine_top(
         });
     };
     let rows: Vec<u64> = top.iter().map(|h| h.row).collect();
-    if rows.is_empty() {
-        return Ok(None);
-    }
+    // No candidates: `refine_any` refines none and answers None.
     Ok(verify::refine_any(
         index,
         r,

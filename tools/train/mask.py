@@ -54,7 +54,7 @@ def feature_tensors(model):
         v.name: [d.dim_value for d in v.type.tensor_type.shape.dim]
         for v in inferred.graph.value_info
     }
-    size = model.graph.input[0].type.tensor_type.shape.dim[2].dim_value
+    size = input_side(model)
     last = {}
     for n in model.graph.node:
         if n.op_type == "GlobalAveragePool":
@@ -509,7 +509,7 @@ def main(argv=None):
         ref = dec(
             *[
                 torch.from_numpy(after_feat)
-                for after_feat in _feature_inputs(a.pose, feats, x, in_size)
+                for after_feat in _feature_inputs(hires, feats, x, out)
             ]
         ).numpy()
     mask_diff = float(np.abs(after["mask"] - ref).max())
@@ -571,11 +571,11 @@ def main(argv=None):
     return 0
 
 
-def _feature_inputs(pose_path, feats, x, in_size=None):
-    m = strip_mask_head(onnx.load(pose_path))
-    m = with_feature_outputs(with_pooled_input(m, in_size or input_side(m)), feats)
-    tmp = pose_path + ".features.tmp.onnx"
-    onnx.save(m, tmp)
+def _feature_inputs(model, feats, x, near):
+    """What the head reads for input ``x`` (its feature maps, then ``x``): ``model``
+    is the pose graph it is grafted on; a temporary file is written beside ``near``."""
+    tmp = near + ".features.tmp.onnx"
+    onnx.save(with_feature_outputs(model, feats), tmp)
     try:
         out = run_onnx(tmp, x)
     finally:
