@@ -3,15 +3,8 @@
 //! not speed (tests never check wall-clock times).
 
 use std::path::Path;
-use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn viewdex() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-}
+use crate::support::{root, viewdex};
 
 /// A model folder holding the tiny test networks under the shipped names.
 fn tiny_models(dir: &Path) -> std::path::PathBuf {

@@ -15,14 +15,12 @@ use viewdex::mesh::{load, LoadOptions};
 use viewdex::render::{framing, CpuRenderer, Renderer};
 use viewdex::search::Searcher;
 
+use crate::support::{root, TINY_DEPTH};
+
 const GRID: &str = "az=30,el=0:30:30,theta=0,dist=3";
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
 fn depth_model() -> PathBuf {
-    root().join("tests/data/tiny_depth.onnx")
+    root().join(TINY_DEPTH)
 }
 
 /// `viewdex build-index` over three fixture categories on a small grid.

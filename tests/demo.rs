@@ -3,12 +3,9 @@
 //! crops (re-ranked, with overlays) and prints the evaluation tables. A
 //! second run reuses the index.
 
-use std::path::Path;
 use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::root;
 
 #[test]
 fn quickstart_demo_indexes_queries_and_evaluates_the_fixtures() {

@@ -4,41 +4,15 @@
 //! 2 and 4 about the up axis).
 
 use std::path::Path;
-use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn viewdex() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-}
+use crate::support::{fixture_index, root, viewdex, TINY_DEPTH, TINY_POSE};
 
 #[test]
 fn eval_reports_pose_and_top1_tables() {
     let dir = tempfile::tempdir().unwrap();
     let idx = dir.path().join("idx");
     let cats = "chair,car,diningtable";
-    let o = viewdex()
-        .arg("build-index")
-        .arg(root().join("fixtures/shapenet"))
-        .arg("-o")
-        .arg(&idx)
-        .args([
-            "--grid",
-            "az=30,el=0:30:30",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-            "--categories",
-            cats,
-            "--depth-model",
-        ])
-        .arg(root().join("tests/data/tiny_depth.onnx"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    fixture_index(&idx, "az=30,el=0:30:30", cats);
     let q = dir.path().join("q");
     let o = viewdex()
         .arg("gen-queries")
@@ -66,12 +40,12 @@ fn eval_reports_pose_and_top1_tables() {
             .arg("--queries")
             .arg(q.join("annotations.jsonl"))
             .args(["--backend", "tract", "--pose-model"])
-            .arg(root().join("tests/data/tiny_pose.onnx"))
+            .arg(root().join(TINY_POSE))
             .args(extra)
             .output()
             .unwrap()
     };
-    let tiny_depth = root().join("tests/data/tiny_depth.onnx");
+    let tiny_depth = root().join(TINY_DEPTH);
     let o = eval(&["--json", "--depth-model", tiny_depth.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -147,7 +121,7 @@ fn eval_reports_pose_and_top1_tables() {
             "--json",
             "--pose-model",
         ])
-        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .arg(root().join(TINY_POSE))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -263,7 +237,7 @@ fn eval_reports_pose_and_top1_tables() {
         .arg("--queries")
         .arg(&bad)
         .args(["--backend", "tract", "--setups", "off", "--pose-model"])
-        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .arg(root().join(TINY_POSE))
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));

@@ -5,13 +5,14 @@
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use nalgebra::{Matrix3, Vector3};
 use viewdex::camera::{pascal, PinholeCamera, Pose, Viewpoint};
 use viewdex::mesh::LoadOptions;
 use viewdex::render::{image_io, CpuRenderer, Renderer};
 use viewdex::synth::{self, Annotation, Collection, GenOptions, QueryConfig};
+
+use crate::support::run as viewdex;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/shapenet")
@@ -438,13 +439,6 @@ fn resume_after_a_kill_equals_a_clean_run() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("meta.json"), "{err}");
-}
-
-fn viewdex(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

@@ -15,14 +15,14 @@ use viewdex::index::manifest::Manifest;
 use viewdex::index::{search_shard, search_viewpoints, verify, Index, Method};
 use viewdex::search::Searcher;
 
+use crate::support;
+
 /// How long any open, verify or CLI call may take before it counts as hung.
 const WATCHDOG: Duration = Duration::from_secs(20);
 const DIM: usize = 8;
 
 fn golden(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/golden")
-        .join(name)
+    support::root().join("tests/golden").join(name)
 }
 
 /// A fresh copy of a golden index in `t/idx`.
@@ -437,40 +437,12 @@ fn categories_that_do_not_tile_the_rows_fail_verify() {
 /// 2 and the shard and block named, not a confident wrong answer.
 #[test]
 fn query_cli_fails_on_a_flipped_matrix_bit() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let t = tempfile::tempdir().unwrap();
     let idx = t.path().join("idx");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("build-index")
-        .arg(root.join("fixtures/shapenet"))
-        .arg("-o")
-        .arg(&idx)
-        .args([
-            "--grid",
-            "az=90,el=0",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-        ])
-        .args(["--categories", "chair", "--depth-model"])
-        .arg(root.join("tests/data/tiny_depth.onnx"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    support::fixture_index(&idx, "az=90,el=0", "chair");
     let img = t.path().join("chair.png");
-    let chair =
-        root.join("fixtures/shapenet/03001627/2b9546f4582b6eab/models/model_normalized.obj");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("render")
-        .arg(&chair)
-        .args(["--azimuth", "30", "--elevation", "10", "--mode", "rgb"])
-        .args(["--size", "64", "--renderer", "cpu", "-o"])
-        .arg(&img)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let pose = root.join("tests/data/tiny_pose.onnx");
+    support::render_crop(support::CHAIR, 64, &img);
+    let pose = support::root().join(support::TINY_POSE);
     let query = || {
         viewdex(&[
             "query",

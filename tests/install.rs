@@ -4,12 +4,10 @@
 //! networks built into it, exactly as the repository's own files answer,
 //! and says where it looked when a named folder lacks a network.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::{root, TINY_DEPTH};
 
 /// The binary copied into `bin/` of a temporary folder, run from `work/`
 /// of it, with its cache in `cache/` of it (`XDG_CACHE_HOME`).
@@ -215,11 +213,7 @@ fn a_named_folder_without_the_network_is_an_error_naming_it() {
     assert!(err.contains("--model-dir"), "{err}");
     // The variable comes before the folders found by looking.
     std::fs::create_dir_all(inst.path("bin/models")).unwrap();
-    std::fs::copy(
-        root().join("tests/data/tiny_depth.onnx"),
-        inst.path("bin/models/depth.onnx"),
-    )
-    .unwrap();
+    std::fs::copy(root().join(TINY_DEPTH), inst.path("bin/models/depth.onnx")).unwrap();
     let mut c = inst.viewdex();
     c.env("VIEWDEX_MODEL_DIR", &nowhere);
     let err = failed(pose(c, &[]));
@@ -245,7 +239,7 @@ fn a_named_folder_without_the_network_is_an_error_naming_it() {
     // …after ./fixtures/models, as in a checkout of the repository.
     std::fs::create_dir_all(inst.path("work/fixtures/models")).unwrap();
     std::fs::copy(
-        root().join("tests/data/tiny_depth.onnx"),
+        root().join(TINY_DEPTH),
         inst.path("work/fixtures/models/depth.onnx"),
     )
     .unwrap();

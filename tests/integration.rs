@@ -7,6 +7,7 @@
 //! a filter: `cargo test --test integration render_cpu::`.
 
 mod render_cpu_common;
+mod support;
 
 /// Silences Mesa's device-select layer (a harmless warning on lavapipe) for
 /// the GPU tests. Set once, and only when the caller has not set it: other

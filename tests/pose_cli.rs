@@ -2,43 +2,13 @@
 //! network: the machinery (crop, inference, decoding, PnP, output) on a
 //! rendered crop of a fixture model. Pose *accuracy* needs trained networks.
 
-use std::path::Path;
-use std::process::Command;
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn viewdex() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-}
+use crate::support::{fixture_index, render_crop, root, viewdex, CAR, TINY_POSE};
 
 #[test]
 fn pose_json_has_a_rotation_dims_and_viewpoint() {
     let dir = tempfile::tempdir().unwrap();
     let img = dir.path().join("car.png");
-    let car =
-        root().join("fixtures/shapenet/02958343/038d2cfa3249aab3/models/model_normalized.obj");
-    let o = viewdex()
-        .arg("render")
-        .arg(&car)
-        .args([
-            "--azimuth",
-            "30",
-            "--elevation",
-            "10",
-            "--mode",
-            "rgb",
-            "--size",
-            "96",
-            "--renderer",
-            "cpu",
-            "-o",
-        ])
-        .arg(&img)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    render_crop(CAR, 96, &img);
     let o = viewdex()
         .arg("pose")
         .arg(&img)
@@ -53,7 +23,7 @@ fn pose_json_has_a_rotation_dims_and_viewpoint() {
             "tract",
             "--pose-model",
         ])
-        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .arg(root().join(TINY_POSE))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -88,7 +58,7 @@ fn pose_errors_name_the_problem() {
     let dir = tempfile::tempdir().unwrap();
     let img = dir.path().join("x.png");
     std::fs::write(&img, b"not a png").unwrap();
-    let model = root().join("tests/data/tiny_pose.onnx");
+    let model = root().join(TINY_POSE);
     let cases: [(&[&str], &str); 4] = [
         (
             &["--pose-model", "/nonexistent/pose.onnx"],
@@ -114,11 +84,8 @@ fn pose_errors_name_the_problem() {
 #[test]
 fn jpeg_photos_are_read_like_pngs_and_bad_files_are_named() {
     use viewdex::render::image_io::{read_photo, read_rgb_png};
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    let png = read_rgb_png(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/queries/images/000005.png"),
-    )
-    .unwrap();
+    let data = root().join("tests/data");
+    let png = read_rgb_png(&root().join("fixtures/queries/images/000005.png")).unwrap();
     // The same crop saved as JPEG (PIL, quality 92) in colour and in grey.
     let jpg = read_photo(&data.join("crop-000005.jpg")).unwrap();
     assert_eq!((jpg.width, jpg.height), (png.width, png.height));
@@ -134,10 +101,7 @@ fn jpeg_photos_are_read_like_pngs_and_bad_files_are_named() {
     assert_eq!(grey.data.len(), png.data.len());
     assert!(grey.data.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
     // PNGs go through the PNG reader.
-    let p2 = read_photo(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/queries/images/000005.png"),
-    )
-    .unwrap();
+    let p2 = read_photo(&root().join("fixtures/queries/images/000005.png")).unwrap();
     assert_eq!(p2.data, png.data);
     // Neither PNG nor JPEG, and a truncated JPEG: errors that name the file.
     let tmp = tempfile::tempdir().unwrap();
@@ -154,7 +118,7 @@ fn jpeg_photos_are_read_like_pngs_and_bad_files_are_named() {
     let e = read_photo(&cut).unwrap_err().to_string();
     assert!(e.contains("cut.jpg"), "{e}");
     // A JPEG crop through `viewdex pose`.
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
+    let o = viewdex()
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .arg("pose")
         .arg(data.join("crop-000005.jpg"))
@@ -173,9 +137,9 @@ fn jpeg_photos_are_read_like_pngs_and_bad_files_are_named() {
 
 #[test]
 fn pose_honours_the_principal_point() {
-    let crop = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/queries/images/000005.png");
+    let crop = root().join("fixtures/queries/images/000005.png");
     let t = |extra: &[&str]| -> Vec<f64> {
-        let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        let o = viewdex()
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .arg("pose")
             .arg(&crop)
@@ -258,24 +222,7 @@ fn extreme_boxes_and_cameras_are_refused_naming_the_flag() {
     // test networks).
     let dir = tempfile::tempdir().unwrap();
     let idx = dir.path().join("idx");
-    let o = viewdex()
-        .arg("build-index")
-        .arg(root().join("fixtures/shapenet"))
-        .arg("-o")
-        .arg(&idx)
-        .args([
-            "--grid",
-            "az=90,el=0",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-        ])
-        .args(["--categories", "car", "--depth-model"])
-        .arg(root().join("tests/data/tiny_depth.onnx"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    fixture_index(&idx, "az=90,el=0", "car");
     for (extra, want) in cases {
         for sub in ["pose", "query"] {
             let mut c = viewdex();
@@ -285,7 +232,7 @@ fn extreme_boxes_and_cameras_are_refused_naming_the_flag() {
             }
             let o = c
                 .args(["--backend", "tract", "--pose-model"])
-                .arg(root().join("tests/data/tiny_pose.onnx"))
+                .arg(root().join(TINY_POSE))
                 .args(extra)
                 .output()
                 .unwrap();

@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use viewdex::mesh::{axes, load, Axes, LoadOptions, Mesh};
 use viewdex::procgen::{self, generate, mesh_with_triangles, Category, GeneratedModel};
 
+use crate::support::run as viewdex;
+
 /// Each directed edge exactly once and its reverse exactly once.
 fn closed_and_consistent(tris: &[[u32; 3]]) -> bool {
     let mut e: HashMap<(u32, u32), u32> = HashMap::new();
@@ -245,14 +247,6 @@ fn front_and_up_follow_the_category_conventions() {
             "aeroplane #{i}: fin not behind/above wings"
         );
     }
-}
-
-/// Runs the viewdex binary with `args`.
-fn viewdex(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 fn files_under(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {

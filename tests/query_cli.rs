@@ -4,67 +4,26 @@
 //! category filter and the errors. Retrieval *accuracy* needs trained networks.
 
 use std::path::Path;
-use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::{
+    fixture_index, fixture_index_with, render_crop, root, viewdex, CHAIR, TINY_DEPTH, TINY_POSE,
+};
 
 #[test]
 fn query_returns_k_models_of_the_asked_category_with_timings() {
     let dir = tempfile::tempdir().unwrap();
     let idx = dir.path().join("idx");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("build-index")
-        .arg(root().join("fixtures/shapenet"))
-        .arg("-o")
-        .arg(&idx)
-        .args([
-            "--grid",
-            "az=30,el=0:30:30",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-            "--categories",
-            "chair,car,sofa",
-            "--depth-model",
-        ])
-        .arg(root().join("tests/data/tiny_depth.onnx"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    fixture_index(&idx, "az=30,el=0:30:30", "chair,car,sofa");
     let img = dir.path().join("chair.png");
-    let chair =
-        root().join("fixtures/shapenet/03001627/2b9546f4582b6eab/models/model_normalized.obj");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("render")
-        .arg(&chair)
-        .args([
-            "--azimuth",
-            "30",
-            "--elevation",
-            "10",
-            "--mode",
-            "rgb",
-            "--size",
-            "64",
-            "--renderer",
-            "cpu",
-            "-o",
-        ])
-        .arg(&img)
-        .output()
-        .unwrap();
-    assert!(o.status.success());
+    render_crop(CHAIR, 64, &img);
     let q = |extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        viewdex()
             .arg("query")
             .arg("-i")
             .arg(&idx)
             .arg(&img)
             .args(["--backend", "tract", "--json", "--pose-model"])
-            .arg(root().join("tests/data/tiny_pose.onnx"))
+            .arg(root().join(TINY_POSE))
             .args(extra)
             .output()
             .unwrap()
@@ -111,7 +70,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     }
     // The shipped pose network's partner is not the depth network that embedded
     // this index: refused, naming both, instead of answering with noise.
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+    let o = viewdex()
         .current_dir(root())
         .arg("query")
         .arg("-i")
@@ -125,34 +84,22 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert!(err.contains("another depth network"), "{err}");
     assert!(err.contains("fixtures/models/depth.onnx"), "{err}");
     // Naming the index's own network as the partner passes the check.
-    let tiny = root().join("tests/data/tiny_depth.onnx");
+    let tiny = root().join(TINY_DEPTH);
     let o = q(&["--depth-model", tiny.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     // An index of the shipped depth network: the shipped pose network queries it,
     // re-ranking with its paired depth network, but not with another one.
     let shipped = dir.path().join("shipped");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .current_dir(root())
-        .arg("build-index")
-        .arg("fixtures/shapenet")
-        .arg("-o")
-        .arg(&shipped)
-        .args([
-            "--grid",
-            "az=90,el=0:30:30",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-        ])
-        .args(["--categories", "chair", "--model-dir", "fixtures/models"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    fixture_index_with(
+        &shipped,
+        "az=90,el=0:30:30",
+        "chair",
+        &["--model-dir", "fixtures/models"],
+    );
     // The shipped networks on their chair index, the crop asked as a chair.
     let shipped_query = |extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        viewdex()
             .current_dir(root())
             .arg("query")
             .arg("-i")
@@ -257,7 +204,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     // eval with --refine on the same index: the refined row, the refinement
     // per query and the Ref+Sil setup, counted like the others.
     let crops = dir.path().join("crops");
-    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+    let o = viewdex()
         .arg("gen-queries")
         .arg(root().join("fixtures/shapenet"))
         .arg(&crops)
@@ -276,7 +223,7 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // eval with tract on the shipped index and these crops, one JSON line per query to `rows`.
     let eval_crops = |args: &[&str], rows: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        viewdex()
             .current_dir(root())
             .arg("eval")
             .arg("-i")

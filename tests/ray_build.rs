@@ -11,6 +11,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use crate::support::{self, root};
+
 /// The build flags of `tests/query_cli.rs`: 18 models on a 2×12 grid with
 /// the untrained 32-d test network, seconds on the CPU.
 const BUILD_FLAGS: &[&str] = &[
@@ -23,10 +25,6 @@ const BUILD_FLAGS: &[&str] = &[
     "--categories",
     "chair,car,sofa",
 ];
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_viewdex")
@@ -57,7 +55,7 @@ fn ray_python(test: &str) -> Option<String> {
 }
 
 fn depth_model() -> PathBuf {
-    root().join("tests/data/tiny_depth.onnx")
+    root().join(support::TINY_DEPTH)
 }
 
 fn check(o: &Output, what: &str) {
@@ -122,20 +120,10 @@ fn n_models(index: &Path) -> u64 {
     info(index)["n_models"].as_u64().unwrap()
 }
 
-/// A rendered chair crop, as in `tests/query_cli.rs`.
+/// A rendered chair crop, as the CLI tests query with.
 fn chair_crop(dir: &Path) -> PathBuf {
     let img = dir.join("chair.png");
-    let chair =
-        root().join("fixtures/shapenet/03001627/2b9546f4582b6eab/models/model_normalized.obj");
-    let o = Command::new(bin())
-        .arg("render")
-        .arg(&chair)
-        .args(["--azimuth", "30", "--elevation", "10", "--mode", "rgb"])
-        .args(["--size", "64", "--renderer", "cpu", "-o"])
-        .arg(&img)
-        .output()
-        .unwrap();
-    check(&o, "viewdex render");
+    support::render_crop(support::CHAIR, 64, &img);
     img
 }
 
@@ -156,7 +144,7 @@ fn top_models(index: &Path, img: &Path) -> Vec<(String, f64)> {
             "2",
         ])
         .arg("--pose-model")
-        .arg(root().join("tests/data/tiny_pose.onnx"))
+        .arg(root().join(support::TINY_POSE))
         .output()
         .unwrap();
     check(&o, "viewdex query");

@@ -3,16 +3,10 @@
 //! `gen-queries` wrote for the bundled crops.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use viewdex::render::image_io;
 
-fn viewdex(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use crate::support::run as viewdex;
 
 fn text(o: &std::process::Output) -> String {
     format!(

@@ -1,9 +1,10 @@
 //! `viewdex render` end to end: OBJ in, PNG out, errors exit 2.
 
 use std::path::Path;
-use std::process::Command;
 
 use viewdex::render::image_io;
+
+use crate::support::run as viewdex;
 
 fn write_obj(path: &Path) {
     // A unit box in the canonical frame with a bump on its front (−Y).
@@ -45,13 +46,6 @@ fn write_obj(path: &Path) {
         }
     }
     std::fs::write(path, s).unwrap();
-}
-
-fn viewdex(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

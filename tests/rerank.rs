@@ -4,7 +4,6 @@
 //! embedding sits at distance ~0 and ranks first among its category.
 
 use std::path::Path;
-use std::process::Command;
 
 use nalgebra::{Matrix3, Vector3};
 use viewdex::camera::Pose;
@@ -16,13 +15,7 @@ use viewdex::pose::pnp::Intrinsics;
 use viewdex::render::image_io;
 use viewdex::rerank::{Framing, Reranker};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn viewdex() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-}
+use crate::support::{root, viewdex, TINY_DEPTH};
 
 fn m3(v: &serde_json::Value) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| v[i][j].as_f64().unwrap())
@@ -83,7 +76,7 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
 fn rerender_check(collection: &Path, axes: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let idx = dir.path().join("idx");
-    let depth_net = root().join("tests/data/tiny_depth.onnx");
+    let depth_net = root().join(TINY_DEPTH);
     let o = viewdex()
         .arg("build-index")
         .arg(collection)

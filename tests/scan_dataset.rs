@@ -2,12 +2,13 @@
 //! library scan and the `viewdex scan` command line.
 
 use std::path::Path;
-use std::process::Command;
 
 use viewdex::dataset::{
     discover, scan, DatasetError, DiscoverOptions, Layout, ModelStatus, ScanOptions,
 };
 use viewdex::mesh::ProblemKind;
+
+use crate::support::run as viewdex;
 
 const TRI: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n";
 
@@ -188,13 +189,6 @@ fn scan_reports_every_model_and_sums_up() {
     assert_eq!(s.total_triangles, 8);
     assert_eq!(s.threads, 2);
     assert!(s.total_bytes > 0);
-}
-
-fn viewdex(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

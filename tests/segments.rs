@@ -7,9 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::{self, root};
 
 fn viewdex(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_viewdex"))
@@ -49,7 +47,7 @@ fn build(collection: &Path, out: &Path, extra: &[&str]) -> Output {
         "--backend",
         "tract",
         "--depth-model",
-        "tests/data/tiny_depth.onnx",
+        support::TINY_DEPTH,
     ];
     a.extend_from_slice(extra);
     viewdex(&a)
@@ -82,22 +80,7 @@ fn copy_dir(from: &Path, to: &Path) {
 /// A rendered chair crop to query with.
 fn crop(dir: &Path) -> PathBuf {
     let img = dir.join("chair.png");
-    ok(&viewdex(&[
-        "render",
-        "fixtures/shapenet/03001627/2b9546f4582b6eab/models/model_normalized.obj",
-        "--azimuth",
-        "30",
-        "--elevation",
-        "10",
-        "--mode",
-        "rgb",
-        "--size",
-        "64",
-        "--renderer",
-        "cpu",
-        "-o",
-        s(&img),
-    ]));
+    support::render_crop(support::CHAIR, 64, &img);
     img
 }
 
@@ -116,7 +99,7 @@ fn answer(index: &Path, img: &Path, extra: &[&str]) -> Vec<(String, u32)> {
         "--viewpoints",
         "3",
         "--pose-model",
-        "tests/data/tiny_pose.onnx",
+        support::TINY_POSE,
     ];
     a.extend_from_slice(extra);
     let out = ok(&viewdex(&a));
@@ -335,7 +318,7 @@ fn mismatched_and_duplicate_merges_are_refused() {
         "--backend",
         "tract",
         "--depth-model",
-        "tests/data/tiny_depth.onnx",
+        support::TINY_DEPTH,
     ]);
     ok(&o);
     let out = t.path().join("out");

@@ -13,12 +13,11 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::{fixture_index_with, root, TINY_DEPTH};
 
+/// The binary, run from the repository root (the tests name fixtures by relative paths).
 fn viewdex() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_viewdex"));
+    let mut c = crate::support::viewdex();
     c.current_dir(root());
     c
 }
@@ -31,38 +30,13 @@ fn fixture_index() -> &'static Path {
     DIR.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("serve-index");
         let _ = std::fs::remove_dir_all(&dir);
-        build_index(
-            &dir,
-            &[
-                "--categories",
-                "chair,car",
-                "--model-dir",
-                "fixtures/models",
-            ],
-        );
+        fixture_index_with(&dir, GRID, "chair,car", &["--model-dir", "fixtures/models"]);
         dir
     })
 }
 
-fn build_index(dir: &Path, extra: &[&str]) {
-    let o = viewdex()
-        .arg("build-index")
-        .arg("fixtures/shapenet")
-        .arg("-o")
-        .arg(dir)
-        .args([
-            "--grid",
-            "az=90,el=0:30:30",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-        ])
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
+/// The grid of every index these tests build.
+const GRID: &str = "az=90,el=0:30:30";
 
 /// A running `viewdex serve`, killed when dropped unless it already exited.
 struct Server {
@@ -629,15 +603,7 @@ fn reload_swaps_the_index_or_refuses_and_keeps_serving_the_old_one() {
     query("2");
 
     // Embedded by another depth network than the pose network's partner: refused.
-    build_index(
-        &idx,
-        &[
-            "--categories",
-            "chair",
-            "--depth-model",
-            "tests/data/tiny_depth.onnx",
-        ],
-    );
+    fixture_index_with(&idx, GRID, "chair", &["--depth-model", TINY_DEPTH]);
     let r = s.post("/v1/reload", b"");
     assert_eq!(r.status, 409);
     let e = r.error();

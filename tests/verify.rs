@@ -5,6 +5,7 @@
 
 use std::path::Path;
 
+use crate::support;
 use viewdex::bench::ring_grid;
 use viewdex::index::{
     search_viewpoints, verify, Dtype, EmbeddingId, Index, IndexParams, IndexWriter, Method, Metric,
@@ -265,28 +266,10 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
     use viewdex::embed::BackendChoice;
     use viewdex::rerank::Reranker;
     use viewdex::verify::{refine, RefineOptions};
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let tmp = tempfile::tempdir().unwrap();
     let idx = tmp.path().join("idx");
-    let depth = root.join("tests/data/tiny_depth.onnx");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_viewdex"))
-        .arg("build-index")
-        .arg(root.join("fixtures/shapenet"))
-        .arg("-o")
-        .arg(&idx)
-        .args([
-            "--grid",
-            "az=10,el=0:40:10",
-            "--renderer",
-            "cpu",
-            "--backend",
-            "tract",
-        ])
-        .args(["--categories", "chair", "--depth-model"])
-        .arg(&depth)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let depth = support::root().join(support::TINY_DEPTH);
+    support::fixture_index(&idx, "az=10,el=0:40:10", "chair");
     let index = Index::open(&idx).unwrap();
     assert!(index.has_silhouettes());
     let reranker = Reranker::load(&depth, BackendChoice::Tract, 1).unwrap();
