@@ -2,11 +2,12 @@
 //! again by our renderer, as depth under the crop's own camera, optionally
 //! with the object turned about its up axis.
 //!
-//! Why: a learned check of a pose hypothesis needs the depth of the *wrong*
-//! pose a crop is confused with (its front–back twin, `--object-turn 180`)
-//! beside the true one, framed exactly as the crop is (README, "A learned
-//! front–back check"); and a crop folder written by another renderer
-//! (Blender) can be compared with ours pixel for pixel. Records are grouped
+//! Why: a check that scores a pose hypothesis against a crop needs the depth
+//! of the pose the crop is confused with (its front–back twin,
+//! `--object-turn 180`) beside the true one, framed exactly as the crop is
+//! (the learned check of README "A learned front–back check" was trained on
+//! such pairs, and was not kept); and a crop folder written by another
+//! renderer (Blender) can be compared with ours pixel for pixel. Records are grouped
 //! by model so that each mesh loads once; a record whose model or fields are
 //! broken is reported and skipped; existing outputs are kept, so a killed run
 //! resumes.
