@@ -19,6 +19,10 @@
 //! * The test set per category: crops, the models the index holds (the
 //!   candidates: Top-1 by chance is one over them), crops per symmetry
 //!   order; and crop-weighted means beside the per-category ones.
+//! * Front–back flips ([`is_half_turn`]) of the network's and the refined
+//!   pose, and the refined poses split by whether refinement was sure of
+//!   their front–back choice ([`FrontBackReport`]), so a caller knows what
+//!   the flag is worth.
 
 use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -142,6 +146,25 @@ pub struct CropMeans {
     pub half_turns_refined: Option<f64>,
 }
 
+/// The refined poses split by [`verify::Refined::front_back_unsure`]: the
+/// crops whose half turn fits the mask about as well as the pose, and the rest.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrontBackReport {
+    /// The IoU margin of the split ([`verify::FRONT_BACK_MARGIN`]).
+    pub margin: f32,
+    /// Refined crops on each side (crops without a refinement or stored
+    /// views are on neither).
+    pub sure_crops: usize,
+    pub unsure_crops: usize,
+    /// Symmetry-aware scores of the refined pose on each side, crop-weighted
+    /// over categories ([`CropMeans`]).
+    pub sure: PoseScore,
+    pub unsure: PoseScore,
+    /// Front–back flips of the refined pose on each side ([`is_half_turn`]).
+    pub sure_half_turns: usize,
+    pub unsure_half_turns: usize,
+}
+
 /// Where the crops' symmetry orders came from.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct SymmetryReport {
@@ -204,6 +227,10 @@ pub struct EvalReport {
     pub half_turns: BTreeMap<String, f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub half_turns_refined: Option<BTreeMap<String, f64>>,
+    /// The refined poses split by how sure their front–back choice is
+    /// (with `--refine` and stored silhouettes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub front_back: Option<FrontBackReport>,
     /// Candidates verified per query (Off+Sil / GT+Sil).
     pub verify_candidates_mean: f64,
     /// Verification and refinement used the crops' true silhouettes
@@ -429,6 +456,32 @@ impl Errors {
     }
 }
 
+/// The front–back split as text: how many refined crops are unsure, how many
+/// of the refined flips they hold, and the refined pose on each side.
+fn front_back_lines(f: &FrontBackReport) -> String {
+    let n = f.sure_crops + f.unsure_crops;
+    let flips = f.sure_half_turns + f.unsure_half_turns;
+    let side = |name: &str, crops: usize, flips: usize, p: &PoseScore| {
+        format!(
+            "  {name:<7} {crops:>5} crops ({:>4.1} %), {flips:>4} flips, refined {:.1}° / {:.2}\n",
+            100.0 * crops as f64 / n.max(1) as f64,
+            p.med_err_deg,
+            p.acc_pi_6
+        )
+    };
+    format!(
+        "\nFront–back choice of the refined pose: unsure where the stored views within \
+         {:.0}° of its half turn fit the mask within {} IoU of its own; {} of {} flips are \
+         unsure (MedErr / Acc_π/6 symmetry-aware, crop-weighted)\n{}{}",
+        verify::HALF_TURN_WINDOW_DEG,
+        f.margin,
+        f.unsure_half_turns,
+        flips,
+        side("sure", f.sure_crops, f.sure_half_turns, &f.sure),
+        side("unsure", f.unsure_crops, f.unsure_half_turns, &f.unsure),
+    )
+}
+
 /// Per category means of `per`, plus "mean" over categories.
 fn means(per: &BTreeMap<String, Vec<f64>>) -> BTreeMap<String, f64> {
     let mut m: BTreeMap<String, f64> = per
@@ -513,6 +566,8 @@ struct Tally {
     specific: Errors,
     agnostic: Errors,
     refined: Errors,
+    /// The refined poses whose front–back choice is sure (0) and unsure (1).
+    front_back: [Errors; 2],
     symmetry: SymmetryReport,
     mask_ious: BTreeMap<String, Vec<f64>>,
     /// setup → category → (hits, queries).
@@ -583,6 +638,18 @@ impl Tally {
         let (pose_specific, pose_specific_sym, cs, css) = self.specific.scores();
         let (pose_agnostic, pose_agnostic_sym, ca, cas) = self.agnostic.scores();
         let (refined, refined_sym, cr, crs) = self.refined.scores();
+        let [sure, unsure] = std::mem::take(&mut self.front_back);
+        let n_of = |e: &Errors| e.sym.values().map(Vec::len).sum::<usize>();
+        let flips_of = |e: &Errors| e.half_turns.values().sum::<usize>();
+        let front_back = (refine && n_of(&sure) + n_of(&unsure) > 0).then(|| FrontBackReport {
+            margin: verify::FRONT_BACK_MARGIN,
+            sure_crops: n_of(&sure),
+            unsure_crops: n_of(&unsure),
+            sure_half_turns: flips_of(&sure),
+            unsure_half_turns: flips_of(&unsure),
+            sure: sure.scores().3,
+            unsure: unsure.scores().3,
+        });
         let mask_crops = (!self.mask_ious.is_empty()).then(|| {
             let all: Vec<f64> = self.mask_ious.values().flatten().copied().collect();
             all.iter().sum::<f64>() / all.len().max(1) as f64
@@ -642,6 +709,7 @@ impl Tally {
             mask_iou: (!self.mask_ious.is_empty()).then(|| means(&self.mask_ious)),
             half_turns: half_specific,
             half_turns_refined: refine.then_some(half_refined),
+            front_back,
             verify_candidates_mean: per_run(self.verify_candidates, self.verify.len()),
             true_mask,
             per_query: std::mem::take(&mut self.rows),
@@ -855,6 +923,9 @@ impl<'a> Evaluator<'a> {
                 self.refined_rotation(e, off.as_deref(), evidence, &tops, category, t)?;
             row.refine_ms = t.refine.get(timed).copied();
             row.refined_half_turn = t.refined.push(category, r.as_ref(), &r_gt, order);
+            if let Some(unsure) = refined.as_ref().and_then(|f| f.front_back_unsure) {
+                t.front_back[unsure as usize].push(category, r.as_ref(), &r_gt, order);
+            }
             row.refined_err_sym_deg = r.as_ref().map(sym_deg);
             if let Some(f) = &refined {
                 row.refined_model_id = Some(
@@ -1377,6 +1448,9 @@ pub fn markdown(r: &EvalReport) -> String {
     s += &shares("category-specific", &r.half_turns, m.half_turns);
     if let (Some(per), Some(crops)) = (&r.half_turns_refined, m.half_turns_refined) {
         s += &shares("refined by silhouette", per, crops);
+    }
+    if let Some(f) = &r.front_back {
+        s += &front_back_lines(f);
     }
     s += &format!("\nTop-1 retrieval accuracy\n\n{head}");
     for setup in [

@@ -350,7 +350,29 @@ pub struct Refined {
     /// network's own by at least the minimum gain (else `rotation` is the
     /// network's).
     pub moved: bool,
+    /// The best stored view's IoU within [`HALF_TURN_WINDOW_DEG`] of azimuth
+    /// of the answered pose, and of its half turn about the up axis (the
+    /// front–back twin a silhouette can hardly tell from it); `None` without
+    /// stored silhouettes or views there. Both at the grid's resolution, so
+    /// the two compare fairly: where they are close, the front–back choice
+    /// rests on little.
+    pub pose_grid_iou: Option<f32>,
+    pub half_turn_grid_iou: Option<f32>,
+    /// Whether the half turn's views fit the mask within
+    /// [`FRONT_BACK_MARGIN`] of the pose's own, or better: the pose may be
+    /// its front–back twin, R·Rz(π). `None` where either IoU is.
+    pub front_back_unsure: Option<bool>,
 }
+
+/// IoU margin under which [`Refined::front_back_unsure`] holds. Chosen on
+/// real val v2 (README, "How sure the front–back choice is"): it marks 38 %
+/// of the crops and 71 % of the front–back flips among them.
+pub const FRONT_BACK_MARGIN: f32 = 0.02;
+
+/// How far in azimuth (degrees) from the answered pose, and from its half
+/// turn, the stored views count for [`Refined::pose_grid_iou`] and
+/// [`Refined::half_turn_grid_iou`].
+pub const HALF_TURN_WINDOW_DEG: f64 = 30.0;
 
 /// Refines against each of `rows` (best candidate first, at most
 /// `opts.models` of them) and keeps the best-scoring result; `None` without rows.
@@ -471,6 +493,8 @@ pub fn refine(
     let mut best = (predicted_score, predicted_iou, pred);
     let mut centre_cost = predicted_cost;
     let mut grid_iou = 0.0;
+    // Every stored view's IoU, for the half-turn report: (azimuth, IoU).
+    let mut stored: Vec<(f64, f32)> = Vec::new();
     if index.has_silhouettes() {
         let bytes = index.silhouette_row(row).map_err(|e| RerankError::Model {
             path: index.dir.clone(),
@@ -487,6 +511,7 @@ pub fn refine(
                 theta: pred.theta,
                 ..grid.viewpoint(v as usize)
             };
+            stored.push((g.azimuth, iou));
             let score = iou - penalty(&rot(&g)) - c;
             if score > best.0 {
                 best = (score, iou, g);
@@ -526,6 +551,21 @@ pub fn refine(
         }
     }
     let moved = best.0 - predicted_score >= opts.min_gain && best.0 > predicted_score;
+    let answered = if moved { best.2 } else { pred };
+    let near = |turn: f64| -> Option<f32> {
+        stored
+            .iter()
+            .filter(|(a, _)| {
+                wrap_deg((a - answered.azimuth - turn).to_degrees()).abs()
+                    <= HALF_TURN_WINDOW_DEG + 1e-6
+            })
+            .map(|&(_, iou)| iou)
+            .reduce(f32::max)
+    };
+    let (pose_grid_iou, half_turn_grid_iou) = (near(0.0), near(std::f64::consts::PI));
+    let front_back_unsure = pose_grid_iou
+        .zip(half_turn_grid_iou)
+        .map(|(p, h)| p - h < FRONT_BACK_MARGIN);
     let rotation = if moved {
         to_app.transpose() * rot(&best.2)
     } else {
@@ -546,6 +586,9 @@ pub fn refine(
         row,
         renders,
         moved,
+        pose_grid_iou,
+        half_turn_grid_iou,
+        front_back_unsure,
     })
 }
 

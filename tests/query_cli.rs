@@ -289,6 +289,28 @@ fn query_returns_k_models_of_the_asked_category_with_timings() {
         j["mean_crops"]["half_turns_refined"].as_f64(),
         Some(flips("refined_half_turn"))
     );
+    // The front–back split counts each refined row on the side its own flag
+    // says, with that row's flip; the flag is the two IoUs' margin.
+    let fb = &j["front_back"];
+    let margin = fb["margin"].as_f64().unwrap();
+    let (mut crops, mut half) = ([0u64; 2], [0u64; 2]);
+    for r in &rows {
+        let f = &r["refined"];
+        let (p, h) = (
+            f["pose_grid_iou"].as_f64(),
+            f["half_turn_grid_iou"].as_f64(),
+        );
+        let (p, h) = (p.unwrap(), h.unwrap());
+        assert!((0.0..=1.0).contains(&p) && (0.0..=1.0).contains(&h), "{r}");
+        let unsure = f["front_back_unsure"].as_bool().unwrap();
+        assert_eq!(unsure, ((p as f32) - (h as f32)) < margin as f32, "{r}");
+        crops[unsure as usize] += 1;
+        half[unsure as usize] += (r["refined_half_turn"] == true) as u64;
+    }
+    assert_eq!(fb["sure_crops"].as_u64(), Some(crops[0]), "{fb}");
+    assert_eq!(fb["unsure_crops"].as_u64(), Some(crops[1]), "{fb}");
+    assert_eq!(fb["sure_half_turns"].as_u64(), Some(half[0]), "{fb}");
+    assert_eq!(fb["unsure_half_turns"].as_u64(), Some(half[1]), "{fb}");
     // --true-mask (a diagnostic): the crops' true silhouettes serve
     // verification and refinement, so the refined views fit the mask they
     // were chosen by better than the network's masks are fitted; the mask IoU

@@ -321,6 +321,31 @@ fn refinement_over_every_azimuth_recovers_a_pose_turned_90_degrees() {
         "every azimuth finds it: {}°",
         err(&f.rotation)
     );
+    // The half-turn report, by a loop of its own over the stored views: the
+    // best within 30° of azimuth of the answer (40°), and of its half turn
+    // (220°), on the rings within 10° of its elevation (20°).
+    let bytes = index.silhouette_row(row).unwrap();
+    let best_near = |az: f64| {
+        (0..p.grid.len())
+            .filter(|&v| {
+                let g = p.grid.viewpoint(v);
+                let da = (g.azimuth.to_degrees() - az + 540.0).rem_euclid(360.0) - 180.0;
+                da.abs() <= 30.0 + 1e-6 && (g.elevation.to_degrees() - 20.0).abs() <= 10.0 + 1e-6
+            })
+            .map(|v| {
+                let s = v * silhouette::BYTES;
+                silhouette::iou_bytes(&mask, &bytes[s..s + silhouette::BYTES])
+            })
+            .fold(f32::MIN, f32::max)
+    };
+    let (own, twin) = (best_near(40.0), best_near(220.0));
+    assert!(own > 0.9 && own > twin, "{own} {twin}");
+    assert_eq!(f.pose_grid_iou, Some(own), "{f:?}");
+    assert_eq!(f.half_turn_grid_iou, Some(twin), "{f:?}");
+    assert_eq!(
+        f.front_back_unsure,
+        Some(own - twin < viewdex::verify::FRONT_BACK_MARGIN)
+    );
     // A prior too strong for the silhouettes to pay keeps the network's pose.
     let stiff = RefineOptions {
         prior_per_deg: 0.05,

@@ -164,6 +164,18 @@ pub fn run(a: Args) -> Result<i32> {
                     "  refined: azimuth {:.1}°, elevation {:.1}°, theta {:.1}° (silhouette IoU {:.3}; network's pose {:.3}, best grid view {:.3}; {} renders)",
                     f.viewpoint_deg[0], f.viewpoint_deg[1], f.viewpoint_deg[2], f.iou, f.predicted_iou, f.grid_iou, f.renders
                 );
+                if let (Some(p), Some(h), Some(unsure)) =
+                    (f.pose_grid_iou, f.half_turn_grid_iou, f.front_back_unsure)
+                {
+                    println!(
+                        "  front–back: stored views near this pose fit IoU {p:.3}, near its half turn {h:.3}{}",
+                        if unsure {
+                            " (unsure: the pose may be turned 180° about the up axis)"
+                        } else {
+                            ""
+                        }
+                    );
+                }
             }
             let t = &r.timings;
             println!(
