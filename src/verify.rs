@@ -352,8 +352,9 @@ pub struct Refined {
     pub moved: bool,
     /// The best stored view's IoU within [`HALF_TURN_WINDOW_DEG`] of azimuth
     /// of the answered pose, and of its half turn about the up axis (the
-    /// front–back twin a silhouette can hardly tell from it); `None` without
-    /// stored silhouettes or views there. Both at the grid's resolution, so
+    /// front–back twin a silhouette can hardly tell from it), among the
+    /// views refinement searched; `None` without stored silhouettes or
+    /// searched views there (an azimuth span under 150°). Both at the grid's resolution, so
     /// the two compare fairly: where they are close, the front–back choice
     /// rests on little.
     pub pose_grid_iou: Option<f32>,
@@ -366,7 +367,7 @@ pub struct Refined {
 
 /// IoU margin under which [`Refined::front_back_unsure`] holds. Chosen on
 /// real val v2 (README, "How sure the front–back choice is"): it marks 38 %
-/// of the crops and 71 % of the front–back flips among them.
+/// of the crops, and they hold 71 % of the front–back flips.
 pub const FRONT_BACK_MARGIN: f32 = 0.02;
 
 /// How far in azimuth (degrees) from the answered pose, and from its half
