@@ -401,27 +401,33 @@ struct Errors {
     half_turns: BTreeMap<String, usize>,
 }
 
+/// One pose's errors against the truth, computed once for the tallies and
+/// the query's row.
+#[derive(Clone, Copy, Debug)]
+struct Scored {
+    raw_deg: f64,
+    sym_deg: f64,
+    half_turn: bool,
+}
+
+impl Scored {
+    fn of(r: &Matrix3<f64>, r_gt: &Matrix3<f64>, o: Order) -> Scored {
+        Scored {
+            raw_deg: geodesic(r, r_gt).to_degrees(),
+            sym_deg: symmetric_error(r, r_gt, o).to_degrees(),
+            half_turn: is_half_turn(r, r_gt, o),
+        }
+    }
+}
+
 impl Errors {
-    /// The errors of rotation `r` (`None`: no pose, 180°); whether `r` is a
-    /// front–back flip (`None` without a pose), for the query's row.
-    fn push(
-        &mut self,
-        category: &str,
-        r: Option<&Matrix3<f64>>,
-        r_gt: &Matrix3<f64>,
-        o: Order,
-    ) -> Option<bool> {
-        let (raw, sym) = r.map_or((180.0, 180.0), |r| {
-            (
-                geodesic(r, r_gt).to_degrees(),
-                symmetric_error(r, r_gt, o).to_degrees(),
-            )
-        });
+    /// Counts one crop's pose, `None` (no pose) as 180° off and no flip.
+    fn push(&mut self, category: &str, s: Option<Scored>) {
+        let (raw, sym) = s.map_or((180.0, 180.0), |s| (s.raw_deg, s.sym_deg));
         self.raw.entry(category.into()).or_default().push(raw);
         self.sym.entry(category.into()).or_default().push(sym);
-        let half = r.map(|r| is_half_turn(r, r_gt, o));
-        *self.half_turns.entry(category.into()).or_default() += (half == Some(true)) as usize;
-        half
+        let half = s.is_some_and(|s| s.half_turn);
+        *self.half_turns.entry(category.into()).or_default() += half as usize;
     }
 
     /// The share of each category's crops that are front–back flips, with
@@ -849,24 +855,25 @@ impl<'a> Evaluator<'a> {
             let v = pascal::viewpoint_from_opencv_rotation(r, 1.0);
             [v.azimuth, v.elevation, v.theta].map(f64::to_degrees)
         };
-        let sym_deg = |r: &Matrix3<f64>| symmetric_error(r, &r_gt, order).to_degrees();
+        let score = |r: Option<Matrix3<f64>>| r.map(|r| Scored::of(&r, &r_gt, order));
+        let (specific, agnostic) = (score(rot(e)), score(rot(&posed.agnostic)));
         let mut row = QueryRow {
             line,
             image: rec.image.clone(),
             category: category.into(),
             model_id: rec.model_id.clone(),
             order,
-            err_deg: rot(e).map(|r| geodesic(&r, &r_gt).to_degrees()),
-            err_sym_deg: rot(e).as_ref().map(sym_deg),
-            agnostic_err_sym_deg: rot(&posed.agnostic).as_ref().map(sym_deg),
+            err_deg: specific.map(|s| s.raw_deg),
+            err_sym_deg: specific.map(|s| s.sym_deg),
+            agnostic_err_sym_deg: agnostic.map(|s| s.sym_deg),
+            half_turn: specific.map(|s| s.half_turn),
             viewpoint_deg: rot(e).as_ref().map(vp_deg),
             true_viewpoint_deg: vp_deg(&r_gt),
             network_ms: Some(posed.network_ms),
             ..Default::default()
         };
-        row.half_turn = t.specific.push(category, rot(e).as_ref(), &r_gt, order);
-        t.agnostic
-            .push(category, rot(&posed.agnostic).as_ref(), &r_gt, order);
+        t.specific.push(category, specific);
+        t.agnostic.push(category, agnostic);
         let mut mask = e.as_ref().and_then(|e| e.silhouette());
         if self.net.card.mask.is_some() || self.opts.true_mask {
             let truth = self.true_silhouette(ann, line, rec)?;
@@ -922,11 +929,13 @@ impl<'a> Evaluator<'a> {
             let (r, refined) =
                 self.refined_rotation(e, off.as_deref(), evidence, &tops, category, t)?;
             row.refine_ms = t.refine.get(timed).copied();
-            row.refined_half_turn = t.refined.push(category, r.as_ref(), &r_gt, order);
+            let s = score(r);
+            t.refined.push(category, s);
             if let Some(unsure) = refined.as_ref().and_then(|f| f.front_back_unsure) {
-                t.front_back[unsure as usize].push(category, r.as_ref(), &r_gt, order);
+                t.front_back[unsure as usize].push(category, s);
             }
-            row.refined_err_sym_deg = r.as_ref().map(sym_deg);
+            row.refined_half_turn = s.map(|s| s.half_turn);
+            row.refined_err_sym_deg = s.map(|s| s.sym_deg);
             if let Some(f) = &refined {
                 row.refined_model_id = Some(
                     self.index
@@ -1612,10 +1621,11 @@ mod tests {
         assert!(!is_half_turn(&turned(180.0), &g, 0));
         // The tally counts them per category and over all crops.
         let mut e = Errors::default();
-        e.push("car", Some(&turned(175.0)), &g, 1);
-        e.push("car", Some(&turned(5.0)), &g, 1);
-        e.push("car", None, &g, 1);
-        e.push("sofa", Some(&turned(180.0)), &g, 1);
+        let s = |a: f64| Some(Scored::of(&turned(a), &g, 1));
+        e.push("car", s(175.0));
+        e.push("car", s(5.0));
+        e.push("car", None);
+        e.push("sofa", s(180.0));
         let (per, crops) = e.half_turn_shares();
         assert!((per["car"] - 1.0 / 3.0).abs() < 1e-12);
         assert_eq!(per["sofa"], 1.0);
@@ -1664,8 +1674,8 @@ mod tests {
             let g = Matrix3::identity();
             for (cat, n) in [("a", 3), ("b", 1)] {
                 for _ in 0..n {
-                    t.specific.push(cat, Some(&g), &g, 1);
-                    t.agnostic.push(cat, None, &g, 1);
+                    t.specific.push(cat, Some(Scored::of(&g, &g, 1)));
+                    t.agnostic.push(cat, None);
                 }
             }
             let hits = t.hits.entry(Setup::Off).or_default();
