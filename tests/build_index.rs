@@ -255,6 +255,46 @@ fn resume_works_from_another_directory_and_refuses_changed_settings() {
     assert_eq!(r["models_indexed"], r["models_total"], "{r}");
 }
 
+/// An index built from a relative collection path records absolute source
+/// paths, so `query --rerank`, which reloads the models, works from any
+/// directory, not only the build's.
+#[test]
+fn a_relative_build_reloads_its_models_from_another_directory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("idx");
+    let o = relative_build(&out, root(), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let index = Index::open(&out).unwrap();
+    for row in 0..index.n_models() as u64 {
+        let p = index.model(row).unwrap().source_path.to_string();
+        assert!(
+            Path::new(&p).is_absolute() && Path::new(&p).is_file(),
+            "{p}"
+        );
+    }
+    let img = tmp.path().join("chair.png");
+    crate::support::render_crop(crate::support::CHAIR, 64, &img);
+    let o = Command::new(env!("CARGO_BIN_EXE_viewdex"))
+        .current_dir(tmp.path())
+        .args(["query", "-i", "idx", "chair.png", "--category", "chair"])
+        .args([
+            "--rerank",
+            "3",
+            "--backend",
+            "tract",
+            "--json",
+            "--pose-model",
+        ])
+        .arg(root().join(crate::support::TINY_POSE))
+        .arg("--depth-model")
+        .arg(depth_model())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v[0]["results"].as_array().unwrap().len(), 5, "{v}");
+}
+
 #[test]
 fn out_of_range_counts_are_refused_before_any_work() {
     let tmp = tempfile::tempdir().unwrap();

@@ -136,8 +136,14 @@ pub fn run(a: Args) -> Result<i32> {
     }
     let depth_model =
         super::network::depth_network(a.depth_model.as_deref(), a.model_dir.as_deref())?;
+    // The index records each model's source path as discovery found it:
+    // from an absolute collection path, so that re-ranking, refinement and
+    // overlays find the models from any working directory, not only the
+    // build's.
+    let dataset = std::path::absolute(&a.dataset)
+        .with_context(|| format!("resolving the collection path {}", a.dataset.display()))?;
     let opts = BuildOptions {
-        dataset: a.dataset.clone(),
+        dataset: dataset.clone(),
         out: a.output.clone(),
         grid,
         size: a.size,
@@ -155,7 +161,7 @@ pub fn run(a: Args) -> Result<i32> {
         },
         load: LoadOptions {
             axes,
-            root: Some(a.dataset.clone()),
+            root: Some(dataset),
             ..Default::default()
         },
         resume: a.resume,
