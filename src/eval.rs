@@ -387,7 +387,13 @@ pub const HALF_TURN_NEAR: f64 = 30.0;
 /// pose and its half turn are alike for most objects, so refinement cannot
 /// mend these; the report counts them apart.
 pub fn is_half_turn(r: &Matrix3<f64>, r_gt: &Matrix3<f64>, o: Order) -> bool {
-    symmetric_error(r, r_gt, o).to_degrees() > HALF_TURN_FAR
+    half_turn_of(symmetric_error(r, r_gt, o).to_degrees(), r, r_gt, o)
+}
+
+/// [`is_half_turn`] for a pose whose symmetry-aware error `sym_deg` is
+/// known: the half turn's error is needed only when the pose is far off.
+fn half_turn_of(sym_deg: f64, r: &Matrix3<f64>, r_gt: &Matrix3<f64>, o: Order) -> bool {
+    sym_deg > HALF_TURN_FAR
         && symmetric_error(&(r * rot_z(std::f64::consts::PI)), r_gt, o).to_degrees()
             < HALF_TURN_NEAR
 }
@@ -412,10 +418,11 @@ struct Scored {
 
 impl Scored {
     fn of(r: &Matrix3<f64>, r_gt: &Matrix3<f64>, o: Order) -> Scored {
+        let sym_deg = symmetric_error(r, r_gt, o).to_degrees();
         Scored {
             raw_deg: geodesic(r, r_gt).to_degrees(),
-            sym_deg: symmetric_error(r, r_gt, o).to_degrees(),
-            half_turn: is_half_turn(r, r_gt, o),
+            sym_deg,
+            half_turn: half_turn_of(sym_deg, r, r_gt, o),
         }
     }
 }
